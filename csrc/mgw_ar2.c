@@ -1,0 +1,204 @@
+/**
+ * @file mgw_ar2.c
+ * @brief AR(2) estimators (RIV and LS) in information form with forgetting.
+ */
+#include "mgw_ar2.h"
+
+#include <string.h>
+
+static void flush_statistics(mgw_ar2 *e)
+{
+    memset(e->R, 0, sizeof e->R);
+    memset(e->r, 0, sizeof e->r);
+    memset(e->g0, 0, sizeof e->g0);
+    memset(e->g1, 0, sizeof e->g1);
+    e->yy = MGW_C(0.0);
+    e->ee = MGW_C(0.0);
+    e->w1 = MGW_C(0.0);
+    e->w2 = MGW_C(0.0);
+    e->scount = 0u;
+    e->spos = 0u;
+    e->updates = 0u;
+}
+
+uint32_t mgw_ar2_history_needed(int method, uint32_t q)
+{
+    return (method == MGW_EST_LS) ? 2u : q + 3u;
+}
+
+int mgw_ar2_init(mgw_ar2 *e, int method, mgw_real lambda, uint32_t q, const mgw_real theta0[2])
+{
+    if (e == NULL) {
+        return MGW_ERR_NULL;
+    }
+    if (method != MGW_EST_RIV && method != MGW_EST_LS) {
+        return MGW_ERR_ESTIMATOR;
+    }
+    if (!(lambda > MGW_C(0.0)) || !(lambda <= MGW_C(1.0))) {
+        return MGW_ERR_MEMORY;
+    }
+    if (q + 3u > MGW_MAX_HIST) {
+        return MGW_ERR_TAPS;
+    }
+    memset(e, 0, sizeof *e);
+    e->method = method;
+    e->lambda = lambda;
+    e->q = q;
+    if (theta0 != NULL) {
+        e->theta[0] = theta0[0];
+        e->theta[1] = theta0[1];
+    }
+    flush_statistics(e);
+    return MGW_OK;
+}
+
+void mgw_ar2_set_history(mgw_ar2 *e, const mgw_real *hist, uint32_t n, uint32_t q)
+{
+    uint32_t i;
+    if (n > MGW_MAX_HIST) {
+        hist += n - MGW_MAX_HIST;
+        n = MGW_MAX_HIST;
+    }
+    for (i = 0u; i < n; ++i) {
+        e->hist[i] = hist[i];
+    }
+    e->hpos = n % MGW_MAX_HIST;
+    e->hcount = n;
+    e->q = q;
+}
+
+static void push_history(mgw_ar2 *e, mgw_real y)
+{
+    e->hist[e->hpos] = y;
+    e->hpos = (e->hpos + 1u) % MGW_MAX_HIST;
+    if (e->hcount < MGW_MAX_HIST) {
+        ++e->hcount;
+    }
+}
+
+/* Covariance of the parameters from the accumulated statistics; returns status bits. */
+static uint32_t parameter_covariance(mgw_ar2 *e, const mgw_real inv[4])
+{
+    mgw_real scale = e->w2 / e->w1;
+    uint32_t status = 0u;
+
+    if (e->method == MGW_EST_LS) {
+        mgw_real s2 = e->ee / e->w1;
+        /* R is symmetric: inv[1] == inv[2] up to rounding; use their mean. */
+        e->cov[0] = s2 * scale * inv[0];
+        e->cov[1] = s2 * scale * MGW_C(0.5) * (inv[1] + inv[2]);
+        e->cov[2] = s2 * scale * inv[3];
+    } else {
+        mgw_real o11 = e->g0[0] + e->g1[0] + e->g1[0];
+        mgw_real o12 = e->g0[1] + e->g1[1] + e->g1[2];
+        mgw_real o22 = e->g0[2] + e->g1[3] + e->g1[3];
+        mgw_real a, b, c, d;
+        if (!(o11 > MGW_C(0.0)) || !(o22 > MGW_C(0.0)) ||
+            !(o11 * o22 - o12 * o12 > MGW_SINGULAR_EPS * o11 * o22)) {
+            o11 = e->g0[0];
+            o12 = e->g0[1];
+            o22 = e->g0[2];
+            status |= MGW_ST_COV_FALLBACK;
+        }
+        /* cov = inv * Omega * inv^T, Omega symmetric */
+        a = inv[0] * o11 + inv[1] * o12; /* (inv Omega) row 0 */
+        b = inv[0] * o12 + inv[1] * o22;
+        c = inv[2] * o11 + inv[3] * o12; /* row 1 */
+        d = inv[2] * o12 + inv[3] * o22;
+        e->cov[0] = scale * (a * inv[0] + b * inv[1]);
+        e->cov[1] = scale * (a * inv[2] + b * inv[3]);
+        e->cov[2] = scale * (c * inv[2] + d * inv[3]);
+    }
+    return status;
+}
+
+uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
+{
+    const mgw_real lam = e->lambda;
+    mgw_real phi[2], z[2], s[2], u[2] = {MGW_C(0.0), MGW_C(0.0)}, det, norm, res;
+    mgw_real inv[4] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
+    uint32_t status = 0u, k, n;
+
+    if (e->hcount < mgw_ar2_history_needed(e->method, e->q)) {
+        push_history(e, y);
+        return MGW_ST_WARMUP;
+    }
+    phi[0] = mgw_ar2_past(e, 1u);
+    phi[1] = mgw_ar2_past(e, 2u);
+    if (e->method == MGW_EST_LS) {
+        z[0] = phi[0];
+        z[1] = phi[1];
+    } else {
+        z[0] = mgw_ar2_past(e, e->q + 1u);
+        z[1] = mgw_ar2_past(e, e->q + 2u);
+    }
+
+    e->R[0] = lam * e->R[0] + z[0] * phi[0];
+    e->R[1] = lam * e->R[1] + z[0] * phi[1];
+    e->R[2] = lam * e->R[2] + z[1] * phi[0];
+    e->R[3] = lam * e->R[3] + z[1] * phi[1];
+    e->r[0] = lam * e->r[0] + z[0] * y;
+    e->r[1] = lam * e->r[1] + z[1] * y;
+    e->yy = lam * e->yy + y * y;
+    e->w1 = lam * e->w1 + MGW_C(1.0);
+    e->w2 = lam * lam * e->w2 + MGW_C(1.0);
+    ++e->updates;
+
+    if (!isfinite(e->yy + e->ee + e->R[0] + e->R[1] + e->R[2] + e->R[3] + e->g0[0] + e->g0[2])) {
+        /* Overflow somewhere: start the statistics afresh rather than carry inf or NaN. */
+        flush_statistics(e);
+        push_history(e, y);
+        return MGW_ST_NO_EXCITATION;
+    }
+    if (!(e->yy > MGW_TINY * e->w1)) {
+        /* No signal at all: drop the statistics before they decay into denormals. */
+        flush_statistics(e);
+        push_history(e, y);
+        return MGW_ST_NO_EXCITATION;
+    }
+
+    det = e->R[0] * e->R[3] - e->R[1] * e->R[2];
+    norm = e->R[0] * e->R[0] + e->R[1] * e->R[1] + e->R[2] * e->R[2] + e->R[3] * e->R[3];
+    if (MGW_FABS(det) > MGW_SINGULAR_EPS * norm) {
+        inv[0] = e->R[3] / det;
+        inv[1] = -e->R[1] / det;
+        inv[2] = -e->R[2] / det;
+        inv[3] = e->R[0] / det;
+        e->theta[0] = inv[0] * e->r[0] + inv[1] * e->r[1];
+        e->theta[1] = inv[2] * e->r[0] + inv[3] * e->r[1];
+    } else {
+        status |= MGW_ST_NO_EXCITATION;
+    }
+
+    /* a posteriori residual and score */
+    res = y - e->theta[0] * phi[0] - e->theta[1] * phi[1];
+    s[0] = z[0] * res;
+    s[1] = z[1] * res;
+    e->ee = lam * e->ee + res * res;
+    if (e->method == MGW_EST_RIV) {
+        n = (e->scount < e->q) ? e->scount : e->q;
+        for (k = 1u; k <= n; ++k) {
+            uint32_t i = (e->spos + MGW_MAX_HIST - k) % MGW_MAX_HIST;
+            u[0] += e->sring[i][0];
+            u[1] += e->sring[i][1];
+        }
+        e->g0[0] = lam * e->g0[0] + s[0] * s[0];
+        e->g0[1] = lam * e->g0[1] + s[0] * s[1];
+        e->g0[2] = lam * e->g0[2] + s[1] * s[1];
+        e->g1[0] = lam * e->g1[0] + s[0] * u[0];
+        e->g1[1] = lam * e->g1[1] + s[0] * u[1];
+        e->g1[2] = lam * e->g1[2] + s[1] * u[0];
+        e->g1[3] = lam * e->g1[3] + s[1] * u[1];
+        e->sring[e->spos][0] = s[0];
+        e->sring[e->spos][1] = s[1];
+        e->spos = (e->spos + 1u) % MGW_MAX_HIST;
+        if (e->scount < MGW_MAX_HIST) {
+            ++e->scount;
+        }
+    }
+    if ((status & MGW_ST_NO_EXCITATION) == 0u) {
+        status |= parameter_covariance(e, inv);
+    }
+    push_history(e, y);
+    return status;
+}

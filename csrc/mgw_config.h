@@ -1,0 +1,111 @@
+/**
+ * @file mgw_config.h
+ * @brief Build-time configuration of the modal-gateway kernel: real type, limits, status bits.
+ *
+ * Define MGW_USE_FLOAT to build the kernel in single precision (firmware); the default is double.
+ * MGW_MAX_TAPS and MGW_MAX_HIST bound the memory of one tracked mode (see csrc/README.md).
+ */
+#ifndef MGW_CONFIG_H
+#define MGW_CONFIG_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <math.h>
+
+#ifdef MGW_USE_FLOAT
+typedef float mgw_real;
+#define MGW_SQRT sqrtf
+#define MGW_LOG logf
+#define MGW_EXP expf
+#define MGW_COS cosf
+#define MGW_ATAN2 atan2f
+#define MGW_FABS fabsf
+#define MGW_CEIL ceilf
+#define MGW_FLOOR floorf
+/** Relative step of the central-difference Jacobian (about cbrt(machine epsilon)). */
+#define MGW_JACOBIAN_STEP ((mgw_real)5e-3)
+/** |det R| below this fraction of ||R||_F^2 means "no usable excitation". */
+#define MGW_SINGULAR_EPS ((mgw_real)1e-5)
+/** Signal power below which the estimator state is flushed (keeps floats out of denormals). */
+#define MGW_TINY ((mgw_real)1e-30)
+/** Filtered samples larger than this are rejected (their fourth powers must stay finite). */
+#define MGW_HUGE ((mgw_real)1e8)
+#else
+typedef double mgw_real;
+#define MGW_SQRT sqrt
+#define MGW_LOG log
+#define MGW_EXP exp
+#define MGW_COS cos
+#define MGW_ATAN2 atan2
+#define MGW_FABS fabs
+#define MGW_CEIL ceil
+#define MGW_FLOOR floor
+#define MGW_JACOBIAN_STEP ((mgw_real)6e-6)
+#define MGW_SINGULAR_EPS ((mgw_real)1e-10)
+#define MGW_TINY ((mgw_real)1e-200)
+#define MGW_HUGE ((mgw_real)1e60)
+#endif
+
+/** A literal in the kernel's real type. */
+#define MGW_C(x) ((mgw_real)(x))
+#define MGW_PI MGW_C(3.14159265358979323846)
+
+/** Longest wavelet filter (taps) and input history per mode. */
+#ifndef MGW_MAX_TAPS
+#define MGW_MAX_TAPS 4096u
+#endif
+
+/** Longest history of decimated filter outputs (instrument lag + 3) per mode. */
+#ifndef MGW_MAX_HIST
+#define MGW_MAX_HIST 256u
+#endif
+
+/** Half-length of the wavelet taps in envelope standard deviations. */
+#define MGW_WAVELET_SUPPORT MGW_C(3.0)
+
+/** An estimate counts as warmed up once the forgetting window holds this fraction of its weight. */
+#define MGW_WARMUP_FRACTION MGW_C(0.25)
+
+/** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
+#define MGW_SPP_MIN MGW_C(2.5)
+#define MGW_SPP_MAX MGW_C(32.0)
+
+/** @name Estimators */
+/**@{*/
+#define MGW_EST_RIV 0 /**< recursive instrumental variables: consistent on filtered output-only data */
+#define MGW_EST_LS 1  /**< recursive least squares: the paper's estimator, biased damping */
+/**@}*/
+
+/** @name Status bits of an estimate */
+/**@{*/
+#define MGW_ST_WARMUP 0x0001u        /**< forgetting window not yet filled */
+#define MGW_ST_NO_EXCITATION 0x0002u /**< regression singular or signal power nil: estimate held */
+#define MGW_ST_REAL_POLES 0x0004u    /**< fitted AR(2) has real poles: no oscillatory mode, held */
+#define MGW_ST_UNSTABLE 0x0008u      /**< fitted poles outside the unit circle: negative damping */
+#define MGW_ST_RETUNING 0x0010u      /**< a new filter runs in parallel with the active one */
+#define MGW_ST_RETUNED 0x0020u       /**< the new filter became active at this estimate */
+#define MGW_ST_CLAMPED 0x0040u       /**< the requested centre frequency was clamped to the allowed range */
+#define MGW_ST_BAD_INPUT 0x0080u     /**< a non-finite input was replaced by zero, or an out-of-range filter output skipped */
+#define MGW_ST_HELD 0x0100u          /**< frequency and damping are the last valid ones, not new */
+#define MGW_ST_COV_FALLBACK 0x0200u  /**< long-run score covariance not positive: lag-0 term used */
+/** Any of these bits means the estimate is not a fresh, usable one. */
+#define MGW_ST_INVALID_MASK                                                                        \
+    (MGW_ST_WARMUP | MGW_ST_NO_EXCITATION | MGW_ST_REAL_POLES | MGW_ST_HELD | MGW_ST_BAD_INPUT)
+/**@}*/
+
+/** @name Error codes of the init functions */
+/**@{*/
+#define MGW_OK 0
+#define MGW_ERR_NULL -1       /**< null pointer */
+#define MGW_ERR_FS -2         /**< sampling rate not positive and finite */
+#define MGW_ERR_FREQ -3       /**< centre frequency not inside (0, fs/2) */
+#define MGW_ERR_CYCLES -4     /**< wavelet cycles not positive and finite */
+#define MGW_ERR_MEMORY -5     /**< memory (seconds) not positive and finite, or shorter than a sample */
+#define MGW_ERR_TOLERANCE -6  /**< adaptation tolerance not in (0, 1) */
+#define MGW_ERR_TAPS -7       /**< wavelet longer than MGW_MAX_TAPS or history above MGW_MAX_HIST */
+#define MGW_ERR_ESTIMATOR -8  /**< unknown estimator */
+#define MGW_ERR_SPP -9        /**< samples per period not in [MGW_SPP_MIN, MGW_SPP_MAX] */
+#define MGW_ERR_INTERVAL -10  /**< minimum retune interval negative or not finite */
+/**@}*/
+
+#endif /* MGW_CONFIG_H */

@@ -1,0 +1,236 @@
+/**
+ * @file mgw_mode.c
+ * @brief Per-mode software part: estimator, modal parameters, adaptation and filter transition.
+ */
+#include "mgw_mode.h"
+
+#include "mgw_wavelet.h"
+
+#include <string.h>
+
+void mgw_mode_config_default(mgw_mode_config *cfg, mgw_real fs, mgw_real f0)
+{
+    cfg->fs = fs;
+    cfg->f0 = f0;
+    cfg->cycles = MGW_C(3.0);
+    cfg->memory_s = MGW_C(20.0);
+    cfg->tolerance = MGW_C(0.02);
+    cfg->min_retune_s = MGW_C(1.0);
+    cfg->samples_per_period = MGW_C(8.0);
+    cfg->estimator = MGW_EST_RIV;
+    cfg->adapt = 1;
+}
+
+uint32_t mgw_mode_ma_order(const mgw_mode *m, mgw_real fw)
+{
+    uint32_t len = 2u * mgw_wavelet_half_length(m->cfg.fs, fw, m->cfg.cycles) + 1u;
+    uint32_t d = m->decim;
+    /* A(q) y_f = h * (plant MA(2) + A v): order len + 1 at fs; decimating by d multiplies by a
+       polynomial of order 2 (d - 1): len + 2 d - 1 input samples, rounded up to decimated ones. */
+    return (len + 2u * d - 1u + d - 1u) / d;
+}
+
+static int fits(const mgw_mode *m, mgw_real fw)
+{
+    uint32_t half = mgw_wavelet_half_length(m->cfg.fs, fw, m->cfg.cycles);
+    return half > 0u && 2u * half + 1u <= MGW_MAX_TAPS &&
+           mgw_ar2_history_needed(MGW_EST_RIV, mgw_mode_ma_order(m, fw)) <= MGW_MAX_HIST;
+}
+
+static void initial_theta(mgw_real f, mgw_real td, mgw_real theta[2])
+{
+    const mgw_real zeta = MGW_C(0.01);
+    mgw_real w = MGW_C(2.0) * MGW_PI * f;
+    mgw_real rad = MGW_EXP(-zeta * w * td);
+    theta[0] = MGW_C(2.0) * rad * MGW_COS(w * MGW_SQRT(MGW_C(1.0) - zeta * zeta) * td);
+    theta[1] = -rad * rad;
+}
+
+int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg)
+{
+    mgw_real d, fd, lambda, theta0[2], lo;
+    int rc;
+
+    if (m == NULL || cfg == NULL) {
+        return MGW_ERR_NULL;
+    }
+    if (!(cfg->fs > MGW_C(0.0)) || !isfinite(cfg->fs)) {
+        return MGW_ERR_FS;
+    }
+    if (!(cfg->f0 > MGW_C(0.0)) || !(cfg->f0 < MGW_C(0.5) * cfg->fs)) {
+        return MGW_ERR_FREQ;
+    }
+    if (!(cfg->cycles > MGW_C(0.0)) || !isfinite(cfg->cycles)) {
+        return MGW_ERR_CYCLES;
+    }
+    if (!(cfg->tolerance > MGW_C(0.0)) || !(cfg->tolerance < MGW_C(1.0))) {
+        return MGW_ERR_TOLERANCE;
+    }
+    if (!(cfg->min_retune_s >= MGW_C(0.0)) || !isfinite(cfg->min_retune_s)) {
+        return MGW_ERR_INTERVAL;
+    }
+    if (!(cfg->samples_per_period >= MGW_SPP_MIN) || !(cfg->samples_per_period <= MGW_SPP_MAX)) {
+        return MGW_ERR_SPP;
+    }
+    if (cfg->estimator != MGW_EST_RIV && cfg->estimator != MGW_EST_LS) {
+        return MGW_ERR_ESTIMATOR;
+    }
+    memset(m, 0, sizeof *m);
+    m->cfg = *cfg;
+    d = MGW_FLOOR(cfg->fs / (cfg->samples_per_period * cfg->f0) + MGW_C(0.5));
+    m->decim = (d < MGW_C(1.0)) ? 1u : (uint32_t)d;
+    m->td = (mgw_real)m->decim / cfg->fs;
+    if (!(cfg->memory_s >= m->td) || !isfinite(cfg->memory_s)) {
+        return MGW_ERR_MEMORY;
+    }
+    if (!fits(m, cfg->f0)) {
+        return MGW_ERR_TAPS;
+    }
+    fd = cfg->fs / (mgw_real)m->decim;
+    m->fw = cfg->f0;
+    m->fw_max = fd / MGW_SPP_MIN;
+    if (!(m->fw_max < MGW_C(0.49) * cfg->fs)) {
+        m->fw_max = MGW_C(0.49) * cfg->fs;
+    }
+    if (m->fw_max < cfg->f0) {
+        m->fw_max = cfg->f0;
+    }
+    /* Lowest centre frequency: enough decimated samples per period and a filter that fits. */
+    lo = fd / MGW_SPP_MAX;
+    if (lo > cfg->f0) {
+        lo = cfg->f0;
+    }
+    while (!fits(m, lo) && lo < cfg->f0) {
+        lo *= MGW_C(1.01);
+    }
+    m->fw_min = (lo < cfg->f0) ? lo : cfg->f0;
+    lambda = MGW_EXP(-m->td / cfg->memory_s);
+    initial_theta(cfg->f0, m->td, theta0);
+    rc = mgw_ar2_init(&m->est, cfg->estimator, lambda, mgw_mode_ma_order(m, cfg->f0), theta0);
+    if (rc != MGW_OK) {
+        return rc;
+    }
+    {
+        mgw_real steps = MGW_CEIL(cfg->min_retune_s / m->td);
+        m->min_retune_steps = (steps < MGW_C(4294967295.0)) ? (uint32_t)steps : 0xFFFFFFFFu;
+    }
+    m->since_retune = 0u;
+    return MGW_OK;
+}
+
+void mgw_mode_cancel_retune(mgw_mode *m)
+{
+    m->pending = 0;
+    m->pcount = 0u;
+}
+
+static void fill(const mgw_mode *m, const mgw_modal *mod, uint32_t status, mgw_estimate *out)
+{
+    out->freq_hz = mod->freq_hz;
+    out->damping = mod->damping;
+    out->freq_sigma_hz = mod->freq_sigma_hz;
+    out->damping_sigma = mod->damping_sigma;
+    out->wavelet_freq_hz = m->fw;
+    out->status = status;
+}
+
+/* The estimate when no fresh one exists: the last valid one, or the filter centre. */
+static void fill_held(const mgw_mode *m, uint32_t status, mgw_estimate *out)
+{
+    mgw_modal none;
+    if (m->have_last) {
+        fill(m, &m->last, status | MGW_ST_HELD, out);
+        return;
+    }
+    none.freq_hz = m->fw;
+    none.damping = MGW_C(0.0);
+    none.freq_sigma_hz = m->fw;
+    none.damping_sigma = MGW_C(1.0);
+    fill(m, &none, status | MGW_ST_HELD, out);
+}
+
+static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *status)
+{
+    mgw_real f = est->freq_hz, drift = MGW_FABS(f - m->fw), target = f;
+    if (!m->cfg.adapt || m->pending || (*status & MGW_ST_INVALID_MASK) != 0u ||
+        m->since_retune < m->min_retune_steps) {
+        return MGW_ACT_NONE;
+    }
+    if (!(drift > m->cfg.tolerance * m->fw) || !(drift > MGW_C(3.0) * est->freq_sigma_hz)) {
+        return MGW_ACT_NONE;
+    }
+    if (target < m->fw_min) {
+        target = m->fw_min;
+        *status |= MGW_ST_CLAMPED;
+    } else if (target > m->fw_max) {
+        target = m->fw_max;
+        *status |= MGW_ST_CLAMPED;
+    }
+    if (!(MGW_FABS(target - m->fw) > MGW_C(0.5) * m->cfg.tolerance * m->fw)) {
+        return MGW_ACT_NONE;
+    }
+    m->pending = 1;
+    m->fw_pending = target;
+    m->q_pending = mgw_mode_ma_order(m, target);
+    m->pcount = 0u;
+    return MGW_ACT_START;
+}
+
+int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *out)
+{
+    uint32_t status = m->carry, st;
+    int action = MGW_ACT_NONE;
+    mgw_modal mod;
+
+    m->carry = 0u;
+    if (m->since_retune < 0xFFFFFFFFu) {
+        ++m->since_retune;
+    }
+    if (!isfinite(y) || MGW_FABS(y) > MGW_HUGE) {
+        fill_held(m, status | MGW_ST_BAD_INPUT, out);
+        return MGW_ACT_NONE;
+    }
+    st = mgw_ar2_update(&m->est, y);
+    status |= st;
+    if (m->pending) {
+        if (!isfinite(y_pending) || MGW_FABS(y_pending) > MGW_HUGE) {
+            mgw_mode_cancel_retune(m);
+            status |= MGW_ST_BAD_INPUT;
+        } else {
+            m->phist[m->pcount++] = y_pending;
+            status |= MGW_ST_RETUNING;
+            if (m->pcount >= mgw_ar2_history_needed(m->cfg.estimator, m->q_pending)) {
+                mgw_ar2_set_history(&m->est, m->phist, m->pcount, m->q_pending);
+                m->fw = m->fw_pending;
+                mgw_mode_cancel_retune(m);
+                m->since_retune = 0u;
+                ++m->retunes;
+                status |= MGW_ST_RETUNED;
+                action = MGW_ACT_SWAP;
+            }
+        }
+    }
+    if (m->est.lambda < MGW_C(1.0) &&
+        m->est.w1 * (MGW_C(1.0) - m->est.lambda) < MGW_WARMUP_FRACTION) {
+        status |= MGW_ST_WARMUP;
+    }
+    if ((st & (MGW_ST_WARMUP | MGW_ST_NO_EXCITATION)) != 0u) {
+        fill_held(m, status, out);
+        return action;
+    }
+    st = mgw_modal_estimate(m->est.theta, m->est.cov, m->td, &mod);
+    status |= st;
+    if (st & MGW_ST_REAL_POLES) {
+        fill_held(m, status, out);
+        return action;
+    }
+    fill(m, &mod, status, out);
+    if ((status & MGW_ST_WARMUP) == 0u) {
+        m->last = mod;
+        m->have_last = 1;
+    }
+    if (action == MGW_ACT_NONE) {
+        action = maybe_start_retune(m, out, &out->status);
+    }
+    return action;
+}

@@ -1,0 +1,116 @@
+/**
+ * @file mgw_mode.h
+ * @brief One tracked mode, software part: estimator, modal parameters, bounds, adaptation.
+ *
+ * This is what the paper's Nios II processor runs: it consumes the wavelet filter's decimated
+ * output (computed by the FPGA, by mgw_tracker on the host, or received over CAN) and decides
+ * when the filter must be retuned. A retune never restarts the estimator: the poles of the AR(2)
+ * model are the structure's, not the filter's. The new filter runs in parallel with the old one
+ * until it has produced the history the estimator needs; then its history replaces the old one
+ * and the statistics carry on (the paper's parallel-filter fix of the bound spikes).
+ *
+ * Calling sequence per decimated instant: mgw_mode_update(). When it returns MGW_ACT_START,
+ * start a filter at mode.fw_pending and pass its outputs as @c y_pending from the next call on;
+ * when it returns MGW_ACT_SWAP, the pending filter is the active one.
+ */
+#ifndef MGW_MODE_H
+#define MGW_MODE_H
+
+#include "mgw_ar2.h"
+#include "mgw_modal.h"
+
+/** Configuration of one tracked mode. */
+typedef struct {
+    mgw_real fs;                 /**< input sampling rate, Hz */
+    mgw_real f0;                 /**< initial wavelet centre frequency, Hz, in (0, fs/2) */
+    mgw_real cycles;             /**< wavelet bandwidth: cycles of the Morlet envelope */
+    mgw_real memory_s;           /**< estimator memory: time constant of the forgetting, s */
+    mgw_real tolerance;          /**< retune when |f - fw| > tolerance * fw, in (0, 1) */
+    mgw_real min_retune_s;       /**< minimum time between two retunes, s */
+    mgw_real samples_per_period; /**< decimated samples per period at f0 */
+    int estimator;               /**< MGW_EST_RIV (default) or MGW_EST_LS */
+    int adapt;                   /**< nonzero: retune the filter as the mode drifts */
+} mgw_mode_config;
+
+/** One estimate of one mode. */
+typedef struct {
+    uint64_t index;           /**< index of the newest input sample used (0-based) */
+    mgw_real freq_hz;         /**< natural frequency */
+    mgw_real damping;         /**< damping ratio (0.02 = 2 %) */
+    mgw_real freq_sigma_hz;   /**< one standard deviation */
+    mgw_real damping_sigma;   /**< one standard deviation */
+    mgw_real wavelet_freq_hz; /**< centre frequency of the active filter */
+    uint32_t status;          /**< MGW_ST_* bits */
+} mgw_estimate;
+
+/** @name Actions returned by mgw_mode_update */
+/**@{*/
+#define MGW_ACT_NONE 0  /**< nothing to do */
+#define MGW_ACT_START 1 /**< start a filter at fw_pending; feed its output as y_pending */
+#define MGW_ACT_SWAP 2  /**< the pending filter is now the active one */
+/**@}*/
+
+/** State of one tracked mode (caller-owned; no heap). */
+typedef struct {
+    mgw_mode_config cfg;
+    uint32_t decim;           /**< decimation factor D, fixed at init */
+    mgw_real td;              /**< decimated sampling period D / fs */
+    mgw_real fw;              /**< active centre frequency */
+    mgw_real fw_min, fw_max;  /**< retune range */
+    mgw_ar2 est;              /**< AR(2) estimator */
+    int pending;              /**< a new filter runs in parallel */
+    mgw_real fw_pending;      /**< its centre frequency */
+    uint32_t q_pending;       /**< its residual MA order */
+    mgw_real phist[MGW_MAX_HIST]; /**< its outputs so far */
+    uint32_t pcount;          /**< number of them */
+    uint32_t since_retune;    /**< decimated steps since the last swap (saturating) */
+    uint32_t min_retune_steps;
+    uint32_t carry;           /**< status bits for the next estimate */
+    mgw_modal last;           /**< last valid modal parameters */
+    int have_last;
+    uint32_t retunes;         /**< number of completed retunes */
+} mgw_mode;
+
+/**
+ * @brief Fill a configuration with the defaults for a mode near @p f0.
+ * @param cfg configuration (out)
+ * @param fs sampling rate, Hz
+ * @param f0 initial centre frequency, Hz
+ */
+void mgw_mode_config_default(mgw_mode_config *cfg, mgw_real fs, mgw_real f0);
+
+/**
+ * @brief Check a configuration and initialise a mode.
+ * @param m state (caller-owned)
+ * @param cfg configuration
+ * @return MGW_OK or a negative MGW_ERR_* code naming the bad setting
+ */
+int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg);
+
+/**
+ * @brief Residual MA order (instrument lag - 1) of the model on a filter centred at @p fw.
+ * @param m mode (for fs, cycles and the decimation)
+ * @param fw centre frequency, Hz
+ */
+uint32_t mgw_mode_ma_order(const mgw_mode *m, mgw_real fw);
+
+/**
+ * @brief Feed one decimated filter output.
+ * @param m mode
+ * @param y output of the active filter
+ * @param y_pending output of the pending filter (ignored unless a retune is in progress)
+ * @param out estimate (out; index is left to the caller)
+ * @return MGW_ACT_NONE, MGW_ACT_START or MGW_ACT_SWAP
+ */
+int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *out);
+
+/** @brief Abandon a retune in progress (e.g. the pending filter could not be started). */
+void mgw_mode_cancel_retune(mgw_mode *m);
+
+/** @brief Mark the next estimate with status bits (e.g. MGW_ST_BAD_INPUT). */
+static inline void mgw_mode_flag(mgw_mode *m, uint32_t bits)
+{
+    m->carry |= bits;
+}
+
+#endif /* MGW_MODE_H */

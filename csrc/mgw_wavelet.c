@@ -1,0 +1,93 @@
+/**
+ * @file mgw_wavelet.c
+ * @brief Morlet taps and the decimating FIR dot product.
+ */
+#include "mgw_wavelet.h"
+
+#include <string.h>
+
+mgw_real mgw_wavelet_bandwidth(mgw_real cycles)
+{
+    mgw_real c = cycles / (MGW_C(2.0) * MGW_PI);
+    return MGW_C(2.0) * c * c;
+}
+
+uint32_t mgw_wavelet_half_length(mgw_real fs, mgw_real fw, mgw_real cycles)
+{
+    mgw_real sigma, k;
+    if (!(fs > MGW_C(0.0)) || !(fw > MGW_C(0.0)) || !(cycles > MGW_C(0.0)) || !isfinite(fs) ||
+        !isfinite(fw) || !isfinite(cycles)) {
+        return 0u;
+    }
+    sigma = cycles * fs / (MGW_C(2.0) * MGW_PI * fw); /* envelope std in samples */
+    k = MGW_CEIL(MGW_WAVELET_SUPPORT * sigma);
+    if (!(k < MGW_C(4294967295.0) / MGW_C(4.0))) {
+        return 0xFFFFFFFFu / 4u;
+    }
+    return (k < MGW_C(1.0)) ? 1u : (uint32_t)k;
+}
+
+int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles)
+{
+    uint32_t half, i;
+    mgw_real b, gain = MGW_C(0.0);
+
+    if (w == NULL) {
+        return MGW_ERR_NULL;
+    }
+    if (!(cycles > MGW_C(0.0)) || !isfinite(cycles)) {
+        return MGW_ERR_CYCLES;
+    }
+    if (!(fs > MGW_C(0.0)) || !isfinite(fs)) {
+        return MGW_ERR_FS;
+    }
+    if (!(fw > MGW_C(0.0)) || !(fw < MGW_C(0.5) * fs)) {
+        return MGW_ERR_FREQ;
+    }
+    half = mgw_wavelet_half_length(fs, fw, cycles);
+    if (half == 0u || 2u * half + 1u > MGW_MAX_TAPS) {
+        return MGW_ERR_TAPS;
+    }
+    b = mgw_wavelet_bandwidth(cycles);
+    /* psi(u) = exp(-u^2 / B) exp(2 pi i u) / sqrt(pi B), u = k / s = k fw / fs (C = 1). */
+    for (i = 0u; i < 2u * half + 1u; ++i) {
+        mgw_real u = ((mgw_real)i - (mgw_real)half) * fw / fs;
+        mgw_real env = MGW_EXP(-u * u / b);
+        mgw_real carrier = MGW_COS(MGW_C(2.0) * MGW_PI * u);
+        w->taps[i] = env * carrier;
+        gain += env * carrier * carrier; /* response at fw of the symmetric taps */
+    }
+    for (i = 0u; i < 2u * half + 1u; ++i) {
+        w->taps[i] /= gain;
+    }
+    w->len = 2u * half + 1u;
+    w->half = half;
+    w->fw = fw;
+    return MGW_OK;
+}
+
+void mgw_ring_reset(mgw_ring *r)
+{
+    memset(r->buf, 0, sizeof r->buf);
+    r->pos = 0u;
+}
+
+mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
+{
+    /* The newest len samples end just before pos in the upper copy: one contiguous window. */
+    const mgw_real *x = r->buf + r->pos + MGW_MAX_TAPS - w->len;
+    const mgw_real *h = w->taps;
+    mgw_real acc[8] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0),
+                       MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
+    uint32_t n = w->len, j = 0u, t;
+
+    for (; j + 8u <= n; j += 8u) {
+        for (t = 0u; t < 8u; ++t) {
+            acc[t] += h[j + t] * x[j + t];
+        }
+    }
+    for (t = 0u; j < n; ++j, ++t) {
+        acc[t] += h[j] * x[j];
+    }
+    return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+}

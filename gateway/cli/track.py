@@ -1,0 +1,106 @@
+"""``modal-gateway track``: offline tracking of a recorded response (same kernel as the gateway)."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from ..config import TrackerConfig
+from ..errors import UsageError
+from ..pipeline import ENGINES, min_samples, track
+from ..results import merge, rows_from_estimates
+from ..signal_io import read_signal
+from ..sinks import CsvSink
+
+
+def add_tracker_options(p) -> None:
+    """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay``."""
+    p.add_argument("--mode", type=float, action="append", required=True, metavar="F0",
+                   help="initial centre frequency of a mode to track, Hz (repeat for several modes)")
+    p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
+                   help="estimator memory: time constant of the forgetting (default 20 s)")
+    p.add_argument("--cycles", type=float, default=3.0, metavar="N",
+                   help="wavelet bandwidth in Morlet cycles (default 3)")
+    p.add_argument("--tolerance", type=float, default=0.02, metavar="FRAC",
+                   help="retune when the estimate leaves fw by more than FRAC*fw (default 0.02)")
+    p.add_argument("--min-retune", type=float, default=1.0, metavar="SECONDS",
+                   help="minimum time between two retunes (default 1 s)")
+    p.add_argument("--samples-per-period", type=float, default=8.0, metavar="N",
+                   help="decimated samples per period at F0 (default 8)")
+    p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
+                   help="riv: instrumental variables, unbiased (default); ls: the paper's least squares")
+    p.add_argument("--no-adapt", action="store_true", help="keep the wavelet filters at F0")
+
+
+def tracker_configs(args, fs: float) -> list[TrackerConfig]:
+    """One checked configuration per --mode."""
+    return [
+        TrackerConfig(
+            fs=fs, f0=f0, cycles=args.cycles, memory=args.memory, tolerance=args.tolerance,
+            min_retune=args.min_retune, samples_per_period=args.samples_per_period,
+            estimator=args.estimator, adapt=not args.no_adapt,
+        )
+        for f0 in args.mode
+    ]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("track", help="track modes in a recorded signal (CSV, .npy or stdin)",
+                       description=__doc__)
+    p.add_argument("input", metavar="INPUT", help="one-column CSV (optional header), .npy, or - for stdin")
+    p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
+    add_tracker_options(p)
+    p.add_argument("--engine", choices=ENGINES, default="c", help="c kernel (default) or numpy reference")
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    p.add_argument("--plot", metavar="OUT.png", help="also draw frequency and damping with 3-sigma bands")
+    p.add_argument("--truth", metavar="TRUTH.csv", help="truth file to overlay on the plot")
+    p.set_defaults(func=run)
+
+
+class _Progress:
+    """A one-line progress report on a terminal (silent otherwise)."""
+
+    def __init__(self, stream=sys.stderr):
+        self.stream = stream
+        self.enabled = stream.isatty()
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.enabled:
+            self.stream.write(f"\rtracking: {100.0 * done / total:5.1f} % ({done}/{total} samples)")
+            if done >= total:
+                self.stream.write("\n")
+            self.stream.flush()
+
+
+def run(args) -> int:
+    if not (args.fs > 0 and args.fs < float("inf")):
+        raise UsageError(f"--fs must be a positive finite rate, got {args.fs!r}")
+    configs = tracker_configs(args, args.fs)
+    signal = read_signal(args.input)
+    need = max(min_samples(c) for c in configs)
+    if signal.size < need:
+        raise UsageError(
+            f"signal too short: {signal.size} samples, need at least {need} for these modes at fs={args.fs:g} Hz"
+        )
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(out_dir):
+        raise UsageError(f"output directory does not exist: {out_dir}")
+    results = track(signal, configs, engine=args.engine, progress=_Progress())
+    rows = merge([rows_from_estimates(r.estimates, k, args.fs) for k, r in enumerate(results)])
+    with CsvSink(args.out) as sink:
+        sink.write_rows(rows)
+    if args.plot:
+        from ..plot import plot_results
+        from ..truth import read_truth
+
+        truth = read_truth(args.truth) if args.truth else None
+        plot_results(rows, args.plot, truth=truth, modes_f0=args.mode,
+                     title=f"{os.path.basename(args.input)}: {args.estimator}, memory {args.memory:g} s")
+    for k, r in enumerate(results):
+        last = r.estimates[-1] if len(r.estimates) else None
+        if last is not None:
+            print(f"mode {k}: f = {last['freq_hz']:.4f} Hz +- {3 * last['freq_sigma_hz']:.4f} (3 sigma), "
+                  f"damping = {100 * last['damping']:.3f} % +- {300 * last['damping_sigma']:.3f}, "
+                  f"{r.retunes} retunes")
+    print(f"wrote {len(rows)} rows to {args.out}")
+    return 0

@@ -1,0 +1,97 @@
+"""Tracker settings shared by the C binding and the numpy reference, checked before use."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from .errors import UsageError
+
+ESTIMATORS = {"riv": 0, "ls": 1}
+
+#: Decimated samples per period allowed (the kernel's MGW_SPP_MIN / MGW_SPP_MAX).
+SPP_MIN, SPP_MAX = 2.5, 32.0
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of one tracked mode (defaults are the kernel's ``mgw_mode_config_default``)."""
+
+    fs: float
+    f0: float
+    cycles: float = 3.0
+    memory: float = 20.0
+    tolerance: float = 0.02
+    min_retune: float = 1.0
+    samples_per_period: float = 8.0
+    estimator: str = "riv"
+    adapt: bool = True
+
+    def __post_init__(self) -> None:
+        def finite_positive(name: str, value: float) -> None:
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise UsageError(f"{name} must be a positive finite number, got {value!r}")
+
+        finite_positive("fs", self.fs)
+        finite_positive("mode frequency", self.f0)
+        if not self.f0 < self.fs / 2:
+            raise UsageError(
+                f"mode frequency {self.f0:g} Hz is not below the Nyquist frequency {self.fs / 2:g} Hz"
+            )
+        finite_positive("cycles", self.cycles)
+        finite_positive("memory", self.memory)
+        if not 0 < self.tolerance < 1:
+            raise UsageError(f"tolerance must be in (0, 1), got {self.tolerance!r}")
+        if not (math.isfinite(self.min_retune) and self.min_retune >= 0):
+            raise UsageError(f"minimum retune interval must be >= 0 s, got {self.min_retune!r}")
+        if not SPP_MIN <= self.samples_per_period <= SPP_MAX:
+            raise UsageError(
+                f"samples per period must be in [{SPP_MIN:g}, {SPP_MAX:g}], got {self.samples_per_period!r}"
+            )
+        if self.estimator not in ESTIMATORS:
+            raise UsageError(f"unknown estimator {self.estimator!r}; choose one of {sorted(ESTIMATORS)}")
+        if self.memory < self.decimation / self.fs:
+            raise UsageError(
+                f"memory {self.memory:g} s is shorter than one estimator step ({self.decimation / self.fs:g} s)"
+            )
+
+    @property
+    def decimation(self) -> int:
+        """Decimation factor D (fixed for the life of the tracker)."""
+        return max(1, int(math.floor(self.fs / (self.samples_per_period * self.f0) + 0.5)))
+
+    @property
+    def forgetting(self) -> float:
+        """Forgetting factor per estimator step, exp(-Td / memory)."""
+        return math.exp(-(self.decimation / self.fs) / self.memory)
+
+    def with_f0(self, f0: float) -> "TrackerConfig":
+        return replace(self, f0=f0)
+
+
+#: Names of the status bits (kernel MGW_ST_*), lowest bit first.
+STATUS_BITS = {
+    "warmup": 0x0001,
+    "no_excitation": 0x0002,
+    "real_poles": 0x0004,
+    "unstable": 0x0008,
+    "retuning": 0x0010,
+    "retuned": 0x0020,
+    "clamped": 0x0040,
+    "bad_input": 0x0080,
+    "held": 0x0100,
+    "cov_fallback": 0x0200,
+}
+INVALID_MASK = (
+    STATUS_BITS["warmup"]
+    | STATUS_BITS["no_excitation"]
+    | STATUS_BITS["real_poles"]
+    | STATUS_BITS["held"]
+    | STATUS_BITS["bad_input"]
+)
+
+
+def describe_status(status: int) -> str:
+    """'warmup|held' style text of a status word ('ok' when no bit is set)."""
+    names = [name for name, bit in STATUS_BITS.items() if status & bit]
+    return "|".join(names) if names else "ok"

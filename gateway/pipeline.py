@@ -1,0 +1,67 @@
+"""Several modes tracked at once over one signal: one independent tracker per mode."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .config import TrackerConfig
+from .errors import UsageError
+from .reference import ReferenceTracker, history_needed, wavelet_half_length
+from .config import ESTIMATORS
+
+ENGINES = ("c", "numpy")
+
+
+def make_tracker(config: TrackerConfig, engine: str = "c"):
+    """A tracker for one mode: the C kernel (``c``) or the numpy reference (``numpy``)."""
+    if engine == "c":
+        from .kernel import Tracker
+
+        return Tracker(config)
+    if engine == "numpy":
+        return ReferenceTracker(config)
+    raise UsageError(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+
+
+def min_samples(config: TrackerConfig) -> int:
+    """Fewest input samples that yield one estimate from a full filter window and history."""
+    d = config.decimation
+    n = 2 * wavelet_half_length(config.fs, config.f0, config.cycles) + 1
+    q = (n + 3 * d - 2) // d
+    return n + d * (history_needed(ESTIMATORS[config.estimator], q) + 1)
+
+
+@dataclass
+class ModeResult:
+    """Estimates of one mode (ESTIMATE_DTYPE rows) and what the tracker did."""
+
+    config: TrackerConfig
+    estimates: np.ndarray
+    retunes: int
+
+
+def track(
+    signal: np.ndarray,
+    configs: Iterable[TrackerConfig],
+    engine: str = "c",
+    chunk: int = 1 << 16,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[ModeResult]:
+    """Run one tracker per configuration over ``signal`` in chunks; estimates per mode."""
+    configs = list(configs)
+    trackers = [make_tracker(c, engine) for c in configs]
+    parts: list[list[np.ndarray]] = [[] for _ in trackers]
+    n = len(signal)
+    for start in range(0, n, chunk):
+        block = signal[start : start + chunk]
+        for t, out in zip(trackers, parts):
+            out.append(t.process(block))
+        if progress is not None:
+            progress(min(start + chunk, n), n)
+    return [
+        ModeResult(c, np.concatenate(p) if p else np.zeros(0), t.retunes)
+        for c, t, p in zip(configs, trackers, parts)
+    ]

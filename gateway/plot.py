@@ -1,0 +1,62 @@
+"""Figures of a run: frequency and damping against time with 3-sigma bands (paper Fig. 5, 6, 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import INVALID_MASK
+from .results import ROW_DTYPE
+from .truth import Truth
+
+SIGMAS = 3.0
+
+
+def plot_results(rows: np.ndarray, path: str, truth: Truth | None = None, title: str = "",
+                 modes_f0: list[float] | None = None) -> None:
+    """Write a PNG: one column per mode, frequency on top, damping (%) below."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    assert rows.dtype == ROW_DTYPE
+    modes = sorted(set(int(m) for m in rows["mode"])) or [0]
+    fig, axes = plt.subplots(2, len(modes), figsize=(6.0 * len(modes) + 1.0, 6.5), squeeze=False,
+                             sharex=True)
+    for col, mode in enumerate(modes):
+        r = rows[rows["mode"] == mode]
+        ok = (r["status"] & INVALID_MASK) == 0
+        t = r["time_s"]
+        ax_f, ax_z = axes[0, col], axes[1, col]
+        f, sf = np.where(ok, r["freq_hz"], np.nan), np.where(ok, r["freq_sigma_hz"], np.nan)
+        z, sz = np.where(ok, r["damping"], np.nan) * 100, np.where(ok, r["damping_sigma"], np.nan) * 100
+        ax_f.fill_between(t, f - SIGMAS * sf, f + SIGMAS * sf, color="tab:blue", alpha=0.25,
+                          lw=0, label="3-sigma bounds")
+        ax_f.plot(t, f, color="tab:blue", lw=1.0, label="estimate")
+        ax_f.plot(t, r["wavelet_freq_hz"], color="tab:red", ls="--", lw=1.0, label="wavelet centre")
+        ax_z.fill_between(t, z - SIGMAS * sz, z + SIGMAS * sz, color="tab:green", alpha=0.25, lw=0,
+                          label="3-sigma bounds")
+        ax_z.plot(t, z, color="tab:green", lw=1.0, label="estimate")
+        if truth is not None:
+            f0 = modes_f0[mode] if modes_f0 else float(np.nanmedian(r["freq_hz"]))
+            k = truth.nearest_mode(f0)
+            ax_f.plot(truth.time_s, truth.freq_hz[:, k], color="k", lw=1.0, label="truth")
+            ax_z.plot(truth.time_s, truth.damping[:, k] * 100, color="k", lw=1.0, label="truth")
+        if np.any(ok):
+            lo, hi = np.nanpercentile(z, [1, 99])
+            pad = max(0.5, 0.3 * (hi - lo))
+            ax_z.set_ylim(lo - pad, hi + pad)
+        ax_z.axhline(0.0, color="0.5", lw=0.6)
+        ax_f.set_title(f"mode {mode}")
+        ax_f.set_ylabel("natural frequency [Hz]")
+        ax_z.set_ylabel("damping ratio [%]")
+        ax_z.set_xlabel("time [s]")
+        ax_f.grid(alpha=0.3)
+        ax_z.grid(alpha=0.3)
+        ax_f.legend(loc="best", fontsize=8)
+        ax_z.legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,564 @@
+"""Encode and decode the modal-gateway CAN frames through cantools, using the DBC.
+
+The DBC file next to this module is the single source of truth: the messages, the bit
+layout, the scaling and ranges, and, as message attributes, the E2E profile, the Data ID,
+the counter tolerance, the cycle time, the mode of each per-mode message
+(``FilteredSample_Mxx``) and the node of each heartbeat. This module only adds the E2E
+counter and CRC on the way out and checks them on the way in.
+
+:class:`Encoder` builds python-can messages, one alive counter per (message, mode).
+:class:`Decoder` turns received messages into :class:`DecodedFrame` results. It never
+raises on bus data: unknown IDs, wrong lengths, bad CRCs and bad values come back as a
+status.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import importlib.resources
+import math
+import re
+import time
+from collections import Counter
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Union
+
+import can
+import cantools
+from cantools.database.errors import DecodeError, EncodeError
+
+from .e2e import PROFILES, E2EChecker, E2ECounters, E2EProfile, E2EStatus
+
+#: The DBC file, as an importlib.resources path (use ``importlib.resources.as_file``).
+DBC_PATH = importlib.resources.files(__package__) / "modal_gateway.dbc"
+
+#: Frame types whose payload the decoder turns into (unwrapped index, value) pairs.
+SAMPLE_FAMILIES = ("RawSample", "FilteredSample")
+
+Number = Union[int, float]
+StreamKey = tuple[str, Optional[int]]  # (DBC message name, mode or None)
+
+_SLOT = re.compile(r"Sample(\d\d)$")  # the sample signals of the FD frames
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
+class AckStatus(enum.IntEnum):
+    """TuneAck.AckStatus values (the DBC's value table, in CamelCase there)."""
+
+    APPLIED = 0
+    REJECTED_OUT_OF_RANGE = 1
+    REJECTED_BUSY = 2
+
+
+class ResultStatus(enum.IntFlag):
+    """Bits of ModalResultB.Status."""
+
+    VALID = 1  # the estimator has converged for this mode
+    RETUNING = 2  # a filter transition is in progress for this mode
+    FREQ_CLAMPED = 4  # FreqHz or FreqSigma was outside its field and was clamped
+    DAMPING_CLAMPED = 8  # Damping or DampingSigma was outside its field and was clamped
+
+
+class FrameError(enum.Enum):
+    """Why a received frame was not decoded, or not decoded cleanly."""
+
+    UNKNOWN_ID = "unknown_id"
+    WRONG_LENGTH = "wrong_length"
+    WRONG_CRC = "wrong_crc"
+    BAD_VALUE = "bad_value"
+
+
+def unwrap_index(raw: int, previous: int | None, bits: int) -> int:
+    """Unwrap a ``bits``-wide wrapping index into an unbounded int.
+
+    Returns the int that equals ``raw`` modulo ``2**bits`` and lies nearest to
+    ``previous`` (within -2**(bits-1) .. 2**(bits-1)-1 of it), or ``raw`` itself when there
+    is no previous value. Successive calls give a monotonically increasing sequence as long
+    as the index advances by less than half its range between two calls.
+    """
+    if previous is None:
+        return raw
+    modulus = 1 << bits
+    delta = (raw - previous) % modulus
+    if delta >= modulus >> 1:
+        delta -= modulus
+    return previous + delta
+
+
+class IndexUnwrapper:
+    """Stateful :func:`unwrap_index` for one stream of wrapped indices."""
+
+    def __init__(self, bits: int, previous: int | None = None):
+        self.bits = bits
+        self.previous = previous
+
+    def __call__(self, raw: int) -> int:
+        """Unwrap ``raw`` against the last value and remember the result."""
+        self.previous = unwrap_index(raw, self.previous, self.bits)
+        return self.previous
+
+
+@dataclass(frozen=True)
+class MessageSpec:
+    """One DBC message with the protocol attributes the codec needs."""
+
+    message: cantools.database.can.Message
+    family: str  # MgwFamily: the frame type, shared by the classic and FD variants
+    mode: int | None  # MgwMode of per-mode messages, else None (mode in the payload)
+    node: int | None  # MgwNode of heartbeats, else None
+    profile: E2EProfile
+    data_id: int
+    max_delta_counter: int
+    cycle_time: float | None  # seconds; None for event-driven messages
+
+    @property
+    def name(self) -> str:
+        """The DBC message name."""
+        return self.message.name
+
+    @property
+    def sample_slots(self) -> int:
+        """Number of ``SampleNN`` signals (FD sample frames), else 0."""
+        return sum(1 for s in self.message.signals if _SLOT.match(s.name))
+
+
+@functools.cache
+def load_database() -> cantools.database.can.Database:
+    """The protocol's cantools database, loaded once."""
+    with importlib.resources.as_file(DBC_PATH) as path:
+        return cantools.database.load_file(str(path))
+
+
+@functools.cache
+def message_specs() -> dict[str, MessageSpec]:
+    """Every DBC message with its protocol attributes, by name; checks the E2E layout."""
+    db = load_database()
+    specs = {m.name: _spec(db, m) for m in db.messages}
+    data_ids = [s.data_id for s in specs.values()]
+    if len(set(data_ids)) != len(data_ids):
+        raise ValueError("modal_gateway.dbc: E2E Data IDs are not unique")
+    return specs
+
+
+def _spec(db: cantools.database.can.Database, msg: cantools.database.can.Message) -> MessageSpec:
+    def attr(name: str):
+        if name in msg.dbc.attributes:
+            return msg.dbc.attributes[name].value
+        return db.dbc.attribute_definitions[name].default_value
+
+    profile = PROFILES[attr("E2EProfile")]
+    crc, counter = msg.get_signal_by_name("CRC"), msg.get_signal_by_name("Counter")
+    expected = [(0, 8 * profile.crc_bytes), (8 * profile.counter_byte, profile.counter_bits)]
+    found = [(crc.start, crc.length), (counter.start, counter.length)]
+    if found != expected or any(s.byte_order != "little_endian" for s in (crc, counter)):
+        raise ValueError(f"modal_gateway.dbc: {msg.name}: CRC/Counter not placed as {profile.name}")
+    if not 1 <= attr("E2EDataID") <= 0xFFFF:
+        raise ValueError(f"modal_gateway.dbc: {msg.name}: E2EDataID missing")
+    mode, node = attr("MgwMode"), attr("MgwNode")
+    return MessageSpec(
+        message=msg,
+        family=attr("MgwFamily"),
+        mode=None if mode < 0 else mode,
+        node=node or None,
+        profile=profile,
+        data_id=attr("E2EDataID"),
+        max_delta_counter=attr("E2EMaxDeltaCounter"),
+        cycle_time=msg.cycle_time / 1000 if msg.cycle_time else None,
+    )
+
+
+def node_ids() -> dict[str, int]:
+    """Node id of each DBC node (the sender of its heartbeat), by node name."""
+    return {s.message.senders[0]: s.node for s in message_specs().values() if s.node}
+
+
+class Encoder:
+    """Builds protected frames; one alive counter per (message, mode)."""
+
+    def __init__(self) -> None:
+        self._db = load_database()
+        specs = message_specs().values()
+        self._filtered = {s.mode: s for s in specs if s.mode is not None}
+        self._heartbeats = {s.node: s for s in specs if s.node}
+        self._nodes = node_ids()
+        self._counters: dict[StreamKey, int] = {}
+        self._tags: dict[int, int] = {}
+        #: Frames built so far (for the heartbeat's FramesSent).
+        self.frames_sent = 0
+
+    def raw_sample(self, index: int, value: float) -> can.Message:
+        """RawSample: one raw sample; ``index`` is sent modulo 2**20."""
+        return self._build("RawSample", None, {
+            "SampleIndex": self._wrap("RawSample", "SampleIndex", index),
+            "Value": _float32("value", value),
+        })
+
+    def raw_samples_fd(self, first_index: int, values: Iterable[float]) -> can.Message:
+        """RawSampleFD: 1..14 consecutive raw samples; ``first_index`` is sent mod 2**32."""
+        name = "RawSampleFD"
+        signals = self._samples_fd(name, values)
+        signals["FirstIndex"] = self._wrap(name, "FirstIndex", first_index)
+        return self._build(name, None, signals)
+
+    def filtered_sample(
+        self, mode: int, index: int, value: float, tune_id: int, pending: bool = False
+    ) -> can.Message:
+        """FilteredSample_M<mode>: one filter output for input sample ``index`` (mod 2**16).
+
+        ``tune_id`` is sent modulo 8; ``pending`` marks the output of the new filter while
+        it runs in parallel with the old one.
+        """
+        spec = self._filtered.get(mode)
+        if spec is None:
+            raise ValueError(f"mode must be one of {sorted(self._filtered)}, got {mode!r}")
+        return self._build(spec.name, mode, {
+            "TuneId": tune_id % 8,
+            "Pending": int(bool(pending)),
+            "SampleIndex": self._wrap(spec.name, "SampleIndex", index),
+            "Value": _float32("value", value),
+        })
+
+    def filtered_samples_fd(
+        self,
+        mode: int,
+        first_index: int,
+        values: Iterable[float],
+        tune_id: int,
+        index_step: int,
+        pending: bool = False,
+    ) -> can.Message:
+        """FilteredSampleFD: 1..13 consecutive outputs of one mode and one filter.
+
+        Output ``k`` corresponds to input sample ``first_index + k * index_step``;
+        ``first_index`` is sent modulo 2**32 and ``index_step`` must be 1..255.
+        """
+        name = "FilteredSampleFD"
+        signals = self._samples_fd(name, values)
+        signals.update({
+            "Mode": mode,
+            "TuneId": tune_id % 8,
+            "Pending": int(bool(pending)),
+            "IndexStep": index_step,
+            "FirstIndex": self._wrap(name, "FirstIndex", first_index),
+        })
+        return self._build(name, mode, signals)
+
+    def tune_request(
+        self, mode: int, freq_hz: float, cycles: float, request_id: int
+    ) -> can.Message:
+        """TuneRequest: retune ``mode`` to ``freq_hz`` (1e-4 Hz steps), ``cycles`` (1e-3).
+
+        ``request_id`` is sent modulo 256.
+        """
+        return self._build("TuneRequest", mode, {
+            "Mode": mode,
+            "RequestId": request_id % 256,
+            "FreqHz": _finite("freq_hz", freq_hz),
+            "Cycles": _finite("cycles", cycles),
+        })
+
+    def tune_ack(
+        self,
+        mode: int,
+        request_id: int,
+        effective_index: int,
+        status: AckStatus = AckStatus.APPLIED,
+    ) -> can.Message:
+        """TuneAck: answer to a TuneRequest; ``effective_index`` is sent modulo 2**32."""
+        return self._build("TuneAck", mode, {
+            "Mode": mode,
+            "RequestId": request_id % 256,
+            "EffectiveIndex": self._wrap("TuneAck", "EffectiveIndex", effective_index),
+            "AckStatus": int(AckStatus(status)),
+        })
+
+    def modal_result(
+        self,
+        mode: int,
+        freq: float,
+        damping: float,
+        freq_sigma: float,
+        damping_sigma: float,
+        status: int = ResultStatus.VALID,
+        index: int | None = None,
+    ) -> list[can.Message]:
+        """ModalResultA and ModalResultB for one estimate of ``mode``.
+
+        ``damping`` is the damping ratio. Values outside their fields (infinities
+        included) are clamped and flagged FREQ_CLAMPED or DAMPING_CLAMPED in ``status``.
+        Both frames carry the same IndexTag: the low 8 bits of ``index`` (the sample index
+        of the estimate) if given, else a per-mode sequence number.
+        """
+        status = ResultStatus(status)
+        freq, freq_sigma, freq_clamped = self._clamp(
+            "ModalResultA", FreqHz=freq, FreqSigma=freq_sigma)
+        damping, damping_sigma, damping_clamped = self._clamp(
+            "ModalResultB", Damping=damping, DampingSigma=damping_sigma)
+        if freq_clamped:
+            status |= ResultStatus.FREQ_CLAMPED
+        if damping_clamped:
+            status |= ResultStatus.DAMPING_CLAMPED
+        if index is None:
+            tag = self._tags.get(mode, 0)
+            self._tags[mode] = (tag + 1) % 256
+        else:
+            tag = index % 256
+        part_a = {"Mode": mode, "IndexTag": tag, "FreqHz": freq, "FreqSigma": freq_sigma}
+        part_b = {"Mode": mode, "IndexTag": tag, "Damping": damping,
+                  "DampingSigma": damping_sigma, "Status": int(status)}
+        return [self._build("ModalResultA", mode, part_a),
+                self._build("ModalResultB", mode, part_b)]
+
+    def status(
+        self,
+        node: int | str,
+        frames_sent: int,
+        e2e_errors: int,
+        end_of_stream: bool = False,
+    ) -> can.Message:
+        """Heartbeat of ``node`` (id or DBC node name, see :func:`node_ids`).
+
+        ``frames_sent`` is sent modulo 2**32, ``e2e_errors`` saturates at 65535.
+        """
+        node_id = self._nodes.get(node.upper(), node) if isinstance(node, str) else node
+        spec = self._heartbeats.get(node_id)
+        if spec is None:
+            raise ValueError(f"node must be one of {self._nodes}, got {node!r}")
+        return self._build(spec.name, None, {
+            "EndOfStream": int(bool(end_of_stream)),
+            "FramesSent": self._wrap(spec.name, "FramesSent", frames_sent),
+            "E2EErrors": min(max(int(e2e_errors), 0), 0xFFFF),
+        })
+
+    def _build(self, name: str, mode: int | None, signals: dict[str, Number]) -> can.Message:
+        """Encode through cantools with the stream's counter, then write the CRC in."""
+        spec = message_specs()[name]
+        key = (name, mode)
+        counter = self._counters.get(key, 0)
+        try:
+            data = bytearray(
+                self._db.encode_message(name, {"CRC": 0, "Counter": counter, **signals}))
+        except (EncodeError, OverflowError) as exc:
+            raise ValueError(f"{name}: {exc}") from None
+        spec.profile.protect(data, spec.data_id)
+        self._counters[key] = (counter + 1) % spec.profile.counter_modulus
+        self.frames_sent += 1
+        return can.Message(arbitration_id=spec.message.frame_id, data=data,
+                           is_extended_id=False, is_fd=spec.message.is_fd,
+                           bitrate_switch=spec.message.is_fd)
+
+    def _wrap(self, name: str, signal: str, value: int) -> int:
+        """``value`` modulo the range of the (unsigned, unscaled) DBC signal."""
+        if value < 0:
+            raise ValueError(f"{name}.{signal} must be >= 0, got {value}")
+        length = self._db.get_message_by_name(name).get_signal_by_name(signal).length
+        return int(value) % (1 << length)
+
+    def _samples_fd(self, name: str, values: Iterable[float]) -> dict[str, Number]:
+        """Count and SampleNN signals for ``values``, zero-padded to all slots."""
+        values = [_float32("values", v) for v in values]
+        slots = message_specs()[name].sample_slots
+        if not 1 <= len(values) <= slots:
+            raise ValueError(f"{name} carries 1..{slots} samples, got {len(values)}")
+        padded = values + [0.0] * (slots - len(values))
+        signals: dict[str, Number] = {f"Sample{k:02d}": v for k, v in enumerate(padded)}
+        signals["Count"] = len(values)
+        return signals
+
+    def _clamp(self, name: str, **values: float) -> tuple:
+        """The values limited to their DBC ranges, then whether any was changed."""
+        msg = self._db.get_message_by_name(name)
+        out, clamped = [], False
+        for signal, value in values.items():
+            value = _finite(signal, value, allow_inf=True)
+            sig = msg.get_signal_by_name(signal)
+            limited = min(max(value, sig.minimum), sig.maximum)
+            clamped |= limited != value
+            out.append(limited)
+        return (*out, clamped)
+
+
+def _finite(name: str, value: float, allow_inf: bool = False) -> float:
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return value
+
+
+def _float32(name: str, value: float) -> float:
+    """``value`` checked to be finite as an IEEE 754 float32."""
+    value = _finite(name, value)
+    if abs(value) > _FLOAT32_MAX:
+        raise ValueError(f"{name} overflows float32: {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class DecodedFrame:
+    """What :meth:`Decoder.decode` made of one received frame.
+
+    ``name`` is the frame type (the DBC ``MgwFamily``: RawSample, FilteredSample,
+    TuneRequest, TuneAck, ModalResultA, ModalResultB, Heartbeat), ``message`` the DBC
+    message name. ``signals`` holds the decoded signals (plus ``Mode`` for per-mode
+    messages and ``Node`` for heartbeats); it is empty when the frame was not decoded
+    (unknown ID, wrong length, wrong CRC). ``samples`` holds (unwrapped input sample
+    index, value) pairs for sample frames. ``e2e`` is None when the frame never reached the
+    E2E check; ``lost`` is the number of frames the E2E check found missing before it.
+    """
+
+    name: str | None
+    message: str | None
+    e2e: E2EStatus | None
+    error: FrameError | None = None
+    detail: str = ""
+    signals: Mapping[str, Number] = field(default_factory=dict)
+    lost: int = 0
+    samples: tuple[tuple[int, float], ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        """True for new, intact data: no error and E2E OK or OK_SOME_LOST."""
+        return self.error is None and self.e2e in (E2EStatus.OK, E2EStatus.OK_SOME_LOST)
+
+    @property
+    def mode(self) -> int | None:
+        """The mode the frame is about, if it is about one."""
+        return self.signals.get("Mode")
+
+
+class Decoder:
+    """Decodes received frames and runs one E2E checker per (message, mode) stream.
+
+    A frame that fails its CRC cannot be trusted to name its mode, so the checker of
+    (message, None) counts it. Streams with a cycle time in the DBC are supervised: once
+    ``timeout_cycles`` cycle times pass without a new frame, :meth:`poll` reports
+    NO_NEW_DATA for them. Times come from ``clock`` unless ``now`` is passed in.
+    """
+
+    def __init__(self, timeout_cycles: float = 5.0, clock: Callable[[], float] = time.monotonic):
+        self._db = load_database()
+        self._specs = {(s.message.frame_id, s.message.is_extended_frame): s
+                       for s in message_specs().values()}
+        self._timeout_cycles = timeout_cycles
+        self._clock = clock
+        self._checkers: dict[StreamKey, E2EChecker] = {}
+        self._unwrappers: dict[StreamKey, IndexUnwrapper] = {}
+        #: How often each FrameError occurred.
+        self.frame_errors: Counter = Counter()
+
+    def decode(self, msg: can.Message, now: float | None = None) -> DecodedFrame:
+        """Decode and E2E-check ``msg``, received at ``now`` (default: the clock)."""
+        now = self._clock() if now is None else now
+        spec = self._specs.get((msg.arbitration_id, bool(msg.is_extended_id)))
+        if spec is None or msg.is_error_frame:
+            if msg.is_error_frame:
+                what = "error frame"
+            else:
+                what = f"{'extended ' if msg.is_extended_id else ''}CAN ID 0x{msg.arbitration_id:X}"
+            return self._fail(None, FrameError.UNKNOWN_ID, f"unknown {what}")
+        data = bytes(msg.data or b"")
+        if msg.is_remote_frame or len(data) != spec.message.length:
+            got = "a remote frame" if msg.is_remote_frame else f"{len(data)} data bytes"
+            return self._fail(spec, FrameError.WRONG_LENGTH,
+                              f"{spec.name}: {got}, expected {spec.message.length}")
+        if not spec.profile.crc_ok(data, spec.data_id):
+            self._checker(spec, None).check(data, now)
+            return self._fail(spec, FrameError.WRONG_CRC, f"{spec.name}: CRC mismatch",
+                              E2EStatus.WRONG_CRC)
+        try:
+            signals = dict(self._db.decode_message(spec.message.frame_id, data,
+                                                   decode_choices=False))
+        except (DecodeError, ValueError) as exc:  # not expected for a frame of the right length
+            return self._fail(spec, FrameError.BAD_VALUE, f"{spec.name}: {exc}")
+        if spec.mode is not None:
+            signals["Mode"] = spec.mode
+        if spec.node is not None:
+            signals["Node"] = spec.node
+        mode = signals.get("Mode")
+        result = self._checker(spec, mode).check(data, now)
+        problem = _bad_value(spec, signals)
+        if problem:
+            self.frame_errors[FrameError.BAD_VALUE] += 1
+            return DecodedFrame(spec.family, spec.name, result.status, FrameError.BAD_VALUE,
+                                f"{spec.name}: {problem}", signals, result.lost)
+        samples = self._samples(spec, mode, signals) if spec.family in SAMPLE_FAMILIES else ()
+        return DecodedFrame(spec.family, spec.name, result.status, None, "", signals,
+                            result.lost, samples)
+
+    def poll(self, now: float | None = None) -> list[tuple[StreamKey, E2EStatus]]:
+        """The streams whose deadline has passed, each with NO_NEW_DATA."""
+        now = self._clock() if now is None else now
+        return [(key, E2EStatus.NO_NEW_DATA)
+                for key, checker in self._checkers.items() if checker.poll(now)]
+
+    def counters(self) -> dict[StreamKey, E2ECounters]:
+        """A copy of the E2E counters of every stream seen so far."""
+        return {key: E2ECounters(**vars(c.counters)) for key, c in self._checkers.items()}
+
+    def totals(self) -> E2ECounters:
+        """The E2E counters of all streams added up."""
+        total = E2ECounters()
+        for checker in self._checkers.values():
+            total.add(checker.counters)
+        return total
+
+    def error_count(self) -> int:
+        """E2E errors plus frames of known IDs with a wrong length or a bad value."""
+        return (self.totals().errors + self.frame_errors[FrameError.WRONG_LENGTH]
+                + self.frame_errors[FrameError.BAD_VALUE])
+
+    def _checker(self, spec: MessageSpec, mode: int | None) -> E2EChecker:
+        key = (spec.name, mode)
+        checker = self._checkers.get(key)
+        if checker is None:
+            timeout = spec.cycle_time * self._timeout_cycles if spec.cycle_time else None
+            checker = E2EChecker(spec.data_id, spec.profile, spec.max_delta_counter, timeout,
+                                 self._clock)
+            self._checkers[key] = checker
+        return checker
+
+    def _samples(self, spec: MessageSpec, mode: int | None,
+                 signals: Mapping[str, Number]) -> tuple[tuple[int, float], ...]:
+        """(unwrapped index, value) pairs of a sample frame."""
+        index_signal = "SampleIndex" if "SampleIndex" in signals else "FirstIndex"
+        key = (spec.name, mode)
+        unwrap = self._unwrappers.get(key)
+        if unwrap is None:
+            unwrap = IndexUnwrapper(spec.message.get_signal_by_name(index_signal).length)
+            self._unwrappers[key] = unwrap
+        first = unwrap(int(signals[index_signal]))
+        if "Value" in signals:
+            return ((first, float(signals["Value"])),)
+        step = int(signals.get("IndexStep", 1))
+        return tuple((first + k * step, float(signals[f"Sample{k:02d}"]))
+                     for k in range(int(signals["Count"])))
+
+    def _fail(self, spec: MessageSpec | None, error: FrameError, detail: str,
+              e2e: E2EStatus | None = None) -> DecodedFrame:
+        self.frame_errors[error] += 1
+        if spec is None:
+            return DecodedFrame(None, None, e2e, error, detail)
+        return DecodedFrame(spec.family, spec.name, e2e, error, detail)
+
+
+def _bad_value(spec: MessageSpec, signals: Mapping[str, Number]) -> str:
+    """Why the decoded signals are unusable ('' if they are fine): NaN/inf or out of range.
+
+    FD sample slots after ``Count`` are padding and are not looked at.
+    """
+    count = signals.get("Count")
+    for sig in spec.message.signals:
+        slot = _SLOT.match(sig.name)
+        if slot and isinstance(count, int) and int(slot.group(1)) >= count:
+            continue
+        value = signals[sig.name]
+        if sig.is_float and not math.isfinite(value):
+            return f"{sig.name} is {value}"
+        slack = 0.0 if sig.is_float else abs(sig.scale) / 2  # scaled values carry rounding
+        too_low = sig.minimum is not None and value < sig.minimum - slack
+        too_high = sig.maximum is not None and value > sig.maximum + slack
+        if too_low or too_high:
+            return f"{sig.name}={value} outside [{sig.minimum}, {sig.maximum}]"
+    return ""

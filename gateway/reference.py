@@ -1,0 +1,411 @@
+"""The tracking algorithm in plain numpy, written to be read; the C kernel computes the same.
+
+Per mode, at the input rate fs:
+
+1. *Wavelet filter.* The real part of PyWavelets' complex Morlet ``cmorB-1.0`` at scale
+   fs / fw, with B = 2 (cycles / 2 pi)^2, truncated at 3 envelope standard deviations and
+   normalised to unit gain at fw. It is evaluated only every D-th input (decimation to about
+   ``samples_per_period`` samples per period), so it costs len / D multiply-adds per input.
+2. *AR(2) estimator* on the decimated output y: y[m] = th1 y[m-1] + th2 y[m-2] + e[m]. The
+   residual e is a moving average of order q (filter length plus decimation, in decimated
+   samples), which biases least squares (``ls``, the paper's estimator). Instrumental variables
+   (``riv``, the default) use z[m] = (y[m-q-1], y[m-q-2]), uncorrelated with e[m]. Both keep the
+   exponentially weighted sums R = sum w z phi^T, r = sum w z y and solve th = R^-1 r.
+3. *Bounds.* LS: sigma^2 R^-1 W2/W1. RIV: the sandwich R^-1 Omega R^-T W2/W1 with Omega the
+   long-run covariance of the scores z e truncated at lag q. Then J P J^T with J by central
+   differences of (th1, th2) -> (f, zeta).
+4. *Adaptation.* When |f - fw| > tolerance fw (and more than 3 sigma_f), a filter at f runs in
+   parallel with the old one until it has q + 3 outputs; then its outputs replace the
+   estimator's history and the estimation carries on without restarting.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import ESTIMATORS, INVALID_MASK, SPP_MAX, SPP_MIN, STATUS_BITS, TrackerConfig
+from .estimates import ESTIMATE_DTYPE
+
+MAX_TAPS = 4096  # the kernel's MGW_MAX_TAPS
+MAX_HIST = 256  # the kernel's MGW_MAX_HIST
+SUPPORT = 3.0
+WARMUP_FRACTION = 0.25
+JACOBIAN_STEP = 6e-6
+SINGULAR_EPS = 1e-10
+TINY = 1e-200
+HUGE = 1e60
+
+ST = STATUS_BITS
+RIV, LS = ESTIMATORS["riv"], ESTIMATORS["ls"]
+
+
+# ----------------------------------------------------------------------------- wavelet
+def wavelet_bandwidth(cycles: float) -> float:
+    """PyWavelets' B of ``cmorB-1.0`` whose envelope std is cycles / (2 pi fw)."""
+    c = cycles / (2.0 * math.pi)
+    return 2.0 * c * c
+
+
+def wavelet_half_length(fs: float, fw: float, cycles: float) -> int:
+    sigma = cycles * fs / (2.0 * math.pi * fw)
+    return max(1, int(math.ceil(SUPPORT * sigma)))
+
+
+def wavelet_taps(fs: float, fw: float, cycles: float) -> np.ndarray:
+    """Real part of psi(k / s), k = -K..K, s = fs / fw, normalised to unit gain at fw."""
+    half = wavelet_half_length(fs, fw, cycles)
+    b = wavelet_bandwidth(cycles)
+    u = [(i - half) * fw / fs for i in range(2 * half + 1)]
+    # math.exp / math.cos (the C library) rather than numpy's vector versions: same last bits as C.
+    env = np.array([math.exp(-x * x / b) for x in u])
+    carrier = np.array([math.cos(2.0 * math.pi * x) for x in u])
+    gain = 0.0
+    for e, c in zip(env, carrier):
+        gain += e * c * c
+    return env * carrier / gain
+
+
+def fir_output(taps: np.ndarray, window: np.ndarray) -> float:
+    """Taps against the newest len(taps) samples of ``window``.
+
+    Summed in eight interleaved partial sums, then pairwise, exactly as the kernel's
+    ``mgw_wavelet_apply`` does, so that both give the same bits.
+    """
+    n = len(taps)
+    pad = (-n) % 8
+    prod = np.concatenate([taps * window[len(window) - n :], np.zeros(pad)])
+    acc = np.zeros(8)
+    for row in prod.reshape(-1, 8):
+        acc += row
+    return float(((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])))
+
+
+# ----------------------------------------------------------------------------- AR(2)
+def history_needed(method: int, q: int) -> int:
+    return 2 if method == LS else q + 3
+
+
+class AR2:
+    """Exponentially weighted AR(2) fit (RIV or LS) in information form.
+
+    The 2 x 2 algebra is written out in scalars, in the kernel's order of operations, so that
+    the reference and the C kernel can be compared to the last bits.
+    """
+
+    def __init__(self, method: int, lam: float, q: int, theta0):
+        self.method, self.lam, self.q = method, lam, q
+        self.hist: list[float] = []  # previous samples, oldest first
+        self.theta = [float(theta0[0]), float(theta0[1])]
+        self.cov = [0.0, 0.0, 0.0]  # (11, 12, 22)
+        self.flush()
+
+    def flush(self) -> None:
+        self.R = [0.0, 0.0, 0.0, 0.0]  # sum w z phi^T, row major
+        self.r = [0.0, 0.0]  # sum w z y
+        self.g0 = [0.0, 0.0, 0.0]  # sum w s s^T (11, 12, 22), s = z e
+        self.g1 = [0.0, 0.0, 0.0, 0.0]  # sum w s u^T, u = sum of the q previous scores
+        self.yy = self.ee = self.w1 = self.w2 = 0.0
+        self.scores: list[tuple[float, float]] = []
+        self.updates = 0
+
+    def past(self, k: int) -> float:
+        return self.hist[-k]
+
+    def set_history(self, hist, q: int) -> None:
+        self.hist = list(hist)[-MAX_HIST:]
+        self.q = q
+
+    def _push(self, y: float) -> None:
+        self.hist.append(y)
+        del self.hist[:-MAX_HIST]
+
+    def update(self, y: float) -> int:
+        lam, R, r = self.lam, self.R, self.r
+        if len(self.hist) < history_needed(self.method, self.q):
+            self._push(y)
+            return ST["warmup"]
+        phi = (self.past(1), self.past(2))
+        z = phi if self.method == LS else (self.past(self.q + 1), self.past(self.q + 2))
+        R[0] = lam * R[0] + z[0] * phi[0]
+        R[1] = lam * R[1] + z[0] * phi[1]
+        R[2] = lam * R[2] + z[1] * phi[0]
+        R[3] = lam * R[3] + z[1] * phi[1]
+        r[0] = lam * r[0] + z[0] * y
+        r[1] = lam * r[1] + z[1] * y
+        self.yy = lam * self.yy + y * y
+        self.w1 = lam * self.w1 + 1.0
+        self.w2 = lam * lam * self.w2 + 1.0
+        self.updates += 1
+        total = self.yy + self.ee + R[0] + R[1] + R[2] + R[3] + self.g0[0] + self.g0[2]
+        if not math.isfinite(total):  # overflow: start afresh rather than carry inf or NaN
+            self.flush()
+            self._push(y)
+            return ST["no_excitation"]
+        if not self.yy > TINY * self.w1:  # no signal at all
+            self.flush()
+            self._push(y)
+            return ST["no_excitation"]
+
+        status = 0
+        det = R[0] * R[3] - R[1] * R[2]
+        norm = R[0] * R[0] + R[1] * R[1] + R[2] * R[2] + R[3] * R[3]
+        inv = [0.0, 0.0, 0.0, 0.0]
+        if abs(det) > SINGULAR_EPS * norm:
+            inv = [R[3] / det, -R[1] / det, -R[2] / det, R[0] / det]
+            self.theta = [inv[0] * r[0] + inv[1] * r[1], inv[2] * r[0] + inv[3] * r[1]]
+        else:
+            status |= ST["no_excitation"]
+
+        res = y - self.theta[0] * phi[0] - self.theta[1] * phi[1]  # a posteriori residual
+        s = (z[0] * res, z[1] * res)
+        self.ee = lam * self.ee + res * res
+        if self.method == RIV:
+            u0 = u1 = 0.0
+            for k in range(1, min(len(self.scores), self.q) + 1):
+                u0 += self.scores[-k][0]
+                u1 += self.scores[-k][1]
+            g0, g1 = self.g0, self.g1
+            g0[0] = lam * g0[0] + s[0] * s[0]
+            g0[1] = lam * g0[1] + s[0] * s[1]
+            g0[2] = lam * g0[2] + s[1] * s[1]
+            g1[0] = lam * g1[0] + s[0] * u0
+            g1[1] = lam * g1[1] + s[0] * u1
+            g1[2] = lam * g1[2] + s[1] * u0
+            g1[3] = lam * g1[3] + s[1] * u1
+            self.scores.append(s)
+            del self.scores[:-MAX_HIST]
+        if not status & ST["no_excitation"]:
+            status |= self._covariance(inv)
+        self._push(y)
+        return status
+
+    def _covariance(self, inv) -> int:
+        scale = self.w2 / self.w1
+        if self.method == LS:  # sigma^2 R^-1 W2/W1 (R symmetric)
+            s2 = self.ee / self.w1
+            self.cov = [s2 * scale * inv[0], s2 * scale * (0.5 * (inv[1] + inv[2])), s2 * scale * inv[3]]
+            return 0
+        g0, g1 = self.g0, self.g1
+        # Omega = g0 + g1 + g1^T: long-run covariance of the scores, truncated at lag q
+        o11, o12, o22 = g0[0] + g1[0] + g1[0], g0[1] + g1[1] + g1[2], g0[2] + g1[3] + g1[3]
+        status = 0
+        if not (o11 > 0 and o22 > 0 and o11 * o22 - o12 * o12 > SINGULAR_EPS * o11 * o22):
+            o11, o12, o22 = g0
+            status = ST["cov_fallback"]
+        # cov = R^-1 Omega R^-T W2/W1
+        a = inv[0] * o11 + inv[1] * o12
+        b = inv[0] * o12 + inv[1] * o22
+        c = inv[2] * o11 + inv[3] * o12
+        d = inv[2] * o12 + inv[3] * o22
+        self.cov = [scale * (a * inv[0] + b * inv[1]), scale * (a * inv[2] + b * inv[3]),
+                    scale * (c * inv[2] + d * inv[3])]
+        return status
+
+
+# ----------------------------------------------------------------------------- modal
+def modal_from_theta(theta, td: float):
+    """(f, zeta, status) of the poles of z^2 - th1 z - th2; None values for real poles."""
+    disc = theta[0] * theta[0] + 4.0 * theta[1]
+    if not (disc < 0.0 and -theta[1] > 0.0):
+        return None, None, ST["real_poles"]
+    sigma = math.log(-theta[1]) / (2.0 * td)
+    wd = math.atan2(math.sqrt(-disc), theta[0]) / td
+    wn = math.sqrt(sigma * sigma + wd * wd)
+    return wn / (2.0 * math.pi), -sigma / wn, (ST["unstable"] if sigma > 0 else 0)
+
+
+def modal_estimate(theta, cov, td: float):
+    """(f, zeta, sigma_f, sigma_zeta, status); sigmas from J P J^T, J by central differences."""
+    f0, z0, status = modal_from_theta(theta, td)
+    if status & ST["real_poles"]:
+        return None, status
+    jac = [[0.0, 0.0], [0.0, 0.0]]
+    for i in range(2):
+        h = JACOBIAN_STEP * max(abs(theta[i]), 1e-3)
+        tp, tm = list(theta), list(theta)
+        tp[i] = theta[i] + h
+        tm[i] = theta[i] - h
+        fp, zp, sp = modal_from_theta(tp, td)
+        fm, zm, sm = modal_from_theta(tm, td)
+        if (sp | sm) & ST["real_poles"]:
+            return None, ST["real_poles"]
+        jac[0][i] = (fp - fm) / (2.0 * h)
+        jac[1][i] = (zp - zm) / (2.0 * h)
+    # J P J^T, P = cov symmetric (11, 12, 22)
+    (j00, j01), (j10, j11) = jac
+    a = j00 * cov[0] + j01 * cov[1]
+    b = j00 * cov[1] + j01 * cov[2]
+    c = j10 * cov[0] + j11 * cov[1]
+    d = j10 * cov[1] + j11 * cov[2]
+    vf, vz = a * j00 + b * j01, c * j10 + d * j11
+    return (f0, z0, math.sqrt(max(vf, 0.0)), math.sqrt(max(vz, 0.0))), status
+
+
+# ----------------------------------------------------------------------------- one mode
+class Mode:
+    """Software part of one mode: estimator, modal parameters, adaptation, filter transition."""
+
+    START, SWAP = 1, 2
+
+    def __init__(self, cfg: TrackerConfig):
+        self.cfg = cfg
+        self.decim = cfg.decimation
+        self.td = self.decim / cfg.fs
+        self.fw = cfg.f0
+        if not self._fits(cfg.f0):
+            raise ValueError("wavelet filter too long for MAX_TAPS / MAX_HIST")
+        fd = cfg.fs / self.decim
+        self.fw_max = max(min(fd / SPP_MIN, 0.49 * cfg.fs), cfg.f0)
+        lo = min(fd / SPP_MAX, cfg.f0)
+        while not self._fits(lo) and lo < cfg.f0:
+            lo *= 1.01
+        self.fw_min = min(lo, cfg.f0)
+        self.method = ESTIMATORS[cfg.estimator]
+        w = 2.0 * math.pi * cfg.f0
+        rad = math.exp(-0.01 * w * self.td)
+        theta0 = [2.0 * rad * math.cos(w * math.sqrt(1.0 - 1e-4) * self.td), -rad * rad]
+        self.est = AR2(self.method, math.exp(-self.td / cfg.memory), self.ma_order(cfg.f0), theta0)
+        self.min_retune_steps = int(math.ceil(cfg.min_retune / self.td))
+        self.pending = False
+        self.fw_pending = 0.0
+        self.q_pending = 0
+        self.phist: list[float] = []
+        self.since_retune = 0
+        self.carry = 0
+        self.last = None
+        self.retunes = 0
+
+    def ma_order(self, fw: float) -> int:
+        n = 2 * wavelet_half_length(self.cfg.fs, fw, self.cfg.cycles) + 1
+        d = self.decim
+        return (n + 2 * d - 1 + d - 1) // d
+
+    def _fits(self, fw: float) -> bool:
+        n = 2 * wavelet_half_length(self.cfg.fs, fw, self.cfg.cycles) + 1
+        return n <= MAX_TAPS and history_needed(RIV, self.ma_order(fw)) <= MAX_HIST
+
+    def _held(self, status: int):
+        if self.last is not None:
+            return (*self.last, self.fw, status | ST["held"])
+        return (self.fw, 0.0, self.fw, 1.0, self.fw, status | ST["held"])
+
+    def update(self, y: float, y_pending: float = 0.0):
+        """One decimated filter output -> (action, (f, zeta, sf, sz, fw, status))."""
+        status, self.carry = self.carry, 0
+        self.since_retune += 1
+        if not (math.isfinite(y) and abs(y) <= HUGE):
+            return 0, self._held(status | ST["bad_input"])
+        st = self.est.update(y)
+        status |= st
+        action = 0
+        if self.pending:
+            if not (math.isfinite(y_pending) and abs(y_pending) <= HUGE):
+                self.pending, self.phist = False, []
+                status |= ST["bad_input"]
+            else:
+                self.phist.append(y_pending)
+                status |= ST["retuning"]
+                if len(self.phist) >= history_needed(self.method, self.q_pending):
+                    self.est.set_history(self.phist, self.q_pending)
+                    self.fw = self.fw_pending
+                    self.pending, self.phist = False, []
+                    self.since_retune = 0
+                    self.retunes += 1
+                    status |= ST["retuned"]
+                    action = self.SWAP
+        if self.est.w1 * (1.0 - self.est.lam) < WARMUP_FRACTION:
+            status |= ST["warmup"]
+        if st & (ST["warmup"] | ST["no_excitation"]):
+            return action, self._held(status)
+        mod, st = modal_estimate(self.est.theta, self.est.cov, self.td)
+        status |= st
+        if st & ST["real_poles"]:
+            return action, self._held(status)
+        if not status & ST["warmup"]:
+            self.last = mod
+        if action == 0:
+            action, status = self._maybe_start_retune(mod, status)
+        return action, (*mod, self.fw, status)
+
+    def _maybe_start_retune(self, mod, status: int):
+        f, sf = mod[0], mod[2]
+        if not self.cfg.adapt or self.pending or status & INVALID_MASK:
+            return 0, status
+        if self.since_retune < self.min_retune_steps:
+            return 0, status
+        drift = abs(f - self.fw)
+        if not (drift > self.cfg.tolerance * self.fw and drift > 3.0 * sf):
+            return 0, status
+        target = f
+        if target < self.fw_min:
+            target, status = self.fw_min, status | ST["clamped"]
+        elif target > self.fw_max:
+            target, status = self.fw_max, status | ST["clamped"]
+        if not abs(target - self.fw) > 0.5 * self.cfg.tolerance * self.fw:
+            return 0, status
+        self.pending, self.fw_pending = True, target
+        self.q_pending, self.phist = self.ma_order(target), []
+        return self.START, status
+
+
+class ReferenceTracker:
+    """Filter + Mode over a stream of input samples; same interface as ``kernel.Tracker``."""
+
+    def __init__(self, config: TrackerConfig):
+        self.config = config
+        self.mode = Mode(config)
+        self.filters = [wavelet_taps(config.fs, config.f0, config.cycles), None]
+        self.history = np.zeros(MAX_TAPS)  # newest input last
+        self.phase = 0
+        self.index = 0
+
+    @property
+    def decimation(self) -> int:
+        return self.mode.decim
+
+    @property
+    def retunes(self) -> int:
+        return self.mode.retunes
+
+    @property
+    def wavelet_freq_hz(self) -> float:
+        return self.mode.fw
+
+    @property
+    def taps(self) -> np.ndarray:
+        return self.filters[0]
+
+    def process(self, x) -> np.ndarray:
+        x = np.asarray(np.atleast_1d(x), dtype=np.float64)
+        bad = ~np.isfinite(x)
+        x = np.where(bad, 0.0, x)
+        d = self.mode.decim
+        stream = np.concatenate([self.history, x])
+        base = len(self.history)
+        rows = []
+        i = 0
+        while i < len(x):
+            step = d - self.phase  # inputs up to the next decimated instant
+            if i + step > len(x):
+                if bad[i:].any():
+                    self.mode.carry |= ST["bad_input"]
+                self.phase += len(x) - i
+                break
+            if bad[i : i + step].any():
+                self.mode.carry |= ST["bad_input"]
+            i += step
+            self.phase = 0
+            window = stream[: base + i]
+            y = fir_output(self.filters[0], window)
+            yp = fir_output(self.filters[1], window) if self.filters[1] is not None else 0.0
+            action, est = self.mode.update(y, yp)
+            rows.append((self.index + i - 1, *est))
+            if action == Mode.START:
+                self.filters[1] = wavelet_taps(self.config.fs, self.mode.fw_pending, self.config.cycles)
+            elif action == Mode.SWAP:
+                self.filters = [self.filters[1], None]
+        self.index += len(x)
+        self.history = stream[-MAX_TAPS:]
+        return np.array(rows, dtype=ESTIMATE_DTYPE) if rows else np.zeros(0, dtype=ESTIMATE_DTYPE)

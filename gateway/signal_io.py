@@ -1,0 +1,61 @@
+"""Reading a response signal: a one-column CSV (optional header line), a .npy array, or stdin."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+
+from .errors import UsageError
+
+
+def _parse_csv(text: str, name: str) -> np.ndarray:
+    values = []
+    header_allowed = True
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        cell = line.strip()
+        if not cell:
+            continue
+        if any(sep in cell for sep in ",;\t"):
+            raise UsageError(f"{name}:{lineno}: expected one numeric column, got {cell[:40]!r}")
+        try:
+            values.append(float(cell))
+        except ValueError:
+            if header_allowed:
+                header_allowed = False
+                continue
+            raise UsageError(f"{name}:{lineno}: not a number: {cell[:40]!r}") from None
+        header_allowed = False
+    return np.asarray(values, dtype=np.float64)
+
+
+def read_signal(path: str) -> np.ndarray:
+    """The samples of ``path`` ('-' for stdin) as float64; clear UsageError on any problem."""
+    if path == "-":
+        data = _parse_csv(sys.stdin.read(), "<stdin>")
+    elif path.endswith(".npy"):
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"cannot read {path}: {exc}") from None
+        data = np.asarray(data)
+        if data.ndim == 2 and 1 in data.shape:
+            data = data.reshape(-1)
+        if data.ndim != 1 or not np.issubdtype(data.dtype, np.number):
+            raise UsageError(f"{path}: expected a 1-D numeric array, got shape {data.shape} {data.dtype}")
+        data = data.astype(np.float64)
+    else:
+        try:
+            with open(path, "r", encoding="utf-8") as fh:
+                text = fh.read()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {path}: {exc}") from None
+        data = _parse_csv(text, os.path.basename(path))
+    if data.size == 0:
+        raise UsageError(f"{path}: no samples")
+    bad = np.flatnonzero(~np.isfinite(data))
+    if bad.size:
+        raise UsageError(f"{path}: sample {int(bad[0])} is not finite ({data[bad[0]]!r}); {bad.size} bad samples")
+    return data
+

@@ -1,0 +1,3 @@
+from setuptools import setup
+
+setup(cffi_modules=["gateway/_build.py:ffibuilder", "gateway/_build.py:ffibuilder_f32"])

@@ -1,0 +1,32 @@
+"""Shared test signals: exact ZOH discretisation of a 1-DOF mode under white noise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+
+
+def mode_response(n: int, fs: float, f: float, zeta: float, noise: float = 0.05, seed: int = 0,
+                  state=None):
+    """Displacement of a 1-DOF mode driven by white noise, plus white sensor noise (fraction of std)."""
+    rng = np.random.default_rng(seed)
+    w = 2 * np.pi * f
+    a = np.array([[0.0, 1.0], [-w * w, -2 * zeta * w]])
+    m = scipy.linalg.expm(np.block([[a, np.array([[0.0], [1.0]])], [np.zeros((1, 3))]]) / fs)
+    sysd = scipy.signal.StateSpace(m[:2, :2], m[:2, 2:], np.array([[1.0, 0.0]]), np.zeros((1, 1)), dt=1 / fs)
+    _, y, _ = scipy.signal.dlsim(sysd, rng.standard_normal(n), x0=state)
+    y = y[:, 0]
+    return y + noise * y.std() * rng.standard_normal(n)
+
+
+def stepped_response(fs: float = 1000.0, seg: int = 15000, freqs=(10.0, 12.5, 11.0), zeta=0.02, seed=1):
+    """Segments at different natural frequencies (forces retunes)."""
+    parts = [mode_response(seg, fs, f, zeta, seed=seed + k) for k, f in enumerate(freqs)]
+    return np.concatenate(parts)
+
+
+@pytest.fixture(scope="session")
+def rig_signal():
+    return mode_response(90000, 1000.0, 10.0, 0.02, seed=3)

@@ -1,0 +1,110 @@
+"""The C kernel (double build) and the numpy reference agree to 1e-9 relative on the same input.
+
+Settings and lengths are chosen to exercise warm-up, every decimation phase (blocks of 1, 7,
+13 and odd lengths), retunes (stepped natural frequency), both estimators, no adaptation, and
+the degenerate paths (zero, constant, sinusoid, non-finite and huge input).
+"""
+
+import numpy as np
+import pytest
+
+from gateway.config import TrackerConfig, describe_status
+from gateway.kernel import Tracker
+from gateway.reference import ReferenceTracker
+
+from conftest import mode_response, stepped_response
+
+FIELDS = ("freq_hz", "damping", "freq_sigma_hz", "damping_sigma", "wavelet_freq_hz")
+BLOCKS = (1, 7, 13, 777, 4096)
+
+
+def run_blocks(tracker, x):
+    out, i, k = [], 0, 0
+    while i < len(x):
+        n = BLOCKS[k % len(BLOCKS)]
+        out.append(tracker.process(x[i : i + n]))
+        i += n
+        k += 1
+    return np.concatenate(out)
+
+
+def assert_agree(a, b):
+    assert len(a) == len(b) and len(a) > 0
+    np.testing.assert_array_equal(a["index"], b["index"])
+    mismatch = np.flatnonzero(a["status"] != b["status"])
+    assert mismatch.size == 0, (
+        f"status differs at {mismatch[:5]}: {[describe_status(int(a['status'][i])) for i in mismatch[:3]]}"
+        f" vs {[describe_status(int(b['status'][i])) for i in mismatch[:3]]}"
+    )
+    for name in FIELDS:
+        x, y = a[name], b[name]
+        assert np.all(np.isfinite(x)) and np.all(np.isfinite(y)), name
+        # Relative, with an absolute floor for damping ratios that cross zero (ln |p| -> 0).
+        tol = 1e-9 * np.maximum(np.abs(x), np.abs(y)) + (1e-12 if name.startswith("damping") else 0.0)
+        bad = np.flatnonzero(np.abs(x - y) > tol)
+        assert bad.size == 0, f"{name} differs at {bad[:5]}: {x[bad[:3]]} vs {y[bad[:3]]}"
+
+
+CASES = {
+    "riv-adapt": dict(f0=10.5, memory=3.0),
+    "ls-adapt": dict(f0=10.5, memory=3.0, estimator="ls"),
+    "riv-fixed": dict(f0=10.5, memory=5.0, adapt=False),
+    "riv-narrow": dict(f0=11.0, memory=2.0, cycles=5.0, samples_per_period=4.0, tolerance=0.05),
+    "riv-wide-fast": dict(f0=9.0, memory=1.0, cycles=2.0, samples_per_period=12.0, min_retune=0.2),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_agree_on_stepped_mode(name):
+    x = stepped_response()
+    cfg = TrackerConfig(fs=1000.0, **CASES[name])
+    c, ref = Tracker(cfg), ReferenceTracker(cfg)
+    a = run_blocks(c, x)
+    b = ref.process(x)
+    assert_agree(a, b)
+    if cfg.adapt:
+        assert c.retunes >= 1 and c.retunes == ref.retunes  # the retune path ran
+    assert np.any(a["status"] & 0x0001)  # warm-up ran
+
+
+def degenerate_inputs():
+    rng = np.random.default_rng(5)
+    n = 12000
+    t = np.arange(n) / 1000.0
+    noisy = mode_response(n, 1000.0, 10.0, 0.02, seed=9)
+    with_nan = noisy.copy()
+    with_nan[[100, 5000, 5001, 9000]] = [np.nan, np.inf, -np.inf, np.nan]
+    huge = noisy.copy()
+    huge[6000:6010] = 1e70
+    return {
+        "zeros": np.zeros(n),
+        "constant": np.full(n, 3.0),
+        "sinusoid": np.sin(2 * np.pi * 10.2 * t),
+        "non-finite": with_nan,
+        "huge": huge,
+        "tiny": noisy * 1e-150,
+        "white": rng.standard_normal(n),
+    }
+
+
+@pytest.mark.parametrize("name", sorted(degenerate_inputs()))
+@pytest.mark.parametrize("estimator", ["riv", "ls"])
+def test_agree_on_degenerate_input(name, estimator):
+    x = degenerate_inputs()[name]
+    cfg = TrackerConfig(fs=1000.0, f0=10.0, memory=2.0, estimator=estimator)
+    a = run_blocks(Tracker(cfg), x)
+    b = ReferenceTracker(cfg).process(x)
+    assert_agree(a, b)
+
+
+def test_float_build_close_to_double():
+    x = mode_response(60000, 1000.0, 10.0, 0.02, seed=4)
+    cfg = TrackerConfig(fs=1000.0, f0=10.0, memory=10.0, adapt=False)
+    a = Tracker(cfg).process(x)
+    b = Tracker(cfg, precision="float").process(x.astype(np.float32))
+    ok = (a["status"] & 0x1FF) == 0
+    assert ok.sum() > len(a) // 2
+    np.testing.assert_array_equal(a["index"], b["index"])
+    # Single precision: frequency to ~1e-4 relative, damping to a few 1e-4 absolute.
+    assert np.max(np.abs(a["freq_hz"][ok] - b["freq_hz"][ok]) / a["freq_hz"][ok]) < 1e-3
+    assert np.max(np.abs(a["damping"][ok] - b["damping"][ok])) < 2e-3
