@@ -117,7 +117,7 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     const mgw_real lam = e->lambda;
     mgw_real phi[2], z[2], s[2], u[2] = {MGW_C(0.0), MGW_C(0.0)}, det, norm, res;
     mgw_real inv[4] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
-    uint32_t status = 0u, k, n;
+    uint32_t status = 0u;
 
     if (e->hcount < mgw_ar2_history_needed(e->method, e->q)) {
         push_history(e, y);
@@ -176,7 +176,7 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     s[1] = z[1] * res;
     e->ee = lam * e->ee + res * res;
     if (e->method == MGW_EST_RIV) {
-        n = (e->scount < e->q) ? e->scount : e->q;
+        uint32_t k, n = (e->scount < e->q) ? e->scount : e->q;
         for (k = 1u; k <= n; ++k) {
             uint32_t i = (e->spos + MGW_MAX_HIST - k) % MGW_MAX_HIST;
             u[0] += e->sring[i][0];

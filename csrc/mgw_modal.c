@@ -4,48 +4,68 @@
  */
 #include "mgw_modal.h"
 
-uint32_t mgw_modal_from_theta(const mgw_real theta[2], mgw_real td, mgw_real *freq_hz,
-                              mgw_real *damping)
+/* Poles of z^2 - th1 z - th2 given ln(-th2) (computed by the caller, so that a step in th1
+   reuses it); REAL_POLES when they are not a complex pair inside the plane's cut. */
+static uint32_t poles(mgw_real th1, mgw_real th2, mgw_real log_a2, mgw_real td, mgw_real *freq_hz,
+                      mgw_real *damping)
 {
-    mgw_real disc = theta[0] * theta[0] + MGW_C(4.0) * theta[1];
+    mgw_real disc = th1 * th1 + MGW_C(4.0) * th2;
     mgw_real sigma, wd, wn;
-    if (!(disc < MGW_C(0.0)) || !(-theta[1] > MGW_C(0.0))) {
+    if (!(disc < MGW_C(0.0))) {
         return MGW_ST_REAL_POLES;
     }
-    sigma = MGW_LOG(-theta[1]) / (MGW_C(2.0) * td);
-    wd = MGW_ATAN2(MGW_SQRT(-disc), theta[0]) / td;
+    sigma = log_a2 / (MGW_C(2.0) * td);
+    wd = MGW_ATAN2(MGW_SQRT(-disc), th1) / td;
     wn = MGW_SQRT(sigma * sigma + wd * wd);
     *freq_hz = wn / (MGW_C(2.0) * MGW_PI);
     *damping = -sigma / wn;
     return (sigma > MGW_C(0.0)) ? MGW_ST_UNSTABLE : 0u;
 }
 
+uint32_t mgw_modal_from_theta(const mgw_real theta[2], mgw_real td, mgw_real *freq_hz,
+                              mgw_real *damping)
+{
+    if (!(-theta[1] > MGW_C(0.0))) {
+        return MGW_ST_REAL_POLES;
+    }
+    return poles(theta[0], theta[1], MGW_LOG(-theta[1]), td, freq_hz, damping);
+}
+
 uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_real td,
                             mgw_modal *out)
 {
-    mgw_real f0, z0, fp, zp, fm, zm, j[2][2], h, t[2], a, b, c, d;
-    uint32_t status, i;
+    mgw_real f0, z0, fp, zp, fm, zm, j[2][2], h, t2, a, b, c, d, log_a2;
+    uint32_t status;
 
-    status = mgw_modal_from_theta(theta, td, &f0, &z0);
+    if (!(-theta[1] > MGW_C(0.0))) {
+        return MGW_ST_REAL_POLES;
+    }
+    log_a2 = MGW_LOG(-theta[1]);
+    status = poles(theta[0], theta[1], log_a2, td, &f0, &z0);
     if (status & MGW_ST_REAL_POLES) {
         return status;
     }
-    for (i = 0u; i < 2u; ++i) {
-        mgw_real mag = MGW_FABS(theta[i]);
-        h = MGW_JACOBIAN_STEP * (mag > MGW_C(1e-3) ? mag : MGW_C(1e-3));
-        t[0] = theta[0];
-        t[1] = theta[1];
-        t[i] = theta[i] + h;
-        if (mgw_modal_from_theta(t, td, &fp, &zp) & MGW_ST_REAL_POLES) {
-            return MGW_ST_REAL_POLES;
-        }
-        t[i] = theta[i] - h;
-        if (mgw_modal_from_theta(t, td, &fm, &zm) & MGW_ST_REAL_POLES) {
-            return MGW_ST_REAL_POLES;
-        }
-        j[0][i] = (fp - fm) / (MGW_C(2.0) * h);
-        j[1][i] = (zp - zm) / (MGW_C(2.0) * h);
+    /* d/d th1: ln(-th2) is unchanged */
+    h = MGW_JACOBIAN_STEP * (MGW_FABS(theta[0]) > MGW_C(1e-3) ? MGW_FABS(theta[0]) : MGW_C(1e-3));
+    if ((poles(theta[0] + h, theta[1], log_a2, td, &fp, &zp) |
+         poles(theta[0] - h, theta[1], log_a2, td, &fm, &zm)) &
+        MGW_ST_REAL_POLES) {
+        return MGW_ST_REAL_POLES;
     }
+    j[0][0] = (fp - fm) / (MGW_C(2.0) * h);
+    j[1][0] = (zp - zm) / (MGW_C(2.0) * h);
+    /* d/d th2 */
+    h = MGW_JACOBIAN_STEP * (MGW_FABS(theta[1]) > MGW_C(1e-3) ? MGW_FABS(theta[1]) : MGW_C(1e-3));
+    t2 = theta[1] + h;
+    if (!(-t2 > MGW_C(0.0)) || (poles(theta[0], t2, MGW_LOG(-t2), td, &fp, &zp) & MGW_ST_REAL_POLES)) {
+        return MGW_ST_REAL_POLES;
+    }
+    t2 = theta[1] - h;
+    if (poles(theta[0], t2, MGW_LOG(-t2), td, &fm, &zm) & MGW_ST_REAL_POLES) {
+        return MGW_ST_REAL_POLES;
+    }
+    j[0][1] = (fp - fm) / (MGW_C(2.0) * h);
+    j[1][1] = (zp - zm) / (MGW_C(2.0) * h);
     /* J P J^T, P symmetric */
     a = j[0][0] * cov[0] + j[0][1] * cov[1];
     b = j[0][0] * cov[1] + j[0][1] * cov[2];

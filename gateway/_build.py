@@ -114,7 +114,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]]) -
         sources=[os.path.join(CSRC, name) for name in SOURCES],
         include_dirs=[CSRC],
         define_macros=macros,
-        extra_compile_args=["-std=c99", "-O3", "-fno-math-errno"],
+        extra_compile_args=["-std=c99", "-O3", "-funroll-loops", "-fno-math-errno"],
         libraries=["m"],
     )
     return ffi

@@ -1,0 +1,595 @@
+"""Emulation of the FPGA wavelet accelerator: one complex-Morlet band-pass filter per mode.
+
+This is an implementation of the filter bank independent of ``gateway.kernel`` and
+``gateway.reference`` (the HIL tests cross-check the two), written from the definitions:
+
+* *Taps.* The real part of PyWavelets' complex Morlet ``cmorB-1.0``,
+  psi(u) = exp(-u^2 / B) exp(2 pi i u) / sqrt(pi B), with B = 2 (cycles / 2 pi)^2, sampled
+  at u = k / s, s = fs / fw, k = -K..K, K = ceil(3 cycles fs / (2 pi fw)) (three envelope
+  standard deviations), and scaled to unit gain at fw.
+* *Decimation.* The filter of a mode is evaluated only at its decimated instants, the
+  D-th, 2D-th, ... input sample (input index D-1, 2D-1, ...), on the newest 2K+1 inputs
+  (zeros before the first one). D = max(1, floor(fs / (samples_per_period f0) + 0.5)) is
+  fixed per mode by its start-up frequency f0.
+* *Retune.* A tune request, taken between two input blocks, starts a new filter at the
+  mode's next decimated instant (the TuneAck's EffectiveIndex). For exactly
+  N = history_needed(estimator, q_new) instants both filters run: the old one is sent with
+  Pending=0 and its TuneId, the new one with Pending=1 and TuneId = RequestId % 8. Then the
+  new filter alone remains, sent with Pending=0. q_new is the residual MA order of the AR(2)
+  model on the new filter, ceil((2K+1 + 2D - 1) / D); the RIV estimator needs q + 3 outputs
+  of the new filter, LS needs 2.
+
+:class:`Accelerator` is the pure signal processing (no I/O). :class:`AcceleratorNode` puts
+it on a CAN bus: raw samples in (from an iterable of blocks, or RawSample frames of the
+DAQ), FilteredSample frames, TuneAck and Heartbeat_ACCEL out, TuneRequest in.
+
+Flow control (``max_ahead``): the gateway answers every decimated instant of every mode
+with one ModalResultA/B pair. With ``max_ahead=W`` the node counts, per mode, the decimated
+instants it has sent and the ModalResultA frames it has received (plus the frames E2E
+reports lost), and after each input block waits until no mode is more than W instants ahead
+of the gateway. After ``ahead_timeout`` seconds without enough progress it counts a stall,
+takes the missing results as lost and carries on, so a gateway that never answers slows the
+node down but cannot hang it. The default (``None``) sends as fast as the bus takes.
+
+Run ``python -m firmware_sim.accelerator --help`` for a stand-alone node, e.g. behind a
+simulated SLCAN adapter (``--slcan``) for a gateway in another process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple, Optional
+
+import can
+import numpy as np
+
+from gateway.errors import UsageError
+from gateway.protocol import AckStatus, Decoder, Encoder, node_ids
+
+SUPPORT_SIGMAS = 3.0  # taps cover +-3 standard deviations of the Morlet envelope
+ESTIMATORS = ("riv", "ls")
+MAX_MODES = 16  # FilteredSample_M00 .. M15
+FD_OUTPUTS_PER_FRAME = 13  # Sample00 .. Sample12 of FilteredSampleFD
+
+
+# ----------------------------------------------------------------------------- filter design
+def morlet_bandwidth(cycles: float) -> float:
+    """B of PyWavelets' ``cmorB-1.0`` whose envelope std is ``cycles`` / (2 pi fw) seconds.
+
+    The envelope exp(-u^2 / B) is a Gaussian of standard deviation sqrt(B / 2) in u = t fw.
+    """
+    return 2.0 * (cycles / (2.0 * math.pi)) ** 2
+
+
+def morlet_half_length(fs: float, fw: float, cycles: float) -> int:
+    """K: the taps cover k = -K..K, three envelope standard deviations (in samples)."""
+    sigma_samples = cycles * fs / (2.0 * math.pi * fw)
+    return max(1, math.ceil(SUPPORT_SIGMAS * sigma_samples))
+
+
+def morlet_taps(fs: float, fw: float, cycles: float) -> np.ndarray:
+    """Real part of cmorB-1.0 at u = k fw / fs, k = -K..K, scaled to unit gain at fw."""
+    half = morlet_half_length(fs, fw, cycles)
+    b = morlet_bandwidth(cycles)
+    u = np.arange(-half, half + 1) * (fw / fs)
+    taps = np.exp(-u * u / b) * np.cos(2.0 * np.pi * u) / math.sqrt(math.pi * b)
+    gain = abs(np.sum(taps * np.exp(-2j * np.pi * u)))  # frequency response at fw
+    return taps / gain
+
+
+def decimation_factor(fs: float, f0: float, samples_per_period: float) -> int:
+    """D: about ``samples_per_period`` decimated samples per period of ``f0``."""
+    return max(1, math.floor(fs / (samples_per_period * f0) + 0.5))
+
+
+def ma_order(n_taps: int, decimation: int) -> int:
+    """Residual MA order, in decimated samples, of the AR(2) model on a filter of n taps.
+
+    The filtered response of a sampled mode under white noise is ARMA(2, n + 1) at fs;
+    decimating by D raises the MA part by 2 (D - 1) input samples: n + 2 D - 1 samples in
+    all, rounded up to whole decimated samples.
+    """
+    return -(-(n_taps + 2 * decimation - 1) // decimation)
+
+
+def parallel_instants(estimator: str, q: int) -> int:
+    """N: outputs of a new filter the estimator needs before it can switch to it.
+
+    RIV's instruments reach back q + 2 samples, so it needs q + 3; LS needs 2.
+    """
+    return q + 3 if estimator == "riv" else 2
+
+
+# ----------------------------------------------------------------------------- accelerator
+class FilterOutput(NamedTuple):
+    """One decimated output of one filter; ``index`` is the newest input sample it used."""
+
+    mode: int
+    index: int
+    value: float
+    tune_id: int
+    pending: bool
+
+
+class TuneRejected(Exception):
+    """A tune request the accelerator refuses; ``status`` is the TuneAck's AckStatus."""
+
+    def __init__(self, status: AckStatus, reason: str):
+        super().__init__(reason)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class MorletFilter:
+    """One installed filter: its design and its generation (TuneId)."""
+
+    freq_hz: float
+    cycles: float
+    tune_id: int
+    taps: np.ndarray
+
+    @classmethod
+    def design(cls, fs: float, freq_hz: float, cycles: float, tune_id: int) -> "MorletFilter":
+        return cls(freq_hz, cycles, tune_id % 8, morlet_taps(fs, freq_hz, cycles))
+
+    def output(self, stream: np.ndarray, end: int) -> float:
+        """Taps against stream[end - len(taps) + 1 .. end], oldest sample first."""
+        n = len(self.taps)
+        return float(np.dot(self.taps, stream[end - n + 1 : end + 1]))
+
+
+class ModeChannel:
+    """The filters of one mode: the active one and, during a transition, the pending one."""
+
+    def __init__(self, active: MorletFilter, decimation: int):
+        self.decimation = decimation
+        self.active = active
+        self.pending: Optional[MorletFilter] = None
+        self.remaining = 0  # decimated instants the pending filter still runs in parallel
+
+    def next_instant(self, index: int) -> int:
+        """First decimated instant at or after input index ``index``."""
+        d = self.decimation
+        return (index // d) * d + d - 1 if index % d else index + d - 1
+
+    def start(self, new: MorletFilter, instants: int) -> None:
+        """Run ``new`` in parallel for ``instants`` decimated instants, then alone."""
+        self.pending, self.remaining = new, instants
+
+    def outputs(self, mode: int, stream: np.ndarray, first: int, count: int) -> list[FilterOutput]:
+        """Outputs at the decimated instants among inputs first .. first + count - 1.
+
+        ``stream`` ends with those inputs; stream[-count] is input ``first``.
+        """
+        base = len(stream) - count - first  # stream position of input index 0
+        events = []
+        for t in range(self.next_instant(first), first + count, self.decimation):
+            events.append(FilterOutput(mode, t, self.active.output(stream, base + t),
+                                       self.active.tune_id, False))
+            if self.pending is not None:
+                events.append(FilterOutput(mode, t, self.pending.output(stream, base + t),
+                                           self.pending.tune_id, True))
+                self.remaining -= 1
+                if self.remaining == 0:
+                    self.active, self.pending = self.pending, None
+        return events
+
+
+class Accelerator:
+    """The wavelet filter bank: raw samples in, decimated filter outputs of every mode out.
+
+    ``modes`` are the start-up centre frequencies (Hz), which also fix each mode's
+    decimation. ``estimator`` ("riv" or "ls") is the gateway's, and sets how long a new
+    filter runs in parallel with the old one. ``max_taps`` is the tap memory per filter.
+    """
+
+    def __init__(self, fs: float, modes: Sequence[float], cycles: float = 3.0,
+                 samples_per_period: float = 8.0, estimator: str = "riv", max_taps: int = 4096):
+        if not (math.isfinite(fs) and fs > 0):
+            raise UsageError(f"sampling rate must be positive and finite, got {fs!r}")
+        if not 1 <= len(modes) <= MAX_MODES:
+            raise UsageError(f"1 to {MAX_MODES} modes are supported, got {len(modes)}")
+        if not (math.isfinite(samples_per_period) and samples_per_period > 0):
+            raise UsageError(f"samples per period must be positive, got {samples_per_period!r}")
+        if estimator not in ESTIMATORS:
+            raise UsageError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+        self.fs = float(fs)
+        self.estimator = estimator
+        self.max_taps = max_taps
+        self.channels = []
+        for mode, f0 in enumerate(modes):
+            problem = self._design_problem(f0, cycles)
+            if problem:
+                raise UsageError(f"mode {mode}: {problem}")
+            self.channels.append(ModeChannel(MorletFilter.design(fs, f0, cycles, 0),
+                                             decimation_factor(fs, f0, samples_per_period)))
+        self._history = np.zeros(max_taps - 1)  # the newest inputs, zeros before the first
+        #: Number of input samples pushed so far (= index of the next one).
+        self.index = 0
+
+    def decimation(self, mode: int) -> int:
+        """Decimation factor D of ``mode``."""
+        return self.channels[mode].decimation
+
+    def filter(self, mode: int, pending: bool = False) -> Optional[MorletFilter]:
+        """The active (or pending) filter of ``mode``."""
+        channel = self.channels[mode]
+        return channel.pending if pending else channel.active
+
+    def next_instant(self, mode: int) -> int:
+        """Input index of the next decimated instant of ``mode``."""
+        return self.channels[mode].next_instant(self.index)
+
+    def parallel_instants(self, mode: int, freq_hz: float, cycles: float) -> int:
+        """N for a retune of ``mode`` to (``freq_hz``, ``cycles``)."""
+        n_taps = 2 * morlet_half_length(self.fs, freq_hz, cycles) + 1
+        return parallel_instants(self.estimator, ma_order(n_taps, self.decimation(mode)))
+
+    def tune(self, mode: int, freq_hz: float, cycles: float, request_id: int) -> int:
+        """Retune ``mode`` from its next decimated instant on; returns that input index.
+
+        Call it between two :meth:`push` calls. The new filter (TuneId ``request_id`` % 8)
+        runs in parallel with the old one for :meth:`parallel_instants` instants. Raises
+        :class:`TuneRejected` for an unknown mode or an impossible filter
+        (REJECTED_OUT_OF_RANGE) and while a transition is in progress (REJECTED_BUSY).
+        """
+        if not 0 <= mode < len(self.channels):
+            raise TuneRejected(AckStatus.REJECTED_OUT_OF_RANGE, f"no mode {mode}")
+        problem = self._design_problem(freq_hz, cycles)
+        if problem:
+            raise TuneRejected(AckStatus.REJECTED_OUT_OF_RANGE, problem)
+        channel = self.channels[mode]
+        if channel.pending is not None:
+            raise TuneRejected(AckStatus.REJECTED_BUSY, f"mode {mode} is still in transition")
+        channel.start(MorletFilter.design(self.fs, freq_hz, cycles, request_id),
+                      self.parallel_instants(mode, freq_hz, cycles))
+        return self.next_instant(mode)
+
+    def push(self, samples) -> list[FilterOutput]:
+        """Filter a block of raw samples; the outputs in time order (index, mode, pending)."""
+        x = np.asarray(samples, dtype=np.float64).reshape(-1)
+        if not np.all(np.isfinite(x)):
+            raise ValueError("raw samples must be finite")
+        stream = np.concatenate([self._history, x])
+        events = []
+        for mode, channel in enumerate(self.channels):
+            events += channel.outputs(mode, stream, self.index, len(x))
+        events.sort(key=lambda e: (e.index, e.mode, e.pending))
+        self._history = stream[len(stream) - len(self._history):]
+        self.index += len(x)
+        return events
+
+    def _design_problem(self, freq_hz: float, cycles: float) -> str:
+        """Why no filter can be built for (freq_hz, cycles), or '' if one can."""
+        if not (math.isfinite(freq_hz) and 0 < freq_hz < self.fs / 2):
+            return f"centre frequency {freq_hz!r} Hz is not in (0, fs/2)"
+        if not (math.isfinite(cycles) and cycles > 0):
+            return f"cycles must be positive, got {cycles!r}"
+        n_taps = 2 * morlet_half_length(self.fs, freq_hz, cycles) + 1
+        if n_taps > self.max_taps:
+            return f"{n_taps} taps needed, the filter memory holds {self.max_taps}"
+        return ""
+
+
+# ----------------------------------------------------------------------------- CAN node
+def signal_blocks(signal, block_size: int) -> Iterator[np.ndarray]:
+    """Consecutive blocks of ``block_size`` samples of a 1-D signal (the last may be short)."""
+    signal = np.asarray(signal, dtype=np.float64).reshape(-1)
+    for start in range(0, len(signal), block_size):
+        yield signal[start : start + block_size]
+
+
+@dataclass
+class NodeStats:
+    """What an :class:`AcceleratorNode` run did."""
+
+    samples: int = 0  # input samples filtered
+    outputs: int = 0  # filter outputs sent (pending ones included)
+    tunes_applied: int = 0
+    tunes_rejected: int = 0
+    raw_gaps: int = 0  # bus input only: missing raw samples, replaced by zeros
+    flow_stalls: int = 0  # max_ahead waits that timed out
+
+
+class AcceleratorNode:
+    """The accelerator as a CAN node (node ACCEL).
+
+    ``source`` is an iterable of raw sample blocks (see :func:`signal_blocks`), or None to
+    filter the RawSample / RawSampleFD frames the DAQ sends on the bus until its heartbeat
+    says EndOfStream (or no raw frame came for ``daq_timeout`` s). Missing raw samples are
+    replaced by zeros so that output indices stay the DAQ's. TuneRequests are served
+    between blocks: a request read while a block is processed applies from the first
+    decimated instant after that block; with bus input, from the first instant after the
+    last raw sample received before it. ``realtime`` paces an iterable source at fs (bus
+    input is paced by the DAQ). ``fd`` sends FilteredSampleFD frames (up to 13 outputs of
+    one filter each) instead of one FilteredSample frame per output. ``max_ahead`` and
+    ``ahead_timeout``: flow control, see the module docstring. Heartbeat_ACCEL goes out
+    every fs / ``heartbeat_hz`` input samples, and with EndOfStream=1 at the end.
+    """
+
+    def __init__(self, bus: can.BusABC, accelerator: Accelerator,
+                 source: Optional[Iterable] = None, realtime: bool = False, fd: bool = False,
+                 max_ahead: Optional[int] = None, ahead_timeout: float = 1.0,
+                 heartbeat_hz: float = 10.0, daq_timeout: float = 5.0):
+        if fd and any(c.decimation > 255 for c in accelerator.channels):
+            raise UsageError("FilteredSampleFD holds a decimation factor of at most 255")
+        self.bus = bus
+        self.accelerator = accelerator
+        self.source = source
+        self.realtime = realtime
+        self.fd = fd
+        self.max_ahead = max_ahead
+        self.ahead_timeout = ahead_timeout
+        self.daq_timeout = daq_timeout
+        self.heartbeat_period = max(1, round(accelerator.fs / heartbeat_hz))
+        self.encoder = Encoder()
+        self.decoder = Decoder()
+        self.stats = NodeStats()
+        n_modes = len(accelerator.channels)
+        self._sent_instants = [0] * n_modes  # decimated instants sent, per mode
+        self._results_seen = [0] * n_modes  # ModalResultA received (or lost), per mode
+        self._fd_buffers: dict[tuple[int, bool], list[FilterOutput]] = {}
+        self._raw: list[float] = []  # bus input received but not yet filtered
+        self._next_raw = 0  # index of the next raw sample expected from the DAQ
+        self._last_raw_time = 0.0  # when the last raw frame came (monotonic clock)
+        self._daq_done = False
+        self._next_heartbeat = self.heartbeat_period
+        self._daq_node = node_ids()["DAQ"]
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        """Ask :meth:`run` (in another thread) to end the stream early."""
+        self._stop.set()
+
+    def run(self) -> NodeStats:
+        """Filter the whole source, serving tune requests; ends with EndOfStream."""
+        for block in self._blocks():
+            self._process(block)
+            self._service_bus(0.0)
+            self._wait_for_gateway()
+        self._flush_fd()
+        self._send(self.encoder.status("ACCEL", self.encoder.frames_sent,
+                                       self.decoder.error_count(), end_of_stream=True))
+        return self.stats
+
+    # -- input
+    def _blocks(self) -> Iterator[np.ndarray]:
+        if self.source is None:
+            yield from self._daq_blocks()
+            return
+        start = time.monotonic()
+        for block in self.source:
+            if self._stop.is_set():
+                return
+            yield block
+            if self.realtime:
+                due = start + self.accelerator.index / self.accelerator.fs
+                self._stop.wait(max(0.0, due - time.monotonic()))
+
+    def _daq_blocks(self) -> Iterator[np.ndarray]:
+        """Raw samples received from the DAQ, in blocks of what has arrived."""
+        self._last_raw_time = time.monotonic()
+        while not self._stop.is_set():
+            self._service_bus(0.05)
+            if self._raw:
+                yield self._take_raw()
+            elif self._daq_done or time.monotonic() - self._last_raw_time > self.daq_timeout:
+                return
+
+    def _take_raw(self) -> np.ndarray:
+        block, self._raw = np.array(self._raw), []
+        return block
+
+    def _on_raw(self, samples) -> None:
+        for index, value in samples:
+            if index < self._next_raw:  # late or duplicate
+                continue
+            gap = index - self._next_raw
+            self.stats.raw_gaps += gap
+            self._raw.extend([0.0] * gap)
+            self._raw.append(value)
+            self._next_raw = index + 1
+        self._last_raw_time = time.monotonic()
+
+    # -- bus
+    def _service_bus(self, timeout: float) -> None:
+        """Handle every frame received so far (waiting up to ``timeout`` for the first)."""
+        msg = self.bus.recv(timeout)
+        while msg is not None:
+            self._dispatch(msg)
+            msg = self.bus.recv(0.0)
+
+    def _dispatch(self, msg: can.Message) -> None:
+        frame = self.decoder.decode(msg)
+        if not frame.ok:
+            return
+        if frame.name == "TuneRequest":
+            if self._raw:  # the raw samples received before the request come first
+                self._process(self._take_raw())
+            self._on_tune_request(frame.signals)
+        elif frame.name == "RawSample" and self.source is None:
+            self._on_raw(frame.samples)
+        elif frame.name == "Heartbeat" and frame.signals["Node"] == self._daq_node:
+            self._daq_done = self._daq_done or bool(frame.signals["EndOfStream"])
+        elif frame.name == "ModalResultA" and frame.mode < len(self._results_seen):
+            self._results_seen[frame.mode] += 1 + frame.lost
+
+    def _on_tune_request(self, signals) -> None:
+        mode, request_id = int(signals["Mode"]), int(signals["RequestId"])
+        try:
+            effective = self.accelerator.tune(mode, float(signals["FreqHz"]),
+                                              float(signals["Cycles"]), request_id)
+            status = AckStatus.APPLIED
+            self.stats.tunes_applied += 1
+        except TuneRejected as exc:
+            status = exc.status
+            known = mode < len(self.accelerator.channels)
+            effective = self.accelerator.next_instant(mode) if known else self.accelerator.index
+            self.stats.tunes_rejected += 1
+        self._send(self.encoder.tune_ack(mode, request_id, effective, status))
+
+    def _send(self, msg: can.Message) -> None:
+        self.bus.send(msg)
+
+    # -- output
+    def _process(self, block: np.ndarray) -> None:
+        """Filter one block, send its outputs and, when due, a heartbeat."""
+        for event in self.accelerator.push(block):
+            self.stats.outputs += 1
+            if not event.pending:
+                self._sent_instants[event.mode] += 1
+            if self.fd:
+                self._buffer_fd(event)
+            else:
+                self._send(self.encoder.filtered_sample(event.mode, event.index, event.value,
+                                                        event.tune_id, event.pending))
+        if self.fd:  # a finished transition: send the new filter's last parallel outputs
+            for mode, channel in enumerate(self.accelerator.channels):
+                if channel.pending is None:
+                    self._send_fd((mode, True))
+        self.stats.samples = self.accelerator.index
+        if self.accelerator.index >= self._next_heartbeat:
+            self._send(self.encoder.status("ACCEL", self.encoder.frames_sent,
+                                           self.decoder.error_count()))
+            period = self.heartbeat_period
+            self._next_heartbeat = (self.accelerator.index // period + 1) * period
+
+    def _buffer_fd(self, event: FilterOutput) -> None:
+        """Collect outputs of one filter into FilteredSampleFD frames.
+
+        A frame holds consecutive outputs of one (mode, Pending) stream and one TuneId; it
+        is sent when full, when the stream's TuneId changes, and, for the pending stream,
+        at the end of the block in which the transition ended (see :meth:`_process`).
+        """
+        key = (event.mode, event.pending)
+        buffer = self._fd_buffers.setdefault(key, [])
+        if buffer and buffer[0].tune_id != event.tune_id:
+            self._send_fd(key)
+        buffer.append(event)
+        if len(buffer) == FD_OUTPUTS_PER_FRAME:
+            self._send_fd(key)
+
+    def _send_fd(self, key: tuple[int, bool]) -> None:
+        buffer = self._fd_buffers.get(key)
+        if buffer:
+            first = buffer[0]
+            self._send(self.encoder.filtered_samples_fd(
+                first.mode, first.index, [e.value for e in buffer], first.tune_id,
+                self.accelerator.decimation(first.mode), first.pending))
+            buffer.clear()
+
+    def _flush_fd(self) -> None:
+        for key in list(self._fd_buffers):
+            self._send_fd(key)
+
+    # -- flow control
+    def _lag(self) -> int:
+        """Decimated instants the gateway is behind, on its slowest mode."""
+        return max(s - r for s, r in zip(self._sent_instants, self._results_seen))
+
+    def _wait_for_gateway(self) -> None:
+        """With ``max_ahead``: wait until the gateway is at most that many instants behind."""
+        if self.max_ahead is None or self._lag() <= self.max_ahead:
+            return
+        self._flush_fd()  # the gateway cannot catch up on outputs still in a buffer
+        deadline = time.monotonic() + self.ahead_timeout
+        while self._lag() > self.max_ahead:
+            if self._stop.is_set():
+                return
+            if time.monotonic() >= deadline:
+                self.stats.flow_stalls += 1
+                self._results_seen = [max(r, s - self.max_ahead)
+                                      for s, r in zip(self._sent_instants, self._results_seen)]
+                return
+            self._service_bus(0.01)
+
+
+# ----------------------------------------------------------------------------- command line
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m firmware_sim.accelerator",
+        description="Run the emulated wavelet accelerator as a CAN node.")
+    parser.add_argument("--mode", type=float, action="append", required=True,
+                        help="start-up centre frequency of a mode, Hz (repeat per mode)")
+    parser.add_argument("--fs", type=float, default=1000.0, help="input sampling rate, Hz")
+    parser.add_argument("--cycles", type=float, default=3.0)
+    parser.add_argument("--samples-per-period", type=float, default=8.0)
+    parser.add_argument("--estimator", choices=ESTIMATORS, default="riv")
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--scenario", help="simulate this plant (firmware_sim.plants)")
+    src.add_argument("--file", help="read the raw signal from a CSV or .npy file")
+    src.add_argument("--from-bus", action="store_true", help="filter the DAQ's RawSample frames")
+    parser.add_argument("--duration", type=float, help="scenario duration, s")
+    parser.add_argument("--seed", type=int, default=0, help="scenario seed")
+    parser.add_argument("--block", type=int, default=10, help="input samples per block")
+    bus = parser.add_mutually_exclusive_group()
+    bus.add_argument("--slcan", action="store_true",
+                     help="sit behind an emulated SLCAN adapter; prints 'PORT <pty>' and "
+                          "waits for the gateway to open the channel")
+    bus.add_argument("--interface", default="virtual", help="python-can interface")
+    parser.add_argument("--channel", default="modal-gateway", help="python-can channel")
+    parser.add_argument("--open-timeout", type=float, default=30.0,
+                        help="--slcan: seconds to wait for the gateway to open the channel")
+    parser.add_argument("--realtime", action="store_true", help="pace the input at fs")
+    parser.add_argument("--fd", action="store_true", help="send FilteredSampleFD frames")
+    parser.add_argument("--max-ahead", type=int, help="flow control window, decimated instants")
+    return parser
+
+
+def _source(args) -> Optional[Iterator[np.ndarray]]:
+    if args.from_bus:
+        return None
+    if args.scenario:
+        from firmware_sim.plants import simulate
+
+        signal = simulate(args.scenario, fs=args.fs, duration=args.duration, seed=args.seed).signal
+    else:
+        from gateway.signal_io import read_signal
+
+        signal = read_signal(args.file)
+    return signal_blocks(signal, args.block)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Command line entry point; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        accelerator = Accelerator(args.fs, args.mode, args.cycles, args.samples_per_period,
+                                  args.estimator)
+        source = _source(args)
+        if not args.slcan:
+            with can.Bus(interface=args.interface, channel=args.channel) as bus:
+                AcceleratorNode(bus, accelerator, source, args.realtime, args.fd,
+                                args.max_ahead).run()
+            return 0
+        return _run_behind_slcan(args, accelerator, source)
+    except UsageError as exc:
+        print(f"accelerator: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run_behind_slcan(args, accelerator: Accelerator, source) -> int:
+    from firmware_sim.slcan_device import SlcanDevice
+
+    channel = "accelerator-slcan"  # private to this process
+    with can.Bus(interface="virtual", channel=channel) as adapter_side, \
+            can.Bus(interface="virtual", channel=channel) as node_side, \
+            SlcanDevice(adapter_side) as device:
+        print(f"PORT {device.port_name}", flush=True)
+        if not device.wait_opened(args.open_timeout):
+            print("accelerator: error: nobody opened the SLCAN channel", file=sys.stderr)
+            return 1
+        AcceleratorNode(node_side, accelerator, source, args.realtime, args.fd,
+                        args.max_ahead).run()
+        device.wait_closed(args.open_timeout)  # until the gateway has read everything
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

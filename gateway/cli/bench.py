@@ -1,0 +1,94 @@
+"""``modal-gateway bench``: throughput of the C kernel against its peers, side by side in one run.
+
+All engines see the same simulated 1-DOF response. Reported: input samples per second per
+mode, best of several repeats, and each ratio to the C kernel. padasip's RLS covers only the
+estimator step (it is fed the decimated filter output and its regressors), so its rate is
+counted in input samples (decimated updates times D). ``scipy.signal.lfilter`` filters every
+input sample with the same taps (no decimation, no estimator).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..config import TrackerConfig
+from ..kernel import Tracker
+from ..reference import ReferenceTracker
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="throughput of the C kernel vs numpy, padasip and lfilter",
+                       description=__doc__)
+    p.add_argument("--fs", type=float, default=1000.0, help="sampling rate (default 1000 Hz)")
+    p.add_argument("--mode", type=float, default=10.0, help="mode frequency (default 10 Hz)")
+    p.add_argument("--seconds", type=float, default=2000.0,
+                   help="length of the C kernel's input in seconds of signal (default 2000)")
+    p.add_argument("--repeats", type=int, default=5, help="repeats; the best is kept (default 5)")
+    p.set_defaults(func=run)
+
+
+def _signal(n: int, fs: float, f: float, seed: int = 0) -> np.ndarray:
+    from firmware_sim.plants import simulate
+
+    base = simulate("rig", fs=fs, duration=min(n / fs, 120.0), seed=seed, f0=f).signal
+    reps = -(-n // len(base))
+    return np.tile(base, reps)[:n]
+
+
+def _best(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[str, float, str]]:
+    """(engine, input samples/s, what it covers) for each engine."""
+    import padasip
+    import scipy.signal
+
+    cfg = TrackerConfig(fs=fs, f0=f0)
+    n_c = int(seconds * fs)
+    x = _signal(n_c, fs, f0)
+    rows = []
+
+    def c_kernel():
+        Tracker(cfg).process(x)
+
+    rows.append(("C kernel (full tracker)", n_c / _best(c_kernel, repeats), "filter+RIV+bounds+adapt"))
+
+    x_ref = x[: min(n_c, int(60 * fs))]
+    rows.append(("numpy reference", len(x_ref) / _best(lambda: ReferenceTracker(cfg).process(x_ref),
+                                                        max(1, repeats // 2)), "filter+RIV+bounds+adapt"))
+
+    tracker = Tracker(cfg)
+    taps = tracker.taps
+    d = tracker.decimation
+    y = scipy.signal.lfilter(taps, [1.0], x_ref)[::d]
+    regressors = np.column_stack([y[1:-1], y[:-2]])
+    target = y[2:]
+
+    def rls():
+        f = padasip.filters.FilterRLS(n=2, mu=cfg.forgetting, w="zeros")
+        f.run(target, regressors)
+
+    rows.append(("padasip FilterRLS", len(target) * d / _best(rls, max(1, repeats // 2)), "RLS step only"))
+
+    rows.append(("scipy.signal.lfilter", n_c / _best(lambda: scipy.signal.lfilter(taps, [1.0], x), repeats),
+                 f"same {len(taps)} taps, every sample"))
+    return rows
+
+
+def run(args) -> int:
+    rows = measure(args.fs, args.mode, args.seconds, args.repeats)
+    c_rate = rows[0][1]
+    print(f"bench: fs = {args.fs:g} Hz, mode {args.mode:g} Hz, one mode, one core, best of {args.repeats}")
+    print(f"{'engine':28s} {'input samples/s':>16s} {'C kernel is':>14s}  covers")
+    for name, rate, covers in rows:
+        ratio = c_rate / rate
+        print(f"{name:28s} {rate:16.4g} {ratio:13.1f}x  {covers}")
+    return 0

@@ -1,0 +1,206 @@
+#!/usr/bin/env python3
+"""Accuracy of the tracker on the simulated structures, as the README's tables report it.
+
+Rerun with ``make accuracy`` (or ``python scripts/accuracy.py``); every number printed comes
+from this run. Estimates are compared with the truth at the same instant (the time of the
+newest input sample the estimate used), so the filter's delay and the estimator's lag count
+as error. Warm-up and held estimates are excluded (status bits), as a user would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+from firmware_sim.plants import simulate  # noqa: E402
+from gateway.config import INVALID_MASK, TrackerConfig  # noqa: E402
+from gateway.crb import mode_crb  # noqa: E402
+from gateway.pipeline import track  # noqa: E402
+from gateway.results import rows_from_estimates  # noqa: E402
+
+
+def run(sim, f0s, **kw):
+    cfgs = [TrackerConfig(fs=sim.fs, f0=f0, **kw) for f0 in f0s]
+    return [rows_from_estimates(r.estimates, k, sim.fs) for k, r in enumerate(track(sim.signal, cfgs))]
+
+
+def truth_at(sim, rows, mode):
+    idx = np.round(rows["time_s"] * sim.fs).astype(int)
+    return sim.truth_freq[idx, mode], sim.truth_damping[idx, mode]
+
+
+def valid(rows):
+    return (rows["status"] & INVALID_MASK) == 0
+
+
+def stationary(seeds: int, duration: float, memory: float) -> list[dict]:
+    """1-DOF, 10 Hz, 2 %, 5 % sensor noise: pooled over seeds, after two memories."""
+    out = []
+    n_eff = 2 * memory * 1000.0
+    crb_f, crb_z = mode_crb(10.0, 0.02, 1000.0, n_eff)
+    for est in ("riv", "ls"):
+        ferr, zest, fin, zin, zerr = [], [], [], [], []
+        for seed in range(seeds):
+            sim = simulate("rig", duration=duration, seed=seed)
+            rows = run(sim, [10.0], memory=memory, estimator=est)[0]
+            rows = rows[valid(rows) & (rows["time_s"] > 2 * memory)]
+            f_t, z_t = truth_at(sim, rows, 0)
+            ferr.append(rows["freq_hz"] - f_t)
+            zerr.append(rows["damping"] - z_t)
+            zest.append(rows["damping"])
+            fin.append(np.abs(rows["freq_hz"] - f_t) <= 3 * rows["freq_sigma_hz"])
+            zin.append(np.abs(rows["damping"] - z_t) <= 3 * rows["damping_sigma"])
+        ferr, zest, zerr = map(np.concatenate, (ferr, zest, zerr))
+        out.append(dict(
+            estimator=est,
+            freq_rms_pct=100 * np.sqrt(np.mean(ferr**2)) / 10.0,
+            freq_spread_over_crb=np.std(ferr) / crb_f,
+            damping_median=np.median(zest),
+            damping_bias_pct=100 * (np.median(zest) - 0.02) / 0.02,
+            damping_rms_pp=100 * np.sqrt(np.mean(zerr**2)),
+            damping_spread_over_crb=np.std(zerr) / crb_z,
+            freq_coverage=np.mean(np.concatenate(fin)),
+            damping_coverage=np.mean(np.concatenate(zin)),
+        ))
+    return out
+
+
+def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list[dict]:
+    """Stiffness ramp 10 -> 15 Hz over 20..80 s: adaptive filter against a fixed one.
+
+    Lock: the wavelet centre stays within the filter's bandwidth (one standard deviation of
+    its Gaussian response, fw / cycles) of the true frequency at every estimate, and every valid
+    estimate within 10 % of the truth. RMS after the ramp: from its end (80 s), and once the
+    estimator has settled (80 s + two memories).
+    """
+    out = []
+    for adapt in (True, False):
+        lock, worst, rms_end, rms_settled, finals, retunes = [], [], [], [], [], []
+        for seed in range(seeds):
+            sim = simulate("rig-ramp", seed=seed)
+            rows = run(sim, [10.0], memory=memory, cycles=cycles, adapt=adapt)[0]
+            ok = valid(rows)
+            t = rows["time_s"]
+            f_t, _ = truth_at(sim, rows, 0)
+            rel = np.abs(rows["freq_hz"] - f_t) / f_t
+            centred = np.abs(rows["wavelet_freq_hz"] - f_t) <= rows["wavelet_freq_hz"] / cycles
+            settled = t > 2 * memory
+            lock.append(bool(np.all(centred[settled]) and np.all(rel[ok & settled] < 0.10)))
+            during = ok & (t >= 20) & (t <= 80)
+            worst.append(np.max(rel[during]))
+            rms_end.append(np.sqrt(np.mean(rel[ok & (t > 80)] ** 2)))
+            rms_settled.append(np.sqrt(np.mean(rel[ok & (t > 80 + 2 * memory)] ** 2)))
+            finals.append(rows["freq_hz"][-1])
+            retunes.append(int(np.sum((rows["status"] & 0x20) != 0)))
+            if plot_dir and seed == 0:
+                from gateway.plot import plot_results
+                from gateway.truth import Truth
+
+                truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
+                name = "ramp-adaptive" if adapt else "ramp-fixed"
+                plot_results(rows, os.path.join(plot_dir, f"{name}.png"), truth=truth, modes_f0=[10.0],
+                             title=f"rig 10 -> 15 Hz ramp, {'adaptive' if adapt else 'fixed'} filter, "
+                                   f"memory {memory:g} s")
+        out.append(dict(
+            adapt=adapt,
+            lock_kept=f"{sum(lock)}/{seeds}",
+            max_err_during_pct=100 * max(worst),
+            rms_end_pct=100 * float(np.sqrt(np.mean(np.square(rms_end)))),
+            rms_settled_pct=100 * float(np.sqrt(np.mean(np.square(rms_settled)))),
+            final_freq=float(np.mean(finals)),
+            retunes=float(np.mean(retunes)),
+        ))
+    return out
+
+
+def flutter(memory: float, seeds: int, plot_dir: str | None) -> list[dict]:
+    """Binary wing, airspeed 170 -> 185 m/s over 300 s: the flutter (pitch) mode."""
+    out = []
+    for seed in range(seeds):
+        sim = simulate("flutter", seed=seed)
+        k = int(sim.meta["flutter_mode"])
+        v_flutter = float(sim.meta["flutter_speed_m_s"])
+        f0 = float(sim.truth_freq[0, k])
+        rows = run(sim, [f0], memory=memory)[0]
+        ok = valid(rows) & (rows["time_s"] > memory)
+        f_t, z_t = truth_at(sim, rows, k)
+        idx = np.round(rows["time_s"] * sim.fs).astype(int)
+        v = sim.extra["airspeed_m_s"][idx]
+        z = rows["damping"]
+        # Airspeed where the tracked damping last crosses zero going down (interpolated).
+        zs, vs = z[ok], v[ok]
+        down = np.flatnonzero((zs[:-1] > 0) & (zs[1:] <= 0))
+        if down.size:
+            i = down[-1]
+            v_cross = vs[i] + (vs[i + 1] - vs[i]) * zs[i] / (zs[i] - zs[i + 1])
+        else:
+            v_cross = np.nan
+        out.append(dict(
+            seed=seed,
+            freq_rms_pct=100 * np.sqrt(np.mean(((rows["freq_hz"] - f_t) / f_t)[ok] ** 2)),
+            freq_max_pct=100 * np.max(np.abs((rows["freq_hz"] - f_t) / f_t)[ok]),
+            damping_rms_pp=100 * np.sqrt(np.mean((z - z_t)[ok] ** 2)),
+            damping_coverage=np.mean((np.abs(z - z_t) <= 3 * rows["damping_sigma"])[ok]),
+            v_flutter=v_flutter,
+            v_cross=v_cross,
+        ))
+        if plot_dir and seed == 0:
+            from gateway.plot import plot_results
+            from gateway.truth import Truth
+
+            truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
+            plot_results(rows, os.path.join(plot_dir, "flutter.png"), truth=truth, modes_f0=[f0],
+                         title=f"binary wing 170 -> 185 m/s, flutter at {v_flutter:.1f} m/s, memory {memory:g} s")
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=8)
+    p.add_argument("--duration", type=float, default=400.0, help="stationary record length, s")
+    p.add_argument("--memory", type=float, default=60.0, help="memory for the stationary case, s")
+    p.add_argument("--ramp-memory", type=float, default=5.0)
+    p.add_argument("--ramp-cycles", type=float, default=2.0)
+    p.add_argument("--flutter-memory", type=float, default=20.0)
+    p.add_argument("--plots", default="docs/img", help="where to write the figures ('' for none)")
+    args = p.parse_args(argv)
+    plot_dir = args.plots or None
+    if plot_dir:
+        os.makedirs(plot_dir, exist_ok=True)
+
+    print(f"## 1-DOF stationary (10 Hz, 2 %, 5 % sensor noise): {args.seeds} seeds x {args.duration:g} s, "
+          f"memory {args.memory:g} s\n")
+    print("| estimator | freq RMS error | freq spread / CRB | damping median (bias) | damping RMS error "
+          "| damping spread / CRB | truth inside 3-sigma: freq | damping |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in stationary(args.seeds, args.duration, args.memory):
+        print(f"| {r['estimator']} | {r['freq_rms_pct']:.3f} % | {r['freq_spread_over_crb']:.2f} | "
+              f"{100 * r['damping_median']:.3f} % ({r['damping_bias_pct']:+.1f} %) | {r['damping_rms_pp']:.3f} pp | "
+              f"{r['damping_spread_over_crb']:.2f} | {100 * r['freq_coverage']:.1f} % | {100 * r['damping_coverage']:.1f} % |")
+
+    print(f"\n## 1-DOF stiffness ramp 10 -> 15 Hz (20..80 s), memory {args.ramp_memory:g} s, "
+          f"{args.ramp_cycles:g} cycles, {args.seeds} seeds\n")
+    print("| filter | lock kept through the ramp | max freq error during ramp | freq RMS after ramp "
+          "| ... once settled (80 s + 2 memories) | mean final estimate (truth 15 Hz) | retunes |")
+    print("|---|---|---|---|---|---|---|")
+    for r in ramp(args.ramp_memory, args.ramp_cycles, args.seeds, plot_dir):
+        print(f"| {'adaptive' if r['adapt'] else 'fixed (--no-adapt)'} | {r['lock_kept']} | "
+              f"{r['max_err_during_pct']:.2f} % | {r['rms_end_pct']:.2f} % | {r['rms_settled_pct']:.2f} % | "
+              f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} |")
+
+    print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory {args.flutter_memory:g} s\n")
+    print("| seed | freq RMS error | freq max error | damping RMS error | truth inside 3-sigma (damping) | damping = 0 at | true flutter speed |")
+    print("|---|---|---|---|---|---|---|")
+    for r in flutter(args.flutter_memory, max(1, args.seeds // 2), plot_dir):
+        print(f"| {r['seed']} | {r['freq_rms_pct']:.2f} % | {r['freq_max_pct']:.2f} % | {r['damping_rms_pp']:.3f} pp | "
+              f"{100 * r['damping_coverage']:.1f} % | {r['v_cross']:.1f} m/s | {r['v_flutter']:.1f} m/s |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
