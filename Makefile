@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 CLI := $(VENV)/bin/modal-gateway
 OUT ?= out
 
-.PHONY: all demo test accuracy bench clean
+.PHONY: all venv demo test test-vcan firmware accuracy bench bench-gateway clean
 
 all: test
 
@@ -19,14 +19,29 @@ $(VENV)/.installed: pyproject.toml setup.py gateway/_build.py $(wildcard csrc/*.
 
 venv: $(VENV)/.installed
 
+# The full HIL loop on a simulated wing through flutter: plant -> accelerator -> CAN -> gateway.
 demo: $(VENV)/.installed
-	@mkdir -p $(OUT)
-	$(CLI) simulate rig-ramp --out $(OUT)/rig-ramp.csv
-	$(CLI) track $(OUT)/rig-ramp.csv --fs 1000 --mode 10 --memory 4 \
-		--out $(OUT)/results.csv --plot $(OUT)/plot.png --truth $(OUT)/rig-ramp.truth.csv
+	$(CLI) demo --out $(OUT)/demo
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q
+
+# The vcan HIL test on a real SocketCAN vcan0: natively where the kernel has one, else in a
+# small VM (Debian: qemu-system-x86 linux-image-amd64 busybox-static; virtme-ng from PyPI).
+test-vcan: $(VENV)/.installed
+	@if [ -e /sys/class/net/vcan0 ]; then \
+		$(PY) -m pytest -q -m vcan tests/test_hil.py; \
+	else \
+		$(PY) -m pip install --quiet virtme-ng && \
+		PATH=$(abspath $(VENV))/bin:$$PATH vng --disable-kvm --run $$(ls /boot/vmlinuz-* | tail -n 1) \
+			--user root --rwdir /tmp -- "modprobe vcan && ip link add dev vcan0 type vcan && \
+			ip link set up vcan0 && cd $(CURDIR) && $(abspath $(PY)) -m pytest -q -p no:cacheprovider \
+			-m vcan tests/test_hil.py"; \
+	fi
+
+# The Cortex-M4F image under QEMU, compared with the host builds; size table.
+firmware: $(VENV)/.installed
+	$(MAKE) -C firmware run PY=$(abspath $(PY))
 
 accuracy: $(VENV)/.installed
 	$(PY) scripts/accuracy.py
@@ -35,4 +50,5 @@ bench: $(VENV)/.installed
 	$(CLI) bench
 
 clean:
+	$(MAKE) -C firmware clean
 	rm -rf $(VENV) $(OUT) build *.egg-info gateway/*.so gateway/_mgw_kernel*.c

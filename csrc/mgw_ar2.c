@@ -16,6 +16,7 @@ static void flush_statistics(mgw_ar2 *e)
     e->ee = MGW_C(0.0);
     e->w1 = MGW_C(0.0);
     e->w2 = MGW_C(0.0);
+    e->fast = MGW_C(0.0);
     e->scount = 0u;
     e->spos = 0u;
     e->updates = 0u;
@@ -44,6 +45,7 @@ int mgw_ar2_init(mgw_ar2 *e, int method, mgw_real lambda, uint32_t q, const mgw_
     e->method = method;
     e->lambda = lambda;
     e->q = q;
+    e->fast_lambda = MGW_EXP(MGW_LOG(lambda) * MGW_FAST_MEMORY_FACTOR);
     if (theta0 != NULL) {
         e->theta[0] = theta0[0];
         e->theta[1] = theta0[1];
@@ -140,6 +142,7 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     e->r[0] = lam * e->r[0] + z[0] * y;
     e->r[1] = lam * e->r[1] + z[1] * y;
     e->yy = lam * e->yy + y * y;
+    e->fast = e->fast_lambda * e->fast + (MGW_C(1.0) - e->fast_lambda) * (y * y);
     e->w1 = lam * e->w1 + MGW_C(1.0);
     e->w2 = lam * lam * e->w2 + MGW_C(1.0);
     ++e->updates;
@@ -157,6 +160,10 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
         return MGW_ST_NO_EXCITATION;
     }
 
+    /* Excitation stopped: the sums only decay, theta would be a stale one reported as new. */
+    if (e->fast < MGW_SILENCE_RATIO * (e->yy / e->w1)) {
+        status |= MGW_ST_NO_EXCITATION;
+    }
     det = e->R[0] * e->R[3] - e->R[1] * e->R[2];
     norm = e->R[0] * e->R[0] + e->R[1] * e->R[1] + e->R[2] * e->R[2] + e->R[3] * e->R[3];
     if (MGW_FABS(det) > MGW_SINGULAR_EPS * norm) {

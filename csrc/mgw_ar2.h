@@ -41,6 +41,8 @@ typedef struct {
     mgw_real g0[3];                   /**< sum w s s^T (11, 12, 22) */
     mgw_real g1[4];                   /**< sum w s u^T, u = sum of the q previous scores */
     mgw_real w1, w2;                  /**< sum of the weights and of their squares */
+    mgw_real fast;                    /**< short-term power of y (memory / MGW_FAST_MEMORY_FACTOR) */
+    mgw_real fast_lambda;             /**< its forgetting factor */
     mgw_real theta[2];                /**< (th1, th2) */
     mgw_real cov[3];                  /**< parameter covariance (11, 12, 22) */
     uint32_t updates;                 /**< regression updates since init or flush */
@@ -69,7 +71,8 @@ uint32_t mgw_ar2_history_needed(int method, uint32_t q);
  * @param e estimator
  * @param y the sample (finite)
  * @return status bits: 0, MGW_ST_WARMUP (not enough history yet), MGW_ST_NO_EXCITATION
- *         (singular regression: theta held), MGW_ST_COV_FALLBACK
+ *         (singular regression: theta held; or the short-term power fell below MGW_SILENCE_RATIO
+ *         of the weighted power: the estimate would be stale), MGW_ST_COV_FALLBACK
  */
 uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y);
 

@@ -66,6 +66,12 @@ typedef double mgw_real;
 /** An estimate counts as warmed up once the forgetting window holds this fraction of its weight. */
 #define MGW_WARMUP_FRACTION MGW_C(0.25)
 
+/** Short-term signal power below this fraction of the estimator's weighted power means the
+    excitation stopped (40 dB). */
+#define MGW_SILENCE_RATIO MGW_C(1e-4)
+/** The short-term power forgets this many times faster than the estimator. */
+#define MGW_FAST_MEMORY_FACTOR MGW_C(8.0)
+
 /** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
 #define MGW_SPP_MIN MGW_C(2.5)
 #define MGW_SPP_MAX MGW_C(32.0)

@@ -34,7 +34,10 @@ uint32_t mgw_modal_from_theta(const mgw_real theta[2], mgw_real td, mgw_real *fr
 uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_real td,
                             mgw_modal *out)
 {
-    mgw_real f0, z0, fp, zp, fm, zm, j[2][2], h, t2, a, b, c, d, log_a2;
+    /* fp..zm are written by poles() before every use; initialised only because GCC -O3
+       cannot see that through the `|` of two calls (-Wmaybe-uninitialized). */
+    mgw_real f0, z0, fp = MGW_C(0.0), zp = MGW_C(0.0), fm = MGW_C(0.0), zm = MGW_C(0.0);
+    mgw_real j[2][2], h, t2, a, b, c, d, log_a2;
     uint32_t status;
 
     if (!(-theta[1] > MGW_C(0.0))) {

@@ -176,7 +176,18 @@ static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *st
     return MGW_ACT_START;
 }
 
-int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *out)
+int mgw_mode_retarget(mgw_mode *m, mgw_real fw)
+{
+    if (!m->pending || m->pcount != 0u || !(fw >= m->fw_min) || !(fw <= m->fw_max)) {
+        return MGW_ERR_FREQ;
+    }
+    m->fw_pending = fw;
+    m->q_pending = mgw_mode_ma_order(m, fw);
+    return MGW_OK;
+}
+
+int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending,
+                    mgw_estimate *out)
 {
     uint32_t status = m->carry, st;
     int action = MGW_ACT_NONE;
@@ -192,7 +203,7 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *o
     }
     st = mgw_ar2_update(&m->est, y);
     status |= st;
-    if (m->pending) {
+    if (m->pending && has_pending) {
         if (!isfinite(y_pending) || MGW_FABS(y_pending) > MGW_HUGE) {
             mgw_mode_cancel_retune(m);
             status |= MGW_ST_BAD_INPUT;

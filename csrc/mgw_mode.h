@@ -10,8 +10,10 @@
  * and the statistics carry on (the paper's parallel-filter fix of the bound spikes).
  *
  * Calling sequence per decimated instant: mgw_mode_update(). When it returns MGW_ACT_START,
- * start a filter at mode.fw_pending and pass its outputs as @c y_pending from the next call on;
- * when it returns MGW_ACT_SWAP, the pending filter is the active one.
+ * start a filter at mode.fw_pending and pass its outputs as @c y_pending (with
+ * @c has_pending set) from the instant it produces them on; when it returns MGW_ACT_SWAP, the
+ * pending filter is the active one. Behind a bus the new filter starts later than the request
+ * (when the accelerator applies it): until then, call with @c has_pending = 0.
  */
 #ifndef MGW_MODE_H
 #define MGW_MODE_H
@@ -98,11 +100,22 @@ uint32_t mgw_mode_ma_order(const mgw_mode *m, mgw_real fw);
  * @brief Feed one decimated filter output.
  * @param m mode
  * @param y output of the active filter
- * @param y_pending output of the pending filter (ignored unless a retune is in progress)
+ * @param y_pending output of the pending filter at the same instant
+ * @param has_pending nonzero when @p y_pending is given (only during a retune)
  * @param out estimate (out; index is left to the caller)
  * @return MGW_ACT_NONE, MGW_ACT_START or MGW_ACT_SWAP
  */
-int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *out);
+int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending,
+                    mgw_estimate *out);
+
+/**
+ * @brief Change the centre frequency of a requested retune before its filter has started
+ *        (e.g. to the value the bus can carry).
+ * @param m mode
+ * @param fw new centre frequency, Hz
+ * @return MGW_OK, or MGW_ERR_FREQ if no retune is waiting to start or fw is outside the range
+ */
+int mgw_mode_retarget(mgw_mode *m, mgw_real fw);
 
 /** @brief Abandon a retune in progress (e.g. the pending filter could not be started). */
 void mgw_mode_cancel_retune(mgw_mode *m);

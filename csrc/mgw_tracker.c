@@ -59,7 +59,7 @@ size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_esti
         if (t->pending) {
             yp = mgw_wavelet_apply(&t->filt[1u - t->active], &t->ring);
         }
-        action = mgw_mode_update(&t->mode, y, yp, &out[k]);
+        action = mgw_mode_update(&t->mode, y, yp, t->pending, &out[k]);
         out[k].index = t->index - 1u;
         ++k;
         if (action == MGW_ACT_START) {

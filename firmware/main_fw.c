@@ -8,6 +8,8 @@
 #include "run_vectors.h"
 #include "semihost.h"
 
+#include <stddef.h>
+
 static void emit(const char *line)
 {
     semihost_write0(line);

@@ -7,8 +7,8 @@ Writes two files into ``--out`` (default ``build``):
                     (interface: ``vectors.h``);
 ``vectors.npz``     the same samples and settings for the host-side comparison (``compare.py``).
 
-The scenario is ``rig-step``: a 1-DOF rig whose natural frequency steps 10 -> 12 Hz, so that the
-tracker retunes its wavelet filter. Both estimators run over the same samples. The run is short
+The scenario is ``rig-step``: a 1-DOF rig whose natural frequency steps 10 -> 12 Hz at 12 s, so
+that the tracker retunes its wavelet filter. Both estimators run over the same samples. The run is short
 (30 s at 1 kHz, 120 kB of float32) so that the image stays small and QEMU finishes in seconds.
 """
 
@@ -30,7 +30,8 @@ from gateway.config import ESTIMATORS, TrackerConfig  # noqa: E402
 #: The simulated measurement (arguments of ``simulate``).
 SCENARIO = dict(name="rig-step", fs=1000.0, duration=30.0, seed=7, t_step=12.0)
 
-#: One tracker run per case over the same samples: TrackerConfig fields besides fs.
+#: One tracker run per case over the same samples: TrackerConfig fields besides fs. A 3 s memory
+#: (warm-up about 1 s) leaves 11 s of steady tracking before the step and 18 s after it.
 CASES = {
     "riv": dict(f0=10.0, memory=3.0, estimator="riv"),
     "ls": dict(f0=10.0, memory=3.0, estimator="ls"),

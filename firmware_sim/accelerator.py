@@ -31,15 +31,12 @@ of the gateway. After ``ahead_timeout`` seconds without enough progress it count
 takes the missing results as lost and carries on, so a gateway that never answers slows the
 node down but cannot hang it. The default (``None``) sends as fast as the bus takes.
 
-Run ``python -m firmware_sim.accelerator --help`` for a stand-alone node, e.g. behind a
-simulated SLCAN adapter (``--slcan``) for a gateway in another process.
+``modal-gateway emulate`` runs it stand-alone, on a bus or behind an emulated SLCAN adapter.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import threading
 import time
 from collections.abc import Iterable, Iterator, Sequence
@@ -154,9 +151,9 @@ class ModeChannel:
         self.remaining = 0  # decimated instants the pending filter still runs in parallel
 
     def next_instant(self, index: int) -> int:
-        """First decimated instant at or after input index ``index``."""
+        """First decimated instant t >= ``index``: the instants are t = k D - 1, k >= 1."""
         d = self.decimation
-        return (index // d) * d + d - 1 if index % d else index + d - 1
+        return -(-(index + 1) // d) * d - 1
 
     def start(self, new: MorletFilter, instants: int) -> None:
         """Run ``new`` in parallel for ``instants`` decimated instants, then alone."""
@@ -202,7 +199,7 @@ class Accelerator:
         self.fs = float(fs)
         self.estimator = estimator
         self.max_taps = max_taps
-        self.channels = []
+        self.channels: list[ModeChannel] = []
         for mode, f0 in enumerate(modes):
             problem = self._design_problem(f0, cycles)
             if problem:
@@ -280,6 +277,8 @@ class Accelerator:
 # ----------------------------------------------------------------------------- CAN node
 def signal_blocks(signal, block_size: int) -> Iterator[np.ndarray]:
     """Consecutive blocks of ``block_size`` samples of a 1-D signal (the last may be short)."""
+    if block_size < 1:
+        raise UsageError(f"block size must be at least 1 sample, got {block_size!r}")
     signal = np.asarray(signal, dtype=np.float64).reshape(-1)
     for start in range(0, len(signal), block_size):
         yield signal[start : start + block_size]
@@ -312,6 +311,8 @@ class AcceleratorNode:
     ``ahead_timeout``: flow control, see the module docstring. Heartbeat_ACCEL goes out
     every fs / ``heartbeat_hz`` input samples, and with EndOfStream=1 at the end.
     """
+
+    MAX_FRAMES_PER_SERVICE = 1000  # frames handled per look at the bus, then the node moves on
 
     def __init__(self, bus: can.BusABC, accelerator: Accelerator,
                  source: Optional[Iterable] = None, realtime: bool = False, fd: bool = False,
@@ -354,7 +355,7 @@ class AcceleratorNode:
             self._service_bus(0.0)
             self._wait_for_gateway()
         self._flush_fd()
-        self._send(self.encoder.status("ACCEL", self.encoder.frames_sent,
+        self.bus.send(self.encoder.status("ACCEL", self.encoder.frames_sent,
                                        self.decoder.error_count(), end_of_stream=True))
         return self.stats
 
@@ -369,8 +370,12 @@ class AcceleratorNode:
                 return
             yield block
             if self.realtime:
-                due = start + self.accelerator.index / self.accelerator.fs
-                self._stop.wait(max(0.0, due - time.monotonic()))
+                self._serve_until(start + self.accelerator.index / self.accelerator.fs)
+
+    def _serve_until(self, due: float) -> None:
+        """Serve the bus until the monotonic time ``due`` (real-time pacing)."""
+        while not self._stop.is_set() and (left := due - time.monotonic()) > 0:
+            self._service_bus(left)
 
     def _daq_blocks(self) -> Iterator[np.ndarray]:
         """Raw samples received from the DAQ, in blocks of what has arrived."""
@@ -399,11 +404,16 @@ class AcceleratorNode:
 
     # -- bus
     def _service_bus(self, timeout: float) -> None:
-        """Handle every frame received so far (waiting up to ``timeout`` for the first)."""
-        msg = self.bus.recv(timeout)
-        while msg is not None:
+        """Handle the frames received so far, up to MAX_FRAMES_PER_SERVICE.
+
+        Waits up to ``timeout`` s for the first one.
+        """
+        for _ in range(self.MAX_FRAMES_PER_SERVICE):
+            msg = self.bus.recv(timeout)
+            if msg is None:
+                return
             self._dispatch(msg)
-            msg = self.bus.recv(0.0)
+            timeout = 0.0
 
     def _dispatch(self, msg: can.Message) -> None:
         frame = self.decoder.decode(msg)
@@ -427,15 +437,12 @@ class AcceleratorNode:
                                               float(signals["Cycles"]), request_id)
             status = AckStatus.APPLIED
             self.stats.tunes_applied += 1
-        except TuneRejected as exc:
+        except TuneRejected as exc:  # EffectiveIndex: where it would have applied
             status = exc.status
             known = mode < len(self.accelerator.channels)
             effective = self.accelerator.next_instant(mode) if known else self.accelerator.index
             self.stats.tunes_rejected += 1
-        self._send(self.encoder.tune_ack(mode, request_id, effective, status))
-
-    def _send(self, msg: can.Message) -> None:
-        self.bus.send(msg)
+        self.bus.send(self.encoder.tune_ack(mode, request_id, effective, status))
 
     # -- output
     def _process(self, block: np.ndarray) -> None:
@@ -447,7 +454,7 @@ class AcceleratorNode:
             if self.fd:
                 self._buffer_fd(event)
             else:
-                self._send(self.encoder.filtered_sample(event.mode, event.index, event.value,
+                self.bus.send(self.encoder.filtered_sample(event.mode, event.index, event.value,
                                                         event.tune_id, event.pending))
         if self.fd:  # a finished transition: send the new filter's last parallel outputs
             for mode, channel in enumerate(self.accelerator.channels):
@@ -455,7 +462,7 @@ class AcceleratorNode:
                     self._send_fd((mode, True))
         self.stats.samples = self.accelerator.index
         if self.accelerator.index >= self._next_heartbeat:
-            self._send(self.encoder.status("ACCEL", self.encoder.frames_sent,
+            self.bus.send(self.encoder.status("ACCEL", self.encoder.frames_sent,
                                            self.decoder.error_count()))
             period = self.heartbeat_period
             self._next_heartbeat = (self.accelerator.index // period + 1) * period
@@ -479,7 +486,7 @@ class AcceleratorNode:
         buffer = self._fd_buffers.get(key)
         if buffer:
             first = buffer[0]
-            self._send(self.encoder.filtered_samples_fd(
+            self.bus.send(self.encoder.filtered_samples_fd(
                 first.mode, first.index, [e.value for e in buffer], first.tune_id,
                 self.accelerator.decimation(first.mode), first.pending))
             buffer.clear()
@@ -508,88 +515,3 @@ class AcceleratorNode:
                                       for s, r in zip(self._sent_instants, self._results_seen)]
                 return
             self._service_bus(0.01)
-
-
-# ----------------------------------------------------------------------------- command line
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m firmware_sim.accelerator",
-        description="Run the emulated wavelet accelerator as a CAN node.")
-    parser.add_argument("--mode", type=float, action="append", required=True,
-                        help="start-up centre frequency of a mode, Hz (repeat per mode)")
-    parser.add_argument("--fs", type=float, default=1000.0, help="input sampling rate, Hz")
-    parser.add_argument("--cycles", type=float, default=3.0)
-    parser.add_argument("--samples-per-period", type=float, default=8.0)
-    parser.add_argument("--estimator", choices=ESTIMATORS, default="riv")
-    src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", help="simulate this plant (firmware_sim.plants)")
-    src.add_argument("--file", help="read the raw signal from a CSV or .npy file")
-    src.add_argument("--from-bus", action="store_true", help="filter the DAQ's RawSample frames")
-    parser.add_argument("--duration", type=float, help="scenario duration, s")
-    parser.add_argument("--seed", type=int, default=0, help="scenario seed")
-    parser.add_argument("--block", type=int, default=10, help="input samples per block")
-    bus = parser.add_mutually_exclusive_group()
-    bus.add_argument("--slcan", action="store_true",
-                     help="sit behind an emulated SLCAN adapter; prints 'PORT <pty>' and "
-                          "waits for the gateway to open the channel")
-    bus.add_argument("--interface", default="virtual", help="python-can interface")
-    parser.add_argument("--channel", default="modal-gateway", help="python-can channel")
-    parser.add_argument("--open-timeout", type=float, default=30.0,
-                        help="--slcan: seconds to wait for the gateway to open the channel")
-    parser.add_argument("--realtime", action="store_true", help="pace the input at fs")
-    parser.add_argument("--fd", action="store_true", help="send FilteredSampleFD frames")
-    parser.add_argument("--max-ahead", type=int, help="flow control window, decimated instants")
-    return parser
-
-
-def _source(args) -> Optional[Iterator[np.ndarray]]:
-    if args.from_bus:
-        return None
-    if args.scenario:
-        from firmware_sim.plants import simulate
-
-        signal = simulate(args.scenario, fs=args.fs, duration=args.duration, seed=args.seed).signal
-    else:
-        from gateway.signal_io import read_signal
-
-        signal = read_signal(args.file)
-    return signal_blocks(signal, args.block)
-
-
-def main(argv: Optional[list[str]] = None) -> int:
-    """Command line entry point; returns the exit status."""
-    args = _parser().parse_args(argv)
-    try:
-        accelerator = Accelerator(args.fs, args.mode, args.cycles, args.samples_per_period,
-                                  args.estimator)
-        source = _source(args)
-        if not args.slcan:
-            with can.Bus(interface=args.interface, channel=args.channel) as bus:
-                AcceleratorNode(bus, accelerator, source, args.realtime, args.fd,
-                                args.max_ahead).run()
-            return 0
-        return _run_behind_slcan(args, accelerator, source)
-    except UsageError as exc:
-        print(f"accelerator: error: {exc}", file=sys.stderr)
-        return 2
-
-
-def _run_behind_slcan(args, accelerator: Accelerator, source) -> int:
-    from firmware_sim.slcan_device import SlcanDevice
-
-    channel = "accelerator-slcan"  # private to this process
-    with can.Bus(interface="virtual", channel=channel) as adapter_side, \
-            can.Bus(interface="virtual", channel=channel) as node_side, \
-            SlcanDevice(adapter_side) as device:
-        print(f"PORT {device.port_name}", flush=True)
-        if not device.wait_opened(args.open_timeout):
-            print("accelerator: error: nobody opened the SLCAN channel", file=sys.stderr)
-            return 1
-        AcceleratorNode(node_side, accelerator, source, args.realtime, args.fd,
-                        args.max_ahead).run()
-        device.wait_closed(args.open_timeout)  # until the gateway has read everything
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

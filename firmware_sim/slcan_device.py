@@ -25,9 +25,13 @@ device answers CR for OK and BEL for an error):
 Empty lines (python-can sends one for "no FD data bit rate") are answered OK; anything
 else is answered BEL. Frames from the bus are forwarded to the host only while the
 channel is open. When the host closes the pty (or dies) the device closes the channel and
-waits for the next open, so a gateway can disconnect and reconnect. A host that stops
-reading for ``write_timeout`` s loses frames (the overrun flag is set), as with a real
-adapter.
+waits for the next open, so a gateway can disconnect and reconnect.
+
+Three threads: one reads and executes the host's commands (it never blocks on the host,
+so a host that writes without reading cannot deadlock the bridge), one moves bus frames
+into a FIFO of ``fifo_frames`` lines, one writes the FIFO and the command answers to the
+pty. When the FIFO stays full for ``write_timeout`` s (the host has stopped reading),
+frames are dropped and the overrun flag is set, as with a real adapter.
 """
 
 from __future__ import annotations
@@ -35,9 +39,11 @@ from __future__ import annotations
 import errno
 import os
 import select
+import string
 import threading
 import time
 import tty
+from collections import deque
 from typing import Optional
 
 import can
@@ -56,12 +62,25 @@ _FRAME_COMMANDS = {  # command -> (id digits, remote, FD, bit-rate switch)
 }
 
 
+def _hex_text(text: str) -> str:
+    """``text`` if it is only hex digits (possibly none), else ValueError."""
+    if text.strip(string.hexdigits):
+        raise ValueError(f"not hex digits: {text!r}")
+    return text
+
+
+def _hex(text: str) -> int:
+    return int(_hex_text(text), 16)
+
+
 def parse_frame(line: str) -> can.Message:
-    """The frame of an SLCAN transmit command; ValueError if it is malformed."""
+    """The frame of an SLCAN transmit command (``t``, ``T``, ``r``, ...); ValueError if malformed."""
     digits, remote, fd, brs = _FRAME_COMMANDS[line[0]]
-    ident = int(line[1 : 1 + digits], 16)
-    code = int(line[1 + digits], 16)
-    if len(line) < 2 + digits or ident > (0x7FF if digits == 3 else 0x1FFFFFFF):
+    if len(line) < 2 + digits:
+        raise ValueError("line too short")
+    ident = _hex(line[1 : 1 + digits])
+    code = _hex(line[1 + digits])
+    if ident > (0x7FF if digits == 3 else 0x1FFFFFFF):
         raise ValueError("bad identifier")
     if code > (15 if fd else 8):
         raise ValueError("bad DLC")
@@ -71,7 +90,7 @@ def parse_frame(line: str) -> can.Message:
         raise ValueError("data length does not match the DLC")
     return can.Message(arbitration_id=ident, is_extended_id=digits == 8, is_remote_frame=remote,
                        is_fd=fd, bitrate_switch=brs, dlc=length,
-                       data=None if remote else bytes.fromhex(payload))
+                       data=None if remote else bytes.fromhex(_hex_text(payload)))
 
 
 def format_frame(msg: can.Message) -> str:
@@ -83,20 +102,67 @@ def format_frame(msg: can.Message) -> str:
     data = bytes(msg.data)
     if msg.is_fd:
         letter = "b" if msg.bitrate_switch else "d"
-        return (letter.upper() if ext else letter) + ident + f"{len2dlc(len(data)):X}" + data.hex().upper()
-    return ("T" if ext else "t") + ident + f"{len(data):d}" + data.hex().upper()
+        head = (letter.upper() if ext else letter) + ident + f"{len2dlc(len(data)):X}"
+    else:
+        head = ("T" if ext else "t") + ident + f"{len(data):d}"
+    return head + data.hex().upper()
+
+
+class Outbox:
+    """Lines waiting for the host: command answers (never refused) and a bounded frame FIFO."""
+
+    def __init__(self, fifo_frames: int):
+        self.fifo_frames = fifo_frames
+        self._answers: deque[bytes] = deque()
+        self._frames: deque[bytes] = deque()
+        self._cond = threading.Condition()
+
+    def put_answer(self, line: bytes) -> None:
+        with self._cond:
+            self._answers.append(line)
+            self._cond.notify_all()
+
+    def put_frame(self, line: bytes, timeout: float) -> bool:
+        """Queue a frame, waiting up to ``timeout`` s for room; False if it was dropped."""
+        with self._cond:
+            if not self._cond.wait_for(lambda: len(self._frames) < self.fifo_frames, timeout):
+                return False
+            self._frames.append(line)
+            self._cond.notify_all()
+            return True
+
+    def get(self, timeout: float) -> Optional[bytes]:
+        """The next line, answers first; None if nothing came within ``timeout`` s."""
+        with self._cond:
+            if not self._cond.wait_for(lambda: self._answers or self._frames, timeout):
+                return None
+            line = (self._answers or self._frames).popleft()
+            self._cond.notify_all()
+            return line
+
+    def drop_frames(self) -> None:
+        with self._cond:
+            self._frames.clear()
+            self._cond.notify_all()
+
+    def clear(self) -> None:
+        with self._cond:
+            self._answers.clear()
+            self._frames.clear()
+            self._cond.notify_all()
 
 
 class SlcanDevice:
     """An SLCAN adapter on a pty, bridged to ``bus``; use :meth:`start` / :meth:`stop`.
 
-    Also a context manager (starts on entry, stops on exit).
+    Also a context manager (starts on entry, stops on exit). Stop it before shutting the
+    bus down.
     """
 
     POLL_S = 0.05  # how often the threads look at the stop request
 
     def __init__(self, bus: can.BusABC, version: str = "1013", serial_number: str = "MGW1",
-                 write_timeout: float = 2.0):
+                 fifo_frames: int = 1024, write_timeout: float = 2.0):
         self.bus = bus
         self.version = version
         self.serial_number = serial_number
@@ -114,7 +180,7 @@ class SlcanDevice:
         self.timestamps = False
         self._flags = 0
         self._line = bytearray()
-        self._write_lock = threading.Lock()
+        self._outbox = Outbox(fifo_frames)
         self._state = threading.Condition()
         self._open = False
         self._stopping = threading.Event()
@@ -126,9 +192,9 @@ class SlcanDevice:
         return self._open
 
     def start(self) -> "SlcanDevice":
-        """Start bridging (one thread per direction)."""
-        self._threads = [threading.Thread(target=self._from_host, daemon=True),
-                         threading.Thread(target=self._to_host, daemon=True)]
+        """Start bridging."""
+        self._threads = [threading.Thread(target=target, daemon=True)
+                         for target in (self._from_host, self._from_bus, self._to_host)]
         for thread in self._threads:
             thread.start()
         return self
@@ -164,8 +230,7 @@ class SlcanDevice:
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         while not self._stopping.is_set():
-            events = poller.poll(self.POLL_S * 1000)
-            if not events:
+            if not poller.poll(self.POLL_S * 1000):
                 continue
             try:
                 data = os.read(self._master, 4096)
@@ -180,15 +245,16 @@ class SlcanDevice:
             self._receive(data)
 
     def _hang_up(self) -> None:
-        """The host closed the pty: drop its half line and close the channel."""
+        """The host closed the pty: forget its half line and answers; close the channel."""
         self._line.clear()
         self._set_open(False)
+        self._outbox.clear()
 
     def _receive(self, data: bytes) -> None:
         for byte in data:
             if byte == OK[0]:
                 line, self._line = self._line.decode("ascii", "replace"), bytearray()
-                self._write(self._command(line))
+                self._outbox.put_answer(self._command(line))
             else:
                 self._line.append(byte)
 
@@ -199,10 +265,11 @@ class SlcanDevice:
         head, arg = line[0], line[1:]
         if head in _FRAME_COMMANDS:
             return self._transmit(line)
-        if head in "VN":
+        if head in "VN" and not arg:
             return (head + (self.version if head == "V" else self.serial_number)).encode() + OK
-        if head == "F":
-            flags, self._flags = self._flags, 0
+        if head == "F" and not arg:
+            with self._state:
+                flags, self._flags = self._flags, 0
             return f"F{flags:02X}".encode() + OK
         if head == "C" and not arg:
             self._set_open(False)
@@ -214,7 +281,7 @@ class SlcanDevice:
             self._set_open(True)
         elif head == "S" and arg in BITRATES:
             self.bitrate = BITRATES[arg]
-        elif head == "s" and len(arg) == 4 and all(c in "0123456789abcdefABCDEF" for c in arg):
+        elif head == "s" and len(arg) == 4 and not arg.strip(string.hexdigits):
             self.bitrate = None
         elif head == "Y" and arg in DATA_BITRATES:
             self.data_bitrate = DATA_BITRATES[arg]
@@ -229,21 +296,20 @@ class SlcanDevice:
             return ERROR
         try:
             msg = parse_frame(line)
-        except (ValueError, IndexError):
-            return ERROR
-        try:
             self.bus.send(msg)
-        except can.CanError:
+        except (ValueError, can.CanError):
             return ERROR
         return (b"Z" if msg.is_extended_id else b"z") + OK
 
     def _set_open(self, is_open: bool) -> None:
         with self._state:
+            if not is_open:
+                self._outbox.drop_frames()  # not for the next session
             self._open = is_open
             self._state.notify_all()
 
     # -- device -> host
-    def _to_host(self) -> None:
+    def _from_bus(self) -> None:
         while not self._stopping.is_set():
             msg = self.bus.recv(self.POLL_S)
             if msg is None or msg.is_error_frame or not self._open:
@@ -251,32 +317,25 @@ class SlcanDevice:
             line = format_frame(msg)
             if self.timestamps:
                 line += f"{int(time.monotonic() * 1000) % 60000:04X}"
-            if not self._write(line.encode() + OK, self.write_timeout):
-                self._flags |= FLAG_DATA_OVERRUN
+            if not self._outbox.put_frame(line.encode() + OK, self.write_timeout):
+                with self._state:
+                    self._flags |= FLAG_DATA_OVERRUN
 
-    def _write(self, data: bytes, timeout: Optional[float] = None) -> bool:
-        """Write one whole line to the host; False if nothing could be written in time.
+    def _to_host(self) -> None:
+        while not self._stopping.is_set():
+            line = self._outbox.get(self.POLL_S)
+            if line is not None:
+                self._write(line)
 
-        ``timeout`` (None: no limit) bounds the wait for the first byte; once a line is
-        started it is finished, so the host never sees half a line.
-        """
-        with self._write_lock:
-            deadline = None if timeout is None else time.monotonic() + timeout
-            view = memoryview(data)
-            while view:
-                try:
-                    view = view[os.write(self._master, view):]
-                    deadline = None
-                    continue
-                except BlockingIOError:
-                    pass
-                except OSError as exc:  # the host hung up while we wrote
-                    if exc.errno != errno.EIO:
-                        raise
-                    return False
-                if self._stopping.is_set():
-                    return False
-                if deadline is not None and time.monotonic() >= deadline:
-                    return False
+    def _write(self, data: bytes) -> None:
+        """Write one whole line to the pty, unless the host hangs up or the device stops."""
+        view = memoryview(data)
+        while view and not self._stopping.is_set():
+            try:
+                view = view[os.write(self._master, view):]
+            except BlockingIOError:
                 select.select([], [self._master], [], self.POLL_S)
-            return True
+            except OSError as exc:  # EIO: the host hung up
+                if exc.errno != errno.EIO:
+                    raise
+                return

@@ -74,6 +74,8 @@ typedef struct {
     mgw_ar2 est;
     int pending;
     mgw_real fw_pending;
+    uint32_t q_pending;
+    uint32_t pcount;
     uint32_t retunes;
     ...;
 } mgw_mode;
@@ -90,7 +92,9 @@ typedef struct {
 void mgw_mode_config_default(mgw_mode_config *cfg, mgw_real fs, mgw_real f0);
 int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg);
 uint32_t mgw_mode_ma_order(const mgw_mode *m, mgw_real fw);
-int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, mgw_estimate *out);
+int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending,
+                    mgw_estimate *out);
+int mgw_mode_retarget(mgw_mode *m, mgw_real fw);
 void mgw_mode_cancel_retune(mgw_mode *m);
 void mgw_mode_flag(mgw_mode *m, uint32_t bits);
 

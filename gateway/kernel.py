@@ -167,9 +167,30 @@ class ModeEstimator:
     def flag(self, bits: int) -> None:
         self._lib.mgw_mode_flag(self._state, bits)
 
-    def update(self, y: float, y_pending: float = 0.0) -> tuple[int, tuple]:
-        """One decimated output; returns (action, estimate tuple without index)."""
-        action = self._lib.mgw_mode_update(self._state, y, y_pending, self._est)
+    @property
+    def pending_outputs_needed(self) -> int:
+        """Outputs of the pending filter still needed before the swap (0 when none pending)."""
+        if not self._state.pending:
+            return 0
+        need = 2 if self.config.estimator == "ls" else int(self._state.q_pending) + 3
+        return need - int(self._state.pcount)
+
+    @property
+    def retunes(self) -> int:
+        return int(self._state.retunes)
+
+    def retarget(self, fw: float) -> None:
+        """Move a requested retune that has not started yet to ``fw``."""
+        _check(self._lib.mgw_mode_retarget(self._state, fw))
+
+    def update(self, y: float, y_pending: float | None = None) -> tuple[int, tuple]:
+        """One decimated output (and the pending filter's, during a retune).
+
+        Returns (action, (freq_hz, damping, freq_sigma_hz, damping_sigma, wavelet_freq_hz, status)).
+        """
+        has = y_pending is not None
+        action = self._lib.mgw_mode_update(self._state, y, y_pending if has else 0.0, 1 if has else 0,
+                                           self._est)
         e = self._est
         return int(action), (
             float(e.freq_hz),

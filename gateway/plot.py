@@ -43,6 +43,10 @@ def plot_results(rows: np.ndarray, path: str, truth: Truth | None = None, title:
             ax_f.plot(truth.time_s, truth.freq_hz[:, k], color="k", lw=1.0, label="truth")
             ax_z.plot(truth.time_s, truth.damping[:, k] * 100, color="k", lw=1.0, label="truth")
         if np.any(ok):
+            # Scale to the estimates, not to the wide bounds of the first seconds.
+            lo, hi = np.nanpercentile(np.concatenate([f, r["wavelet_freq_hz"]]), [0.5, 99.5])
+            pad = max(0.05 * hi, 0.3 * (hi - lo))
+            ax_f.set_ylim(lo - pad, hi + pad)
             lo, hi = np.nanpercentile(z, [1, 99])
             pad = max(0.5, 0.3 * (hi - lo))
             ax_z.set_ylim(lo - pad, hi + pad)
@@ -56,7 +60,7 @@ def plot_results(rows: np.ndarray, path: str, truth: Truth | None = None, title:
         ax_f.legend(loc="best", fontsize=8)
         ax_z.legend(loc="best", fontsize=8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=10, wrap=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -35,6 +35,8 @@ WARMUP_FRACTION = 0.25
 JACOBIAN_STEP = 6e-6
 SINGULAR_EPS = 1e-10
 TINY = 1e-200
+SILENCE_RATIO = 1e-4
+FAST_MEMORY_FACTOR = 8.0
 HUGE = 1e60
 
 ST = STATUS_BITS
@@ -96,6 +98,7 @@ class AR2:
 
     def __init__(self, method: int, lam: float, q: int, theta0):
         self.method, self.lam, self.q = method, lam, q
+        self.fast_lam = math.exp(math.log(lam) * FAST_MEMORY_FACTOR)
         self.hist: list[float] = []  # previous samples, oldest first
         self.theta = [float(theta0[0]), float(theta0[1])]
         self.cov = [0.0, 0.0, 0.0]  # (11, 12, 22)
@@ -107,6 +110,7 @@ class AR2:
         self.g0 = [0.0, 0.0, 0.0]  # sum w s s^T (11, 12, 22), s = z e
         self.g1 = [0.0, 0.0, 0.0, 0.0]  # sum w s u^T, u = sum of the q previous scores
         self.yy = self.ee = self.w1 = self.w2 = 0.0
+        self.fast = 0.0  # short-term power of y (memory / FAST_MEMORY_FACTOR)
         self.scores: list[tuple[float, float]] = []
         self.updates = 0
 
@@ -135,6 +139,7 @@ class AR2:
         r[0] = lam * r[0] + z[0] * y
         r[1] = lam * r[1] + z[1] * y
         self.yy = lam * self.yy + y * y
+        self.fast = self.fast_lam * self.fast + (1.0 - self.fast_lam) * (y * y)
         self.w1 = lam * self.w1 + 1.0
         self.w2 = lam * lam * self.w2 + 1.0
         self.updates += 1
@@ -149,6 +154,9 @@ class AR2:
             return ST["no_excitation"]
 
         status = 0
+        # Excitation stopped: the sums only decay, theta would be a stale one reported as new.
+        if self.fast < SILENCE_RATIO * (self.yy / self.w1):
+            status |= ST["no_excitation"]
         det = R[0] * R[3] - R[1] * R[2]
         norm = R[0] * R[0] + R[1] * R[1] + R[2] * R[2] + R[3] * R[3]
         inv = [0.0, 0.0, 0.0, 0.0]
@@ -291,8 +299,15 @@ class Mode:
             return (*self.last, self.fw, status | ST["held"])
         return (self.fw, 0.0, self.fw, 1.0, self.fw, status | ST["held"])
 
-    def update(self, y: float, y_pending: float = 0.0):
-        """One decimated filter output -> (action, (f, zeta, sf, sz, fw, status))."""
+    def retarget(self, fw: float) -> None:
+        """Move a requested retune whose filter has not started yet to ``fw``."""
+        if not (self.pending and not self.phist and self.fw_min <= fw <= self.fw_max):
+            raise ValueError("no retune waiting to start, or fw out of range")
+        self.fw_pending, self.q_pending = fw, self.ma_order(fw)
+
+    def update(self, y: float, y_pending: float | None = None):
+        """One decimated filter output (and the pending filter's, when given) ->
+        (action, (f, zeta, sf, sz, fw, status))."""
         status, self.carry = self.carry, 0
         self.since_retune += 1
         if not (math.isfinite(y) and abs(y) <= HUGE):
@@ -300,7 +315,7 @@ class Mode:
         st = self.est.update(y)
         status |= st
         action = 0
-        if self.pending:
+        if self.pending and y_pending is not None:
             if not (math.isfinite(y_pending) and abs(y_pending) <= HUGE):
                 self.pending, self.phist = False, []
                 status |= ST["bad_input"]
@@ -399,7 +414,7 @@ class ReferenceTracker:
             self.phase = 0
             window = stream[: base + i]
             y = fir_output(self.filters[0], window)
-            yp = fir_output(self.filters[1], window) if self.filters[1] is not None else 0.0
+            yp = fir_output(self.filters[1], window) if self.filters[1] is not None else None
             action, est = self.mode.update(y, yp)
             rows.append((self.index + i - 1, *est))
             if action == Mode.START:

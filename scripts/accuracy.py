@@ -145,6 +145,7 @@ def flutter(memory: float, seeds: int, plot_dir: str | None) -> list[dict]:
             freq_rms_pct=100 * np.sqrt(np.mean(((rows["freq_hz"] - f_t) / f_t)[ok] ** 2)),
             freq_max_pct=100 * np.max(np.abs((rows["freq_hz"] - f_t) / f_t)[ok]),
             damping_rms_pp=100 * np.sqrt(np.mean((z - z_t)[ok] ** 2)),
+            damping_rms_near_pp=100 * np.sqrt(np.mean((z - z_t)[ok & (v >= 175.0)] ** 2)),
             damping_coverage=np.mean((np.abs(z - z_t) <= 3 * rows["damping_sigma"])[ok]),
             v_flutter=v_flutter,
             v_cross=v_cross,
@@ -164,8 +165,8 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=8)
     p.add_argument("--duration", type=float, default=400.0, help="stationary record length, s")
     p.add_argument("--memory", type=float, default=60.0, help="memory for the stationary case, s")
-    p.add_argument("--ramp-memory", type=float, default=5.0)
-    p.add_argument("--ramp-cycles", type=float, default=2.0)
+    p.add_argument("--ramp-memory", type=float, default=6.0)
+    p.add_argument("--ramp-cycles", type=float, default=3.0)
     p.add_argument("--flutter-memory", type=float, default=20.0)
     p.add_argument("--plots", default="docs/img", help="where to write the figures ('' for none)")
     args = p.parse_args(argv)
@@ -194,10 +195,12 @@ def main(argv=None) -> int:
               f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} |")
 
     print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory {args.flutter_memory:g} s\n")
-    print("| seed | freq RMS error | freq max error | damping RMS error | truth inside 3-sigma (damping) | damping = 0 at | true flutter speed |")
-    print("|---|---|---|---|---|---|---|")
+    print("| seed | freq RMS error | freq max error | damping RMS error | ... from 175 m/s on "
+          "| truth inside 3-sigma (damping) | damping = 0 at | true flutter speed |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in flutter(args.flutter_memory, max(1, args.seeds // 2), plot_dir):
         print(f"| {r['seed']} | {r['freq_rms_pct']:.2f} % | {r['freq_max_pct']:.2f} % | {r['damping_rms_pp']:.3f} pp | "
+              f"{r['damping_rms_near_pp']:.3f} pp | "
               f"{100 * r['damping_coverage']:.1f} % | {r['v_cross']:.1f} m/s | {r['v_flutter']:.1f} m/s |")
     return 0
 

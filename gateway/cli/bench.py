@@ -2,9 +2,10 @@
 
 All engines see the same simulated 1-DOF response. Reported: input samples per second per
 mode, best of several repeats, and each ratio to the C kernel. padasip's RLS covers only the
-estimator step (it is fed the decimated filter output and its regressors), so its rate is
-counted in input samples (decimated updates times D). ``scipy.signal.lfilter`` filters every
-input sample with the same taps (no decimation, no estimator).
+estimator step (fed the filter output and its regressors); it is shown twice: run on every
+input sample, as a generic pipeline would, and credited with the kernel's decimation (one
+update per D inputs). ``scipy.signal.lfilter`` filters every input sample with the same taps
+(no decimation, no estimator).
 """
 
 from __future__ import annotations
@@ -76,7 +77,11 @@ def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[st
         f = padasip.filters.FilterRLS(n=2, mu=cfg.forgetting, w="zeros")
         f.run(target, regressors)
 
-    rows.append(("padasip FilterRLS", len(target) * d / _best(rls, max(1, repeats // 2)), "RLS step only"))
+    updates_per_s = len(target) / _best(rls, max(1, repeats // 2))
+    rows.append(("padasip FilterRLS", updates_per_s,
+                 "RLS step only, one update per input sample (a generic pipeline)"))
+    rows.append(("padasip FilterRLS, decimated", updates_per_s * d,
+                 f"RLS step only, one update per {d} inputs (as the kernel decimates)"))
 
     rows.append(("scipy.signal.lfilter", n_c / _best(lambda: scipy.signal.lfilter(taps, [1.0], x), repeats),
                  f"same {len(taps)} taps, every sample"))

@@ -60,9 +60,9 @@ def register(sub) -> None:
 class _Progress:
     """A one-line progress report on a terminal (silent otherwise)."""
 
-    def __init__(self, stream=sys.stderr):
-        self.stream = stream
-        self.enabled = stream.isatty()
+    def __init__(self, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = self.stream.isatty()
 
     def __call__(self, done: int, total: int) -> None:
         if self.enabled:

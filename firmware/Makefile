@@ -1,0 +1,226 @@
+# Firmware reuse of the C kernel (csrc/): a freestanding Cortex-M4F test image run under QEMU,
+# compared with the host builds of the same kernel.
+#
+#   make -C firmware all        build the images (build/fw*.elf) and the host check programs
+#   make -C firmware run        run the images under QEMU, compare with the host, print sizes
+#   make -C firmware size       code size and RAM-per-mode table
+#   make -C firmware stack      stack frame of every kernel function
+#   make -C firmware sanitize   host check with ASan + UBSan, double and float
+#   make -C firmware lint       csrc/ warning-clean on host gcc and arm-none-eabi-gcc, cppcheck
+#   make -C firmware callgrind  host instructions per input sample (x86, not M4 cycles)
+#   make -C firmware clean
+#
+# Tools (Debian): gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck valgrind.
+# PY must be a Python with the project installed (default: the repository's .venv).
+
+PY ?= ../.venv/bin/python
+BUILD ?= build
+CSRC := ../csrc
+
+ARM_PREFIX ?= arm-none-eabi-
+ARM_CC := $(ARM_PREFIX)gcc
+ARM_SIZE := $(ARM_PREFIX)size
+ARM_NM := $(ARM_PREFIX)nm
+QEMU ?= qemu-system-arm
+QEMU_TIMEOUT ?= 120
+HOST_CC ?= gcc
+CPPCHECK ?= cppcheck
+VALGRIND ?= valgrind
+
+KERNEL := mgw_wavelet mgw_ar2 mgw_modal mgw_mode mgw_tracker
+KERNEL_SRC := $(KERNEL:%=$(CSRC)/%.c)
+DRIVER := run_vectors report
+FW_ONLY := startup semihost main_fw
+
+# The warnings csrc/ must be clean under, on both compilers.
+WARN := -std=c99 -Wall -Wextra -Wconversion -Wshadow -Wdouble-promotion -Werror
+
+# Cortex-M4F, single-precision FPU, hard-float ABI, no hosted environment assumed.
+# -ffp-contract=off: no fused multiply-add, so every rounding matches the host float build.
+ARM_ARCH := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+ARM_OPT ?= -O2
+ARM_CFLAGS := $(ARM_ARCH) -ffreestanding $(WARN) $(ARM_OPT) -g -ffunction-sections -fdata-sections \
+	-fno-math-errno -ffp-contract=off -DMGW_USE_FLOAT -I$(CSRC) -I. -I$(BUILD) -MMD -MP
+# Own start-up (no crt0); newlib-nano for libm and memset/memcpy; nosys stubs for anything else.
+# (Recursive: the link map is named after the target, $@.)
+ARM_LDFLAGS = $(ARM_ARCH) -nostartfiles --specs=nano.specs --specs=nosys.specs -T mps2_an386.ld \
+	-Wl,--gc-sections -Wl,-Map=$@.map
+# Semihosting output goes to a file chardev (QEMU's own messages stay on stderr).
+QEMU_FLAGS := -M mps2-an386 -cpu cortex-m4 -display none -monitor none -serial none
+QEMU_SEMIHOST = -chardev file,id=semihost,path=$(1) -semihosting-config enable=on,target=native,chardev=semihost
+
+# Host: the flags of the Python extension (gateway/_build.py), plus the same warnings.
+HOST_CFLAGS := $(WARN) -fno-math-errno -I$(CSRC) -I. -I$(BUILD)
+SAN_FLAGS := -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all
+BENCH_FLAGS := -O3 -g
+
+ARM_OBJ := $(BUILD)/arm
+ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) $(DRIVER) $(FW_ONLY) vectors_data)
+KERNEL_OBJS := $(KERNEL:%=$(ARM_OBJ)/%.o)
+HOST_SRCS := $(KERNEL_SRC) $(DRIVER:%=%.c) host_check.c $(BUILD)/vectors_data.c
+HOST_DEPS := $(HOST_SRCS) $(wildcard $(CSRC)/*.h) $(wildcard *.h)
+HOST_BINS := $(BUILD)/host_check_double $(BUILD)/host_check_float
+
+# Diagnostic pair with identical float libm functions on both sides (refmath.c): byte-identical.
+REFMATH_ARM_OBJS := $(ARM_OBJS) $(ARM_OBJ)/refmath.o
+REFMATH_HOST := $(BUILD)/host_check_refmath
+
+# The same image with firmware-sized limits (a quarter of the RAM per mode): same estimates.
+SMALL_LIMITS := -DMGW_MAX_TAPS=1024u -DMGW_MAX_HIST=128u
+SMALL_OBJ := $(BUILD)/arm-small
+SMALL_ARM_OBJS := $(patsubst %,$(SMALL_OBJ)/%.o,$(KERNEL) $(DRIVER)) \
+	$(patsubst %,$(ARM_OBJ)/%.o,$(FW_ONLY) vectors_data)
+
+# RAM per mode (size_table.py): the default limits and a firmware-sized filter.
+PROBES := $(BUILD)/probe/default.o $(BUILD)/probe/taps1024.o $(BUILD)/probe/taps1024_hist128.o
+
+.PHONY: all image run size stack sanitize lint callgrind clean
+.DELETE_ON_ERROR:
+
+all: image $(HOST_BINS)
+
+image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf
+
+# --- test vectors ------------------------------------------------------------------------------
+
+$(BUILD)/vectors_data.c $(BUILD)/vectors.npz &: make_vectors.py
+	@mkdir -p $(BUILD)
+	$(PY) make_vectors.py --out $(BUILD)
+
+# --- firmware image ----------------------------------------------------------------------------
+
+$(ARM_OBJ)/%.o: $(CSRC)/%.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(ARM_OBJ)/%.o: %.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+# The generated vectors live in the build directory.
+$(ARM_OBJ)/vectors_data.o: $(BUILD)/vectors_data.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(BUILD)/fw.elf: $(ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_OBJS) -lm -o $@
+
+$(BUILD)/fw_refmath.elf: $(REFMATH_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(REFMATH_ARM_OBJS) -lm -o $@
+
+$(SMALL_OBJ)/%.o: $(CSRC)/%.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) $(SMALL_LIMITS) -c $< -o $@
+
+$(SMALL_OBJ)/%.o: %.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) $(SMALL_LIMITS) -c $< -o $@
+
+$(BUILD)/fw_small.elf: $(SMALL_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(SMALL_ARM_OBJS) -lm -o $@
+
+# QEMU exits with the image's status: non-zero fails the rule (the partial output is kept).
+$(BUILD)/%.out: $(BUILD)/%.elf
+	timeout $(QEMU_TIMEOUT) $(QEMU) $(QEMU_FLAGS) $(call QEMU_SEMIHOST,$@.part) -kernel $<
+	mv $@.part $@
+
+RUN_OUTPUTS := $(BUILD)/fw.out $(BUILD)/fw_small.out $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
+
+run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz
+	$(PY) compare.py --vectors $(BUILD)/vectors.npz firmware $(BUILD)/fw.out \
+		--identical $(BUILD)/fw_small.out $(BUILD)/fw.out \
+		--identical $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
+	@$(MAKE) --no-print-directory size
+
+# --- sizes -------------------------------------------------------------------------------------
+
+$(BUILD)/probe/default.o: ram_probe.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(BUILD)/probe/taps1024.o: ram_probe.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -DMGW_MAX_TAPS=1024u -c $< -o $@
+
+$(BUILD)/probe/taps1024_hist128.o: ram_probe.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -DMGW_MAX_TAPS=1024u -DMGW_MAX_HIST=128u -c $< -o $@
+
+# The kernel once more at -Os, for the size table only.
+KERNEL_OS_OBJS := $(KERNEL:%=$(BUILD)/arm-Os/%.o)
+$(BUILD)/arm-Os/%.o: $(CSRC)/%.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -Os -c $< -o $@
+
+size: $(BUILD)/fw.elf $(PROBES) $(KERNEL_OBJS) $(KERNEL_OS_OBJS)
+	@$(PY) size_table.py --size $(ARM_SIZE) --nm $(ARM_NM) --image $(BUILD)/fw.elf \
+		--vectors-object $(ARM_OBJ)/vectors_data.o $(foreach p,$(PROBES),--probe $(p)) \
+		--label=$(ARM_OPT) --kernel $(KERNEL_OBJS) --kernel-os $(KERNEL_OS_OBJS)
+
+# Stack frame of every kernel function (GCC -fstack-usage, image flags), largest last.
+stack:
+	@mkdir -p $(BUILD)/stack
+	@for src in $(KERNEL_SRC); do \
+		$(ARM_CC) $(ARM_CFLAGS) -fstack-usage -c $$src -o $(BUILD)/stack/$$(basename $$src .c).o \
+		|| exit 1; done
+	@cat $(BUILD)/stack/*.su | sed 's|.*/||' | sort -t'	' -k2 -n
+
+# --- host check (sanitizers) and host instruction counts --------------------------------------
+
+$(BUILD)/host_check_double: $(HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(SAN_FLAGS) $(filter %.c,$^) -lm -o $@
+
+$(BUILD)/host_check_float: $(HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(SAN_FLAGS) -DMGW_USE_FLOAT $(filter %.c,$^) -lm -o $@
+
+# The host half of the refmath pair needs no sanitizer runtime. -fno-builtin on refmath.c
+# only: (float)exp((double)x) must stay a call of exp.
+$(BUILD)/host/refmath.o: refmath.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(HOST_CFLAGS) -O2 -fno-builtin -c $< -o $@
+
+$(REFMATH_HOST): $(HOST_DEPS) $(BUILD)/host/refmath.o
+	$(HOST_CC) $(HOST_CFLAGS) -O2 -DMGW_USE_FLOAT $(filter %.c %.o,$^) -lm -o $@
+
+$(BUILD)/host_bench_double: $(HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(BENCH_FLAGS) $(filter %.c,$^) -lm -o $@
+
+$(BUILD)/host_bench_float: $(HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(BENCH_FLAGS) -DMGW_USE_FLOAT $(filter %.c,$^) -lm -o $@
+
+$(BUILD)/host_%.out: $(BUILD)/host_check_%
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $< > $@.part
+	mv $@.part $@
+
+sanitize: $(BUILD)/host_double.out $(BUILD)/host_float.out $(BUILD)/vectors.npz
+	$(PY) compare.py --vectors $(BUILD)/vectors.npz host-double $(BUILD)/host_double.out \
+		host-float $(BUILD)/host_float.out
+
+callgrind: $(BUILD)/host_bench_double $(BUILD)/host_bench_float $(BUILD)/vectors.npz
+	$(PY) callgrind_report.py --valgrind $(VALGRIND) --vectors $(BUILD)/vectors.npz \
+		--out $(BUILD) $(BUILD)/host_bench_double $(BUILD)/host_bench_float
+
+# --- csrc/ portability checks ------------------------------------------------------------------
+
+# -Wmaybe-uninitialized depends on the optimiser: check every level a build may use.
+LINT_OPTS := -O0 -O2 -O3 -Os
+
+lint:
+	@mkdir -p $(BUILD)/lint
+	@set -e; for src in $(KERNEL_SRC); do for opt in $(LINT_OPTS); do \
+		obj=$(BUILD)/lint/$$(basename $$src .c)$$opt; \
+		$(HOST_CC) $(WARN) $$opt -c $$src -o $$obj.host.o; \
+		$(HOST_CC) $(WARN) $$opt -DMGW_USE_FLOAT -c $$src -o $$obj.hostf.o; \
+		$(ARM_CC) $(ARM_ARCH) -ffreestanding $(WARN) $$opt -DMGW_USE_FLOAT -c $$src -o $$obj.arm.o; \
+		$(ARM_CC) $(ARM_ARCH) -ffreestanding $(WARN) $$opt -DMGW_USE_FLOAT -DMGW_MAX_TAPS=1024u \
+			-DMGW_MAX_HIST=128u -c $$src -o $$obj.arm-small.o; \
+	done; done
+	$(CPPCHECK) --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 -q $(CSRC)
+	$(CPPCHECK) --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 -q \
+		-DMGW_USE_FLOAT $(CSRC)
+	@echo "lint: csrc/ clean at $(LINT_OPTS): host gcc double and float, arm-none-eabi-gcc float, cppcheck"
+
+clean:
+	rm -rf $(BUILD)
+
+-include $(wildcard $(ARM_OBJ)/*.d $(SMALL_OBJ)/*.d $(BUILD)/arm-Os/*.d $(BUILD)/probe/*.d)

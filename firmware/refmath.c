@@ -1,0 +1,43 @@
+/**
+ * @file refmath.c
+ * @brief Diagnostic only: the float functions of libm that the kernel calls, made identical on
+ *        the target and the host.
+ *
+ * newlib (Cortex-M4F) and glibc (x86-64) implement expf, cosf, logf and atan2f differently;
+ * both are within one ulp, but they round a few percent of the arguments differently. Those
+ * one-ulp differences in the filter taps and the forgetting factor are amplified by the
+ * recursive estimator, so the firmware and the host float build agree only to float precision.
+ *
+ * Linked into both a firmware image and a host build, these definitions take the place of the
+ * library's (static linking on the target, symbol interposition on the host): each result is
+ * the double-precision function rounded once to float, which is the correctly rounded value
+ * except in the vanishingly rare case of a double rounding, on both machines. With them the
+ * two outputs are byte-identical, which shows that the kernel itself (compiler, FPU, ABI,
+ * data layout) reproduces the host results exactly and that libm is the only difference.
+ *
+ * Compile with -fno-builtin (or -ffreestanding) so that the compiler does not turn
+ * (float)exp((double)x) back into a call of expf. sqrtf, fabsf, floorf and ceilf are exact
+ * in every library and are not replaced. Never link this into a production image: the double
+ * functions are software-emulated on an M4F.
+ */
+#include <math.h>
+
+float expf(float x)
+{
+    return (float)exp((double)x);
+}
+
+float cosf(float x)
+{
+    return (float)cos((double)x);
+}
+
+float logf(float x)
+{
+    return (float)log((double)x);
+}
+
+float atan2f(float y, float x)
+{
+    return (float)atan2((double)y, (double)x);
+}

@@ -1,0 +1,97 @@
+"""Code size of the kernel and of the firmware image, and RAM per tracked mode.
+
+Code: ``arm-none-eabi-size`` (Berkeley format, where .text includes read-only data) of each
+kernel object, at the image's optimisation level and at -Os, and of the linked image with and
+without the test vectors. RAM per mode: ``arm-none-eabi-nm -S`` of ram_probe.o objects, whose
+symbols are one ``mgw_tracker`` and one ``mgw_mode`` built with the MGW_MAX_TAPS / MGW_MAX_HIST
+encoded in the object's name (``taps1024_hist128.o``) or with the defaults (``default.o``).
+
+Usage: size_table.py [--size TOOL] [--nm TOOL] --image fw.elf [--vectors-object vectors_data.o]
+                     [--probe OBJ ...] [--label=-O2] --kernel OBJ... [--kernel-os OBJ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+
+DEFAULT_TAPS, DEFAULT_HIST = 4096, 256
+
+
+def berkeley_sizes(tool: str, paths: list[str]) -> dict[str, tuple[int, int, int]]:
+    """file name -> (text, data, bss)."""
+    lines = subprocess.run([tool, "-B", *paths], check=True, capture_output=True, text=True).stdout
+    rows = {}
+    for line in lines.splitlines()[1:]:
+        words = line.split()
+        rows[os.path.basename(words[5])] = (int(words[0]), int(words[1]), int(words[2]))
+    return rows
+
+
+def symbol_sizes(tool: str, path: str) -> dict[str, int]:
+    out = subprocess.run([tool, "-S", path], check=True, capture_output=True, text=True).stdout
+    sizes = {}
+    for line in out.splitlines():
+        words = line.split()
+        if len(words) == 4:
+            sizes[words[3]] = int(words[1], 16)
+    return sizes
+
+
+def probe_limits(path: str) -> tuple[int, int]:
+    name = os.path.basename(path)
+    taps = re.search(r"taps(\d+)", name)
+    hist = re.search(r"hist(\d+)", name)
+    return (int(taps.group(1)) if taps else DEFAULT_TAPS, int(hist.group(1)) if hist else DEFAULT_HIST)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="arm-none-eabi-size")
+    parser.add_argument("--nm", default="arm-none-eabi-nm")
+    parser.add_argument("--image", required=True)
+    parser.add_argument("--vectors-object", help="object of the test vectors linked into the image")
+    parser.add_argument("--probe", action="append", default=[])
+    parser.add_argument("--label", default="-O2", help="optimisation of the --kernel objects")
+    parser.add_argument("--kernel", nargs="+", required=True, help="kernel objects of the image")
+    parser.add_argument("--kernel-os", nargs="*", default=[], help="the same objects built -Os")
+    args = parser.parse_args(argv)
+
+    main_sizes = berkeley_sizes(args.size, args.kernel)
+    os_sizes = berkeley_sizes(args.size, args.kernel_os) if args.kernel_os else {}
+    print("Code size, Cortex-M4F float build (bytes; .text includes read-only data)")
+    head = f"  {'':<24} {'.text ' + args.label:>10} {'.data':>6} {'.bss':>6}"
+    print(head + (f" {'.text -Os':>10}" if os_sizes else ""))
+    totals = [0, 0, 0, 0]
+    for name, (text, data, bss) in main_sizes.items():
+        small = os_sizes.get(name, (0, 0, 0))[0]
+        totals = [totals[0] + text, totals[1] + data, totals[2] + bss, totals[3] + small]
+        print(f"  {name:<24} {text:>10} {data:>6} {bss:>6}" + (f" {small:>10}" if os_sizes else ""))
+    print(f"  {'kernel (5 objects)':<24} {totals[0]:>10} {totals[1]:>6} {totals[2]:>6}"
+          + (f" {totals[3]:>10}" if os_sizes else ""))
+
+    image = berkeley_sizes(args.size, [args.image])[os.path.basename(args.image)]
+    print(f"  {'test image':<24} {image[0]:>10} {image[1]:>6} {image[2]:>6}")
+    if args.vectors_object:
+        vec = berkeley_sizes(args.size, [args.vectors_object])[os.path.basename(args.vectors_object)]
+        print(f"  {'  without test vectors':<24} {image[0] - vec[0]:>10} {image[1]:>6} {image[2]:>6}")
+    print("  image .bss: the driver's one static mgw_tracker; .data: newlib's errno block, libm's")
+    print("  version flag, the fault message; the 16 KiB stack (linker script) is not counted")
+
+    if args.probe:
+        print("RAM per tracked mode, float build (bytes)")
+        print(f"  {'MGW_MAX_TAPS':>12} {'MGW_MAX_HIST':>12} {'mgw_tracker':>12} {'mgw_mode':>9}")
+        for path in args.probe:
+            taps, hist = probe_limits(path)
+            sizes = symbol_sizes(args.nm, path)
+            print(f"  {taps:>12} {hist:>12} {sizes['ram_probe_tracker']:>12} {sizes['ram_probe_mode']:>9}")
+        print("  mgw_tracker: filtering in software (mgw_tracker_process); mgw_mode: estimator only,")
+        print("  the filter runs elsewhere (FPGA) and mgw_mode_update gets its decimated output")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

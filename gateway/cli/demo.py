@@ -1,0 +1,136 @@
+"""``modal-gateway demo``: the whole HIL loop on a simulated structure, in one process.
+
+Plant -> FPGA accelerator emulator (numpy/PyWavelets) -> CAN bus -> gateway node (C kernel)
+-> results CSV, ModalResult frames and a plot. The accelerator runs in a thread and paces
+itself on the gateway's results (one result per decimated instant), so nothing queues up
+and every retune applies at the instant the kernel asked for it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+
+
+from ..config import INVALID_MASK, TrackerConfig
+from ..errors import UsageError
+from ..sinks import CsvSink
+from . import _scenarios
+
+
+def register(sub) -> None:
+    p = sub.add_parser("demo", help="the full HIL loop on a simulated structure (no hardware)",
+                       description=__doc__)
+    p.add_argument("--scenario", default="flutter", choices=sorted(_scenarios.SCENARIOS),
+                   help="simulated structure (default flutter)")
+    p.add_argument("--bus", default=None, metavar="SPEC",
+                   help="bus for both nodes (default virtual:<private name>); e.g. socketcan:vcan0")
+    p.add_argument("--out", default="out/demo", metavar="DIR", help="results.csv and plot.png go here")
+    p.add_argument("--duration", type=float, default=None, help="seconds of simulated signal")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=run)
+
+
+def _live(node) -> None:
+    parts = []
+    for mode in sorted(node.latest):
+        t, (f, z, sf, sz, fw, status) = node.latest[mode]
+        flag = "" if not status & INVALID_MASK else "*"
+        parts.append(f"m{mode} {f:7.3f} Hz {100 * z:6.2f} %{flag}")
+    t = max((v[0] for v in node.latest.values()), default=0.0)
+    line = f"\r  t = {t:6.1f} s  frames {node.stats.frames:7d}  " + "  ".join(parts)
+    sys.stderr.write(line)
+    sys.stderr.flush()
+
+
+def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
+             listener=None):
+    """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
+
+    ``listener``, if given, is called with every frame the gateway receives (for tests that
+    replay the traffic).
+    """
+    from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
+
+    from ..bus import open_bus
+    from ..node import GatewayNode
+
+    bus_accel, bus_gateway = open_bus(spec), open_bus(spec)
+    accel = Accelerator(fs, [c.f0 for c in configs], cycles=configs[0].cycles,
+                        samples_per_period=configs[0].samples_per_period,
+                        estimator=configs[0].estimator)
+    block = min(c.decimation for c in configs)
+    accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
+                                 max_ahead=0, ahead_timeout=2.0)
+    failure: list[BaseException] = []
+
+    def accel_thread():
+        try:
+            accel_node.run()
+        except BaseException as exc:  # reported by the caller's thread
+            failure.append(exc)
+
+    thread = threading.Thread(target=accel_thread, name="accelerator", daemon=True)
+    try:
+        node = GatewayNode(bus_gateway, configs, sink=sink)
+        if listener is not None:
+            handle = node.handle
+
+            def handle_and_listen(msg):
+                listener(msg)
+                handle(msg)
+
+            node.handle = handle_and_listen
+        thread.start()
+        node.run(progress=progress)
+        thread.join(timeout=10.0)
+    finally:
+        accel_node.stop()
+        bus_accel.shutdown()
+        bus_gateway.shutdown()
+    if failure:
+        raise UsageError(f"accelerator node failed: {failure[0]}")
+    return node, accel_node
+
+
+def run(args) -> int:
+    from ..plot import plot_results
+    from ..truth import Truth
+
+    sc, sim, f0s = _scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory) for f0 in f0s]
+    os.makedirs(args.out, exist_ok=True)
+    spec = args.bus or f"virtual:modal-demo-{os.getpid()}"
+    print(f"demo: {sc.about}; {len(sim.signal)} samples at {sim.fs:g} Hz; modes "
+          + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
+    started = time.monotonic()
+    results = os.path.join(args.out, "results.csv")
+    with CsvSink(results) as sink:
+        node, accel_node = run_loop(spec, sim.signal, sim.fs, configs, sink=sink,
+                                    progress=_live if sys.stderr.isatty() else None)
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    elapsed = time.monotonic() - started
+    stats = node.stats
+    rows = node.rows()
+    e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
+    print(f"frames received by the gateway: {stats.frames}; E2E: {e2e}")
+    print(f"accelerator: {accel_node.stats.outputs} filtered outputs, {accel_node.stats.tunes_applied} tunes "
+          f"applied; gateway: {stats.estimates} estimates, {stats.tune_requests} tune requests, "
+          f"{stats.retunes} retunes, {stats.tune_retries} retries; {elapsed:.1f} s")
+    n = len(sim.signal) - 1
+    for mode, k in enumerate(sc.modes):
+        r = rows[rows["mode"] == mode]
+        ok = (r["status"] & INVALID_MASK) == 0
+        last = r[ok][-1] if ok.any() else r[-1]
+        print(f"mode {mode}: f = {last['freq_hz']:.4f} Hz +- {3 * last['freq_sigma_hz']:.4f}  "
+              f"(truth {sim.truth_freq[n, k]:.4f}),  damping = {100 * last['damping']:.3f} % "
+              f"+- {300 * last['damping_sigma']:.3f}  (truth {100 * sim.truth_damping[n, k]:.3f} %)")
+    truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
+    plot = os.path.join(args.out, "plot.png")
+    plot_results(rows, plot, truth=truth, modes_f0=f0s,
+                 title=f"HIL demo: {sc.about}, memory {sc.memory:g} s")
+    print(f"wrote {results} ({len(rows)} rows) and {plot}")
+    return 0

@@ -1,0 +1,56 @@
+"""``modal-gateway run``: the gateway node, the C kernel's per-sample part behind a CAN bus.
+
+Reads the accelerator's filtered samples, estimates frequency and damping with bounds, asks
+the accelerator to retune (retrying a missing acknowledge), publishes ModalResult frames and
+writes the results CSV (the seven columns of ``track``). Exits 0 after the accelerator's
+end of stream and prints the E2E counters.
+"""
+
+from __future__ import annotations
+
+
+from ..errors import UsageError
+from ..sinks import CsvSink
+from .track import add_tracker_options, tracker_configs
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="the gateway node behind a CAN bus", description=__doc__)
+    p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. slcan:/dev/pts/3")
+    p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
+                   help="the accelerator's input sampling rate (default 1000 Hz)")
+    add_tracker_options(p)
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
+    p.add_argument("--idle-timeout", type=float, default=30.0, metavar="SECONDS",
+                   help="give up when the bus is silent this long (default 30 s)")
+    p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import can
+
+    from ..bus import open_bus
+    from ..node import BusSilent, GatewayNode
+
+    configs = tracker_configs(args, args.fs)
+    bus = open_bus(args.bus, bitrate=args.bitrate)
+    try:
+        with CsvSink(args.out) as sink:
+            node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
+                               idle_timeout=args.idle_timeout)
+            try:
+                stats = node.run()
+            except can.CanError as exc:
+                raise UsageError(f"bus {args.bus} failed: {exc}") from None
+            except BusSilent as exc:
+                raise UsageError(f"bus {args.bus}: {exc}; results so far are not written") from None
+    finally:
+        bus.shutdown()
+    e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
+    print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
+          f"{stats.tune_retries} tune retries; E2E: {e2e}")
+    if stats.frame_errors:
+        print("frame errors: " + ", ".join(f"{k} {v}" for k, v in stats.frame_errors.items()))
+    return 0

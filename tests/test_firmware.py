@@ -1,0 +1,101 @@
+"""The kernel built freestanding for a Cortex-M4F reproduces the host results (issue 4).
+
+firmware/Makefile builds the test images with arm-none-eabi-gcc and newlib, QEMU runs them as
+an mps2-an386 board (Cortex-M4 with FPU), and firmware/compare.py compares the printed estimates
+with the Python package's float and double builds of csrc/. Skipped, with the reason, when the
+cross toolchain or QEMU is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi
+qemu-system-arm).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FIRMWARE = os.path.join(ROOT, "firmware")
+sys.path.insert(0, FIRMWARE)
+
+import compare  # noqa: E402  (firmware/compare.py)
+
+APT = "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
+
+
+def missing_tools() -> list[str]:
+    missing = [tool for tool in ("make", "gcc", "arm-none-eabi-gcc", "qemu-system-arm")
+               if shutil.which(tool) is None]
+    if "arm-none-eabi-gcc" not in missing:
+        # The compiler alone is not enough: the image links newlib-nano (libnewlib-arm-none-eabi).
+        found = subprocess.run(["arm-none-eabi-gcc", "-mthumb", "-mcpu=cortex-m4", "-mfloat-abi=hard",
+                                "-mfpu=fpv4-sp-d16", "-print-file-name=libc_nano.a"],
+                               capture_output=True, text=True).stdout.strip()
+        if not os.path.isabs(found):
+            missing.append("newlib for arm-none-eabi")
+    return missing
+
+
+MISSING = missing_tools()
+pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"needs {', '.join(MISSING)} ({APT})")
+
+OUTPUTS = ("fw.out", "fw_small.out", "fw_refmath.out", "host_refmath.out")
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory) -> str:
+    """Build every image and run it under QEMU (a non-zero exit status fails the make)."""
+    out = str(tmp_path_factory.mktemp("firmware"))
+    targets = [os.path.join(out, name) for name in OUTPUTS]
+    run = subprocess.run(["make", "-C", FIRMWARE, "-j2", f"BUILD={out}", f"PY={sys.executable}", *targets],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, f"firmware build or QEMU run failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
+    return out
+
+
+def read(build: str, name: str) -> str:
+    with open(os.path.join(build, name)) as f:
+        return f.read()
+
+
+def test_image_runs_every_case_and_retunes(build):
+    out = compare.parse(read(build, "fw.out"))
+    x, cfgs = compare.load_vectors(os.path.join(build, "vectors.npz"))
+    assert out.failed == 0 and not out.errors
+    assert out.real_bits == 32  # the float build
+    assert out.samples == len(x) and out.checksum == compare.input_checksum(x)
+    assert set(out.cases) == set(cfgs)
+    for name, case in out.cases.items():
+        assert len(case.estimates) == len(x) // case.decimation, name
+        assert case.retunes >= 1, f"{name}: the frequency step did not cause a retune"
+    assert out.sizes["max_taps"] == 4096 and out.sizes["max_hist"] == 256  # the defaults
+
+
+def test_firmware_matches_host_float_and_double(build):
+    stale = compare.stale_extension()
+    assert stale is None, stale
+    x, cfgs = compare.load_vectors(os.path.join(build, "vectors.npz"))
+    results = compare.check_output("firmware", compare.parse(read(build, "fw.out")), x, cfgs)
+    assert {r.reference for r in results} == {"host float", "host double"}
+    failures = [f"{r.case} vs {r.reference}: {'; '.join(r.failures)}" for r in results if not r.ok]
+    assert not failures, "\n".join(failures)
+    for r in results:
+        # Same decisions (warm-up, excitation, retunes) at the same estimate on both machines.
+        assert r.status_mismatches == 0
+        assert r.max_rel["freq_hz"] < 1e-5 and r.max_rel["wavelet_freq_hz"] < 1e-5
+
+
+def test_firmware_sized_limits_give_the_same_estimates(build):
+    small = compare.parse(read(build, "fw_small.out"))
+    assert (small.sizes["max_taps"], small.sizes["max_hist"]) == (1024, 128)
+    assert small.sizes["tracker"] < compare.parse(read(build, "fw.out")).sizes["tracker"] / 3
+    same, detail = compare.identical(read(build, "fw_small.out"), read(build, "fw.out"))
+    assert same, detail
+
+
+def test_bit_exact_with_the_same_libm(build):
+    """With expf/cosf/logf/atan2f made identical (refmath.c), the M4 output is the x86 output."""
+    same, detail = compare.identical(read(build, "fw_refmath.out"), read(build, "host_refmath.out"))
+    assert same, detail

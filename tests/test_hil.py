@@ -1,0 +1,189 @@
+"""Hardware-in-the-loop: the accelerator emulator and the gateway over real python-can buses.
+
+Each bus has its marker. The loop must reproduce the offline ``track`` results within the
+payload quantisation (see hil_common) and lose no frame.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from gateway.cli import _scenarios
+from gateway.cli.demo import run_loop
+from gateway.config import TrackerConfig
+from gateway.kernel import ModeEstimator
+from gateway.node import TUNE_FREQ_STEP
+from gateway.protocol import Decoder
+from gateway.results import merge, read_results
+
+from hil_common import assert_loop_matches_offline, offline_rows
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CLI = [sys.executable, "-m", "gateway"]
+
+
+def scenario(name="rig-ramp", seconds=60.0):
+    sc, sim, f0s = _scenarios.simulate(name, duration=seconds)
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory) for f0 in f0s]
+    return sim, f0s, configs
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("name", ["rig-ramp", "flutter"])
+def test_virtual_loop_matches_offline(name):
+    sim, f0s, configs = scenario(name, 60.0 if name == "rig-ramp" else 120.0)
+    node, accel = run_loop(f"virtual:hil-{name}-{os.getpid()}", sim.signal, sim.fs, configs)
+    offline = offline_rows(sim.signal, sim.fs, configs)
+    assert_loop_matches_offline(merge([node.rows()]), offline)
+    e2e = node.stats.e2e
+    assert e2e["lost"] == 0 and e2e["errors"] == 0 and e2e["ok"] == node.stats.frames
+    if name == "rig-ramp":
+        assert node.stats.retunes >= 2 and node.stats.retunes == accel.stats.tunes_applied
+
+
+@pytest.mark.virtual
+def test_gateway_on_decoded_frames_is_bit_identical_to_kernel():
+    """Replaying the decoded filtered samples into the kernel directly gives the same bits."""
+    sim, f0s, configs = scenario("rig-ramp", 50.0)
+    frames = []
+    node, _ = run_loop(f"virtual:hil-bits-{os.getpid()}", sim.signal, sim.fs, configs,
+                       listener=frames.append)
+    decoder = Decoder()
+    by_index: dict[int, dict[bool, float]] = {}
+    order: list[int] = []
+    for msg in frames:
+        frame = decoder.decode(msg)
+        if frame.ok and frame.name == "FilteredSample" and frame.mode == 0:
+            pending = bool(frame.signals["Pending"])
+            for index, value in frame.samples:
+                if index not in by_index:
+                    by_index[index] = {}
+                    order.append(index)
+                by_index[index][pending] = value
+    kernel = ModeEstimator(configs[0])
+    replay = []
+    for i in order:
+        action, est = kernel.update(by_index[i][False], by_index[i].get(True))
+        if action == 1:  # the node requests the retune at the bus's 1e-4 Hz resolution
+            kernel.retarget(round(kernel.pending_freq_hz / TUNE_FREQ_STEP) * TUNE_FREQ_STEP)
+        replay.append(est)
+    rows = node.rows()
+    assert len(replay) == len(rows) and node.stats.retunes >= 1
+    got = np.array([(r["freq_hz"], r["damping"], r["freq_sigma_hz"], r["damping_sigma"],
+                     r["wavelet_freq_hz"]) for r in rows])
+    want = np.array([e[:5] for e in replay])
+    assert np.array_equal(got, want)
+    assert [int(r["status"]) for r in rows] == [e[5] for e in replay]
+
+
+def _run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False):
+    """Start the emulator and the gateway as two processes; returns the gateway's stdout."""
+    procs = []
+    try:
+        if start_gateway_first:
+            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(gw)
+            time.sleep(2.0)
+            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(em)
+        else:
+            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(em)
+            line = em.stdout.readline()
+            assert line.startswith("PORT "), (line, em.stderr.read() if em.poll() is not None else "")
+            port = line.split()[1]
+            run_args = [a.replace("{PORT}", port) for a in run_args]
+            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(gw)
+        out, err = gw.communicate(timeout=timeout)
+        assert gw.returncode == 0, err
+        assert em.wait(timeout=60) == 0, em.stderr.read()
+        return out
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def _check_two_process_result(out_csv, stdout, name="rig-ramp", seconds=40.0):
+    sim, f0s, configs = scenario(name, seconds)
+    offline = offline_rows(sim.signal, sim.fs, configs)
+    assert_loop_matches_offline(read_results(str(out_csv)), offline)
+    assert "lost 0" in stdout and "wrong_crc 0" in stdout and "errors 0" in stdout
+
+
+@pytest.mark.slcan
+def test_slcan_two_processes(tmp_path):
+    out = tmp_path / "slcan.csv"
+    stdout = _run_pair(
+        ["--serve-slcan", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
+        ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--out", str(out)])
+    _check_two_process_result(out, stdout)
+
+
+def _can_unshare() -> str | None:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return "needs unshare and ip (util-linux, iproute2)"
+    probe = subprocess.run(["unshare", "-n", "true"], capture_output=True)
+    if probe.returncode != 0:
+        return f"cannot create a private network namespace: {probe.stderr.decode().strip()}"
+    try:
+        import msgpack  # noqa: F401
+    except ImportError:
+        return "python-can's udp_multicast interface needs msgpack"
+    return None
+
+
+@pytest.mark.udp_multicast
+def test_udp_multicast_two_processes_in_private_namespace(tmp_path):
+    reason = _can_unshare()
+    if reason:
+        pytest.skip(reason)
+    out = tmp_path / "udp.csv"
+    group = "239.74.163.2"
+    # Everything runs inside one private network namespace: only its loopback exists.
+    script = f"""
+set -e
+ip link set lo up
+ip link set lo multicast on
+ip route add 224.0.0.0/4 dev lo
+{sys.executable} -m gateway run --bus udp_multicast:{group} --mode 10 --memory 6 --out {out} \
+    --idle-timeout 60 > {tmp_path}/run.out 2> {tmp_path}/run.err &
+gw=$!
+sleep 2
+{sys.executable} -m gateway emulate --bus udp_multicast:{group} --scenario rig-ramp --duration 40 \
+    --max-ahead 0 2> {tmp_path}/emulate.err
+wait $gw
+"""
+    proc = subprocess.run(["unshare", "-n", "sh", "-c", script], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    stdout = (tmp_path / "run.out").read_text() if (tmp_path / "run.out").exists() else ""
+    assert proc.returncode == 0, (proc.stderr, (tmp_path / "run.err").read_text() if (tmp_path / "run.err").exists() else "")
+    _check_two_process_result(out, stdout)
+
+
+def _vcan_up() -> bool:
+    return os.path.exists("/sys/class/net/vcan0")
+
+
+@pytest.mark.vcan
+@pytest.mark.skipif(not _vcan_up(), reason="no vcan0 on this kernel; `make test-vcan` runs this test in a VM")
+def test_vcan_two_processes(tmp_path):
+    out = tmp_path / "vcan.csv"
+    stdout = _run_pair(
+        ["--bus", "socketcan:vcan0", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
+        ["--bus", "socketcan:vcan0", "--mode", "10", "--memory", "6", "--out", str(out)],
+        start_gateway_first=True)
+    _check_two_process_result(out, stdout)
