@@ -20,6 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 import can
+import numpy as np
 
 from .config import INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
@@ -41,8 +42,6 @@ class ModeLink:
     request_index: int = 0  # index of the instant at which the request was (re)sent
     retries: int = 0
     ack_index: int | None = None  # E: first index with pending outputs
-    last_index: int | None = None
-    rows: int = 0
 
 
 @dataclass
@@ -162,7 +161,6 @@ class GatewayNode:
     def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
         link = self.links[mode]
         action, est = link.estimator.update(y, y_pending)
-        link.last_index = index
         # The tune request goes out before this instant's result: an accelerator that paces
         # itself on results then applies it at its very next instant, as the offline tracker.
         if action == 1:  # MGW_ACT_START
@@ -245,8 +243,6 @@ class GatewayNode:
     def _send(self, msg: can.Message) -> None:
         self.bus.send(msg)
 
-    def rows(self):
+    def rows(self) -> np.ndarray:
         """All result rows so far (ROW_DTYPE)."""
-        import numpy as np
-
         return np.array(self._rows, dtype=ROW_DTYPE)

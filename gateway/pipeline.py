@@ -7,10 +7,9 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .config import TrackerConfig
+from .config import ESTIMATORS, TrackerConfig
 from .errors import UsageError
-from .reference import ReferenceTracker, history_needed, wavelet_half_length
-from .config import ESTIMATORS
+from .reference import ReferenceTracker, history_needed, ma_order, wavelet_half_length
 
 ENGINES = ("c", "numpy")
 
@@ -30,7 +29,7 @@ def min_samples(config: TrackerConfig) -> int:
     """Fewest input samples that yield one estimate from a full filter window and history."""
     d = config.decimation
     n = 2 * wavelet_half_length(config.fs, config.f0, config.cycles) + 1
-    q = (n + 3 * d - 2) // d
+    q = ma_order(config.fs, config.f0, config.cycles, d)
     return n + d * (history_needed(ESTIMATORS[config.estimator], q) + 1)
 
 

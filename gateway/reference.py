@@ -85,6 +85,16 @@ def fir_output(taps: np.ndarray, window: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- AR(2)
+def ma_order(fs: float, fw: float, cycles: float, decim: int) -> int:
+    """Residual MA order q, in decimated samples, of the AR(2) model on a filter at fw.
+
+    A(q) y_f = h * (plant MA(2) + A v) has order len + 1 at fs; decimating by D multiplies it
+    by a polynomial of order 2 (D - 1): len + 2 D - 1 input samples, rounded up.
+    """
+    n = 2 * wavelet_half_length(fs, fw, cycles) + 1
+    return (n + 2 * decim - 1 + decim - 1) // decim
+
+
 def history_needed(method: int, q: int) -> int:
     return 2 if method == LS else q + 3
 
@@ -286,9 +296,7 @@ class Mode:
         self.retunes = 0
 
     def ma_order(self, fw: float) -> int:
-        n = 2 * wavelet_half_length(self.cfg.fs, fw, self.cfg.cycles) + 1
-        d = self.decim
-        return (n + 2 * d - 1 + d - 1) // d
+        return ma_order(self.cfg.fs, fw, self.cfg.cycles, self.decim)
 
     def _fits(self, fw: float) -> bool:
         n = 2 * wavelet_half_length(self.cfg.fs, fw, self.cfg.cycles) + 1
