@@ -74,13 +74,13 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
     """Stiffness ramp 10 -> 15 Hz over 20..80 s: adaptive filter against a fixed one.
 
     Lock: the wavelet centre stays within the filter's bandwidth (one standard deviation of
-    its Gaussian response, fw / cycles) of the true frequency at every estimate, and every valid
-    estimate within 10 % of the truth. RMS after the ramp: from its end (80 s), and once the
-    estimator has settled (80 s + two memories).
+    its Gaussian response, fw / cycles) of the true frequency at every estimate; separately,
+    whether every valid estimate stays within 10 % of the truth. RMS after the ramp: from its
+    end (80 s), and once the estimator has settled (80 s + two memories).
     """
     out = []
     for adapt in (True, False):
-        lock, worst, rms_end, rms_settled, finals, retunes = [], [], [], [], [], []
+        lock, within, worst, rms_end, rms_settled, finals, retunes = [], [], [], [], [], [], []
         for seed in range(seeds):
             sim = simulate("rig-ramp", seed=seed)
             rows = run(sim, [10.0], memory=memory, cycles=cycles, adapt=adapt)[0]
@@ -90,7 +90,8 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
             rel = np.abs(rows["freq_hz"] - f_t) / f_t
             centred = np.abs(rows["wavelet_freq_hz"] - f_t) <= rows["wavelet_freq_hz"] / cycles
             settled = t > 2 * memory
-            lock.append(bool(np.all(centred[settled]) and np.all(rel[ok & settled] < 0.10)))
+            lock.append(bool(np.all(centred[settled])))
+            within.append(bool(np.all(rel[ok & settled] < 0.10)))
             during = ok & (t >= 20) & (t <= 80)
             worst.append(np.max(rel[during]))
             rms_end.append(np.sqrt(np.mean(rel[ok & (t > 80)] ** 2)))
@@ -109,6 +110,7 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
         out.append(dict(
             adapt=adapt,
             lock_kept=f"{sum(lock)}/{seeds}",
+            within=f"{sum(within)}/{seeds}",
             max_err_during_pct=100 * max(worst),
             rms_end_pct=100 * float(np.sqrt(np.mean(np.square(rms_end)))),
             rms_settled_pct=100 * float(np.sqrt(np.mean(np.square(rms_settled)))),
@@ -186,11 +188,12 @@ def main(argv=None) -> int:
 
     print(f"\n## 1-DOF stiffness ramp 10 -> 15 Hz (20..80 s), memory {args.ramp_memory:g} s, "
           f"{args.ramp_cycles:g} cycles, {args.seeds} seeds\n")
-    print("| filter | lock kept through the ramp | max freq error during ramp | freq RMS after ramp "
+    print("| filter | lock kept (filter centred on the mode) | every estimate within 10 % "
+          "| max freq error during ramp | freq RMS after ramp "
           "| ... once settled (80 s + 2 memories) | mean final estimate (truth 15 Hz) | retunes |")
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for r in ramp(args.ramp_memory, args.ramp_cycles, args.seeds, plot_dir):
-        print(f"| {'adaptive' if r['adapt'] else 'fixed (--no-adapt)'} | {r['lock_kept']} | "
+        print(f"| {'adaptive' if r['adapt'] else 'fixed (--no-adapt)'} | {r['lock_kept']} | {r['within']} | "
               f"{r['max_err_during_pct']:.2f} % | {r['rms_end_pct']:.2f} % | {r['rms_settled_pct']:.2f} % | "
               f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} |")
 
