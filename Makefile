@@ -28,15 +28,18 @@ test: $(VENV)/.installed
 
 # The vcan HIL test on a real SocketCAN vcan0: natively where the kernel has one, else in a
 # small VM (Debian: qemu-system-x86 linux-image-amd64 busybox-static; virtme-ng from PyPI).
+# The VM's output goes through a file: virtme reopens its stdout, which would truncate a log.
 test-vcan: $(VENV)/.installed
 	@if [ -e /sys/class/net/vcan0 ]; then \
 		$(PY) -m pytest -q -m vcan tests/test_hil.py; \
 	else \
-		$(PY) -m pip install --quiet virtme-ng && \
+		$(PY) -m pip install --quiet virtme-ng || exit 1; \
+		log=$$(mktemp); \
 		PATH=$(abspath $(VENV))/bin:$$PATH vng --disable-kvm --run $$(ls /boot/vmlinuz-* | tail -n 1) \
 			--user root --rwdir /tmp -- "modprobe vcan && ip link add dev vcan0 type vcan && \
 			ip link set up vcan0 && cd $(CURDIR) && $(abspath $(PY)) -m pytest -q -p no:cacheprovider \
-			-m vcan tests/test_hil.py"; \
+			-m vcan tests/test_hil.py" > $$log 2>&1; \
+		rc=$$?; cat $$log; rm -f $$log; exit $$rc; \
 	fi
 
 # The Cortex-M4F image under QEMU, compared with the host builds; size table.
