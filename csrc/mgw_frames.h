@@ -1,0 +1,413 @@
+/**
+ * @file mgw_frames.h
+ * @brief The CAN frames of gateway/protocol/modal_gateway.dbc with their AUTOSAR E2E protection.
+ *
+ * Pack and unpack of every classic frame (TuneRequest, TuneAck, RawSample, FilteredSample_M00..15,
+ * ModalResultA/B, Heartbeat_DAQ/ACCEL/GATEWAY) and of the two CAN FD frames (RawSampleFD,
+ * FilteredSampleFD), byte for byte as the Python side builds them (gateway.protocol.Encoder,
+ * i.e. cantools encode plus the E2E CRC and counter), and a receive-side E2E checker with the
+ * semantics of gateway.protocol.E2EChecker. docs/protocol.md describes the protocol; the DBC
+ * is the single source of truth, and tests/test_c_frames.py checks this file against it.
+ *
+ * Layout: every signal of the DBC is Intel (little-endian, '@1'): bit n of the frame is bit
+ * n % 8 of byte n / 8. The bytes are assembled with shifts, so the code does not depend on the
+ * host's byte order. Bits no signal covers are sent as 0 and ignored on receive.
+ *
+ * Values. The structures hold physical values:
+ *  - float32 signals (RawSample/FilteredSample Value, the FD samples) are `float`, moved
+ *    bit for bit (memcpy of the IEEE 754 pattern);
+ *  - scaled signals (FreqHz, Cycles, FreqSigma, Damping, DampingSigma) are `mgw_real`. They
+ *    are encoded as cantools does, in double precision whatever mgw_real is:
+ *    raw = round_half_even(value / scale) (all offsets are 0), after cantools' strict range
+ *    check [min - |scale| * 1e-6, max + |scale| * 1e-6]. Decoding is raw * scale in double,
+ *    then converted to mgw_real. In the float build a decoded FreqHz above 1024 Hz is only as
+ *    precise as a float (ulp 1.2e-4 Hz, more than the 1e-4 Hz step);
+ *  - integer signals use fixed-width types. Wrapping fields are reduced as the Encoder does
+ *    (RawSample index mod 2^20, TuneId mod 8, Pending and EndOfStream as booleans, E2EErrors
+ *    saturating at 65535); the narrower ones simply by their C type (uint8_t RequestId...).
+ *
+ * Pack functions return MGW_FRAME_OK, MGW_FRAME_CLAMPED (modal results only: a value outside
+ * its field, +-inf included, was clamped, and the Status bit FREQ_CLAMPED / DAMPING_CLAMPED
+ * set, as Encoder.modal_result does) or MGW_FRAME_BAD_VALUE for everything the Python Encoder
+ * rejects with ValueError (NaN, +-inf where not clamped, a scaled value outside its range, a
+ * mode or node without a message, AckStatus not 0..2, an alive counter outside 0..14, FD
+ * sample count or IndexStep out of range); `out` is not written then. The CRC and counter
+ * are always written by the pack function; the caller keeps one counter per stream
+ * ((message, mode): 0..14 then 0 for classic frames, 0..255 for FD frames).
+ *
+ * Unpack functions return, in the order the Python Decoder checks: MGW_FRAME_WRONG_LENGTH
+ * (dlc/len is not the DBC length), MGW_FRAME_WRONG_CRC, then MGW_FRAME_BAD_VALUE (the CRC is
+ * right but a float is NaN/inf, the counter is 15, or an FD Count/IndexStep is outside its
+ * DBC range; the structure and counter are filled all the same, like the Decoder's signals)
+ * or MGW_FRAME_OK. On WRONG_LENGTH and WRONG_CRC nothing is written. `counter` may be NULL.
+ * Deviation kept on purpose, as in the Decoder: an AckStatus of 3..15 unpacks as OK (the DBC
+ * range is 0..15; only 0..2 have names).
+ *
+ * Sending (one alive counter per stream, advanced only when the pack succeeded):
+ *
+ *     static uint8_t ctr_a[MGW_NUM_MODES], ctr_b[MGW_NUM_MODES];
+ *     uint8_t fa[8], fb[8];
+ *     if (mgw_pack_modal_result(&r, ctr_a[m], ctr_b[m], fa, fb) >= 0) {
+ *         ctr_a[m] = (uint8_t)((ctr_a[m] + 1u) % MGW_P11_COUNTER_MODULUS);
+ *         ctr_b[m] = (uint8_t)((ctr_b[m] + 1u) % MGW_P11_COUNTER_MODULUS);
+ *         can_send(MGW_ID_MODAL_RESULT_A, fa, 8u);
+ *         can_send(MGW_ID_MODAL_RESULT_B, fb, 8u);
+ *     }
+ *
+ * Receiving (one mgw_e2e_checker per stream, mgw_e2e_init_msg once at start-up):
+ *
+ *     uint8_t mode, counter, lost;
+ *     mgw_filtered_sample fs;
+ *     if (mgw_frame_classify(id, is_ext, &mode) == MGW_MSG_FILTERED_SAMPLE) {
+ *         int st = mgw_unpack_filtered_sample(data, dlc, mode, &fs, &counter);
+ *         if (st == MGW_FRAME_WRONG_CRC) {
+ *             (void)mgw_e2e_record_wrong_crc(&chk[mode]);
+ *         } else if (st != MGW_FRAME_WRONG_LENGTH) {
+ *             int e2e = mgw_e2e_check_counter(&chk[mode], counter, now_ticks, &lost);
+ *             if (st == MGW_FRAME_OK && (e2e == MGW_E2E_OK || e2e == MGW_E2E_OK_SOME_LOST)) {
+ *                 use(&fs); // lost > 0: frames were lost before this one
+ *             }
+ *         }
+ *     }
+ *
+ * Cost: the scaled signals need a few double operations per frame (software double on a
+ * Cortex-M4F or Nios II: a few hundred cycles); float32 signals and the CRCs (4-bit tables)
+ * are integer code. Build without -ffinite-math-only / -ffast-math: NaN and inf must be seen.
+ *
+ * C99, no heap, no stdio, no global mutable state; <math.h> for floor, isfinite and isnan.
+ */
+#ifndef MGW_FRAMES_H
+#define MGW_FRAMES_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "mgw_config.h"
+
+/** @name Status of pack and unpack */
+/**@{*/
+#define MGW_FRAME_OK 0
+#define MGW_FRAME_CLAMPED 1        /**< pack of a modal result: written, with a value clamped */
+#define MGW_FRAME_WRONG_LENGTH -1  /**< unpack: not the DBC length */
+#define MGW_FRAME_WRONG_CRC -2     /**< unpack: CRC mismatch (corruption, other Data ID) */
+#define MGW_FRAME_BAD_VALUE -3     /**< pack: value rejected; unpack: decoded, but unusable */
+#define MGW_FRAME_ERR_NULL -4      /**< null pointer */
+/**@}*/
+
+/** @name Message kinds (mgw_frame_classify, mgw_frame_info_get) */
+/**@{*/
+#define MGW_MSG_NONE 0
+#define MGW_MSG_TUNE_REQUEST 1
+#define MGW_MSG_TUNE_ACK 2
+#define MGW_MSG_RAW_SAMPLE 3
+#define MGW_MSG_RAW_SAMPLE_FD 4
+#define MGW_MSG_FILTERED_SAMPLE 5     /**< sub = mode (CAN ID 0x200 + mode) */
+#define MGW_MSG_FILTERED_SAMPLE_FD 6
+#define MGW_MSG_MODAL_RESULT_A 7
+#define MGW_MSG_MODAL_RESULT_B 8
+#define MGW_MSG_HEARTBEAT 9           /**< sub = node id (CAN ID 0x700 + node) */
+/**@}*/
+
+/** @name CAN IDs (standard 11-bit), E2E Data IDs, lengths */
+/**@{*/
+#define MGW_ID_TUNE_REQUEST 0x080u
+#define MGW_ID_TUNE_ACK 0x081u
+#define MGW_ID_RAW_SAMPLE 0x100u
+#define MGW_ID_RAW_SAMPLE_FD 0x101u
+#define MGW_ID_FILTERED_SAMPLE(mode) (0x200u + (unsigned)(mode))
+#define MGW_ID_FILTERED_SAMPLE_FD 0x210u
+#define MGW_ID_MODAL_RESULT_A 0x300u
+#define MGW_ID_MODAL_RESULT_B 0x301u
+#define MGW_ID_HEARTBEAT(node) (0x700u + (unsigned)(node))
+/** E2EDataID of every message: 0x5000 + its CAN ID (never sent, enters the CRC only). */
+#define MGW_DATA_ID(can_id) ((uint16_t)(0x5000u + (unsigned)(can_id)))
+#define MGW_CLASSIC_LEN 8u
+#define MGW_FD_LEN 64u
+#define MGW_NUM_MODES 16u                /**< modes 0..15 */
+#define MGW_NODE_DAQ 1u
+#define MGW_NODE_ACCEL 2u
+#define MGW_NODE_GATEWAY 3u
+#define MGW_RAW_SAMPLE_FD_SLOTS 14u      /**< Sample00..13 */
+#define MGW_FILTERED_SAMPLE_FD_SLOTS 13u /**< Sample00..12 */
+/**@}*/
+
+/** @name Scales and ranges of the scaled signals (DBC; all offsets are 0, all minima 0) */
+/**@{*/
+#define MGW_FREQ_HZ_SCALE 0.0001       /**< TuneRequest.FreqHz, ModalResultA.FreqHz */
+#define MGW_FREQ_HZ_MAX 1677.7215
+#define MGW_CYCLES_SCALE 0.001         /**< TuneRequest.Cycles */
+#define MGW_CYCLES_MAX 65.535
+#define MGW_FREQ_SIGMA_SCALE 1e-05     /**< ModalResultA.FreqSigma */
+#define MGW_FREQ_SIGMA_MAX 0.65535
+#define MGW_DAMPING_SCALE 2e-05        /**< ModalResultB.Damping */
+#define MGW_DAMPING_MAX 1.3107
+#define MGW_DAMPING_SIGMA_SCALE 1e-05  /**< ModalResultB.DampingSigma */
+#define MGW_DAMPING_SIGMA_MAX 0.65535
+/**@}*/
+
+/** @name TuneAck.AckStatus (DBC value table) */
+/**@{*/
+#define MGW_ACK_APPLIED 0u
+#define MGW_ACK_REJECTED_OUT_OF_RANGE 1u
+#define MGW_ACK_REJECTED_BUSY 2u
+/**@}*/
+
+/** @name ModalResultB.Status bits */
+/**@{*/
+#define MGW_RESULT_VALID 0x01u           /**< the estimator has converged for this mode */
+#define MGW_RESULT_RETUNING 0x02u        /**< a filter transition is in progress */
+#define MGW_RESULT_FREQ_CLAMPED 0x04u    /**< FreqHz or FreqSigma was clamped to its field */
+#define MGW_RESULT_DAMPING_CLAMPED 0x08u /**< Damping or DampingSigma was clamped to its field */
+/**@}*/
+
+/** TuneRequest (0x080, GATEWAY -> ACCEL): retune one mode's filter. */
+typedef struct {
+    mgw_real freq_hz;   /**< new centre frequency, 0 .. 1677.7215 Hz, 1e-4 Hz steps */
+    mgw_real cycles;    /**< new wavelet bandwidth, 0 .. 65.535 cycles, 1e-3 steps */
+    uint8_t mode;       /**< 0..15 */
+    uint8_t request_id; /**< echoed in TuneAck; its low 3 bits become the new TuneId */
+} mgw_tune_request;
+
+/** TuneAck (0x081, ACCEL -> GATEWAY): answer to a TuneRequest. */
+typedef struct {
+    uint32_t effective_index; /**< first input sample (mod 2^32) processed by the new filter */
+    uint8_t mode;             /**< 0..15 */
+    uint8_t request_id;       /**< RequestId being answered */
+    uint8_t ack_status;       /**< MGW_ACK_*; pack accepts 0..2, unpack gives 0..15 */
+} mgw_tune_ack;
+
+/** RawSample (0x100, DAQ -> ACCEL): one raw sample. */
+typedef struct {
+    uint32_t sample_index; /**< sent mod 2^20 */
+    float value;           /**< IEEE 754 float32, finite */
+} mgw_raw_sample;
+
+/** FilteredSample_M<mode> (0x200 + mode, ACCEL -> GATEWAY): one decimated filter output. */
+typedef struct {
+    float value;           /**< IEEE 754 float32, finite */
+    uint16_t sample_index; /**< input sample index mod 2^16 */
+    uint8_t mode;          /**< 0..15: selects the CAN ID and Data ID; not in the payload */
+    uint8_t tune_id;       /**< filter generation, sent mod 8 */
+    uint8_t pending;       /**< nonzero: output of the pending filter during a transition */
+} mgw_filtered_sample;
+
+/** ModalResultA (0x300, GATEWAY -> any): frequency part of one estimate. */
+typedef struct {
+    mgw_real freq_hz;    /**< natural frequency, clamped to 0 .. 1677.7215 Hz */
+    mgw_real freq_sigma; /**< its standard deviation, clamped to 0 .. 0.65535 Hz */
+    uint8_t mode;        /**< 0..15 */
+    uint8_t index_tag;   /**< low 8 bits of the sample index, or a sequence number; as in B */
+} mgw_modal_result_a;
+
+/** ModalResultB (0x301, GATEWAY -> any): damping part of one estimate. */
+typedef struct {
+    mgw_real damping;       /**< damping ratio, clamped to 0 .. 1.3107 */
+    mgw_real damping_sigma; /**< its standard deviation, clamped to 0 .. 0.65535 */
+    uint8_t mode;           /**< 0..15 */
+    uint8_t index_tag;      /**< same value as in A */
+    uint8_t status;         /**< MGW_RESULT_* bits */
+} mgw_modal_result_b;
+
+/** One estimate as Encoder.modal_result takes it: packs into ModalResultA and B. */
+typedef struct {
+    mgw_real freq_hz;
+    mgw_real freq_sigma;
+    mgw_real damping;
+    mgw_real damping_sigma;
+    uint8_t mode;
+    uint8_t index_tag;
+    uint8_t status; /**< MGW_RESULT_* bits; the pack adds the CLAMPED bits */
+} mgw_modal_result;
+
+/** Heartbeat_DAQ / _ACCEL / _GATEWAY (0x700 + node): every 100 ms. */
+typedef struct {
+    uint32_t frames_sent;   /**< frames sent by the node, mod 2^32 */
+    uint32_t e2e_errors;    /**< E2E errors seen as receiver; sent saturated at 65535 */
+    uint8_t node;           /**< MGW_NODE_*: selects the CAN ID and Data ID */
+    uint8_t end_of_stream;  /**< nonzero: the node has sent its last data frame */
+} mgw_heartbeat;
+
+/** RawSampleFD (0x101, CAN FD 64 bytes, Profile 5): 1..14 consecutive raw samples. */
+typedef struct {
+    uint32_t first_index;                    /**< index of samples[0], mod 2^32 */
+    float samples[MGW_RAW_SAMPLE_FD_SLOTS];  /**< [0, count) finite; the rest is sent as 0 */
+    uint8_t count;                           /**< 1..14 */
+} mgw_raw_sample_fd;
+
+/** FilteredSampleFD (0x210, CAN FD 64 bytes, Profile 5): 1..13 outputs of one filter. */
+typedef struct {
+    uint32_t first_index;                        /**< input index of samples[0], mod 2^32 */
+    float samples[MGW_FILTERED_SAMPLE_FD_SLOTS]; /**< [0, count) finite; the rest sent as 0 */
+    uint8_t mode;                                /**< 0..15 (in the payload) */
+    uint8_t count;                               /**< 1..13 */
+    uint8_t tune_id;                             /**< sent mod 8 */
+    uint8_t pending;                             /**< nonzero: pending filter */
+    uint8_t index_step;                          /**< 1..255: input samples between outputs */
+} mgw_filtered_sample_fd;
+
+/** What the DBC says about one message. */
+typedef struct {
+    uint16_t can_id;
+    uint16_t data_id;
+    uint16_t cycle_ms;         /**< GenMsgCycleTime; 0 = event-driven */
+    uint8_t length;            /**< 8 or 64 bytes */
+    uint8_t profile;           /**< MGW_E2E_P11 or MGW_E2E_P05 */
+    uint8_t max_delta_counter; /**< E2EMaxDeltaCounter */
+    uint8_t is_fd;
+} mgw_frame_info;
+
+/**
+ * @brief Which message a received standard CAN ID carries.
+ * @param can_id the arbitration ID
+ * @param is_extended nonzero for a 29-bit ID (none is in the DBC)
+ * @param sub the mode of FilteredSample, the node of Heartbeat, else 0 (out, may be NULL)
+ * @return MGW_MSG_*, MGW_MSG_NONE for an unknown ID
+ */
+int mgw_frame_classify(uint32_t can_id, int is_extended, uint8_t *sub);
+
+/** @brief IDs, length and E2E parameters of message `msg`; `sub` is the mode of
+ *  FilteredSample or the node of Heartbeat, and is ignored for the other messages.
+ *  @return MGW_FRAME_OK, MGW_FRAME_BAD_VALUE (no such message), MGW_FRAME_ERR_NULL */
+int mgw_frame_info_get(int msg, uint8_t sub, mgw_frame_info *info);
+
+/** @name Pack and unpack. out/in: 8 bytes (classic) or 64 bytes (FD). */
+/**@{*/
+int mgw_pack_tune_request(const mgw_tune_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_tune_request(const uint8_t in[8], uint8_t dlc, mgw_tune_request *msg,
+                            uint8_t *counter);
+
+int mgw_pack_tune_ack(const mgw_tune_ack *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uint8_t *counter);
+
+int mgw_pack_raw_sample(const mgw_raw_sample *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_raw_sample(const uint8_t in[8], uint8_t dlc, mgw_raw_sample *msg,
+                          uint8_t *counter);
+
+/** The CAN ID is MGW_ID_FILTERED_SAMPLE(msg->mode). */
+int mgw_pack_filtered_sample(const mgw_filtered_sample *msg, uint8_t counter, uint8_t out[8]);
+/** `mode` comes from the CAN ID (mgw_frame_classify); it selects the Data ID of the CRC and
+ *  is copied into msg->mode. A mode above 15 gives MGW_FRAME_BAD_VALUE. */
+int mgw_unpack_filtered_sample(const uint8_t in[8], uint8_t dlc, uint8_t mode,
+                               mgw_filtered_sample *msg, uint8_t *counter);
+
+/** Clamps as Encoder.modal_result; MGW_FRAME_CLAMPED when it did (then set
+ *  MGW_RESULT_FREQ_CLAMPED in the matching ModalResultB, or use mgw_pack_modal_result). */
+int mgw_pack_modal_result_a(const mgw_modal_result_a *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_modal_result_a(const uint8_t in[8], uint8_t dlc, mgw_modal_result_a *msg,
+                              uint8_t *counter);
+
+/** Clamps as Encoder.modal_result and then sets MGW_RESULT_DAMPING_CLAMPED in the Status. */
+int mgw_pack_modal_result_b(const mgw_modal_result_b *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_modal_result_b(const uint8_t in[8], uint8_t dlc, mgw_modal_result_b *msg,
+                              uint8_t *counter);
+
+/** Both frames of one estimate, exactly as Encoder.modal_result builds them (same IndexTag,
+ *  CLAMPED bits in B's Status); all-or-nothing: on BAD_VALUE neither frame is written. */
+int mgw_pack_modal_result(const mgw_modal_result *msg, uint8_t counter_a, uint8_t counter_b,
+                          uint8_t out_a[8], uint8_t out_b[8]);
+
+/** The CAN ID is MGW_ID_HEARTBEAT(msg->node); nodes 1..3. */
+int mgw_pack_heartbeat(const mgw_heartbeat *msg, uint8_t counter, uint8_t out[8]);
+/** `node` comes from the CAN ID; it selects the Data ID and is copied into msg->node. */
+int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_heartbeat *msg,
+                         uint8_t *counter);
+
+/** FD: counter 0..255; len is the number of data bytes (64), not the DLC code (15). */
+int mgw_pack_raw_sample_fd(const mgw_raw_sample_fd *msg, uint8_t counter, uint8_t out[64]);
+int mgw_unpack_raw_sample_fd(const uint8_t in[64], uint8_t len, mgw_raw_sample_fd *msg,
+                             uint8_t *counter);
+
+int mgw_pack_filtered_sample_fd(const mgw_filtered_sample_fd *msg, uint8_t counter,
+                                uint8_t out[64]);
+int mgw_unpack_filtered_sample_fd(const uint8_t in[64], uint8_t len, mgw_filtered_sample_fd *msg,
+                                  uint8_t *counter);
+/**@}*/
+
+/** @name E2E: CRCs */
+/**@{*/
+#define MGW_E2E_P11 11u /**< Profile 11 variant 11A (= Profile 1 mode BOTH): CRC-8, counter 0..14 */
+#define MGW_E2E_P05 5u  /**< Profile 5: CRC-16, counter 0..255 */
+#define MGW_P11_COUNTER_MODULUS 15u
+#define MGW_P05_COUNTER_MODULUS 256u
+
+/** Standard CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, final XOR 0xFF): "123456789" -> 0x4B. */
+uint8_t mgw_crc8_sae_j1850(const uint8_t *data, size_t len);
+/** Profile 11A CRC of a frame: CRC-8 poly 0x1D, start 0x00, no final XOR, over the Data ID
+ *  low byte, high byte, then data[1 .. len-1] (byte 0 is the CRC itself). */
+uint8_t mgw_e2e_p11_crc(const uint8_t *data, size_t len, uint16_t data_id);
+/** Profile 5 CRC of a frame: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over
+ *  data[2 .. len-1], then the Data ID low and high byte. It is sent little-endian in bytes 0..1. */
+uint16_t mgw_e2e_p05_crc(const uint8_t *data, size_t len, uint16_t data_id);
+/**@}*/
+
+/** @name E2E: receive check, as gateway.protocol.E2EChecker */
+/**@{*/
+#define MGW_E2E_NONE -1 /**< mgw_e2e_poll: deadline not passed, or no supervision */
+#define MGW_E2E_OK 0             /**< counter = last + 1, or the first good frame */
+#define MGW_E2E_REPEATED 1       /**< counter = last */
+#define MGW_E2E_OK_SOME_LOST 2   /**< counter = last + 2 .. last + max_delta_counter */
+#define MGW_E2E_WRONG_SEQUENCE 3 /**< larger jump, or counter 15 under Profile 11 */
+#define MGW_E2E_WRONG_CRC 4      /**< CRC mismatch */
+#define MGW_E2E_NO_NEW_DATA 5    /**< mgw_e2e_poll: no new frame for `timeout` ticks */
+
+/** How often each result occurred, plus the frames lost (E2ECounters). */
+typedef struct {
+    uint32_t ok;
+    uint32_t repeated;
+    uint32_t ok_some_lost;
+    uint32_t wrong_sequence;
+    uint32_t wrong_crc;
+    uint32_t no_new_data;
+    uint32_t lost;
+} mgw_e2e_counters;
+
+/** One checker per received stream: (message, mode) or (message, none). Initialise with
+ *  mgw_e2e_init or mgw_e2e_init_msg; the fields are read-only for the caller. */
+typedef struct {
+    mgw_e2e_counters counters;
+    uint32_t timeout;      /**< ticks; 0 = no timeout supervision */
+    uint32_t deadline;     /**< tick of the next NO_NEW_DATA, valid when `armed` */
+    uint16_t data_id;
+    uint8_t profile;       /**< MGW_E2E_P11 or MGW_E2E_P05 */
+    uint8_t max_delta;     /**< largest counter jump still OK_SOME_LOST */
+    uint8_t last_counter;  /**< last valid counter, when `synced` */
+    uint8_t synced;        /**< a frame with a good CRC and a valid counter has been seen */
+    uint8_t armed;         /**< timeout supervision running (since the first new frame) */
+} mgw_e2e_checker;
+
+/**
+ * @brief Start a checker (counters zero, not synchronised).
+ * @param timeout ticks of the caller's clock without a new frame before NO_NEW_DATA; 0 for
+ *        none (event messages). The Decoder uses 5 x GenMsgCycleTime.
+ * @return MGW_FRAME_OK, MGW_FRAME_BAD_VALUE (unknown profile, max_delta_counter not in
+ *         1 .. modulus-1), MGW_FRAME_ERR_NULL
+ */
+int mgw_e2e_init(mgw_e2e_checker *chk, uint16_t data_id, uint8_t profile,
+                 uint8_t max_delta_counter, uint32_t timeout);
+/** @brief mgw_e2e_init with the Data ID, profile and max delta of message `msg` (sub: mode of
+ *  FilteredSample, node of Heartbeat). */
+int mgw_e2e_init_msg(mgw_e2e_checker *chk, int msg, uint8_t sub, uint32_t timeout);
+
+/**
+ * @brief Check one received frame (E2EChecker.check): CRC, then the counter.
+ * @param data the frame's data bytes, len of them (the CRC covers all of them)
+ * @param now the caller's clock in ticks (wraps mod 2^32; intervals must stay below 2^31)
+ * @param lost frames found missing before this one (out, may be NULL)
+ * @return MGW_E2E_OK, _REPEATED, _OK_SOME_LOST, _WRONG_SEQUENCE, _WRONG_CRC;
+ *         MGW_FRAME_ERR_NULL for a null checker or data
+ */
+int mgw_e2e_check(mgw_e2e_checker *chk, const uint8_t *data, size_t len, uint32_t now,
+                  uint8_t *lost);
+/** @brief The counter part of mgw_e2e_check, for a frame whose CRC mgw_unpack_* has verified
+ *  (it returned MGW_FRAME_OK or MGW_FRAME_BAD_VALUE); `counter` as unpacked. */
+int mgw_e2e_check_counter(mgw_e2e_checker *chk, uint8_t counter, uint32_t now, uint8_t *lost);
+/** @brief Count a frame whose unpack gave MGW_FRAME_WRONG_CRC; returns MGW_E2E_WRONG_CRC. */
+int mgw_e2e_record_wrong_crc(mgw_e2e_checker *chk);
+/** @brief MGW_E2E_NO_NEW_DATA if the deadline has passed at `now` (and re-arm it for another
+ *  `timeout`), else MGW_E2E_NONE. REPEATED frames do not move the deadline. */
+int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now);
+/** @brief E2E errors: repeated + wrong sequence + wrong CRC + no new data (saturating). */
+uint32_t mgw_e2e_errors(const mgw_e2e_counters *counters);
+/**@}*/
+
+#endif /* MGW_FRAMES_H */
