@@ -22,7 +22,7 @@ import re
 import time
 from collections import Counter
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Optional, Union
 
 import can
@@ -441,6 +441,10 @@ class Decoder:
         self._db = load_database()
         self._specs = {(s.message.frame_id, s.message.is_extended_frame): s
                        for s in message_specs().values()}
+        # Decode hot path: one CRC memo per profile, shared by the CRC check in decode()
+        # and the E2E checkers, so an intact frame has its CRC computed once, not twice.
+        memos = {id(p): replace(p, compute_crc=_LastCrc(p.compute_crc)) for p in PROFILES.values()}
+        self._profiles = {s.name: memos.get(id(s.profile), s.profile) for s in self._specs.values()}
         self._timeout_cycles = timeout_cycles
         self._clock = clock
         self._checkers: dict[StreamKey, E2EChecker] = {}
@@ -463,13 +467,12 @@ class Decoder:
             got = "a remote frame" if msg.is_remote_frame else f"{len(data)} data bytes"
             return self._fail(spec, FrameError.WRONG_LENGTH,
                               f"{spec.name}: {got}, expected {spec.message.length}")
-        if not spec.profile.crc_ok(data, spec.data_id):
+        if not self._profiles[spec.name].crc_ok(data, spec.data_id):
             self._checker(spec, None).check(data, now)
             return self._fail(spec, FrameError.WRONG_CRC, f"{spec.name}: CRC mismatch",
                               E2EStatus.WRONG_CRC)
         try:
-            signals = dict(self._db.decode_message(spec.message.frame_id, data,
-                                                   decode_choices=False))
+            signals = dict(spec.message.decode(data, decode_choices=False))
         except (DecodeError, ValueError) as exc:  # not expected for a frame of the right length
             return self._fail(spec, FrameError.BAD_VALUE, f"{spec.name}: {exc}")
         if spec.mode is not None:
@@ -514,8 +517,8 @@ class Decoder:
         checker = self._checkers.get(key)
         if checker is None:
             timeout = spec.cycle_time * self._timeout_cycles if spec.cycle_time else None
-            checker = E2EChecker(spec.data_id, spec.profile, spec.max_delta_counter, timeout,
-                                 self._clock)
+            checker = E2EChecker(spec.data_id, self._profiles.get(spec.name, spec.profile),
+                                 spec.max_delta_counter, timeout, self._clock)
             self._checkers[key] = checker
         return checker
 
@@ -543,22 +546,66 @@ class Decoder:
         return DecodedFrame(spec.family, spec.name, e2e, error, detail)
 
 
+class _LastCrc:
+    """``compute_crc`` of a profile that remembers its last (payload, Data ID) and result.
+
+    The pair is kept in one attribute, replaced at once, so a Decoder shared between
+    threads can only miss the memo, never pair a payload with another payload's CRC.
+    """
+
+    __slots__ = ("compute", "last")
+
+    def __init__(self, compute: Callable[[bytes, int], int]):
+        self.compute = compute
+        self.last: tuple[tuple[bytes, int], int] | None = None
+
+    def __call__(self, data: bytes, data_id: int) -> int:
+        key = (bytes(data), data_id)
+        last = self.last
+        if last is not None and last[0] == key:
+            return last[1]
+        crc = self.compute(key[0], data_id)
+        self.last = (key, crc)
+        return crc
+
+
+_VALUE_CHECKS: dict[int, tuple] = {}  # id(cantools message) -> _value_checks()
+
+
+def _value_checks(spec: MessageSpec) -> tuple[tuple[str, bool, float, float, int | None], ...]:
+    """Per signal of ``spec``: (name, is_float, low, high, FD slot number or None), cached.
+
+    ``low`` / ``high`` are the DBC range widened by half a scale step for scaled integers
+    (their values carry rounding); -inf / inf when the DBC gives no bound.
+    """
+    cached = _VALUE_CHECKS.get(id(spec.message))
+    if cached is not None and cached[0] is spec.message:
+        return cached[1]
+    checks = []
+    for sig in spec.message.signals:
+        slot = _SLOT.match(sig.name)
+        slack = 0.0 if sig.is_float else abs(sig.scale) / 2
+        low = -math.inf if sig.minimum is None else sig.minimum - slack
+        high = math.inf if sig.maximum is None else sig.maximum + slack
+        checks.append((sig.name, bool(sig.is_float), low, high,
+                       int(slot.group(1)) if slot else None))
+    _VALUE_CHECKS[id(spec.message)] = (spec.message, tuple(checks))
+    return tuple(checks)
+
+
 def _bad_value(spec: MessageSpec, signals: Mapping[str, Number]) -> str:
     """Why the decoded signals are unusable ('' if they are fine): NaN/inf or out of range.
 
     FD sample slots after ``Count`` are padding and are not looked at.
     """
     count = signals.get("Count")
-    for sig in spec.message.signals:
-        slot = _SLOT.match(sig.name)
-        if slot and isinstance(count, int) and int(slot.group(1)) >= count:
+    for name, is_float, low, high, slot in _value_checks(spec):
+        if slot is not None and isinstance(count, int) and slot >= count:
             continue
-        value = signals[sig.name]
-        if sig.is_float and not math.isfinite(value):
-            return f"{sig.name} is {value}"
-        slack = 0.0 if sig.is_float else abs(sig.scale) / 2  # scaled values carry rounding
-        too_low = sig.minimum is not None and value < sig.minimum - slack
-        too_high = sig.maximum is not None and value > sig.maximum + slack
-        if too_low or too_high:
-            return f"{sig.name}={value} outside [{sig.minimum}, {sig.maximum}]"
+        value = signals[name]
+        if is_float and not math.isfinite(value):
+            return f"{name} is {value}"
+        if value < low or value > high:
+            sig = spec.message.get_signal_by_name(name)
+            return f"{name}={value} outside [{sig.minimum}, {sig.maximum}]"
     return ""

@@ -1,0 +1,336 @@
+"""``modal-gateway bench-gateway``: frames/s the gateway node consumes, against the CAN bus limit.
+
+The accelerator's traffic is made once up front: a simulated rig, filtered by the
+accelerator emulator (``Accelerator.push``) for every --mode, each output encoded as a
+FilteredSample frame (``protocol.Encoder``), then an end-of-stream heartbeat. Then
+``GatewayNode.handle`` consumes them:
+
+* ``direct``: a loop calls ``handle`` on every frame (decode + E2E + kernel + ModalResult
+  publishing to a bus that drops everything): the node's own cost.
+* ``virtual``: a sender thread sends the frames over python-can's virtual bus as fast as it
+  can and ``GatewayNode.run`` receives them (and publishes onto that bus) until the end of
+  stream; both share one interpreter, so the figure includes the bus and the sender.
+* ``virtual, pre-queued``: the same with every frame queued before the node starts (the node
+  and the bus without the sender thread).
+* with ``--rate FPS``, ``paced``: the sender sends at FPS frames/s into a receive queue of
+  --rx-queue frames and drops what does not fit, as a real CAN controller would; the E2E
+  counters then show whether the node keeps up.
+
+Every path must be loss-free (E2E lost 0) and must give one estimate per frame; the command
+exits 1 if not. Rates are best of --repeats, compared with 8 000 frames/s (classic CAN at
+1 Mbit/s saturated with 8-byte frames is about 7 400 - 9 000 frames/s) and with the target.
+Below the target, a cProfile run of the direct path shows where the time goes.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import os
+import pstats
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+
+from ..config import TrackerConfig
+from ..errors import UsageError
+
+#: Saturated classic CAN at 1 Mbit/s, 8-byte frames (frames/s).
+BUS_LIMIT = 8000.0
+#: The issue's target (frames/s).
+TARGET = 45000.0
+#: CAN IDs of ModalResultA and ModalResultB (see the DBC).
+RESULT_IDS = (0x300, 0x301)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench-gateway", help="frames/s the gateway node sustains (direct and virtual bus)",
+                       description=__doc__)
+    p.add_argument("--seconds", type=float, default=60.0, help="seconds of simulated signal (default 60)")
+    p.add_argument("--fs", type=float, default=1000.0, help="sampling rate (default 1000 Hz)")
+    p.add_argument("--mode", type=float, action="append", metavar="F0",
+                   help="mode centre frequency, Hz (repeat; default 10 and 20)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--repeats", type=int, default=3, help="repeats per path; the best is kept (default 3)")
+    p.add_argument("--no-publish", action="store_true", help="the node publishes no ModalResult frames")
+    p.add_argument("--no-virtual", action="store_true", help="only the direct path")
+    p.add_argument("--rate", type=float, metavar="FPS", help="also send paced at FPS frames/s (may lose frames)")
+    p.add_argument("--rx-queue", type=int, default=2048, metavar="N",
+                   help="receive queue of the node for --rate, frames (default 2048)")
+    p.add_argument("--profile", choices=("auto", "on", "off"), default="auto",
+                   help="cProfile the direct path: auto = when below the target (default)")
+    p.add_argument("--top", type=int, default=15, help="functions listed by the profile (default 15)")
+    p.add_argument("--timeout", type=float, default=120.0, help="give up a path after this long (default 120 s)")
+    p.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------------------- frames
+class NullBus(can.BusABC):
+    """A bus that accepts every frame and delivers none (counts what was sent)."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="null")
+        self.sent = 0
+        self.results = 0  # ModalResultA/B among them
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.sent += 1
+        if msg.arbitration_id in RESULT_IDS:
+            self.results += 1
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def make_frames(fs: float, modes: list[float], seconds: float, seed: int = 1, block: int = 1000):
+    """(FilteredSample frames, end-of-stream heartbeat) of a simulated rig."""
+    from firmware_sim.accelerator import Accelerator
+    from firmware_sim.plants import simulate
+
+    from ..protocol import Encoder
+
+    sim = simulate("rig", fs=fs, duration=seconds, seed=seed)
+    accel = Accelerator(fs, modes)
+    enc = Encoder()
+    frames = []
+    for start in range(0, len(sim.signal), block):
+        for e in accel.push(sim.signal[start:start + block]):
+            frames.append(enc.filtered_sample(e.mode, e.index, e.value, e.tune_id, e.pending))
+    end = enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True)
+    return frames, end
+
+
+# ----------------------------------------------------------------------------- paths
+@dataclass
+class PathResult:
+    name: str
+    frames: int  # FilteredSample frames offered
+    seconds: float
+    processed: int  # frames the node handled
+    estimates: int
+    lost: int  # E2E lost
+    e2e_errors: int
+    frame_errors: int
+    published: int
+    backlog: int = -1  # node receive queue when the sender finished (-1: not measured)
+    dropped: int = 0  # frames the paced sender could not queue
+    sender_rate: float = 0.0
+
+    @property
+    def rate(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else float("inf")
+
+    @property
+    def ok(self) -> bool:
+        """Zero loss and one estimate per frame (the paced path may drop: it reports that)."""
+        if self.dropped:
+            return True  # a measured overload, not a defect
+        return (self.lost == 0 and self.e2e_errors == 0 and self.frame_errors == 0
+                and self.estimates == self.frames and self.processed >= self.frames)
+
+
+def _node(bus, configs, publish):
+    from ..node import GatewayNode
+
+    return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0)
+
+
+def run_direct(frames, end, configs, publish: bool) -> PathResult:
+    bus = NullBus()
+    try:
+        node = _node(bus, configs, publish)
+        handle = node.handle
+        t0 = time.perf_counter()
+        for m in frames:
+            handle(m)
+        handle(end)
+        dt = time.perf_counter() - t0
+    finally:
+        bus.shutdown()
+    e2e = node.decoder.totals()
+    return PathResult("direct", len(frames), dt, node.stats.frames - 1, node.stats.estimates, e2e.lost,
+                      e2e.errors, sum(node.decoder.frame_errors.values()), bus.results)
+
+
+def _virtual_pair(tag: str, rx_queue: int = 0):
+    from ..bus import open_bus
+
+    spec = f"virtual:bench-gateway-{os.getpid()}-{tag}-{time.monotonic_ns()}"
+    return open_bus(spec), open_bus(spec, rx_queue_size=rx_queue)
+
+
+def run_virtual(frames, end, configs, publish: bool, timeout: float, prequeue: bool = False,
+                rate: float | None = None, rx_queue: int = 0) -> PathResult:
+    """Sender thread -> virtual bus -> GatewayNode.run (until the end of stream)."""
+    sender_bus, node_bus = _virtual_pair("paced" if rate else ("pre" if prequeue else "live"),
+                                         rx_queue if rate else 0)
+    node = _node(node_bus, configs, publish)
+    info = {"dropped": 0, "sent_at": None, "backlog": -1}
+    failure: list[BaseException] = []
+    stop = threading.Event()
+
+    def send_all():
+        try:
+            t_start = time.perf_counter()
+            for k, m in enumerate(frames):
+                if stop.is_set():
+                    return
+                if rate:
+                    due = t_start + k / rate
+                    while (left := due - time.perf_counter()) > 0:
+                        time.sleep(min(left, 0.001))
+                    try:
+                        sender_bus.send(m, timeout=0)
+                    except can.CanError:
+                        info["dropped"] += 1
+                else:
+                    sender_bus.send(m)
+            info["sent_at"] = time.perf_counter()
+            queue = getattr(node_bus, "queue", None)
+            info["backlog"] = queue.qsize() if queue is not None else -1
+            sender_bus.send(end, timeout=timeout)  # the end of stream waits for room
+        except BaseException as exc:  # reported by the main thread
+            failure.append(exc)
+
+    sender = threading.Thread(target=send_all, name="bench-sender", daemon=True)
+    try:
+        if prequeue:
+            send_all()
+            t0 = time.perf_counter()
+        else:
+            t0 = time.perf_counter()
+            sender.start()
+        node.run(max_seconds=timeout)
+        dt = time.perf_counter() - t0
+        stop.set()
+        if sender.is_alive():
+            sender.join(timeout=5.0)
+        published = 0  # what the node sent arrived in the sender's receive queue
+        while (m := sender_bus.recv(timeout=0)) is not None:
+            published += m.arbitration_id in RESULT_IDS
+    finally:
+        stop.set()
+        sender_bus.shutdown()
+        node_bus.shutdown()
+    if failure:
+        raise UsageError(f"sender failed: {failure[0]}")
+    if not node.stats.end_of_stream:
+        raise UsageError(f"virtual bus path did not finish within {timeout:g} s")
+    st = node.stats
+    e2e = st.e2e
+    name = f"paced {rate:g}/s" if rate else ("virtual, pre-queued" if prequeue else "virtual")
+    sent_at = info["sent_at"]
+    sender_rate = len(frames) / (sent_at - t0) if sent_at and not prequeue and sent_at > t0 else 0.0
+    return PathResult(name, len(frames), dt, st.frames - 1, st.estimates, e2e.get("lost", 0),
+                      e2e.get("errors", 0), sum(st.frame_errors.values()), published,
+                      backlog=info["backlog"], dropped=info["dropped"], sender_rate=sender_rate)
+
+
+def best(runs: list[PathResult]) -> PathResult:
+    bad = [r for r in runs if not r.ok]
+    return bad[0] if bad else min(runs, key=lambda r: r.seconds)
+
+
+# ----------------------------------------------------------------------------- profile
+#: Where the direct path's time goes: (label, module path suffix, function name).
+BREAKDOWN = (
+    ("decode + E2E check (Decoder.decode)", "protocol/codec.py", "decode"),
+    ("  of which CRC (e2e profile compute_crc)", "protocol/e2e.py", "_p11_crc"),
+    ("  of which cantools Message.decode", "can/message.py", "decode"),
+    ("kernel (ModeEstimator.update)", "gateway/kernel.py", "update"),
+    ("publish: Encoder.modal_result (2 frames)", "protocol/codec.py", "modal_result"),
+    ("  of which cantools encode", "can/message.py", "encode"),
+    ("tune requests (Encoder.tune_request)", "protocol/codec.py", "tune_request"),
+)
+
+
+def profile_direct(frames, end, configs, publish: bool, top: int) -> list[str]:
+    """cProfile of the direct path: the share of each stage and the top functions."""
+    bus = NullBus()
+    node = _node(bus, configs, publish)
+    prof = cProfile.Profile()
+    try:
+        prof.enable()
+        for m in frames:
+            node.handle(m)
+        node.handle(end)
+    finally:
+        prof.disable()
+        bus.shutdown()
+    stats = pstats.Stats(prof)
+    raw = stats.stats  # (file, line, name) -> (cc, nc, tottime, cumtime, callers)
+    total = sum(v[2] for v in raw.values())
+    lines = [f"profile of the direct path ({len(frames)} frames, {total:.2f} s under cProfile, "
+             f"{1e6 * total / max(1, len(frames)):.1f} us/frame profiled):"]
+    accounted = 0.0
+    for label, path, func in BREAKDOWN:
+        cum = sum(v[3] for (f, _, n), v in raw.items() if n == func and f.replace(os.sep, "/").endswith(path))
+        if not label.startswith(" "):
+            accounted += cum
+        lines.append(f"  {label:<46s} {100 * cum / total:5.1f} %")
+    lines.append(f"  {'node logic, dataclasses, the rest':<46s} {100 * max(0.0, total - accounted) / total:5.1f} %")
+    lines.append(f"  top {top} functions by own time:")
+    ranked = sorted(raw.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+    for (f, line, name), v in ranked:
+        where = "/".join(f.replace(os.sep, "/").split("/")[-2:])
+        lines.append(f"    {100 * v[2] / total:5.1f} %  {v[1]:8d} calls  {name} ({where}:{line})")
+    return lines
+
+
+# ----------------------------------------------------------------------------- command
+def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publish=True,
+            virtual=True, rate=None, rx_queue=2048, timeout=120.0):
+    """(number of frames, {path: best PathResult}) for the paths asked for."""
+    configs = [TrackerConfig(fs=fs, f0=f) for f in modes]
+    frames, end = make_frames(fs, list(modes), seconds, seed)
+    results = {"direct": best([run_direct(frames, end, configs, publish) for _ in range(repeats)])}
+    if virtual:
+        results["virtual"] = best([run_virtual(frames, end, configs, publish, timeout)
+                                   for _ in range(repeats)])
+        results["virtual, pre-queued"] = best([run_virtual(frames, end, configs, publish, timeout, prequeue=True)
+                                               for _ in range(repeats)])
+    if rate:
+        results["paced"] = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue)
+    return (frames, end, configs), results
+
+
+def run(args) -> int:
+    if not (args.seconds > 0 and args.fs > 0):
+        raise UsageError("--seconds and --fs must be positive")
+    if args.repeats < 1:
+        raise UsageError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.rate is not None and not args.rate > 0:
+        raise UsageError(f"--rate must be positive, got {args.rate!r}")
+    if args.rx_queue < 1:
+        raise UsageError(f"--rx-queue must be at least 1, got {args.rx_queue}")
+    modes = args.mode or [10.0, 20.0]
+    publish = not args.no_publish
+    t0 = time.perf_counter()
+    (frames, end, configs), results = measure(args.seconds, args.fs, modes, args.seed, args.repeats, publish,
+                                              not args.no_virtual, args.rate, args.rx_queue, args.timeout)
+    print(f"bench-gateway: {len(frames)} FilteredSample frames ({args.seconds:g} s of a simulated rig at "
+          f"{args.fs:g} Hz, modes " + ", ".join(f"{f:g}" for f in modes) + " Hz), "
+          f"{'publishing' if publish else 'not publishing'} ModalResult frames, best of {args.repeats}")
+    print(f"  {'path':<22s} {'frames/s':>10s} {'x 8000/s':>9s} {'x target':>9s}  checks")
+    for name, r in results.items():
+        checks = (f"E2E lost {r.lost}, errors {r.e2e_errors}, frame errors {r.frame_errors}, "
+                  f"estimates {r.estimates}/{r.frames}")
+        if r.backlog >= 0 and name == "virtual":
+            checks += f", backlog {r.backlog} when the sender ({r.sender_rate:,.0f}/s) finished"
+        if name == "paced":
+            checks += f", handled {r.processed}, dropped by the sender {r.dropped} (rx queue {args.rx_queue})"
+        label = r.name if name == "paced" else name
+        print(f"  {label:<22s} {r.rate:10,.0f} {r.rate / BUS_LIMIT:9.2f} {r.rate / TARGET:9.2f}  {checks}")
+    direct = results["direct"]
+    verdict = "meets" if direct.rate >= TARGET else "is below"
+    print(f"direct path: {1e6 / direct.rate:.1f} us/frame; {verdict} the target of {TARGET:,.0f} frames/s")
+    if args.profile == "on" or (args.profile == "auto" and direct.rate < TARGET):
+        for line in profile_direct(frames, end, configs, publish, args.top):
+            print(line)
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    failed = [name for name, r in results.items() if not r.ok]
+    if failed:
+        print(f"modal-gateway bench-gateway: error: loss or missing estimates on: {', '.join(failed)}")
+        return 1
+    return 0

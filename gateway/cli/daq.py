@@ -1,0 +1,100 @@
+"""``modal-gateway daq``: track modes in a DAQ's signal received live on a CAN bus.
+
+The signal is decoded with your own DBC (cantools) and filtered in software by the C kernel
+(the full tracker, one per --mode); results go to the CSV (the columns of ``track``) and, as
+ModalResultA/B frames, back onto the bus (or --publish-bus, or nowhere with --no-publish).
+One frame of the signal's message is one sample; with --counter, lost frames become NaN
+samples, which the kernel flags (status bad_input). Stops after --max-seconds, after
+--idle-timeout seconds without a frame carrying the signal, or on Ctrl-C; the results so far
+are written in every case. Exit 0 if samples were processed, 2 if none arrived.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import UsageError
+from ..sinks import CsvSink
+from ..daq import add_source_options, check_out, check_rate, tracker_from_args
+from .track import add_tracker_options, tracker_configs
+
+
+def register(sub) -> None:
+    p = sub.add_parser("daq", help="track modes in a DAQ signal on a CAN bus (your DBC)", description=__doc__)
+    p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. socketcan:can0")
+    add_source_options(p)
+    add_tracker_options(p)
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    pub = p.add_mutually_exclusive_group()
+    pub.add_argument("--publish-bus", metavar="SPEC", help="send ModalResult frames here instead of --bus")
+    pub.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
+    p.add_argument("--idle-timeout", type=float, default=30.0, metavar="S",
+                   help="stop when no frame carrying the signal came for S seconds (default 30)")
+    p.add_argument("--max-seconds", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..bus import open_bus
+    from ..daq import ResultPublisher, RowSink, acquire, check_publish_ids, last_estimates, summary
+
+    check_rate(args)
+    if not args.idle_timeout > 0:
+        raise UsageError(f"--idle-timeout must be positive, got {args.idle_timeout!r}")
+    if args.max_seconds is not None and not args.max_seconds > 0:
+        raise UsageError(f"--max-seconds must be positive, got {args.max_seconds!r}")
+    tracker = tracker_from_args(args, tracker_configs(args, args.fs), strict_channel=False)
+    check_out(args.out)
+    publish = not args.no_publish
+    if publish and len(tracker.configs) > 16:
+        raise UsageError(f"ModalResult frames carry modes 0..15; {len(tracker.configs)} modes given "
+                         f"(use --no-publish)")
+    if publish and not args.publish_bus:
+        check_publish_ids(tracker.source)
+    bus = open_bus(args.bus, bitrate=args.bitrate)
+    out_bus = None
+    try:
+        if publish and args.publish_bus:
+            out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
+        publisher = ResultPublisher(out_bus or bus, tracker.fs) if publish else None
+        print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes "
+              + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True)
+        with CsvSink(args.out) as sink:
+            rows = RowSink(sink, publisher)
+            result = acquire(bus, tracker, rows, idle_timeout=args.idle_timeout,
+                             max_seconds=args.max_seconds)
+            if tracker.stats.samples == 0:
+                why = _why(args, tracker, result)
+                if result.reason != "idle":
+                    why += f" before any frame carrying {tracker.source.name}"
+                raise UsageError(f"{why}; nothing written")
+    finally:
+        bus.shutdown()
+        if out_bus is not None:
+            out_bus.shutdown()
+    print(f"stopped: {_why(args, tracker, result)}; results so far are written ({result.seconds:.1f} s)")
+    for line in summary(tracker) + last_estimates(rows.last):
+        print(line)
+    if publisher is not None:
+        line = f"published {publisher.frames} ModalResult frames"
+        if publisher.send_errors or publisher.unencodable:
+            line += (f"; {publisher.send_errors} send errors, {publisher.unencodable} estimates not encodable"
+                     f" (last: {publisher.last_error})")
+        print(line)
+    print(f"wrote {rows.rows} rows to {args.out}")
+    if result.reason == "bus_error":
+        print(f"modal-gateway daq: error: bus {args.bus} failed: {result.detail}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _why(args, tracker, result) -> str:
+    """Why the acquisition stopped, for the messages."""
+    if result.reason == "idle":
+        return f"no frame carrying {tracker.source.name} for {args.idle_timeout:g} s"
+    if result.reason == "max_seconds":
+        return f"--max-seconds {args.max_seconds:g} reached"
+    if result.reason == "interrupted":
+        return "interrupted"
+    return f"bus {args.bus} failed: {result.detail}"

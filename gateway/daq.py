@@ -1,0 +1,602 @@
+"""A DAQ's signal on CAN, decoded with the user's DBC and tracked by the C kernel.
+
+Shared by ``modal-gateway daq`` (a live bus) and ``modal-gateway replay`` (a python-can
+log file). The pieces, in data-flow order:
+
+* :func:`load_dbc` and :func:`resolve_signal`: the user's database (any format cantools
+  reads) and the one signal to track, with its message and an optional counter signal.
+* :class:`SignalTracker`: python-can messages in, result rows (``results.ROW_DTYPE``) out.
+  One frame of the message is one sample (frames of other messages are skipped). With a
+  counter signal, a jump of the counter by k > 1 inserts k - 1 NaN samples (the kernel
+  replaces them by zeros and flags the next estimate ``bad_input``), and a repeated counter
+  drops the frame as a duplicate. Frames that do not decode are counted, never raised.
+  Samples are buffered and given to the kernel in blocks; the kernel works sample by
+  sample, so the blocking does not change the results.
+* :class:`ResultPublisher`: each estimate as a ModalResultA/B pair (``protocol.Encoder``),
+  flagged as :class:`gateway.node.GatewayNode` flags them.
+* :func:`acquire` (live bus loop) and :func:`read_log` (log file messages).
+
+Multiplexed signals (a simple multiplexer, one level) are supported: a frame whose
+multiplexer selects another group does not carry the signal and is skipped. Nested
+(extended) multiplexing and container messages are rejected.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from .config import INVALID_MASK, STATUS_BITS, TrackerConfig
+from .errors import UsageError
+from .kernel import Tracker
+from .results import ROW_DTYPE, merge, rows_from_estimates
+
+#: Samples buffered before they go through the kernel (replay); a live bus flushes sooner.
+BLOCK = 4096
+#: ModalResult frames carry the mode in 4 bits.
+MAX_PUBLISHED_MODES = 16
+
+
+# ----------------------------------------------------------------------------- database
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def load_dbc(path: str):
+    """The cantools database in ``path`` (DBC, or any CAN format cantools reads)."""
+    import cantools
+
+    if not os.path.isfile(path):
+        raise UsageError(f"DBC file not found: {path}")
+    try:
+        db = cantools.database.load_file(path)
+    except Exception as exc:  # cantools raises many types for a bad file
+        raise UsageError(f"cannot read DBC {path}: {_one_line(exc)}") from None
+    if not isinstance(db, cantools.database.can.Database):
+        raise UsageError(f"{path} is not a CAN database")
+    if not db.messages:
+        raise UsageError(f"DBC {path} defines no message")
+    return db
+
+
+@dataclass(frozen=True)
+class SignalSource:
+    """The tracked signal, its message and the optional sample counter."""
+
+    message: object  # cantools.database.can.Message
+    signal: object  # cantools.database.can.Signal
+    counter: object | None = None
+    counter_modulus: int = 0
+
+    @property
+    def name(self) -> str:
+        return f"{self.message.name}.{self.signal.name}"
+
+    @property
+    def key(self) -> tuple[int, bool]:
+        """(CAN ID, extended) of the message."""
+        return self.message.frame_id, bool(self.message.is_extended_frame)
+
+    @property
+    def is_multiplexed(self) -> bool:
+        return self.signal.multiplexer_ids is not None
+
+
+def _names(items, limit: int = 12) -> str:
+    items = list(items)
+    shown = ", ".join(items[:limit])
+    return shown + (f", ... ({len(items)} in all)" if len(items) > limit else "")
+
+
+def _counter_modulus(sig) -> int:
+    """Number of distinct raw counter values: the DBC range 0..max if given, else 2**length."""
+    full = 1 << sig.length
+    if sig.maximum is None or sig.scale == 0:
+        return full
+    raw_max = round((sig.maximum - sig.offset) / sig.scale)
+    raw_min = 0 if sig.minimum is None else round((sig.minimum - sig.offset) / sig.scale)
+    if raw_min == 0 and 0 < raw_max < full - 1:
+        return int(raw_max) + 1
+    return full
+
+
+def resolve_signal(db, signal: str, message: str | None = None, counter: str | None = None,
+                   dbc_name: str = "the DBC") -> SignalSource:
+    """Find ``signal`` (in ``message`` if given) and the ``counter`` signal of that message.
+
+    A signal name found in several messages needs ``message``. Raises UsageError with the
+    reason otherwise (unknown names, container messages, nested multiplexing, a counter
+    that cannot count the tracked signal's frames).
+    """
+    if message is not None:
+        try:
+            msg = db.get_message_by_name(message)
+        except KeyError:
+            close = difflib.get_close_matches(message, [m.name for m in db.messages], n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else \
+                f"; messages: {_names(m.name for m in db.messages)}"
+            raise UsageError(f"no message {message!r} in {dbc_name}{hint}") from None
+        if not any(s.name == signal for s in msg.signals):
+            raise UsageError(f"message {message} has no signal {signal!r}; its signals: "
+                             f"{_names(s.name for s in msg.signals)}")
+    else:
+        owners = [m for m in db.messages if any(s.name == signal for s in m.signals)]
+        if not owners:
+            every = sorted({s.name for m in db.messages for s in m.signals})
+            close = difflib.get_close_matches(signal, every, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise UsageError(f"no signal {signal!r} in {dbc_name}{hint}")
+        if len(owners) > 1:
+            raise UsageError(f"signal {signal!r} is in several messages ({_names(m.name for m in owners)}); "
+                             f"choose one with --message")
+        msg = owners[0]
+    if getattr(msg, "is_container", False):
+        raise UsageError(f"message {msg.name} is a container message, which is not supported")
+    sig = msg.get_signal_by_name(signal)
+    _check_multiplexing(msg, sig)
+    if counter is None:
+        return SignalSource(msg, sig)
+    if counter == signal:
+        raise UsageError("--counter must name another signal than --signal")
+    try:
+        csig = msg.get_signal_by_name(counter)
+    except KeyError:
+        raise UsageError(f"message {msg.name} has no counter signal {counter!r}; its signals: "
+                         f"{_names(s.name for s in msg.signals)}") from None
+    if csig.is_float or csig.is_signed:
+        raise UsageError(f"counter {msg.name}.{counter} must be an unsigned integer signal")
+    if csig.length < 2:
+        raise UsageError(f"counter {msg.name}.{counter} has {csig.length} bit; it cannot count")
+    _check_multiplexing(msg, csig)
+    same_group = (csig.multiplexer_ids == sig.multiplexer_ids
+                  and csig.multiplexer_signal == sig.multiplexer_signal)
+    if not same_group:
+        raise UsageError(f"counter {counter} and signal {signal} are not in the same multiplexed "
+                         f"group of {msg.name}, so the counter does not count the signal's frames")
+    return SignalSource(msg, sig, csig, _counter_modulus(csig))
+
+
+def _check_multiplexing(msg, sig) -> None:
+    if sig.multiplexer_ids is None:
+        return
+    try:
+        selector = msg.get_signal_by_name(sig.multiplexer_signal)
+    except KeyError:  # pragma: no cover - cantools checks this when loading
+        raise UsageError(f"{msg.name}.{sig.name}: multiplexer {sig.multiplexer_signal} not found") from None
+    if selector.multiplexer_ids is not None:
+        raise UsageError(f"{msg.name}.{sig.name} is behind nested (extended) multiplexing, "
+                         f"which is not supported")
+
+
+# ----------------------------------------------------------------------------- tracking
+@dataclass
+class TrackStats:
+    """What a :class:`SignalTracker` has seen."""
+
+    frames: int = 0  # every message pushed
+    message_frames: int = 0  # frames with the message's ID (and channel)
+    samples: int = 0  # samples given to the kernel, inserted NaNs included
+    lost: int = 0  # NaN samples inserted for counter gaps
+    gaps: int = 0  # counter jumps > 1
+    duplicates: int = 0  # frames dropped because the counter repeated
+    bad_counter: int = 0  # counter outside its DBC range (no gap check for that frame)
+    non_finite: int = 0  # decoded values NaN / inf (given to the kernel, which flags them)
+    out_of_range: int = 0  # decoded values outside the DBC range (used as they are)
+    other_group: int = 0  # multiplexed: frames of the message selecting another group
+    other_channel: int = 0  # frames of the message on another channel
+    channels: set = field(default_factory=set)  # (some of) those other channels
+    errors: Counter = field(default_factory=Counter)  # frames of the message that failed
+    first_time: float | None = None  # timestamp of the first and last frame with a sample
+    last_time: float | None = None
+    rows: int = 0
+
+    @property
+    def bad_frames(self) -> int:
+        return sum(self.errors.values())
+
+    def frame_rate(self) -> float | None:
+        """Frames per second of the signal from the frame timestamps (None if unknown)."""
+        frames = self.samples - self.lost
+        if self.first_time is None or self.last_time is None or frames < 3:
+            return None
+        span = self.last_time - self.first_time
+        return (frames - 1) / span if span > 0 else None
+
+
+class SignalTracker:
+    """python-can messages -> one C-kernel tracker per mode -> result rows.
+
+    ``channel``: only frames whose ``msg.channel`` (as text) equals it are used. Without
+    it, the first channel the message is seen on is used; a frame of the message on
+    another channel raises UsageError when ``strict_channel`` (a log with the same ID on
+    two channels), else it is counted and skipped (a live bus).
+    """
+
+    def __init__(self, source: SignalSource, configs: list[TrackerConfig], block: int = BLOCK,
+                 channel: str | None = None, strict_channel: bool = True):
+        if not configs:
+            raise UsageError("at least one --mode is needed")
+        self.source = source
+        self.configs = configs
+        self.fs = configs[0].fs
+        self.trackers = [Tracker(c) for c in configs]
+        self.block = block
+        self.channel = channel
+        self.strict_channel = strict_channel
+        self.stats = TrackStats()
+        self._decimations = [t.decimation for t in self.trackers]
+        self._given = 0  # samples given to the kernel so far
+        self._next_due = min(self._decimations)  # sample count that completes the next estimate
+        self._key = source.key
+        self._seen_channel: str | None = None
+        self._buf: list[float] = []
+        self._last_counter: int | None = None
+        sig, csig = source.signal, source.counter
+        self._signal = sig.name
+        slack = 0.0 if sig.is_float else abs(sig.scale) / 2  # scaled values carry rounding
+        ranged = sig.minimum is not None and sig.maximum is not None and sig.minimum != sig.maximum
+        self._min = sig.minimum - slack if ranged else -math.inf  # [0|0] in a DBC: no range
+        self._max = sig.maximum + slack if ranged else math.inf
+        self._length = source.message.length
+        self._counter = csig.name if csig is not None else None
+        if csig is not None:
+            self._c_scale, self._c_offset = csig.scale, csig.offset
+        self._modulus = source.counter_modulus
+
+    # -- input
+    def push(self, msg: can.Message) -> bool:
+        """Take one frame; True if it added samples (a buffered block may need :meth:`flush`)."""
+        st = self.stats
+        st.frames += 1
+        if msg.is_error_frame or (msg.arbitration_id, bool(msg.is_extended_id)) != self._key:
+            return False
+        if not self._channel_ok(msg):
+            return False
+        st.message_frames += 1
+        if msg.is_remote_frame:
+            st.errors["remote_frame"] += 1
+            return False
+        data = bytes(msg.data or b"")
+        if len(data) < self._length:
+            st.errors["wrong_length"] += 1
+            return False
+        try:
+            values = self.source.message.decode(data, decode_choices=False)
+        except Exception:  # cantools: DecodeError, unknown multiplexer id, ...
+            st.errors["decode_error"] += 1
+            return False
+        if self._signal not in values:
+            st.other_group += 1
+            return False
+        try:
+            value = float(values[self._signal])
+        except (TypeError, ValueError):
+            st.errors["decode_error"] += 1
+            return False
+        before = len(self._buf)
+        if self._counter is not None and not self._count(values):
+            return False
+        if not math.isfinite(value):
+            st.non_finite += 1
+        elif not self._min <= value <= self._max:
+            st.out_of_range += 1
+        self._buf.append(value)
+        st.samples += len(self._buf) - before
+        if msg.timestamp:
+            if st.first_time is None:
+                st.first_time = msg.timestamp
+            st.last_time = msg.timestamp
+        return True
+
+    def _channel_ok(self, msg: can.Message) -> bool:
+        channel = None if msg.channel is None else str(msg.channel)
+        if self.channel is not None:
+            if channel == self.channel:
+                return True
+            self.stats.other_channel += 1
+            if len(self.stats.channels) < 16:
+                self.stats.channels.add(channel)
+            return False
+        if self._seen_channel is None:
+            self._seen_channel = channel
+            return True
+        if channel == self._seen_channel:
+            return True
+        if self.strict_channel:
+            raise UsageError(f"message {self.source.message.name} (0x{self._key[0]:X}) comes on channels "
+                             f"{self._seen_channel} and {channel}; choose one with --channel")
+        self.stats.other_channel += 1
+        return False
+
+    def _count(self, values) -> bool:
+        """Counter check of one frame; inserts NaNs for lost frames. False for a duplicate."""
+        st = self.stats
+        try:
+            raw = int(round((float(values[self._counter]) - self._c_offset) / self._c_scale))
+        except (KeyError, TypeError, ValueError, OverflowError):
+            raw = -1
+        if not 0 <= raw < self._modulus:
+            st.bad_counter += 1
+            self._last_counter = None  # resynchronise on the next good counter
+            return True
+        last, self._last_counter = self._last_counter, raw
+        if last is None:
+            return True
+        delta = (raw - last) % self._modulus
+        if delta == 0:
+            st.duplicates += 1
+            return False
+        if delta > 1:
+            st.gaps += 1
+            st.lost += delta - 1
+            self._buf.extend([math.nan] * (delta - 1))
+        return True
+
+    # -- output
+    @property
+    def buffered(self) -> int:
+        return len(self._buf)
+
+    @property
+    def due(self) -> bool:
+        """True when the buffered samples complete a decimated instant of some mode.
+
+        The decimation of each mode is fixed, so until then :meth:`flush` would return no
+        row: a live loop flushes only when due, one kernel call per estimate at most.
+        """
+        return self._given + len(self._buf) >= self._next_due
+
+    def flush(self) -> np.ndarray:
+        """Run the buffered samples through the kernel; their result rows (time order)."""
+        if not self._buf:
+            return np.zeros(0, dtype=ROW_DTYPE)
+        x = np.array(self._buf, dtype=np.float64)
+        self._buf = []
+        self._given += len(x)
+        self._next_due = min((self._given // d + 1) * d for d in self._decimations)
+        rows = merge([rows_from_estimates(t.process(x), k, self.fs) for k, t in enumerate(self.trackers)])
+        self.stats.rows += len(rows)
+        return rows
+
+    def feed(self, messages: Iterable[can.Message]) -> Iterator[np.ndarray]:
+        """Rows of ``messages``, a block at a time (as fast as possible), then the rest."""
+        for msg in messages:
+            if self.push(msg) and len(self._buf) >= self.block:
+                yield self.flush()
+        rows = self.flush()
+        if len(rows):
+            yield rows
+
+
+# ----------------------------------------------------------------------------- publishing
+class ResultPublisher:
+    """Sends every result row as ModalResultA/B on ``bus`` (counts what could not be sent)."""
+
+    def __init__(self, bus: can.BusABC, fs: float):
+        from .protocol import Encoder, ResultStatus
+
+        self.bus = bus
+        self.fs = fs
+        self.encoder = Encoder()
+        self._status = ResultStatus
+        self.frames = 0
+        self.send_errors = 0
+        self.unencodable = 0
+        self.last_error = ""
+
+    def publish(self, rows: np.ndarray) -> None:
+        valid, retuning = self._status.VALID, self._status.RETUNING
+        for r in rows:
+            status = int(r["status"])
+            flags = self._status(0)
+            if not status & INVALID_MASK:
+                flags |= valid
+            if status & STATUS_BITS["retuning"]:
+                flags |= retuning
+            index = int(round(float(r["time_s"]) * self.fs))
+            try:
+                frames = self.encoder.modal_result(int(r["mode"]), float(r["freq_hz"]), float(r["damping"]),
+                                                   float(r["freq_sigma_hz"]), float(r["damping_sigma"]),
+                                                   status=flags, index=index)
+            except ValueError as exc:  # a NaN estimate
+                self.unencodable += 1
+                self.last_error = _one_line(exc)
+                continue
+            for m in frames:
+                try:
+                    self.bus.send(m)
+                    self.frames += 1
+                except can.CanError as exc:
+                    self.send_errors += 1
+                    self.last_error = _one_line(exc)
+
+
+def check_publish_ids(source: SignalSource) -> None:
+    """The DAQ message must not use a ModalResult ID when results go on the same bus."""
+    from .protocol import message_specs
+
+    for spec in message_specs().values():
+        if spec.family in ("ModalResultA", "ModalResultB") and \
+                (spec.message.frame_id, False) == source.key:
+            raise UsageError(f"message {source.message.name} uses CAN ID 0x{source.key[0]:X} of "
+                             f"{spec.name}; publish elsewhere (--publish-bus) or not at all (--no-publish)")
+
+
+# ----------------------------------------------------------------------------- inputs
+def read_log(path: str) -> Iterator[can.Message]:
+    """The messages of a python-can log file (format by suffix); UsageError if unreadable."""
+    if not os.path.isfile(path):
+        raise UsageError(f"log file not found: {path}")
+    try:
+        reader = can.LogReader(path)
+    except Exception as exc:  # unknown suffix, bad header, missing optional package
+        raise UsageError(f"cannot read log {path}: {_one_line(exc)}") from None
+    count = 0
+    try:
+        it = iter(reader)
+        while True:
+            try:
+                msg = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # each reader raises its own types on a damaged file
+                raise UsageError(f"cannot read log {path} after {count} frames: "
+                                 f"{type(exc).__name__}: {_one_line(exc)}") from None
+            count += 1
+            yield msg
+    finally:
+        stop = getattr(reader, "stop", None)
+        if stop is not None:
+            stop()
+
+
+@dataclass
+class AcquireResult:
+    reason: str  # "max_seconds", "idle", "interrupted", "bus_error"
+    seconds: float
+    detail: str = ""
+
+
+def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarray], None],
+            idle_timeout: float, max_seconds: float | None = None, poll: float = 0.1,
+            burst: int = 512, clock: Callable[[], float] = time.monotonic) -> AcquireResult:
+    """Serve ``bus`` until ``max_seconds``, ``idle_timeout`` s without a sample, Ctrl-C or a bus error.
+
+    Frames are read in bursts of up to ``burst``; after each burst the new samples go
+    through the kernel and their rows to ``on_rows``. Returns why it stopped; the samples
+    received until then are processed.
+    """
+    start = last = clock()
+    reason, detail = "max_seconds", ""
+    try:
+        while True:
+            now = clock()
+            if max_seconds is not None and now - start >= max_seconds:
+                reason = "max_seconds"
+                break
+            if now - last >= idle_timeout:
+                reason = "idle"
+                break
+            wait = min(poll, idle_timeout - (now - last))
+            if max_seconds is not None:
+                wait = min(wait, max_seconds - (now - start))
+            try:
+                msg = bus.recv(timeout=max(wait, 0.0))
+                got = False
+                n = 0
+                while msg is not None:
+                    got = tracker.push(msg) or got
+                    n += 1
+                    if n >= burst:
+                        break
+                    msg = bus.recv(timeout=0.0)
+            except can.CanError as exc:
+                reason, detail = "bus_error", _one_line(exc)
+                break
+            if got:
+                last = clock()
+                if tracker.due:
+                    rows = tracker.flush()
+                    if len(rows):
+                        on_rows(rows)
+    except KeyboardInterrupt:
+        reason = "interrupted"
+    rows = tracker.flush()
+    if len(rows):
+        on_rows(rows)
+    return AcquireResult(reason, clock() - start, detail)
+
+
+# ----------------------------------------------------------------------------- reporting
+def summary(tracker: SignalTracker) -> list[str]:
+    """Lines about what was decoded, lost and rejected, and the last estimate of each mode."""
+    st = tracker.stats
+    src = tracker.source
+    lines = [f"{src.name}: {st.message_frames} frames of {st.frames}, {st.samples} samples"
+             + ((f" ({st.lost} lost in {st.gaps} counter gaps, NaN inserted)" if st.gaps else " (no counter gap)")
+                if src.counter is not None else "")
+             + f", {st.rows} result rows"]
+    notes = []
+    if st.bad_frames:
+        notes.append("frames not decoded: " + ", ".join(f"{k} {v}" for k, v in sorted(st.errors.items())))
+    for what, n in (("duplicates dropped", st.duplicates), ("bad counter values", st.bad_counter),
+                    ("non-finite values", st.non_finite), ("values outside the DBC range", st.out_of_range),
+                    ("frames of other multiplexed groups", st.other_group),
+                    ("frames on other channels", st.other_channel)):
+        if n:
+            notes.append(f"{what} {n}")
+    if notes:
+        lines.append("; ".join(notes))
+    rate = st.frame_rate()
+    if rate is not None and abs(rate / tracker.fs - 1.0) > 0.05:
+        lines.append(f"note: the frame timestamps give about {rate:.6g} samples/s, --fs is {tracker.fs:g} Hz")
+    return lines
+
+
+def last_estimates(rows_by_mode: dict[int, np.void]) -> list[str]:
+    out = []
+    for mode in sorted(rows_by_mode):
+        r = rows_by_mode[mode]
+        out.append(f"mode {mode}: f = {r['freq_hz']:.4f} Hz +- {3 * r['freq_sigma_hz']:.4f} (3 sigma), "
+                   f"damping = {100 * r['damping']:.3f} % +- {300 * r['damping_sigma']:.3f}"
+                   + ("" if not int(r["status"]) & INVALID_MASK else " (not valid)"))
+    return out
+
+
+class RowSink:
+    """Rows to a CsvSink, remembering the last row of each mode (for the summary)."""
+
+    def __init__(self, sink, publisher: ResultPublisher | None = None):
+        self.sink = sink
+        self.publisher = publisher
+        self.last: dict[int, np.void] = {}
+        self.rows = 0
+
+    def __call__(self, rows: np.ndarray) -> None:
+        self.sink.write_rows(rows)
+        self.rows += len(rows)
+        for mode in np.unique(rows["mode"]):
+            self.last[int(mode)] = rows[rows["mode"] == mode][-1].copy()
+        if self.publisher is not None:
+            self.publisher.publish(rows)
+
+
+# ----------------------------------------------------------------------------- command line
+def add_source_options(p) -> None:
+    """Options of ``daq`` and ``replay`` that say where the signal is."""
+    p.add_argument("--dbc", required=True, metavar="FILE", help="your DBC (or any database cantools reads)")
+    p.add_argument("--signal", required=True, metavar="NAME", help="signal to track")
+    p.add_argument("--message", metavar="NAME", help="message of the signal (needed if several have it)")
+    p.add_argument("--counter", metavar="NAME",
+                   help="counter signal of the same message: gaps become NaN samples (flagged bad_input)")
+    p.add_argument("--channel", metavar="CH",
+                   help="use only frames of this channel (as python-can reports msg.channel)")
+    p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate of the signal")
+
+
+def check_rate(args) -> None:
+    if not (args.fs > 0 and math.isfinite(args.fs)):
+        raise UsageError(f"--fs must be a positive finite rate, got {args.fs!r}")
+
+
+def check_out(path: str) -> None:
+    out_dir = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(out_dir):
+        raise UsageError(f"output directory does not exist: {out_dir}")
+
+
+def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool) -> SignalTracker:
+    """The SignalTracker that the source options and the estimator configurations describe."""
+    db = load_dbc(args.dbc)
+    source = resolve_signal(db, args.signal, args.message, args.counter,
+                            dbc_name=os.path.basename(args.dbc))
+    return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel)

@@ -1,0 +1,38 @@
+"""``bench-gateway``: a brief run must be loss-free and give one estimate per frame (speed not checked)."""
+
+from __future__ import annotations
+
+from gateway.cli import main
+from gateway.cli.bench_gateway import measure
+
+
+def test_every_path_is_loss_free_and_complete():
+    (frames, end, _), results = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0)
+    assert len(frames) > 800
+    assert set(results) == {"direct", "virtual", "virtual, pre-queued"}
+    for name, r in results.items():
+        assert r.frames == len(frames), name
+        assert r.processed == len(frames), name
+        assert r.estimates == len(frames), name  # no retune in flight: one estimate per output
+        assert r.lost == 0 and r.e2e_errors == 0 and r.frame_errors == 0, name
+        assert r.published == 2 * len(frames), name  # ModalResultA + B per estimate
+        assert r.ok and r.rate > 0
+
+
+def test_command_prints_rates_and_profile(capsys):
+    rc = main(["bench-gateway", "--seconds", "2", "--repeats", "1", "--profile", "on", "--top", "5",
+               "--timeout", "30"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    for path in ("direct", "virtual", "virtual, pre-queued"):
+        assert f"\n  {path} " in out
+    assert "E2E lost 0, errors 0, frame errors 0" in out
+    assert "profile of the direct path" in out and "decode + E2E check" in out
+
+
+def test_paced_sender_reports_drops_not_failure(capsys):
+    # an rx queue of 1 frame at a high rate: the sender drops frames; the run still ends cleanly
+    rc = main(["bench-gateway", "--seconds", "2", "--repeats", "1", "--no-virtual", "--profile", "off",
+               "--rate", "200000", "--rx-queue", "1", "--timeout", "30"])
+    assert rc == 0
+    assert "paced 200000/s" in capsys.readouterr().out
