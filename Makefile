@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 CLI := $(VENV)/bin/modal-gateway
 OUT ?= out
 
-.PHONY: all venv demo test test-vcan firmware accuracy bench bench-gateway clean
+.PHONY: all venv demo test test-vcan firmware fuzz fault-matrix accuracy bench bench-gateway clean
 
 all: test
 
@@ -46,11 +46,26 @@ test-vcan: $(VENV)/.installed
 firmware: $(VENV)/.installed
 	$(MAKE) -C firmware run PY=$(abspath $(PY))
 
+# Bounded fuzzing: libFuzzer (clang) on the C kernel and frame decoder, atheris on the
+# Python protocol decoder and signal reader; fails on any finding. Seeds in fuzz/corpus/.
+FUZZ_SECONDS ?= 60
+FUZZ_SEED ?=
+fuzz: $(VENV)/.installed
+	$(PY) -m pip install --quiet atheris
+	FUZZ_SECONDS=$(FUZZ_SECONDS) FUZZ_SEED=$(FUZZ_SEED) PY=$(PY) fuzz/run.sh
+
+# The fault-injection matrix over the HIL loop, as a table.
+fault-matrix: $(VENV)/.installed
+	$(PY) scripts/fault_matrix.py
+
 accuracy: $(VENV)/.installed
 	$(PY) scripts/accuracy.py
 
 bench: $(VENV)/.installed
 	$(CLI) bench
+
+bench-gateway: $(VENV)/.installed
+	$(CLI) bench-gateway
 
 clean:
 	$(MAKE) -C firmware clean

@@ -77,6 +77,14 @@ uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_
     {
         mgw_real vf = a * j[0][0] + b * j[0][1];
         mgw_real vz = c * j[1][0] + d * j[1][1];
+        /* An overflowed variance (float build, extreme damping on a very short memory) is
+           reported as MGW_HUGE, not inf or NaN. */
+        if (!isfinite(vf)) {
+            vf = MGW_HUGE;
+        }
+        if (!isfinite(vz)) {
+            vz = MGW_HUGE;
+        }
         out->freq_hz = f0;
         out->damping = z0;
         out->freq_sigma_hz = MGW_SQRT(vf > MGW_C(0.0) ? vf : MGW_C(0.0));

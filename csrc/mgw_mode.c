@@ -78,6 +78,9 @@ int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg)
     memset(m, 0, sizeof *m);
     m->cfg = *cfg;
     d = MGW_FLOOR(cfg->fs / (cfg->samples_per_period * cfg->f0) + MGW_C(0.5));
+    if (!(d < MGW_C(4294967296.0))) {
+        return MGW_ERR_TAPS; /* D beyond 32 bits (inf included): no filter of it could fit */
+    }
     m->decim = (d < MGW_C(1.0)) ? 1u : (uint32_t)d;
     m->td = (mgw_real)m->decim / cfg->fs;
     if (!(cfg->memory_s >= m->td) || !isfinite(cfg->memory_s)) {

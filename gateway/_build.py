@@ -2,7 +2,8 @@
 
 ``pip install .`` runs these through the ``cffi_modules`` of ``setup.py`` and places two
 extensions inside the package: ``gateway._mgw_kernel`` (double, the default) and
-``gateway._mgw_kernel_f32`` (the single-precision firmware build, for comparison).
+``gateway._mgw_kernel_f32`` (the single-precision firmware build, for comparison), and the
+C frame codec as ``gateway.protocol._mgw_frames`` (CRCs and the per-frame hot paths).
 """
 
 from __future__ import annotations
@@ -124,9 +125,45 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]]) -
     return ffi
 
 
+FRAMES_CDEF = """
+#define MGW_FRAME_OK ...
+#define MGW_FRAME_CLAMPED ...
+#define MGW_FRAME_WRONG_LENGTH ...
+#define MGW_FRAME_WRONG_CRC ...
+#define MGW_FRAME_BAD_VALUE ...
+typedef struct { float value; uint16_t sample_index; uint8_t mode; uint8_t tune_id;
+                 uint8_t pending; } mgw_filtered_sample;
+typedef struct { double freq_hz; double freq_sigma; double damping; double damping_sigma;
+                 uint8_t mode; uint8_t index_tag; uint8_t status; } mgw_modal_result;
+int mgw_unpack_filtered_sample(const uint8_t in[8], uint8_t dlc, uint8_t mode,
+                               mgw_filtered_sample *msg, uint8_t *counter);
+int mgw_pack_modal_result(const mgw_modal_result *msg, uint8_t counter_a, uint8_t counter_b,
+                          uint8_t out_a[8], uint8_t out_b[8]);
+uint8_t mgw_e2e_p11_crc(const uint8_t *data, size_t len, uint16_t data_id);
+uint16_t mgw_e2e_p05_crc(const uint8_t *data, size_t len, uint16_t data_id);
+"""
+
+
+def make_frames_builder() -> FFI:
+    """The C frame codec (csrc/mgw_frames.c, double build) for the protocol's hot paths."""
+    ffi = FFI()
+    ffi.cdef(FRAMES_CDEF)
+    ffi.set_source(
+        "gateway.protocol._mgw_frames",
+        '#include "mgw_frames.h"\n',
+        sources=[os.path.join(CSRC, "mgw_frames.c")],
+        include_dirs=[CSRC],
+        extra_compile_args=["-std=c99", "-O2", "-fno-math-errno"],
+        libraries=["m"],
+    )
+    return ffi
+
+
 ffibuilder = make_builder("gateway._mgw_kernel", "double", [])
+ffibuilder_frames = make_frames_builder()
 ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float", [("MGW_USE_FLOAT", None)])
 
 if __name__ == "__main__":  # pragma: no cover
     ffibuilder.compile(verbose=True)
     ffibuilder_f32.compile(verbose=True)
+    ffibuilder_frames.compile(verbose=True)

@@ -50,6 +50,11 @@ class TrackerConfig:
             )
         if self.estimator not in ESTIMATORS:
             raise UsageError(f"unknown estimator {self.estimator!r}; choose one of {sorted(ESTIMATORS)}")
+        if not self.fs / (self.samples_per_period * self.f0) < 2.0**32:  # as mgw_mode_init
+            raise UsageError(
+                f"mode frequency {self.f0:g} Hz is too low for fs {self.fs:g} Hz: the wavelet filter "
+                "would not fit the kernel's MGW_MAX_TAPS"
+            )
         if self.memory < self.decimation / self.fs:
             raise UsageError(
                 f"memory {self.memory:g} s is shorter than one estimator step ({self.decimation / self.fs:g} s)"
@@ -81,6 +86,11 @@ STATUS_BITS = {
     "bad_input": 0x0080,
     "held": 0x0100,
     "cov_fallback": 0x0200,
+    # Set by the gateway node (gateway.node), never by the kernel:
+    "stale": 0x0400,  # no fresh filtered sample for the node's stale_after (wall time)
+    "bridged": 0x0800,  # the filtered sample of this instant was lost: predicted, not measured
+    "resync": 0x1000,  # the sample stream jumped (accelerator restarted, long loss): estimator reset
+    "nonfinite": 0x2000,  # a non-finite estimate field was replaced by 0
 }
 INVALID_MASK = (
     STATUS_BITS["warmup"]
@@ -88,6 +98,14 @@ INVALID_MASK = (
     | STATUS_BITS["real_poles"]
     | STATUS_BITS["held"]
     | STATUS_BITS["bad_input"]
+)
+
+#: INVALID_MASK plus the gateway node's own "no fresh data" bits.
+NODE_INVALID_MASK = (
+    INVALID_MASK
+    | STATUS_BITS["stale"]
+    | STATUS_BITS["bridged"]
+    | STATUS_BITS["nonfinite"]
 )
 
 

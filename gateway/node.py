@@ -12,17 +12,38 @@ From E on, the node waits for both outputs of an instant before feeding the kern
 swaps once it has the new filter's history (MGW_ACT_SWAP). A request not acknowledged within
 ``ack_timeout`` decimated instants is sent again, up to ``max_retries`` times, then abandoned
 (the kernel will ask again). A transition that loses a pending frame is abandoned likewise.
+
+Faults on the bus (see tests/test_faults.py), per mode, on the active filter's samples:
+
+* A sample index that does not advance by the decimation D: a late or repeated instant
+  (index not newer than the last one, by less than ``max_bridge`` instants) is dropped; a
+  gap of up to ``max_bridge`` lost instants is bridged: each missing output is predicted
+  from the last two with the AR(2) model of the last estimate, fed to the kernel and its
+  estimate flagged ``bridged`` (invalid); any other jump (accelerator restarted with its
+  indices from zero, a longer loss, an index off the decimation grid) resynchronises: the
+  mode's estimator starts afresh (``resync``, then warm-up), a retune in flight is
+  dropped, and after a backward jump the result times continue from the last one.
+  A transition (retune) in progress when a gap occurs is abandoned.
+* No filtered sample for ``stale_after`` seconds of wall time: the mode's last estimate is
+  republished flagged ``stale`` (ModalResult without VALID) once, and the E2E supervision
+  (NO_NEW_DATA) is polled.
+* A non-finite estimate field (the kernel is not expected to produce one) is written as 0
+  and flagged ``nonfinite``. Error frames are counted and otherwise ignored, as is every
+  frame the decoder does not pass as new, intact data.
+
+On clean input (indices advancing by D, no pause) none of this changes a result bit.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import can
 import numpy as np
 
-from .config import INVALID_MASK, STATUS_BITS, TrackerConfig
+from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
 from .results import ROW_DTYPE
@@ -42,6 +63,13 @@ class ModeLink:
     request_index: int = 0  # index of the instant at which the request was (re)sent
     retries: int = 0
     ack_index: int | None = None  # E: first index with pending outputs
+    last_index: int | None = None  # index of the last instant fed to the kernel
+    offset: int = 0  # added to stream indices for the result times (after a backward resync)
+    history: tuple[float, float] | None = None  # the last two active outputs fed, newest first
+    last_rx: float | None = None  # monotonic time of the last filtered sample
+    stale: bool = False
+    carry: int = 0  # node status bits for the next estimate
+    early: tuple[int, float] | None = None  # a pending output that came before its active one
 
 
 @dataclass
@@ -53,6 +81,14 @@ class GatewayStats:
     tune_retries: int = 0
     tunes_abandoned: int = 0
     transitions_lost: int = 0
+    samples_bridged: int = 0  # lost instants predicted
+    gaps: int = 0  # gaps bridged
+    late_samples: int = 0  # repeated or out-of-order instants dropped
+    resyncs: int = 0
+    stale_events: int = 0
+    error_frames: int = 0
+    rejected_frames: int = 0  # frames the decoder did not pass (E2E or frame errors)
+    nonfinite: int = 0
     end_of_stream: bool = False
     e2e: dict = field(default_factory=dict)
     frame_errors: dict = field(default_factory=dict)
@@ -66,7 +102,8 @@ class GatewayNode:
     """Runs the kernel's per-sample part for every mode on the frames of an accelerator."""
 
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
-                 ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0):
+                 ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
+                 max_bridge: int = 64, stale_after: float = 1.0):
         self.bus = bus
         self.configs = configs
         self.fs = configs[0].fs
@@ -75,6 +112,8 @@ class GatewayNode:
         self.ack_timeout = ack_timeout
         self.max_retries = max_retries
         self.idle_timeout = idle_timeout
+        self.max_bridge = max_bridge
+        self.stale_after = stale_after
         self.links = [ModeLink(ModeEstimator(c)) for c in configs]
         self.encoder = Encoder()
         self.decoder = Decoder()
@@ -89,7 +128,7 @@ class GatewayNode:
 
         ``progress(node)`` is called about once a second of wall time.
         """
-        start = last = shown = time.monotonic()
+        start = last = shown = checked = time.monotonic()
         while not self.stats.end_of_stream:
             now = time.monotonic()
             if max_seconds is not None and now - start > max_seconds:
@@ -99,11 +138,16 @@ class GatewayNode:
                 shown = now
             msg = self.bus.recv(timeout=0.2)
             if msg is None:
-                if time.monotonic() - last > self.idle_timeout:
+                now = time.monotonic()
+                self.check_stale(now)
+                if now - last > self.idle_timeout:
                     raise BusSilent(f"no frame for {self.idle_timeout:g} s")
                 continue
             last = time.monotonic()
             self.handle(msg)
+            if last - checked > 0.2:
+                self.check_stale(last)
+                checked = last
         self.stats.e2e = self.decoder.totals().as_dict()
         self.stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
                                    for k, v in self.decoder.frame_errors.items()}
@@ -112,8 +156,11 @@ class GatewayNode:
     def handle(self, msg: can.Message) -> None:
         """Decode one frame and act on it."""
         self.stats.frames += 1
+        if msg.is_error_frame:
+            self.stats.error_frames += 1
         frame = self.decoder.decode(msg)
         if not frame.ok:
+            self.stats.rejected_frames += 1
             return
         if frame.name == "FilteredSample":
             mode = frame.mode
@@ -129,13 +176,37 @@ class GatewayNode:
             self.stats.end_of_stream = True
 
     # ------------------------------------------------------------------ per mode
+    def check_stale(self, now: float) -> None:
+        """Flag the modes without a filtered sample for ``stale_after`` s (once per silence)."""
+        for mode, link in enumerate(self.links):
+            if link.stale or link.last_rx is None or now - link.last_rx <= self.stale_after:
+                continue
+            link.stale = True
+            self.stats.stale_events += 1
+            self.decoder.poll()
+            if mode in self.latest:
+                t, est = self.latest[mode]
+                est = (*est[:5], est[5] | STATUS_BITS["stale"])
+                self.latest[mode] = (t, est)
+                if self.publish:
+                    self._publish(mode, link.last_index or 0, est)
+
     def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
         link = self.links[mode]
+        link.last_rx = time.monotonic()
+        link.stale = False
         if pending:
             if link.stash is not None and link.stash[0] == index:
                 _, y = link.stash
                 link.stash = None
                 self._update(mode, index, y, value)
+            else:  # FD frames batch each filter separately: the active output may follow
+                link.early = (index, value)
+            return
+        newest = link.stash[0] if link.stash is not None else link.last_index
+        d = link.estimator.decimation
+        if newest is not None and newest - self.max_bridge * d <= index <= newest:
+            self.stats.late_samples += 1  # repeated, or overtaken by newer ones
             return
         if link.stash is not None:
             # The pending partner of the stashed instant never came: abandon the transition.
@@ -145,10 +216,60 @@ class GatewayNode:
             self._clear_request(link)
             self.stats.transitions_lost += 1
             self._update(mode, stashed_index, y, None)
+        if link.last_index is not None and index != link.last_index + d:
+            self._bridge(mode, index)
         if link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index:
+            if link.early is not None and link.early[0] == index:
+                _, y_pending = link.early
+                link.early = None
+                self._update(mode, index, value, y_pending)
+                return
             link.stash = (index, value)
             return
         self._update(mode, index, value, None)
+
+    def _bridge(self, mode: int, index: int) -> None:
+        """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
+        link = self.links[mode]
+        d = link.estimator.decimation
+        step = index - link.last_index
+        missing = step // d - 1
+        if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
+            if link.request_id is not None and link.ack_index is not None:
+                link.estimator.cancel_retune()  # no pending outputs for the missing instants
+                self._clear_request(link)
+                self.stats.transitions_lost += 1
+            self.stats.gaps += 1
+            a1, a2 = self._ar2(mode)
+            for _ in range(missing):
+                y1, y2 = link.history
+                link.carry |= STATUS_BITS["bridged"]
+                self.stats.samples_bridged += 1
+                self._update(mode, link.last_index + d, a1 * y1 + a2 * y2, None)
+            return
+        # A jump no gap explains: start the mode afresh on the new stream.
+        self.stats.resyncs += 1
+        if step < 0:
+            link.offset += link.last_index + d - index
+        link.estimator = ModeEstimator(link.estimator.config)
+        self._clear_request(link)
+        link.stash = None
+        link.history = None
+        link.last_index = None
+        link.carry |= STATUS_BITS["resync"]
+
+    def _ar2(self, mode: int) -> tuple[float, float]:
+        """AR(2) coefficients (a1, a2) of the last estimate at the decimated rate."""
+        link = self.links[mode]
+        f = z = float("nan")
+        if mode in self.latest:
+            f, z = self.latest[mode][1][:2]
+        td = link.estimator.decimation / self.fs
+        if not (math.isfinite(f) and 0 < f < 0.5 / td and math.isfinite(z) and 0 <= z < 1):
+            f, z = link.estimator.wavelet_freq_hz, 0.02
+        w = 2 * math.pi * f
+        r = math.exp(-z * w * td)
+        return 2 * r * math.cos(w * math.sqrt(1 - z * z) * td), -r * r
 
     def _finish_stashes(self) -> None:
         for mode, link in enumerate(self.links):
@@ -161,6 +282,11 @@ class GatewayNode:
     def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
         link = self.links[mode]
         action, est = link.estimator.update(y, y_pending)
+        link.last_index = index
+        link.history = (y, link.history[0] if link.history is not None else 0.0)
+        if link.carry:
+            est = (*est[:5], est[5] | link.carry)
+            link.carry = 0
         # The tune request goes out before this instant's result: an accelerator that paces
         # itself on results then applies it at its very next instant, as the offline tracker.
         if action == 1:  # MGW_ACT_START
@@ -225,20 +351,28 @@ class GatewayNode:
 
     # ------------------------------------------------------------------ results
     def _emit(self, mode: int, index: int, est: tuple) -> None:
+        if not all(math.isfinite(v) for v in est[:5]):
+            self.stats.nonfinite += 1
+            est = (*(v if math.isfinite(v) else 0.0 for v in est[:5]), est[5] | STATUS_BITS["nonfinite"])
         f, z, sf, sz, fw, status = est
+        t = (index + self.links[mode].offset) / self.fs
         self.stats.estimates += 1
-        self._rows.append((index / self.fs, mode, f, z, sf, sz, fw, status))
-        self.latest[mode] = (index / self.fs, est)
+        self._rows.append((t, mode, f, z, sf, sz, fw, status))
+        self.latest[mode] = (t, est)
         if self.sink is not None:
-            self.sink.write(index / self.fs, mode, f, z, sf, sz, fw, status)
+            self.sink.write(t, mode, f, z, sf, sz, fw, status)
         if self.publish:
-            flags = ResultStatus(0)
-            if not status & INVALID_MASK:
-                flags |= ResultStatus.VALID
-            if status & STATUS_BITS["retuning"]:
-                flags |= ResultStatus.RETUNING
-            for m in self.encoder.modal_result(mode, f, z, sf, sz, status=flags, index=index):
-                self._send(m)
+            self._publish(mode, index, est)
+
+    def _publish(self, mode: int, index: int, est: tuple) -> None:
+        f, z, sf, sz, fw, status = est
+        flags = ResultStatus(0)
+        if not status & NODE_INVALID_MASK:
+            flags |= ResultStatus.VALID
+        if status & STATUS_BITS["retuning"]:
+            flags |= ResultStatus.RETUNING
+        for m in self.encoder.modal_result(mode, f, z, sf, sz, status=flags, index=index):
+            self._send(m)
 
     def _send(self, msg: can.Message) -> None:
         self.bus.send(msg)

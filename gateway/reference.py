@@ -258,6 +258,9 @@ def modal_estimate(theta, cov, td: float):
     c = j10 * cov[0] + j11 * cov[1]
     d = j10 * cov[1] + j11 * cov[2]
     vf, vz = a * j00 + b * j01, c * j10 + d * j11
+    # As the C kernel: an overflowed variance is MGW_HUGE, not inf or NaN.
+    vf = vf if math.isfinite(vf) else HUGE
+    vz = vz if math.isfinite(vz) else HUGE
     return (f0, z0, math.sqrt(max(vf, 0.0)), math.sqrt(max(vz, 0.0))), status
 
 

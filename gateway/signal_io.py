@@ -37,7 +37,7 @@ def read_signal(path: str) -> np.ndarray:
     elif path.endswith(".npy"):
         try:
             data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
+        except Exception as exc:  # np.load on arbitrary bytes: OSError, ValueError, EOFError, TokenError...
             raise UsageError(f"cannot read {path}: {exc}") from None
         data = np.asarray(data)
         if data.ndim == 2 and 1 in data.shape:

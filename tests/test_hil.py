@@ -49,6 +49,15 @@ def test_virtual_loop_matches_offline(name):
 
 
 @pytest.mark.virtual
+def test_virtual_loop_with_fd_frames_matches_offline():
+    """FilteredSampleFD frames (one per filter) reproduce the classic-frame loop."""
+    sim, f0s, configs = scenario("rig-ramp", 50.0)
+    node, accel = run_loop(f"virtual:hil-fd-{os.getpid()}", sim.signal, sim.fs, configs, fd=True)
+    assert_loop_matches_offline(merge([node.rows()]), offline_rows(sim.signal, sim.fs, configs))
+    assert node.stats.retunes >= 1 and node.stats.e2e["lost"] == 0 and node.stats.transitions_lost == 0
+
+
+@pytest.mark.virtual
 def test_gateway_on_decoded_frames_is_bit_identical_to_kernel():
     """Replaying the decoded filtered samples into the kernel directly gives the same bits."""
     sim, f0s, configs = scenario("rig-ramp", 50.0)
@@ -140,7 +149,7 @@ def _can_unshare() -> str | None:
     if probe.returncode != 0:
         return f"cannot create a private network namespace: {probe.stderr.decode().strip()}"
     try:
-        import msgpack  # noqa: F401
+        import msgpack  # noqa: F401  (only its presence matters)
     except ImportError:
         return "python-can's udp_multicast interface needs msgpack"
     return None

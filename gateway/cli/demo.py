@@ -46,11 +46,11 @@ def _live(node) -> None:
 
 
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
-             listener=None):
+             listener=None, fd: bool = False):
     """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
 
     ``listener``, if given, is called with every frame the gateway receives (for tests that
-    replay the traffic).
+    replay the traffic). ``fd``: the accelerator sends FilteredSampleFD frames.
     """
     from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
 
@@ -63,7 +63,7 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
                         estimator=configs[0].estimator)
     block = min(c.decimation for c in configs)
     accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
-                                 max_ahead=0, ahead_timeout=2.0)
+                                 max_ahead=0, ahead_timeout=2.0, fd=fd)
     failure: list[BaseException] = []
 
     def accel_thread():

@@ -42,7 +42,7 @@ def run(args) -> int:
                                idle_timeout=args.idle_timeout)
             try:
                 stats = node.run()
-            except can.CanError as exc:
+            except (can.CanError, OSError) as exc:  # OSError: e.g. the serial port of slcan went away
                 raise UsageError(f"bus {args.bus} failed: {exc}") from None
             except BusSilent as exc:
                 raise UsageError(f"bus {args.bus}: {exc}; results so far are not written") from None

@@ -31,6 +31,12 @@ from cantools.database.errors import DecodeError, EncodeError
 
 from .e2e import PROFILES, E2EChecker, E2ECounters, E2EProfile, E2EStatus
 
+try:  # csrc/mgw_frames.c: the same frames packed in C (tests/test_c_frames.py), for hot paths
+    from ._mgw_frames import ffi as _ffi
+    from ._mgw_frames import lib as _frames
+except ImportError:  # pragma: no cover - only without the compiled codec
+    _ffi = _frames = None
+
 #: The DBC file, as an importlib.resources path (use ``importlib.resources.as_file``).
 DBC_PATH = importlib.resources.files(__package__) / "modal_gateway.dbc"
 
@@ -177,9 +183,16 @@ def node_ids() -> dict[str, int]:
 class Encoder:
     """Builds protected frames; one alive counter per (message, mode)."""
 
-    def __init__(self) -> None:
+    def __init__(self, fast: bool = True) -> None:
+        """``fast``: build ModalResult frames with the C codec (same bytes as cantools)."""
         self._db = load_database()
         specs = message_specs().values()
+        self._fast = fast and _frames is not None
+        if self._fast:
+            self._result = _ffi.new("mgw_modal_result *")
+            self._out = (_ffi.new("uint8_t[8]"), _ffi.new("uint8_t[8]"))
+            self._result_ids = (message_specs()["ModalResultA"].message.frame_id,
+                                message_specs()["ModalResultB"].message.frame_id)
         self._filtered = {s.mode: s for s in specs if s.mode is not None}
         self._heartbeats = {s.node: s for s in specs if s.node}
         self._nodes = node_ids()
@@ -291,6 +304,9 @@ class Encoder:
         Both frames carry the same IndexTag: the low 8 bits of ``index`` (the sample index
         of the estimate) if given, else a per-mode sequence number.
         """
+        if self._fast:
+            return self._modal_result_c(mode, freq, damping, freq_sigma, damping_sigma,
+                                        int(ResultStatus(status)), index)
         status = ResultStatus(status)
         freq, freq_sigma, freq_clamped = self._clamp(
             "ModalResultA", FreqHz=freq, FreqSigma=freq_sigma)
@@ -348,6 +364,31 @@ class Encoder:
         return can.Message(arbitration_id=spec.message.frame_id, data=data,
                            is_extended_id=False, is_fd=spec.message.is_fd,
                            bitrate_switch=spec.message.is_fd)
+
+    def _modal_result_c(self, mode, freq, damping, freq_sigma, damping_sigma, status, index):
+        """modal_result through mgw_pack_modal_result: the same clamping, flags and bytes."""
+        if not (isinstance(mode, int) and 0 <= mode <= 15):
+            raise ValueError(f"ModalResultA: Mode must be 0..15, got {mode!r}")
+        r = self._result
+        r.freq_hz, r.freq_sigma = float(freq), float(freq_sigma)
+        r.damping, r.damping_sigma = float(damping), float(damping_sigma)
+        if index is None:
+            tag = self._tags.get(mode, 0)
+            self._tags[mode] = (tag + 1) % 256
+        else:
+            tag = index % 256
+        r.mode, r.index_tag, r.status = mode, tag, status
+        key_a, key_b = ("ModalResultA", mode), ("ModalResultB", mode)
+        count_a, count_b = self._counters.get(key_a, 0), self._counters.get(key_b, 0)
+        out_a, out_b = self._out
+        if _frames.mgw_pack_modal_result(r, count_a, count_b, out_a, out_b) < 0:
+            raise ValueError("ModalResult: values must not be NaN")
+        modulus = PROFILES[11].counter_modulus
+        self._counters[key_a], self._counters[key_b] = (count_a + 1) % modulus, (count_b + 1) % modulus
+        self.frames_sent += 2
+        id_a, id_b = self._result_ids
+        return [can.Message(arbitration_id=id_a, data=bytes(out_a), is_extended_id=False),
+                can.Message(arbitration_id=id_b, data=bytes(out_b), is_extended_id=False)]
 
     def _wrap(self, name: str, signal: str, value: int) -> int:
         """``value`` modulo the range of the (unsigned, unscaled) DBC signal."""
@@ -437,7 +478,13 @@ class Decoder:
     NO_NEW_DATA for them. Times come from ``clock`` unless ``now`` is passed in.
     """
 
-    def __init__(self, timeout_cycles: float = 5.0, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, timeout_cycles: float = 5.0, clock: Callable[[], float] = time.monotonic,
+                 fast: bool = True):
+        """``fast``: unpack FilteredSample frames with the C codec (same values as cantools)."""
+        self._fast = fast and _frames is not None
+        if self._fast:
+            self._sample = _ffi.new("mgw_filtered_sample *")
+            self._counter = _ffi.new("uint8_t *")
         self._db = load_database()
         self._specs = {(s.message.frame_id, s.message.is_extended_frame): s
                        for s in message_specs().values()}
@@ -467,6 +514,8 @@ class Decoder:
             got = "a remote frame" if msg.is_remote_frame else f"{len(data)} data bytes"
             return self._fail(spec, FrameError.WRONG_LENGTH,
                               f"{spec.name}: {got}, expected {spec.message.length}")
+        if self._fast and spec.family == "FilteredSample" and spec.mode is not None:
+            return self._decode_filtered_c(spec, data, now)
         if not self._profiles[spec.name].crc_ok(data, spec.data_id):
             self._checker(spec, None).check(data, now)
             return self._fail(spec, FrameError.WRONG_CRC, f"{spec.name}: CRC mismatch",
@@ -489,6 +538,26 @@ class Decoder:
         samples = self._samples(spec, mode, signals) if spec.family in SAMPLE_FAMILIES else ()
         return DecodedFrame(spec.family, spec.name, result.status, None, "", signals,
                             result.lost, samples)
+
+    def _decode_filtered_c(self, spec: MessageSpec, data: bytes, now: float) -> DecodedFrame:
+        """decode() of a FilteredSample_Mxx frame through mgw_unpack_filtered_sample."""
+        fs, counter = self._sample, self._counter
+        rc = _frames.mgw_unpack_filtered_sample(data, len(data), spec.mode, fs, counter)
+        if rc == _frames.MGW_FRAME_WRONG_CRC:
+            self._checker(spec, None).check(data, now)
+            return self._fail(spec, FrameError.WRONG_CRC, f"{spec.name}: CRC mismatch",
+                              E2EStatus.WRONG_CRC)
+        signals = {"CRC": data[0], "Counter": counter[0], "TuneId": fs.tune_id,
+                   "Pending": fs.pending, "SampleIndex": fs.sample_index, "Value": fs.value,
+                   "Mode": spec.mode}
+        result = self._checker(spec, spec.mode).check(data, now)
+        problem = _bad_value(spec, signals)
+        if problem:
+            self.frame_errors[FrameError.BAD_VALUE] += 1
+            return DecodedFrame(spec.family, spec.name, result.status, FrameError.BAD_VALUE,
+                                f"{spec.name}: {problem}", signals, result.lost)
+        return DecodedFrame(spec.family, spec.name, result.status, None, "", signals,
+                            result.lost, self._samples(spec, spec.mode, signals))
 
     def poll(self, now: float | None = None) -> list[tuple[StreamKey, E2EStatus]]:
         """The streams whose deadline has passed, each with NO_NEW_DATA."""

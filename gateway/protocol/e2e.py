@@ -35,14 +35,29 @@ def crc8_sae_j1850(data: bytes) -> int:
     return Crc8SaeJ1850.calc(data)
 
 
-def _p11_crc(data: bytes, data_id: int) -> int:
+def _p11_crc_python(data: bytes, data_id: int) -> int:
     # Crc8SaeJ1850 always XORs its result with 0xFF; undo that to get the raw register.
     buf = bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)) + bytes(data[1:])
     return Crc8SaeJ1850.calc(buf, initvalue=0x00) ^ 0xFF
 
 
-def _p05_crc(data: bytes, data_id: int) -> int:
+def _p05_crc_python(data: bytes, data_id: int) -> int:
     return compute_profile5_crc(bytes(data), data_id)
+
+
+try:  # the same CRCs in C (csrc/mgw_frames.c, tested equal): the per-frame hot path
+    from ._mgw_frames import lib as _frames
+
+    def _p11_crc(data: bytes, data_id: int) -> int:
+        return _frames.mgw_e2e_p11_crc(bytes(data), len(data), data_id)
+
+    def _p05_crc(data: bytes, data_id: int) -> int:
+        if len(data) < 4:  # cantools' Profile 5 CRC is defined from 4 bytes on; keep its answer
+            return _p05_crc_python(data, data_id)
+        return _frames.mgw_e2e_p05_crc(bytes(data), len(data), data_id)
+
+except ImportError:  # pragma: no cover - only without the compiled codec
+    _p11_crc, _p05_crc = _p11_crc_python, _p05_crc_python
 
 
 @dataclass(frozen=True)
