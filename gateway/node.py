@@ -89,6 +89,9 @@ class GatewayStats:
     error_frames: int = 0
     rejected_frames: int = 0  # frames the decoder did not pass (E2E or frame errors)
     nonfinite: int = 0
+    bus_failures: int = 0  # the bus raised on receive or send
+    send_failures: int = 0
+    reconnects: int = 0
     end_of_stream: bool = False
     e2e: dict = field(default_factory=dict)
     frame_errors: dict = field(default_factory=dict)
@@ -98,13 +101,23 @@ class BusSilent(RuntimeError):
     """No frame arrived within the idle timeout."""
 
 
+class BusLost(RuntimeError):
+    """The bus failed and could not be opened again."""
+
+
 class GatewayNode:
     """Runs the kernel's per-sample part for every mode on the frames of an accelerator."""
 
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
-                 max_bridge: int = 64, stale_after: float = 1.0):
+                 max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
+                 reconnect_timeout: float = 10.0):
+        """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
+        adapter, a bus interface gone): the node keeps its estimators and retries for
+        ``reconnect_timeout`` seconds before giving up with BusLost."""
         self.bus = bus
+        self.reopen = reopen
+        self.reconnect_timeout = reconnect_timeout
         self.configs = configs
         self.fs = configs[0].fs
         self.sink = sink
@@ -136,7 +149,12 @@ class GatewayNode:
             if progress is not None and now - shown >= 1.0:
                 progress(self)
                 shown = now
-            msg = self.bus.recv(timeout=0.2)
+            try:
+                msg = self.bus.recv(timeout=0.2)
+            except (can.CanError, OSError) as exc:
+                self._reconnect(exc)
+                last = time.monotonic()
+                continue
             if msg is None:
                 now = time.monotonic()
                 self.check_stale(now)
@@ -375,7 +393,34 @@ class GatewayNode:
             self._send(m)
 
     def _send(self, msg: can.Message) -> None:
-        self.bus.send(msg)
+        try:
+            self.bus.send(msg)
+        except (can.CanError, OSError) as exc:
+            self.stats.send_failures += 1
+            self._reconnect(exc)
+
+    def _reconnect(self, exc: Exception) -> None:
+        """The bus failed: mark every mode stale and open it again, or raise BusLost."""
+        if self.reopen is None:
+            raise BusLost(f"bus failed: {exc}") from exc
+        self.stats.bus_failures += 1
+        for link in self.links:
+            link.carry |= STATUS_BITS["stale"]
+        try:
+            self.bus.shutdown()
+        except Exception:  # the old bus is gone; nothing more to release
+            pass
+        deadline = time.monotonic() + self.reconnect_timeout
+        while True:
+            try:
+                self.bus = self.reopen()
+                self.stats.reconnects += 1
+                return
+            except (can.CanError, OSError, ValueError) as again:
+                if time.monotonic() >= deadline:
+                    raise BusLost(f"bus failed ({exc}) and did not come back within "
+                                  f"{self.reconnect_timeout:g} s: {again}") from exc
+                time.sleep(0.2)
 
     def rows(self) -> np.ndarray:
         """All result rows so far (ROW_DTYPE)."""

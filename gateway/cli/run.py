@@ -25,6 +25,8 @@ def register(sub) -> None:
     p.add_argument("--idle-timeout", type=float, default=30.0, metavar="SECONDS",
                    help="give up when the bus is silent this long (default 30 s)")
     p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
+    p.add_argument("--reconnect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="when the bus fails (adapter unplugged), keep trying to reopen it this long")
     p.set_defaults(func=run)
 
 
@@ -32,22 +34,27 @@ def run(args) -> int:
     import can
 
     from ..bus import open_bus
-    from ..node import BusSilent, GatewayNode
+    from ..node import BusLost, BusSilent, GatewayNode
 
     configs = tracker_configs(args, args.fs)
     bus = open_bus(args.bus, bitrate=args.bitrate)
-    try:
-        with CsvSink(args.out) as sink:
-            node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
-                               idle_timeout=args.idle_timeout)
+    failure = None
+    with CsvSink(args.out) as sink:
+        node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
+                           idle_timeout=args.idle_timeout,
+                           reopen=lambda: open_bus(args.bus, bitrate=args.bitrate),
+                           reconnect_timeout=args.reconnect_timeout)
+        try:
+            stats = node.run()
+        except (BusLost, BusSilent, can.CanError, OSError) as exc:
+            failure = exc  # the results so far are still written
+        finally:
             try:
-                stats = node.run()
-            except (can.CanError, OSError) as exc:  # OSError: e.g. the serial port of slcan went away
-                raise UsageError(f"bus {args.bus} failed: {exc}") from None
-            except BusSilent as exc:
-                raise UsageError(f"bus {args.bus}: {exc}; results so far are not written") from None
-    finally:
-        bus.shutdown()
+                node.bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+    if failure is not None:
+        raise UsageError(f"bus {args.bus}: {failure}; the {sink.rows} rows so far are in {args.out}")
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
           f"{stats.tune_retries} tune retries; E2E: {e2e}")
