@@ -120,15 +120,19 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
     return out
 
 
-def flutter(memory: float, seeds: int, plot_dir: str | None) -> list[dict]:
-    """Binary wing, airspeed 170 -> 185 m/s over 300 s: the flutter (pitch) mode."""
+def flutter(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list[dict]:
+    """Binary wing, airspeed 170 -> 185 m/s over 300 s: the flutter (pitch) mode.
+
+    ``cycles`` 4 rather than 3: the heavily damped flap mode 45 % below would otherwise leak
+    into the pitch mode's filter.
+    """
     out = []
     for seed in range(seeds):
         sim = simulate("flutter", seed=seed)
         k = int(sim.meta["flutter_mode"])
         v_flutter = float(sim.meta["flutter_speed_m_s"])
         f0 = float(sim.truth_freq[0, k])
-        rows = run(sim, [f0], memory=memory)[0]
+        rows = run(sim, [f0], memory=memory, cycles=cycles)[0]
         ok = valid(rows) & (rows["time_s"] > memory)
         f_t, z_t = truth_at(sim, rows, k)
         idx = np.round(rows["time_s"] * sim.fs).astype(int)
@@ -158,7 +162,8 @@ def flutter(memory: float, seeds: int, plot_dir: str | None) -> list[dict]:
 
             truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
             plot_results(rows, os.path.join(plot_dir, "flutter.png"), truth=truth, modes_f0=[f0],
-                         title=f"binary wing 170 -> 185 m/s, flutter at {v_flutter:.1f} m/s, memory {memory:g} s")
+                         title=f"binary wing 170 -> 185 m/s, flutter at {v_flutter:.1f} m/s, "
+                               f"memory {memory:g} s, {cycles:g} cycles")
     return out
 
 
@@ -170,6 +175,7 @@ def main(argv=None) -> int:
     p.add_argument("--ramp-memory", type=float, default=6.0)
     p.add_argument("--ramp-cycles", type=float, default=3.0)
     p.add_argument("--flutter-memory", type=float, default=20.0)
+    p.add_argument("--flutter-cycles", type=float, default=4.0)
     p.add_argument("--plots", default="docs/img", help="where to write the figures ('' for none)")
     args = p.parse_args(argv)
     plot_dir = args.plots or None
@@ -197,11 +203,12 @@ def main(argv=None) -> int:
               f"{r['max_err_during_pct']:.2f} % | {r['rms_end_pct']:.2f} % | {r['rms_settled_pct']:.2f} % | "
               f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} |")
 
-    print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory {args.flutter_memory:g} s\n")
+    print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory "
+          f"{args.flutter_memory:g} s, {args.flutter_cycles:g} cycles\n")
     print("| seed | freq RMS error | freq max error | damping RMS error | ... from 175 m/s on "
           "| truth inside 3-sigma (damping) | damping = 0 at | true flutter speed |")
     print("|---|---|---|---|---|---|---|---|")
-    for r in flutter(args.flutter_memory, max(1, args.seeds // 2), plot_dir):
+    for r in flutter(args.flutter_memory, args.flutter_cycles, max(1, args.seeds // 2), plot_dir):
         print(f"| {r['seed']} | {r['freq_rms_pct']:.2f} % | {r['freq_max_pct']:.2f} % | {r['damping_rms_pp']:.3f} pp | "
               f"{r['damping_rms_near_pp']:.3f} pp | "
               f"{100 * r['damping_coverage']:.1f} % | {r['v_cross']:.1f} m/s | {r['v_flutter']:.1f} m/s |")

@@ -6,6 +6,7 @@ payload quantisation (see hil_common) and lose no frame.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -31,7 +32,7 @@ CLI = [sys.executable, "-m", "gateway"]
 
 def scenario(name="rig-ramp", seconds=60.0):
     sc, sim, f0s = _scenarios.simulate(name, duration=seconds)
-    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory) for f0 in f0s]
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     return sim, f0s, configs
 
 
@@ -148,9 +149,7 @@ def _can_unshare() -> str | None:
     probe = subprocess.run(["unshare", "-n", "true"], capture_output=True)
     if probe.returncode != 0:
         return f"cannot create a private network namespace: {probe.stderr.decode().strip()}"
-    try:
-        import msgpack  # noqa: F401  (only its presence matters)
-    except ImportError:
+    if importlib.util.find_spec("msgpack") is None:
         return "python-can's udp_multicast interface needs msgpack"
     return None
 

@@ -13,10 +13,13 @@ class Scenario:
     memory: float   # estimator memory, s
     modes: tuple    # indices of the plant's modes to track (their initial frequencies are F0)
     about: str
+    cycles: float = 3.0  # wavelet cycles: narrower where a strong neighbour mode is close
 
 
 SCENARIOS = {
-    "flutter": Scenario("flutter", 20.0, (1,), "binary wing, airspeed 170 -> 185 m/s through flutter (pitch mode)"),
+    # 4 cycles keep the heavily damped flap mode (5 Hz, 45 % below) out of the pitch filter.
+    "flutter": Scenario("flutter", 20.0, (1,), "binary wing, airspeed 170 -> 185 m/s through flutter (pitch mode)",
+                        cycles=4.0),
     "rig-ramp": Scenario("rig-ramp", 6.0, (0,), "1-DOF rig, stiffness ramp 10 -> 15 Hz"),
     "rig-step": Scenario("rig-step", 6.0, (0,), "1-DOF rig, stiffness step 10 -> 12 Hz"),
     "rig": Scenario("rig", 20.0, (0,), "1-DOF rig, 10 Hz, 2 % damping"),

@@ -100,7 +100,7 @@ def run(args) -> int:
     from ..truth import Truth
 
     sc, sim, f0s = _scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
-    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory) for f0 in f0s]
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     os.makedirs(args.out, exist_ok=True)
     spec = args.bus or f"virtual:modal-demo-{os.getpid()}"
     print(f"demo: {sc.about}; {len(sim.signal)} samples at {sim.fs:g} Hz; modes "
@@ -131,6 +131,6 @@ def run(args) -> int:
     truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
     plot = os.path.join(args.out, "plot.png")
     plot_results(rows, plot, truth=truth, modes_f0=f0s,
-                 title=f"HIL demo: {sc.about}, memory {sc.memory:g} s")
+                 title=f"HIL demo: {sc.about}, memory {sc.memory:g} s, {sc.cycles:g} cycles")
     print(f"wrote {results} ({len(rows)} rows) and {plot}")
     return 0

@@ -28,7 +28,8 @@ def register(sub) -> None:
     p.add_argument("--fs", type=float, help="sampling rate of --input / --from-bus, Hz")
     p.add_argument("--mode", type=float, action="append", metavar="F0",
                    help="start-up centre frequency of a mode (default: the scenario's modes)")
-    p.add_argument("--cycles", type=float, default=3.0)
+    p.add_argument("--cycles", type=float, default=None,
+                   help="wavelet cycles (default: the scenario's, else 3)")
     p.add_argument("--samples-per-period", type=float, default=8.0)
     p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
                    help="the gateway's estimator (sets how long old and new filters run together)")
@@ -46,6 +47,8 @@ def register(sub) -> None:
 def _signal(args):
     if args.scenario:
         sc, sim, f0s = _scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
+        if args.cycles is None:
+            args.cycles = sc.cycles
         return sim.signal, sim.fs, f0s
     if not args.fs or args.fs <= 0:
         raise UsageError("--input and --from-bus need --fs HZ")
@@ -66,6 +69,8 @@ def run(args) -> int:
     from ..bus import open_bus
 
     signal, fs, f0s = _signal(args)
+    if args.cycles is None:
+        args.cycles = 3.0
     if args.mode:
         f0s = args.mode
     accel = Accelerator(fs, f0s, cycles=args.cycles, samples_per_period=args.samples_per_period,
