@@ -72,6 +72,10 @@ typedef double mgw_real;
 /** The short-term power forgets this many times faster than the estimator. */
 #define MGW_FAST_MEMORY_FACTOR MGW_C(8.0)
 
+/** While the mode drifts (for one memory after each retune) the estimator's memory is this
+    fraction of the configured one: it follows faster and settles back once the drift stops. */
+#define MGW_DRIFT_MEMORY_FRACTION MGW_C(0.5)
+
 /** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
 #define MGW_SPP_MIN MGW_C(2.5)
 #define MGW_SPP_MAX MGW_C(32.0)

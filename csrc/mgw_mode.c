@@ -108,6 +108,13 @@ int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg)
     }
     m->fw_min = (lo < cfg->f0) ? lo : cfg->f0;
     lambda = MGW_EXP(-m->td / cfg->memory_s);
+    m->lambda_steady = lambda;
+    m->lambda_drift = MGW_EXP(-m->td / (MGW_DRIFT_MEMORY_FRACTION * cfg->memory_s));
+    {
+        mgw_real steps = MGW_CEIL(cfg->memory_s / m->td);
+        m->memory_steps = (steps < MGW_C(4294967295.0)) ? (uint32_t)steps : 0xFFFFFFFFu;
+    }
+    m->drift_steps = 0u;
     initial_theta(cfg->f0, m->td, theta0);
     rc = mgw_ar2_init(&m->est, cfg->estimator, lambda, mgw_mode_ma_order(m, cfg->f0), theta0);
     if (rc != MGW_OK) {
@@ -204,6 +211,11 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
         fill_held(m, status | MGW_ST_BAD_INPUT, out);
         return MGW_ACT_NONE;
     }
+    /* A shorter memory for one memory after each retune: the mode is drifting. */
+    m->est.lambda = (m->drift_steps > 0u) ? m->lambda_drift : m->lambda_steady;
+    if (m->drift_steps > 0u) {
+        --m->drift_steps;
+    }
     st = mgw_ar2_update(&m->est, y);
     status |= st;
     if (m->pending && has_pending) {
@@ -218,6 +230,7 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
                 m->fw = m->fw_pending;
                 mgw_mode_cancel_retune(m);
                 m->since_retune = 0u;
+                m->drift_steps = m->memory_steps;
                 ++m->retunes;
                 status |= MGW_ST_RETUNED;
                 action = MGW_ACT_SWAP;

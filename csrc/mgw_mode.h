@@ -71,6 +71,10 @@ typedef struct {
     mgw_modal last;           /**< last valid modal parameters */
     int have_last;
     uint32_t retunes;         /**< number of completed retunes */
+    mgw_real lambda_steady;   /**< forgetting factor of the configured memory */
+    mgw_real lambda_drift;    /**< the shorter memory's, used while the mode drifts */
+    uint32_t memory_steps;    /**< decimated steps in one memory */
+    uint32_t drift_steps;     /**< steps left with the shorter memory */
 } mgw_mode;
 
 /**

@@ -184,7 +184,13 @@ def compare_case(got: np.ndarray, ref: np.ndarray, tol: Tolerance, case: str, re
         failures.append(f"estimate indices differ ({len(got)} vs {len(ref)} estimates)")
         n = min(len(got), len(ref))
         got, ref = got[:n], ref[:n]
-    mismatch = np.flatnonzero(got["status"] != ref["status"])
+    # The UNSTABLE bit is the sign of the damping: where float and double both put it within
+    # the damping tolerance of zero, a different sign is rounding, not a different result.
+    unstable = 0x0008
+    near_zero = (np.minimum(np.abs(got["damping"]), np.abs(ref["damping"]))
+                 <= tol.bound("damping", got["damping"], ref["damping"]))
+    ignore = np.where(near_zero, unstable, 0).astype(got["status"].dtype)
+    mismatch = np.flatnonzero((got["status"] | ignore) != (ref["status"] | ignore))
     if mismatch.size:
         i = mismatch[0]
         failures.append(

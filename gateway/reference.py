@@ -38,6 +38,7 @@ TINY = 1e-200
 SILENCE_RATIO = 1e-4
 FAST_MEMORY_FACTOR = 8.0
 HUGE = 1e60
+DRIFT_MEMORY_FRACTION = 0.5  # memory while the mode drifts (one memory after each retune)
 
 ST = STATUS_BITS
 RIV, LS = ESTIMATORS["riv"], ESTIMATORS["ls"]
@@ -287,7 +288,11 @@ class Mode:
         w = 2.0 * math.pi * cfg.f0
         rad = math.exp(-0.01 * w * self.td)
         theta0 = [2.0 * rad * math.cos(w * math.sqrt(1.0 - 1e-4) * self.td), -rad * rad]
-        self.est = AR2(self.method, math.exp(-self.td / cfg.memory), self.ma_order(cfg.f0), theta0)
+        self.lambda_steady = math.exp(-self.td / cfg.memory)
+        self.lambda_drift = math.exp(-self.td / (DRIFT_MEMORY_FRACTION * cfg.memory))
+        self.memory_steps = int(math.ceil(cfg.memory / self.td))
+        self.drift_steps = 0
+        self.est = AR2(self.method, self.lambda_steady, self.ma_order(cfg.f0), theta0)
         self.min_retune_steps = int(math.ceil(cfg.min_retune / self.td))
         self.pending = False
         self.fw_pending = 0.0
@@ -323,6 +328,10 @@ class Mode:
         self.since_retune += 1
         if not (math.isfinite(y) and abs(y) <= HUGE):
             return 0, self._held(status | ST["bad_input"])
+        # A shorter memory for one memory after each retune: the mode is drifting.
+        self.est.lam = self.lambda_drift if self.drift_steps > 0 else self.lambda_steady
+        if self.drift_steps > 0:
+            self.drift_steps -= 1
         st = self.est.update(y)
         status |= st
         action = 0
@@ -338,6 +347,7 @@ class Mode:
                     self.fw = self.fw_pending
                     self.pending, self.phist = False, []
                     self.since_retune = 0
+                    self.drift_steps = self.memory_steps
                     self.retunes += 1
                     status |= ST["retuned"]
                     action = self.SWAP
