@@ -17,6 +17,3 @@ ESTIMATE_DTYPE = np.dtype(
     ]
 )
 
-
-def empty(n: int = 0) -> np.ndarray:
-    return np.zeros(n, dtype=ESTIMATE_DTYPE)

@@ -9,6 +9,7 @@ import numpy as np
 
 from .config import ESTIMATORS, TrackerConfig
 from .errors import UsageError
+from .estimates import ESTIMATE_DTYPE
 from .reference import ReferenceTracker, history_needed, ma_order, wavelet_half_length
 
 ENGINES = ("c", "numpy")
@@ -61,6 +62,6 @@ def track(
         if progress is not None:
             progress(min(start + chunk, n), n)
     return [
-        ModeResult(c, np.concatenate(p) if p else np.zeros(0), t.retunes)
+        ModeResult(c, np.concatenate(p) if p else np.zeros(0, dtype=ESTIMATE_DTYPE), t.retunes)
         for c, t, p in zip(configs, trackers, parts)
     ]
