@@ -51,6 +51,9 @@ from .results import ROW_DTYPE
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
 TUNE_FREQ_STEP = 1e-4
 
+_VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
+_RETUNING_BIT = STATUS_BITS["retuning"]
+
 
 @dataclass
 class ModeLink:
@@ -369,7 +372,9 @@ class GatewayNode:
 
     # ------------------------------------------------------------------ results
     def _emit(self, mode: int, index: int, est: tuple) -> None:
-        if not all(math.isfinite(v) for v in est[:5]):
+        isfinite = math.isfinite
+        if not (isfinite(est[0]) and isfinite(est[1]) and isfinite(est[2]) and isfinite(est[3])
+                and isfinite(est[4])):
             self.stats.nonfinite += 1
             est = (*(v if math.isfinite(v) else 0.0 for v in est[:5]), est[5] | STATUS_BITS["nonfinite"])
         f, z, sf, sz, fw, status = est
@@ -384,11 +389,9 @@ class GatewayNode:
 
     def _publish(self, mode: int, index: int, est: tuple) -> None:
         f, z, sf, sz, fw, status = est
-        flags = ResultStatus(0)
-        if not status & NODE_INVALID_MASK:
-            flags |= ResultStatus.VALID
-        if status & STATUS_BITS["retuning"]:
-            flags |= ResultStatus.RETUNING
+        flags = 0 if status & NODE_INVALID_MASK else _VALID
+        if status & _RETUNING_BIT:
+            flags |= _RETUNING
         for m in self.encoder.modal_result(mode, f, z, sf, sz, status=flags, index=index):
             self._send(m)
 

@@ -305,8 +305,10 @@ class Encoder:
         of the estimate) if given, else a per-mode sequence number.
         """
         if self._fast:
+            if not isinstance(status, int) or not 0 <= status <= 0xFF:
+                status = int(ResultStatus(status))
             return self._modal_result_c(mode, freq, damping, freq_sigma, damping_sigma,
-                                        int(ResultStatus(status)), index)
+                                        int(status), index)
         status = ResultStatus(status)
         freq, freq_sigma, freq_clamped = self._clamp(
             "ModalResultA", FreqHz=freq, FreqSigma=freq_sigma)
@@ -551,7 +553,7 @@ class Decoder:
                    "Pending": fs.pending, "SampleIndex": fs.sample_index, "Value": fs.value,
                    "Mode": spec.mode}
         result = self._checker(spec, spec.mode).check(data, now)
-        problem = _bad_value(spec, signals)
+        problem = _bad_value(spec, signals) if rc == _frames.MGW_FRAME_BAD_VALUE else ""
         if problem:
             self.frame_errors[FrameError.BAD_VALUE] += 1
             return DecodedFrame(spec.family, spec.name, result.status, FrameError.BAD_VALUE,
