@@ -46,6 +46,7 @@ import numpy as np
 from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
+from .reference import ar2_from_modal
 from .results import ROW_DTYPE
 
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
@@ -288,9 +289,7 @@ class GatewayNode:
         td = link.estimator.decimation / self.fs
         if not (math.isfinite(f) and 0 < f < 0.5 / td and math.isfinite(z) and 0 <= z < 1):
             f, z = link.estimator.wavelet_freq_hz, 0.02
-        w = 2 * math.pi * f
-        r = math.exp(-z * w * td)
-        return 2 * r * math.cos(w * math.sqrt(1 - z * z) * td), -r * r
+        return ar2_from_modal(f, z, td)
 
     def _finish_stashes(self) -> None:
         for mode, link in enumerate(self.links):

@@ -224,6 +224,13 @@ class AR2:
 
 
 # ----------------------------------------------------------------------------- modal
+def ar2_from_modal(f: float, zeta: float, td: float) -> tuple[float, float]:
+    """(th1, th2) of the AR(2) whose poles are the mode (f, zeta) sampled every td."""
+    w = 2.0 * math.pi * f
+    rad = math.exp(-zeta * w * td)
+    return 2.0 * rad * math.cos(w * math.sqrt(1.0 - zeta * zeta) * td), -rad * rad
+
+
 def modal_from_theta(theta, td: float):
     """(f, zeta, status) of the poles of z^2 - th1 z - th2; None values for real poles."""
     disc = theta[0] * theta[0] + 4.0 * theta[1]
@@ -285,9 +292,7 @@ class Mode:
             lo *= 1.01
         self.fw_min = min(lo, cfg.f0)
         self.method = ESTIMATORS[cfg.estimator]
-        w = 2.0 * math.pi * cfg.f0
-        rad = math.exp(-0.01 * w * self.td)
-        theta0 = [2.0 * rad * math.cos(w * math.sqrt(1.0 - 1e-4) * self.td), -rad * rad]
+        theta0 = ar2_from_modal(cfg.f0, 0.01, self.td)
         self.lambda_steady = math.exp(-self.td / cfg.memory)
         self.lambda_drift = math.exp(-self.td / (DRIFT_MEMORY_FRACTION * cfg.memory))
         self.memory_steps = int(math.ceil(cfg.memory / self.td))
