@@ -83,6 +83,8 @@ class CellResult:
     bridged_rows: int
     published_invalid: int  # ModalResultB frames the gateway sent without VALID
     error: str = ""
+    received: list = field(default_factory=list)  # the frames the gateway got, in order
+    sent: list = field(default_factory=list)  # the frames the gateway sent, in order
 
     @property
     def e2e_match(self) -> bool:
@@ -301,7 +303,8 @@ def _evaluate(cell, rows, clean, sim, bus, node, out, wall, error) -> CellResult
         truth_df=truth_df, truth_dz=truth_dz, nan=nan,
         invalid_in_fault=int(np.sum(~valid & in_fault)),
         bridged_rows=int(np.sum((rows["status"] & STATUS_BITS["bridged"]) != 0)),
-        published_invalid=published_invalid, error=error)
+        published_invalid=published_invalid, error=error,
+        received=[d.msg for d in bus.log["rx"]], sent=list(bus.tx.offered_log))
 
 
 # ----------------------------------------------------------------------------- the table

@@ -110,13 +110,52 @@ size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_esti
 """
 
 
-def make_builder(module: str, real: str, macros: list[tuple[str, str | None]]) -> FFI:
+#: The gateway's per-frame common path (csrc/mgw_link.c), in the double build only. Its E2E
+#: checker type comes from the frames module (ffi.include), so a checker the protocol
+#: Decoder owns is passed straight in.
+LINK_CDEF = """
+#define MGW_LINK_DONE ...
+#define MGW_LINK_FED ...
+#define MGW_LINK_DEFER ...
+typedef struct {
+    int64_t last_index;
+    int64_t unwrap_prev;
+    uint32_t now;
+    uint32_t invalid_mask;
+    uint32_t retuning_mask;
+    uint8_t mode;
+    uint8_t allow_pending;
+    uint8_t counter_a;
+    uint8_t counter_b;
+    int action;
+    int64_t index;
+    mgw_real value;
+    mgw_estimate est;
+    uint8_t frame_a[8];
+    uint8_t frame_b[8];
+} mgw_link_io;
+int mgw_link_filtered(mgw_mode *m, mgw_e2e_checker *chk, const uint8_t *data, size_t len,
+                      mgw_link_io *io);
+"""
+
+
+def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
+                 frames: FFI | None = None) -> FFI:
+    """The kernel in ``real``; with ``frames`` (the frames module's FFI) also mgw_link."""
     ffi = FFI()
+    sources = list(SOURCES)
+    header = '#include "mgw_tracker.h"\n'
+    if frames is not None:
+        ffi.include(frames)
     ffi.cdef(CDEF.replace("REAL", real))
+    if frames is not None:
+        ffi.cdef(LINK_CDEF)
+        sources += ["mgw_frames.c", "mgw_link.c"]
+        header += '#include "mgw_link.h"\n'
     ffi.set_source(
         module,
-        '#include "mgw_tracker.h"\n',
-        sources=[os.path.join(CSRC, name) for name in SOURCES],
+        header,
+        sources=[os.path.join(CSRC, name) for name in sources],
         include_dirs=[CSRC],
         define_macros=macros,
         extra_compile_args=["-std=c99", "-O3", "-funroll-loops", "-fno-math-errno"],
@@ -135,6 +174,27 @@ typedef struct { float value; uint16_t sample_index; uint8_t mode; uint8_t tune_
                  uint8_t pending; } mgw_filtered_sample;
 typedef struct { double freq_hz; double freq_sigma; double damping; double damping_sigma;
                  uint8_t mode; uint8_t index_tag; uint8_t status; } mgw_modal_result;
+#define MGW_E2E_P11 ...
+#define MGW_E2E_P05 ...
+#define MGW_E2E_NONE ...
+#define MGW_E2E_OK ...
+#define MGW_E2E_REPEATED ...
+#define MGW_E2E_OK_SOME_LOST ...
+#define MGW_E2E_WRONG_SEQUENCE ...
+#define MGW_E2E_WRONG_CRC ...
+#define MGW_E2E_NO_NEW_DATA ...
+typedef struct { uint32_t ok; uint32_t repeated; uint32_t ok_some_lost; uint32_t wrong_sequence;
+                 uint32_t wrong_crc; uint32_t no_new_data; uint32_t lost; } mgw_e2e_counters;
+typedef struct { mgw_e2e_counters counters; uint32_t timeout; uint32_t deadline; uint16_t data_id;
+                 uint8_t profile; uint8_t max_delta; uint8_t last_counter; uint8_t synced;
+                 uint8_t armed; } mgw_e2e_checker;
+int mgw_e2e_init(mgw_e2e_checker *chk, uint16_t data_id, uint8_t profile,
+                 uint8_t max_delta_counter, uint32_t timeout);
+int mgw_e2e_check(mgw_e2e_checker *chk, const uint8_t *data, size_t len, uint32_t now,
+                  uint8_t *lost);
+int mgw_e2e_check_counter(mgw_e2e_checker *chk, uint8_t counter, uint32_t now, uint8_t *lost);
+int mgw_e2e_record_wrong_crc(mgw_e2e_checker *chk);
+int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now);
 int mgw_unpack_filtered_sample(const uint8_t in[8], uint8_t dlc, uint8_t mode,
                                mgw_filtered_sample *msg, uint8_t *counter);
 int mgw_pack_modal_result(const mgw_modal_result *msg, uint8_t counter_a, uint8_t counter_b,
@@ -159,8 +219,8 @@ def make_frames_builder() -> FFI:
     return ffi
 
 
-ffibuilder = make_builder("gateway._mgw_kernel", "double", [])
 ffibuilder_frames = make_frames_builder()
+ffibuilder = make_builder("gateway._mgw_kernel", "double", [], frames=ffibuilder_frames)
 ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float", [("MGW_USE_FLOAT", None)])
 
 if __name__ == "__main__":  # pragma: no cover

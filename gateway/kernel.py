@@ -142,6 +142,7 @@ class ModeEstimator:
         mod = _lib(precision)
         self._ffi, self._lib = mod.ffi, mod.lib
         self.config = config
+        self.precision = precision
         self._state = self._ffi.new("mgw_mode *")
         _check(self._lib.mgw_mode_init(self._state, _fill_config(self._ffi, self._lib, config)))
         self._est = self._ffi.new("mgw_estimate *")
@@ -149,6 +150,12 @@ class ModeEstimator:
     @property
     def decimation(self) -> int:
         return int(self._state.decim)
+
+    @property
+    def state(self):
+        """The ``mgw_mode *`` itself, for C code on the receive path (``mgw_link_filtered``,
+        double precision only); the estimator's methods stay its only other users."""
+        return self._state
 
     @property
     def wavelet_freq_hz(self) -> float:

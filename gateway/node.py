@@ -32,6 +32,14 @@ Faults on the bus (see tests/test_faults.py), per mode, on the active filter's s
   frame the decoder does not pass as new, intact data.
 
 On clean input (indices advancing by D, no pause) none of this changes a result bit.
+
+Common path. A classic FilteredSample frame of the active filter with the next alive
+counter and the next instant, while no retune is in flight and nothing is owed to the
+mode (stash, carried flags), is handled by one C call, ``mgw_link_filtered``
+(csrc/mgw_link.c): unpack, E2E count in the Decoder's own (C) checker, estimator update,
+ModalResult A and B packed with the Encoder's counters. Every other frame, and every frame
+the call declines, takes the general path above, so both give the same bytes, estimates and
+counters (tests/test_link_fastpath.py); ``fast=False`` turns the common path off.
 """
 
 from __future__ import annotations
@@ -46,6 +54,8 @@ import numpy as np
 from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
+from .protocol.e2e import c_ticks
+from .protocol.frame import Frame
 from .reference import ar2_from_modal
 from .results import ROW_DTYPE
 
@@ -74,11 +84,14 @@ class ModeLink:
     stale: bool = False
     carry: int = 0  # node status bits for the next estimate
     early: tuple[int, float] | None = None  # a pending output that came before its active one
+    io: object = None  # mgw_link_io of the common path (None: general path only)
+    stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream
 
 
 @dataclass
 class GatewayStats:
     frames: int = 0
+    common_frames: int = 0  # of which handled by the C common path (mgw_link_filtered)
     estimates: int = 0
     retunes: int = 0
     tune_requests: int = 0
@@ -115,7 +128,7 @@ class GatewayNode:
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
-                 reconnect_timeout: float = 10.0):
+                 reconnect_timeout: float = 10.0, fast: bool = True):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its estimators and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost."""
@@ -138,6 +151,32 @@ class GatewayNode:
         self._next_request_id = 1
         self._rows: list[tuple] = []
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
+        self._fast_ids: dict[int, int] = {}  # CAN ID of FilteredSample_Mxx -> mode
+        if fast:
+            self._setup_fast()
+
+    def _setup_fast(self) -> None:
+        """Give every mode the C common path, if the C codec and the double kernel are built."""
+        try:
+            from ._mgw_kernel import ffi, lib
+        except ImportError:  # pragma: no cover - only without the compiled kernel
+            return
+        if not hasattr(lib, "mgw_link_filtered"):  # pragma: no cover
+            return
+        self._link_filtered = lib.mgw_link_filtered
+        self._link_buffer = ffi.buffer
+        self._link_done, self._link_defer = lib.MGW_LINK_DONE, lib.MGW_LINK_DEFER
+        for mode, link in enumerate(self.links):
+            stream = self.decoder.filtered_stream(mode)
+            if stream is None or link.estimator.precision != "double":
+                continue
+            io = ffi.new("mgw_link_io *")
+            io.mode = mode
+            io.invalid_mask = NODE_INVALID_MASK
+            io.retuning_mask = _RETUNING_BIT
+            link.io, link.stream = io, stream
+            self._fast_ids[0x200 + mode] = mode
+        self._result_ids = self.encoder.modal_result_ids
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None) -> GatewayStats:
@@ -177,6 +216,10 @@ class GatewayNode:
 
     def handle(self, msg: can.Message) -> None:
         """Decode one frame and act on it."""
+        mode = self._fast_ids.get(msg.arbitration_id)
+        if (mode is not None and not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
+                and self._handle_common(mode, msg)):
+            return
         self.stats.frames += 1
         if msg.is_error_frame:
             self.stats.error_frames += 1
@@ -196,6 +239,56 @@ class GatewayNode:
         elif frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
             self._finish_stashes()
             self.stats.end_of_stream = True
+
+    def _handle_common(self, mode: int, msg: can.Message) -> bool:
+        """The common path (see the module doc); False if it declined the frame untouched."""
+        link = self.links[mode]
+        checker, unwrap = link.stream
+        if (link.stash is not None or link.early is not None or link.carry or link.history is None
+                or link.last_index is None or unwrap.previous is None):
+            return False
+        io = link.io
+        if link.request_id is None:
+            io.allow_pending = 0
+        else:  # requested, not acknowledged, no retry due at the next instant: a plain update
+            d = link.estimator.decimation
+            if link.ack_index is not None or link.last_index + d - link.request_index > self.ack_timeout * d:
+                return False
+            io.allow_pending = 1
+        io.last_index = link.last_index
+        io.unwrap_prev = unwrap.previous
+        io.now = c_ticks(self.decoder.clock())
+        io.counter_a, io.counter_b = self.encoder.result_counters(mode)
+        data = bytes(msg.data)
+        rc = self._link_filtered(link.estimator.state, checker.cdata, data, len(data), io)
+        if rc == self._link_defer:
+            return False
+        stats = self.stats
+        stats.frames += 1
+        stats.common_frames += 1
+        link.last_rx = time.monotonic()
+        link.stale = False
+        index = unwrap.previous = link.last_index = io.index
+        y = io.value
+        link.history = (y, link.history[0])
+        e = io.est
+        est = (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz, e.status)
+        if rc != self._link_done:  # fed, but the estimator asks for an action (or non-finite)
+            self._after_update(mode, index, io.action, est)
+            return True
+        t = (index + link.offset) / self.fs
+        self.stats.estimates += 1
+        self._rows.append((t, mode, *est))
+        self.latest[mode] = (t, est)
+        if self.sink is not None:
+            self.sink.write(t, mode, *est)
+        if self.publish:
+            self.encoder.packed_modal_result(mode, io.counter_a, io.counter_b)
+            id_a, id_b = self._result_ids
+            buffer = self._link_buffer
+            self._send(Frame.classic(id_a, buffer(io.frame_a)))
+            self._send(Frame.classic(id_b, buffer(io.frame_b)))
+        return True
 
     # ------------------------------------------------------------------ per mode
     def check_stale(self, now: float) -> None:
@@ -304,6 +397,11 @@ class GatewayNode:
         action, est = link.estimator.update(y, y_pending)
         link.last_index = index
         link.history = (y, link.history[0] if link.history is not None else 0.0)
+        self._after_update(mode, index, action, est)
+
+    def _after_update(self, mode: int, index: int, action: int, est: tuple) -> None:
+        """What follows an estimator update: carried flags, the retune handshake, the result."""
+        link = self.links[mode]
         if link.carry:
             est = (*est[:5], est[5] | link.carry)
             link.carry = 0

@@ -22,6 +22,7 @@ from .codec import (
 from .e2e import (
     PROFILE_05,
     PROFILE_11,
+    CE2EChecker,
     CheckResult,
     E2EChecker,
     E2ECounters,
@@ -35,6 +36,7 @@ __all__ = [
     "PROFILE_05",
     "PROFILE_11",
     "AckStatus",
+    "CE2EChecker",
     "CheckResult",
     "DecodedFrame",
     "Decoder",

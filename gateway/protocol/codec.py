@@ -29,7 +29,8 @@ import can
 import cantools
 from cantools.database.errors import DecodeError, EncodeError
 
-from .e2e import PROFILES, E2EChecker, E2ECounters, E2EProfile, E2EStatus
+from .frame import Frame
+from .e2e import PROFILES, CE2EChecker, E2EChecker, E2ECounters, E2EProfile, E2EStatus
 
 try:  # csrc/mgw_frames.c: the same frames packed in C (tests/test_c_frames.py), for hot paths
     from ._mgw_frames import ffi as _ffi
@@ -363,9 +364,9 @@ class Encoder:
         spec.profile.protect(data, spec.data_id)
         self._counters[key] = (counter + 1) % spec.profile.counter_modulus
         self.frames_sent += 1
-        return can.Message(arbitration_id=spec.message.frame_id, data=data,
-                           is_extended_id=False, is_fd=spec.message.is_fd,
-                           bitrate_switch=spec.message.is_fd)
+        return Frame(arbitration_id=spec.message.frame_id, data=data,
+                     is_extended_id=False, is_fd=spec.message.is_fd,
+                     bitrate_switch=spec.message.is_fd)
 
     def _modal_result_c(self, mode, freq, damping, freq_sigma, damping_sigma, status, index):
         """modal_result through mgw_pack_modal_result: the same clamping, flags and bytes."""
@@ -389,8 +390,26 @@ class Encoder:
         self._counters[key_a], self._counters[key_b] = (count_a + 1) % modulus, (count_b + 1) % modulus
         self.frames_sent += 2
         id_a, id_b = self._result_ids
-        return [can.Message(arbitration_id=id_a, data=bytes(out_a), is_extended_id=False),
-                can.Message(arbitration_id=id_b, data=bytes(out_b), is_extended_id=False)]
+        return [Frame.classic(id_a, _ffi.buffer(out_a)), Frame.classic(id_b, _ffi.buffer(out_b))]
+
+    @property
+    def modal_result_ids(self) -> tuple[int, int]:
+        """CAN IDs of ModalResultA and ModalResultB."""
+        specs = message_specs()
+        return specs["ModalResultA"].message.frame_id, specs["ModalResultB"].message.frame_id
+
+    def result_counters(self, mode: int) -> tuple[int, int]:
+        """The alive counters the next ModalResultA and ModalResultB of ``mode`` carry."""
+        counters = self._counters
+        return counters.get(("ModalResultA", mode), 0), counters.get(("ModalResultB", mode), 0)
+
+    def packed_modal_result(self, mode: int, next_a: int, next_b: int) -> None:
+        """Account for a ModalResult pair of ``mode`` packed outside the Encoder (in C by
+        ``mgw_link_filtered``) with :meth:`result_counters`: the counters go on from
+        ``next_a`` and ``next_b``."""
+        self._counters[("ModalResultA", mode)] = next_a
+        self._counters[("ModalResultB", mode)] = next_b
+        self.frames_sent += 2
 
     def _wrap(self, name: str, signal: str, value: int) -> int:
         """``value`` modulo the range of the (unsigned, unscaled) DBC signal."""
@@ -490,6 +509,8 @@ class Decoder:
         self._db = load_database()
         self._specs = {(s.message.frame_id, s.message.is_extended_frame): s
                        for s in message_specs().values()}
+        self._filtered_specs = {s.mode: s for s in self._specs.values()
+                                if s.family == "FilteredSample" and s.mode is not None}
         # Decode hot path: one CRC memo per profile, shared by the CRC check in decode()
         # and the E2E checkers, so an intact frame has its CRC computed once, not twice.
         memos = {id(p): replace(p, compute_crc=_LastCrc(p.compute_crc)) for p in PROFILES.values()}
@@ -552,7 +573,7 @@ class Decoder:
         signals = {"CRC": data[0], "Counter": counter[0], "TuneId": fs.tune_id,
                    "Pending": fs.pending, "SampleIndex": fs.sample_index, "Value": fs.value,
                    "Mode": spec.mode}
-        result = self._checker(spec, spec.mode).check(data, now)
+        result = self._checker(spec, spec.mode).check_counter(counter[0], now)
         problem = _bad_value(spec, signals) if rc == _frames.MGW_FRAME_BAD_VALUE else ""
         if problem:
             self.frame_errors[FrameError.BAD_VALUE] += 1
@@ -583,15 +604,40 @@ class Decoder:
         return (self.totals().errors + self.frame_errors[FrameError.WRONG_LENGTH]
                 + self.frame_errors[FrameError.BAD_VALUE])
 
-    def _checker(self, spec: MessageSpec, mode: int | None) -> E2EChecker:
+    def _checker(self, spec: MessageSpec, mode: int | None) -> E2EChecker | CE2EChecker:
+        """The checker of stream (message, mode). With the C codec, the FilteredSample
+        streams' checkers keep their state in C (CE2EChecker) for :meth:`filtered_stream`."""
         key = (spec.name, mode)
         checker = self._checkers.get(key)
         if checker is None:
             timeout = spec.cycle_time * self._timeout_cycles if spec.cycle_time else None
-            checker = E2EChecker(spec.data_id, self._profiles.get(spec.name, spec.profile),
-                                 spec.max_delta_counter, timeout, self._clock)
+            kind = (CE2EChecker if self._fast and spec.family == "FilteredSample"
+                    and spec.mode is not None else E2EChecker)
+            checker = kind(spec.data_id, self._profiles.get(spec.name, spec.profile),
+                           spec.max_delta_counter, timeout, self._clock)
             self._checkers[key] = checker
         return checker
+
+    def filtered_stream(self, mode: int) -> tuple[CE2EChecker, IndexUnwrapper] | None:
+        """(E2E checker, index unwrapper) of classic FilteredSample stream ``mode``, as
+        :meth:`decode` uses them, for a receiver that checks the stream's common frames in
+        C itself (``mgw_link_filtered``); None without the C codec or for a mode the DBC
+        lacks."""
+        spec = self._filtered_specs.get(mode)
+        if spec is None or not self._fast:
+            return None
+        checker = self._checker(spec, mode)
+        key = (spec.name, mode)
+        unwrap = self._unwrappers.get(key)
+        if unwrap is None:
+            unwrap = IndexUnwrapper(spec.message.get_signal_by_name("SampleIndex").length)
+            self._unwrappers[key] = unwrap
+        return checker, unwrap
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        """The clock that times the frames decoded without an explicit ``now``."""
+        return self._clock
 
     def _samples(self, spec: MessageSpec, mode: int | None,
                  signals: Mapping[str, Number]) -> tuple[tuple[int, float], ...]:

@@ -228,3 +228,93 @@ class E2EChecker:
         name = result.status.value  # the status values double as E2ECounters field names
         setattr(self.counters, name, getattr(self.counters, name) + 1)
         self.counters.lost += result.lost
+
+
+#: Ticks per second of the C checker's clock (microseconds; it wraps every 71 minutes,
+#: which the checker's modular arithmetic absorbs for timeouts below 35 minutes).
+C_TICKS_PER_SECOND = 1_000_000
+
+_C_STATUS = (E2EStatus.OK, E2EStatus.REPEATED, E2EStatus.OK_SOME_LOST, E2EStatus.WRONG_SEQUENCE,
+             E2EStatus.WRONG_CRC)  # MGW_E2E_OK .. MGW_E2E_WRONG_CRC
+
+
+def c_ticks(seconds: float) -> int:
+    """A clock reading in seconds as the C checker's uint32 tick count."""
+    return round(seconds * C_TICKS_PER_SECOND) & 0xFFFFFFFF
+
+
+class CE2EChecker:
+    """:class:`E2EChecker` with its state in a C ``mgw_e2e_checker`` (csrc/mgw_frames.c).
+
+    Same interface and results (tests/test_link_fastpath.py runs both side by side); times
+    are kept in microsecond ticks. The state is ``cdata``, so C code on the receive path
+    (``mgw_link_filtered``) can check frames into the very same counters.
+    """
+
+    def __init__(
+        self,
+        data_id: int,
+        profile: E2EProfile = PROFILE_11,
+        max_delta_counter: int = 3,
+        timeout: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        if _C_FRAMES is None:  # pragma: no cover - only without the compiled codec
+            raise RuntimeError("the C frame codec is not built")
+        if not 1 <= max_delta_counter < profile.counter_modulus:
+            raise ValueError(f"max_delta_counter must be 1..{profile.counter_modulus - 1}")
+        if timeout is not None and not 0 < timeout < 2**31 / C_TICKS_PER_SECOND:
+            raise ValueError(f"timeout must be in (0, {2**31 / C_TICKS_PER_SECOND:g}) s, got {timeout!r}")
+        self.data_id = data_id
+        self.profile = profile
+        self.max_delta_counter = max_delta_counter
+        self.timeout = timeout
+        self.clock = clock
+        ffi, lib = _C_FRAMES
+        self._lib = lib
+        self.cdata = ffi.new("mgw_e2e_checker *")
+        code = {PROFILE_11.name: lib.MGW_E2E_P11, PROFILE_05.name: lib.MGW_E2E_P05}[profile.name]
+        ticks = 0 if timeout is None else max(1, round(timeout * C_TICKS_PER_SECOND))
+        if lib.mgw_e2e_init(self.cdata, data_id, code, max_delta_counter, ticks) != 0:
+            raise ValueError("mgw_e2e_init rejected the checker")  # pragma: no cover
+        self._lost = ffi.new("uint8_t *")
+
+    @property
+    def counters(self) -> E2ECounters:
+        """A snapshot of the counts."""
+        c = self.cdata.counters
+        return E2ECounters(c.ok, c.repeated, c.ok_some_lost, c.wrong_sequence, c.wrong_crc,
+                           c.no_new_data, c.lost)
+
+    def check(self, data: bytes, now: float | None = None) -> CheckResult:
+        """Check one received frame's payload, received at ``now`` (default: the clock)."""
+        now = self.clock() if now is None else now
+        data = bytes(data)
+        status = self._lib.mgw_e2e_check(self.cdata, data, len(data), c_ticks(now), self._lost)
+        return CheckResult(_C_STATUS[status], self._lost[0])
+
+    def check_counter(self, counter: int, now: float) -> CheckResult:
+        """The counter part of :meth:`check`, for a frame whose CRC is known to be right."""
+        status = self._lib.mgw_e2e_check_counter(self.cdata, counter, c_ticks(now), self._lost)
+        return CheckResult(_C_STATUS[status], self._lost[0])
+
+    def record_wrong_crc(self) -> CheckResult:
+        """Count a frame whose CRC is wrong."""
+        self._lib.mgw_e2e_record_wrong_crc(self.cdata)
+        return CheckResult(E2EStatus.WRONG_CRC)
+
+    def poll(self, now: float | None = None) -> E2EStatus | None:
+        """NO_NEW_DATA if the deadline has passed at ``now`` (and re-arm it), else None."""
+        now = self.clock() if now is None else now
+        if self._lib.mgw_e2e_poll(self.cdata, c_ticks(now)) == self._lib.MGW_E2E_NO_NEW_DATA:
+            return E2EStatus.NO_NEW_DATA
+        return None
+
+
+try:
+    from ._mgw_frames import ffi as _c_ffi
+    from ._mgw_frames import lib as _c_lib
+
+    _C_FRAMES = (_c_ffi, _c_lib)
+except ImportError:  # pragma: no cover - only without the compiled codec
+    _C_FRAMES = None

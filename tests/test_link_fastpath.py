@@ -1,0 +1,315 @@
+"""The gateway's C common path (csrc/mgw_link.c, GatewayNode._handle_common) changes nothing.
+
+* The C-backed E2E checker gives the Python checker's results, counters and deadlines on
+  random streams (good, repeated, lost, corrupted frames, counter 15, timeouts).
+* ``mgw_link_filtered`` declines every frame off the common path without touching the
+  estimator, the checker or the result counters.
+* Replaying what a gateway received in the fault-matrix loops (clean, loss, bursts with
+  resync, duplicates, reordering, corruption, lost tune requests, a restarted accelerator:
+  with retunes throughout) into a node with the common path and one without gives the same
+  rows bit for bit, the same frames sent byte for byte and the same E2E counters, and
+  both equal the live run's rows; on clean input nearly every frame takes the common path.
+* ``Frame``'s deep copy (what the virtual bus delivers) equals the original and shares
+  nothing with it.
+"""
+
+from __future__ import annotations
+
+import copy
+import random
+
+import can
+import numpy as np
+import pytest
+
+from firmware_sim import fault_matrix as fm
+from gateway.config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
+from gateway.kernel import ModeEstimator
+from gateway.node import GatewayNode
+from gateway.protocol import CE2EChecker, E2EChecker, Encoder, PROFILE_05, PROFILE_11
+from gateway.protocol.frame import Frame
+
+kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
+
+
+class RecordingBus(can.BusABC):
+    """Keeps every frame sent; delivers none."""
+
+    def __init__(self):
+        super().__init__(channel="recording")
+        self.sent: list[can.Message] = []
+
+    def send(self, msg, timeout=None):
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+# ----------------------------------------------------------------------------- E2E checker
+@pytest.mark.parametrize("profile", [PROFILE_11, PROFILE_05], ids=["P11", "P05"])
+@pytest.mark.parametrize("seed", range(4))
+def test_c_checker_equals_python_checker(profile, seed):
+    rng = random.Random(seed)
+    length = 8 if profile is PROFILE_11 else 64
+    data_id = 0x5200 + seed
+    py = E2EChecker(data_id, profile, max_delta_counter=3, timeout=0.05)
+    c = CE2EChecker(data_id, profile, max_delta_counter=3, timeout=0.05)
+    counter, now = 0, 1000.0
+    seen = set()
+    for _ in range(3000):
+        now += rng.choice((0.001, 0.002, 0.01, 0.03, 0.2))
+        kind = rng.random()
+        if kind < 0.6:
+            counter = (counter + 1) % profile.counter_modulus
+        elif kind < 0.75:
+            counter = (counter + rng.randint(2, 6)) % profile.counter_modulus
+        # else: repeated
+        data = bytearray(rng.randbytes(length))
+        data[profile.counter_byte] = (data[profile.counter_byte] & ~profile.counter_mask) | counter
+        if profile is PROFILE_11 and rng.random() < 0.03:
+            data[1] |= 0x0F  # counter 15: never sent under Profile 11
+        profile.protect(data, data_id)
+        if rng.random() < 0.05:
+            data[rng.randrange(length)] ^= 1 << rng.randrange(8)
+        a, b = py.check(bytes(data), now), c.check(bytes(data), now)
+        assert a == b
+        seen.add(a.status)
+        poll_at = now + rng.choice((0.0, 0.02, 0.06))
+        assert py.poll(poll_at) == c.poll(poll_at)
+        assert py.counters == c.counters
+    assert len(seen) >= 5  # every check result occurred
+
+
+# ----------------------------------------------------------------------------- mgw_link
+def _link_setup(fs=1000.0, f0=10.0):
+    cfg = TrackerConfig(fs=fs, f0=f0)
+    est = ModeEstimator(cfg)
+    chk = CE2EChecker(0x5200, PROFILE_11)
+    io = kernel.ffi.new("mgw_link_io *")
+    io.mode = 0
+    io.invalid_mask = NODE_INVALID_MASK
+    io.retuning_mask = STATUS_BITS["retuning"]
+    return est, chk, io
+
+
+def _snapshot(est, chk, io):
+    return (bytes(kernel.ffi.buffer(est.state)), tuple(vars(chk.counters).values()),
+            chk.cdata.last_counter, chk.cdata.synced, chk.cdata.deadline,
+            io.counter_a, io.counter_b)
+
+
+def test_link_declines_off_path_frames_untouched():
+    est, chk, io = _link_setup()
+    d = est.decimation
+    enc = Encoder()
+    frames = [enc.filtered_sample(0, k * d, 0.1 * np.sin(0.7 * k), 0, False) for k in range(6)]
+    # The first frame synchronises the checker on the general path.
+    chk.check(bytes(frames[0].data), 0.0)
+    est.update(float(np.float32(0.0)))
+    io.last_index, io.unwrap_prev, io.now = 0, 0, 0
+    lib = kernel.lib
+
+    def call(data, **fields):
+        for k, v in fields.items():
+            setattr(io, k, v)
+        before = _snapshot(est, chk, io)
+        rc = lib.mgw_link_filtered(est.state, chk.cdata, bytes(data), len(data), io)
+        return rc, before, _snapshot(est, chk, io)
+
+    good = bytes(frames[1].data)
+    cases = {
+        "wrong length": (good[:7], {}),
+        "bad CRC": (bytes([good[0] ^ 1]) + good[1:], {}),
+        "counter skipped": (bytes(frames[2].data), {}),
+        "index not next": (good, {"last_index": d}),
+        "unwrap too far": (good, {"unwrap_prev": d + 40000}),
+        "pending output": (bytes(enc.filtered_sample(0, d, 0.1, 1, True).data), {}),
+    }
+    for name, (data, fields) in cases.items():
+        saved = (io.last_index, io.unwrap_prev)
+        rc, before, after = call(data, **fields)
+        assert rc == lib.MGW_LINK_DEFER, name
+        assert before == after, name
+        io.last_index, io.unwrap_prev = saved
+    # A frame with another mode's CRC (Data ID) is declined too.
+    other = Encoder().filtered_sample(1, d, 0.1, 0, False)
+    rc, before, after = call(bytes(other.data))
+    assert rc == lib.MGW_LINK_DEFER and before == after
+    # The next frame in sequence is taken: counters advance, the estimator moves on.
+    rc, before, after = call(good, counter_a=14, counter_b=3)
+    assert rc in (lib.MGW_LINK_DONE, lib.MGW_LINK_FED)
+    assert io.index == d and after[0] != before[0] and chk.counters.ok == 2
+    if rc == lib.MGW_LINK_DONE:
+        assert (io.counter_a, io.counter_b) == (0, 4)
+
+
+def test_link_packs_what_the_encoder_packs():
+    """DONE frames are byte for byte Encoder.modal_result of the same estimate."""
+    est, chk, io = _link_setup()
+    ref = ModeEstimator(est.config)
+    d = est.decimation
+    enc_tx, enc_ref = Encoder(), Encoder()
+    rng = np.random.default_rng(3)
+    y = np.zeros(400)
+    for k in range(2, len(y)):  # a lightly damped AR(2) at about 10 Hz, decimated
+        y[k] = 1.6 * y[k - 1] - 0.95 * y[k - 2] + rng.normal()
+    frames = [enc_tx.filtered_sample(0, k * d, float(v), 0, False) for k, v in enumerate(y)]
+    chk.check(bytes(frames[0].data), 0.0)
+    v0 = float(np.float32(y[0]))
+    est.update(v0)
+    ref.update(v0)
+    done = 0
+    for k in range(1, len(frames)):
+        io.last_index, io.unwrap_prev, io.now = (k - 1) * d, (k - 1) * d, k
+        io.counter_a, io.counter_b = enc_ref.result_counters(0)
+        data = bytes(frames[k].data)
+        rc = kernel.lib.mgw_link_filtered(est.state, chk.cdata, data, len(data), io)
+        action, e = ref.update(float(np.float32(y[k])))
+        assert rc != kernel.lib.MGW_LINK_DEFER
+        assert io.action == action
+        got = (io.est.freq_hz, io.est.damping, io.est.freq_sigma_hz, io.est.damping_sigma,
+               io.est.wavelet_freq_hz, io.est.status)
+        assert got == e
+        if rc == kernel.lib.MGW_LINK_DONE:
+            status = e[5]
+            flags = (0 if status & NODE_INVALID_MASK else 1) | (2 if status & STATUS_BITS["retuning"] else 0)
+            want = enc_ref.modal_result(0, e[0], e[1], e[2], e[3], status=flags, index=k * d)
+            assert [bytes(m.data) for m in want] == [bytes(io.frame_a), bytes(io.frame_b)]
+            done += 1
+    assert done > len(frames) // 2
+
+
+# ----------------------------------------------------------------------------- the node
+CELLS = ["clean", "loss 5 %", "burst 100 (resync)", "duplicates 5 %", "reorder w=3 5 %",
+         "bit flip 2-4 bits 2 %", "tx loss 20 %", "accelerator restart"]
+
+
+def _replay(frames, configs, fast):
+    bus = RecordingBus()
+    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1e9, fast=fast)
+    for m in frames:
+        node.handle(m)
+    bus.shutdown()
+    return node, bus.sent
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("name", CELLS)
+def test_common_path_equals_general_path(name):
+    cell = next(c for c in fm.cells() if c.name == name)
+    live = fm.run_cell(cell)
+    assert not live.error, live.error
+    _, configs = fm.simulate(0)
+    fast, sent_fast = _replay(live.received, configs, fast=True)
+    slow, sent_slow = _replay(live.received, configs, fast=False)
+    assert slow.stats.common_frames == 0
+    rows_fast, rows_slow = fast.rows(), slow.rows()
+    assert len(rows_fast) == len(live.rows) > 0
+    for col in rows_slow.dtype.names:  # bit for bit, NaN nowhere
+        np.testing.assert_array_equal(rows_fast[col], rows_slow[col], err_msg=col)
+        np.testing.assert_array_equal(live.rows[col], rows_slow[col], err_msg=col)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent_fast] == \
+           [(m.arbitration_id, bytes(m.data)) for m in sent_slow]
+    assert fast.decoder.totals() == slow.decoder.totals()
+    assert fast.decoder.frame_errors == slow.decoder.frame_errors
+    for field in ("frames", "estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned",
+                  "samples_bridged", "gaps", "late_samples", "resyncs", "rejected_frames"):
+        assert getattr(fast.stats, field) == getattr(slow.stats, field), field
+    filtered = sum(1 for m in live.received if 0x200 <= m.arbitration_id < 0x210)
+    assert fast.stats.common_frames > (0.9 if name == "clean" else 0.5) * filtered
+
+
+def _assert_same_node(fast, sent_fast, slow, sent_slow):
+    rows_fast, rows_slow = fast.rows(), slow.rows()
+    assert len(rows_fast) == len(rows_slow) > 0
+    for col in rows_slow.dtype.names:
+        np.testing.assert_array_equal(rows_fast[col], rows_slow[col], err_msg=col)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent_fast] == \
+           [(m.arbitration_id, bytes(m.data)) for m in sent_slow]
+    assert fast.decoder.totals() == slow.decoder.totals()
+
+
+@pytest.mark.virtual
+def test_common_path_through_retunes():
+    """A drifting mode (rig-ramp): retune requests, acknowledges and filter transitions."""
+    from gateway.cli import _scenarios
+    from gateway.cli.demo import run_loop
+
+    sc, sim, f0s = _scenarios.simulate("rig-ramp", duration=60.0)
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
+    received = []
+    live, _ = run_loop("virtual:link-fastpath-ramp", sim.signal, sim.fs, configs, listener=received.append)
+    fast, sent_fast = _replay(received, configs, fast=True)
+    slow, sent_slow = _replay(received, configs, fast=False)
+    _assert_same_node(fast, sent_fast, slow, sent_slow)
+    for col in live.rows().dtype.names:
+        np.testing.assert_array_equal(live.rows()[col], slow.rows()[col], err_msg=col)
+    assert slow.stats.retunes >= 2 and fast.stats.retunes == slow.stats.retunes
+    assert sum(m.arbitration_id == 0x080 for m in sent_fast) == slow.stats.tune_requests > 0
+    filtered = sum(1 for m in received if 0x200 <= m.arbitration_id < 0x210)
+    assert live.stats.common_frames > 0.8 * filtered
+
+
+def test_common_path_while_requests_go_unanswered():
+    """No accelerator answers: requests are retried and abandoned (bench-gateway's case)."""
+    from gateway.cli.bench_gateway import make_frames
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 20.0, seed=2)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    fast, sent_fast = _replay([*frames, end], configs, fast=True)
+    slow, sent_slow = _replay([*frames, end], configs, fast=False)
+    _assert_same_node(fast, sent_fast, slow, sent_slow)
+    assert slow.stats.tune_retries > 0 and slow.stats.tunes_abandoned > 0
+    assert fast.stats.tune_retries == slow.stats.tune_retries
+    assert fast.stats.common_frames > 0.9 * len(frames)
+
+
+# ----------------------------------------------------------------------------- Frame
+def test_frame_deep_copy_is_an_independent_equal_message():
+    f = Frame.classic(0x300, b"\x01\x02\x03\x04\x05\x06\x07\x08")
+    plain = can.Message(arbitration_id=0x300, data=b"\x01\x02\x03\x04\x05\x06\x07\x08", is_extended_id=False)
+    assert f.equals(plain, timestamp_delta=None, check_channel=True, check_direction=True)
+    assert [getattr(f, s) for s in can.Message.__slots__[1:]] == \
+           [getattr(plain, s) for s in can.Message.__slots__[1:]]
+    g = copy.deepcopy(f)
+    assert isinstance(g, Frame) and g.equals(f, timestamp_delta=0.0, check_channel=True)
+    g.data[0] = 0xFF
+    assert f.data[0] == 1
+    fd = Frame(arbitration_id=0x210, data=bytes(64), is_fd=True, bitrate_switch=True, channel={"a": [1]})
+    h = copy.deepcopy(fd)
+    assert h.equals(fd, timestamp_delta=0.0) and h.channel == fd.channel and h.channel is not fd.channel
+    # Through python-can's virtual bus, as any other frame.
+    a = can.Bus(interface="virtual", channel="frame-copy-test")
+    b = can.Bus(interface="virtual", channel="frame-copy-test")
+    try:
+        a.send(f)
+        got = b.recv(timeout=1.0)
+        assert got is not None and got is not f
+        assert got.arbitration_id == 0x300 and bytes(got.data) == bytes(f.data) and got.dlc == 8
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+# ----------------------------------------------------------------------------- C build
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("cc", ["gcc", "arm-none-eabi-gcc"])
+def test_link_compiles_warnings_clean(tmp_path, cc, real):
+    """csrc/mgw_link.c builds as the rest of csrc/: C99, no warnings, host and Cortex-M4F."""
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} not on PATH (.ci/run installs it)")
+    csrc = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "csrc")
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion",
+             "-Werror", "-O2", "-fno-math-errno", "-I", csrc]
+    if real == "float":
+        flags.append("-DMGW_USE_FLOAT")
+    if cc.startswith("arm-"):
+        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
+    out = subprocess.run([cc, *flags, "-c", os.path.join(csrc, "mgw_link.c"), "-o", str(tmp_path / "l.o")],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
