@@ -86,6 +86,7 @@ class ModeLink:
     early: tuple[int, float] | None = None  # a pending output that came before its active one
     io: object = None  # mgw_link_io of the common path (None: general path only)
     stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream
+    estimates: int = 0  # estimates of this mode so far (for publish_every)
 
 
 @dataclass
@@ -128,10 +129,16 @@ class GatewayNode:
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
-                 reconnect_timeout: float = 10.0, fast: bool = True):
+                 reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its estimators and retries for
-        ``reconnect_timeout`` seconds before giving up with BusLost."""
+        ``reconnect_timeout`` seconds before giving up with BusLost.
+
+        ``publish_every``: ModalResult frames carry the 1st, (N+1)th, (2N+1)th ... estimate of
+        each mode (a stale mark is always sent); the sink and :meth:`rows` get every one."""
+        if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
+            raise ValueError(f"publish_every must be an integer >= 1, got {publish_every!r}")
+        self.publish_every = publish_every
         self.bus = bus
         self.reopen = reopen
         self.reconnect_timeout = reconnect_timeout
@@ -177,6 +184,7 @@ class GatewayNode:
             link.io, link.stream = io, stream
             self._fast_ids[0x200 + mode] = mode
         self._result_ids = self.encoder.modal_result_ids
+        self._decoder_clock = self.decoder.clock
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None) -> GatewayStats:
@@ -257,8 +265,12 @@ class GatewayNode:
             io.allow_pending = 1
         io.last_index = link.last_index
         io.unwrap_prev = unwrap.previous
-        io.now = c_ticks(self.decoder.clock())
-        io.counter_a, io.counter_b = self.encoder.result_counters(mode)
+        now = self._decoder_clock()
+        io.now = c_ticks(now)
+        count = link.estimates
+        publish = self.publish and count % self.publish_every == 0
+        if publish:
+            io.counter_a, io.counter_b = self.encoder.result_counters(mode)
         data = bytes(msg.data)
         rc = self._link_filtered(link.estimator.state, checker.cdata, data, len(data), io)
         if rc == self._link_defer:
@@ -266,7 +278,7 @@ class GatewayNode:
         stats = self.stats
         stats.frames += 1
         stats.common_frames += 1
-        link.last_rx = time.monotonic()
+        link.last_rx = now if self._decoder_clock is time.monotonic else time.monotonic()
         link.stale = False
         index = unwrap.previous = link.last_index = io.index
         y = io.value
@@ -277,12 +289,13 @@ class GatewayNode:
             self._after_update(mode, index, io.action, est)
             return True
         t = (index + link.offset) / self.fs
-        self.stats.estimates += 1
+        stats.estimates += 1
         self._rows.append((t, mode, *est))
         self.latest[mode] = (t, est)
         if self.sink is not None:
             self.sink.write(t, mode, *est)
-        if self.publish:
+        link.estimates = count + 1
+        if publish:
             self.encoder.packed_modal_result(mode, io.counter_a, io.counter_b)
             id_a, id_b = self._result_ids
             buffer = self._link_buffer
@@ -481,7 +494,10 @@ class GatewayNode:
         self.latest[mode] = (t, est)
         if self.sink is not None:
             self.sink.write(t, mode, f, z, sf, sz, fw, status)
-        if self.publish:
+        link = self.links[mode]
+        count = link.estimates
+        link.estimates = count + 1
+        if self.publish and count % self.publish_every == 0:
             self._publish(mode, index, est)
 
     def _publish(self, mode: int, index: int, est: tuple) -> None:

@@ -36,3 +36,13 @@ def test_paced_sender_reports_drops_not_failure(capsys):
                "--rate", "200000", "--rx-queue", "1", "--timeout", "30"])
     assert rc == 0
     assert "paced 200000/s" in capsys.readouterr().out
+
+
+def test_publish_every_thins_the_published_results_only():
+    (frames, _, _), results = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0,
+                                      virtual=False, publish_every=3)
+    r = results["direct"]
+    assert r.estimates == len(frames) and r.lost == 0
+    per_mode = [sum(1 for m in frames if m.arbitration_id == 0x200 + k) for k in range(2)]
+    assert r.published == sum(2 * -(-n // 3) for n in per_mode)  # 1st, 4th, 7th ... of each mode
+    assert r.bus_rate > r.rate

@@ -313,3 +313,32 @@ def test_link_compiles_warnings_clean(tmp_path, cc, real):
     out = subprocess.run([cc, *flags, "-c", os.path.join(csrc, "mgw_link.c"), "-o", str(tmp_path / "l.o")],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["common path", "general path"])
+def test_publish_every_sends_every_nth_estimate_with_continuous_counters(fast):
+    from gateway.cli.bench_gateway import make_frames
+    from gateway.protocol import Decoder
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 10.0, seed=4)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    bus = RecordingBus()
+    node = GatewayNode(bus, configs, publish_every=5, fast=fast)
+    for m in [*frames, end]:
+        node.handle(m)
+    rows = node.rows()
+    results = [m for m in bus.sent if m.arbitration_id in (0x300, 0x301)]
+    decoder = Decoder()
+    decoded = [decoder.decode(m) for m in results]
+    assert all(f.ok for f in decoded) and decoder.totals().lost == 0  # counters run on
+    for mode in (0, 1):
+        mine = rows[rows["mode"] == mode]
+        want = mine[::5]
+        got_a = [f for f in decoded if f.message == "ModalResultA" and f.signals["Mode"] == mode]
+        assert len(got_a) == len(want) > 0
+        np.testing.assert_allclose([f.signals["FreqHz"] for f in got_a], np.clip(want["freq_hz"], 0, 1677.7215),
+                                   atol=0.6e-4)
+        tags = [f.signals["IndexTag"] for f in got_a]
+        assert tags == [int(round(t * 1000.0)) % 256 for t in want["time_s"]]
+    with pytest.raises(ValueError, match="publish_every"):
+        GatewayNode(RecordingBus(), configs, publish_every=0)

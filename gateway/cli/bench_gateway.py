@@ -54,6 +54,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--repeats", type=int, default=3, help="repeats per path; the best is kept (default 3)")
     p.add_argument("--no-publish", action="store_true", help="the node publishes no ModalResult frames")
+    p.add_argument("--publish-every", type=int, default=1, metavar="N",
+                   help="the node publishes every N-th estimate of each mode (default 1: every one)")
     p.add_argument("--no-virtual", action="store_true", help="only the direct path")
     p.add_argument("--rate", type=float, metavar="FPS", help="also send paced at FPS frames/s (may lose frames)")
     p.add_argument("--rx-queue", type=int, default=2048, metavar="N",
@@ -122,6 +124,11 @@ class PathResult:
         return self.frames / self.seconds if self.seconds > 0 else float("inf")
 
     @property
+    def bus_rate(self) -> float:
+        """Frames/s on the bus: FilteredSample frames in plus ModalResult frames out."""
+        return (self.frames + self.published) / self.seconds if self.seconds > 0 else float("inf")
+
+    @property
     def ok(self) -> bool:
         """Zero loss and one estimate per frame (the paced path may drop: it reports that)."""
         if self.dropped:
@@ -130,16 +137,16 @@ class PathResult:
                 and self.estimates == self.frames and self.processed >= self.frames)
 
 
-def _node(bus, configs, publish):
+def _node(bus, configs, publish, publish_every=1):
     from ..node import GatewayNode
 
-    return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0)
+    return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0, publish_every=publish_every)
 
 
-def run_direct(frames, end, configs, publish: bool) -> PathResult:
+def run_direct(frames, end, configs, publish: bool, publish_every: int = 1) -> PathResult:
     bus = NullBus()
     try:
-        node = _node(bus, configs, publish)
+        node = _node(bus, configs, publish, publish_every)
         handle = node.handle
         t0 = time.perf_counter()
         for m in frames:
@@ -161,11 +168,11 @@ def _virtual_pair(tag: str, rx_queue: int = 0):
 
 
 def run_virtual(frames, end, configs, publish: bool, timeout: float, prequeue: bool = False,
-                rate: float | None = None, rx_queue: int = 0) -> PathResult:
+                rate: float | None = None, rx_queue: int = 0, publish_every: int = 1) -> PathResult:
     """Sender thread -> virtual bus -> GatewayNode.run (until the end of stream)."""
     sender_bus, node_bus = _virtual_pair("paced" if rate else ("pre" if prequeue else "live"),
                                          rx_queue if rate else 0)
-    node = _node(node_bus, configs, publish)
+    node = _node(node_bus, configs, publish, publish_every)
     info = {"dropped": 0, "sent_at": None, "backlog": -1}
     failure: list[BaseException] = []
     stop = threading.Event()
@@ -235,6 +242,8 @@ def best(runs: list[PathResult]) -> PathResult:
 # ----------------------------------------------------------------------------- profile
 #: Where the direct path's time goes: (label, module path suffix, function name).
 BREAKDOWN = (
+    ("common path (GatewayNode._handle_common)", "gateway/node.py", "_handle_common"),
+    ("  of which the C call (mgw_link_filtered)", "~", "<built-in method gateway._mgw_kernel.mgw_link_filtered>"),
     ("decode + E2E check (Decoder.decode)", "protocol/codec.py", "decode"),
     ("  of which CRC (e2e profile compute_crc)", "protocol/e2e.py", "_p11_crc"),
     ("  of which cantools Message.decode", "can/message.py", "decode"),
@@ -245,10 +254,10 @@ BREAKDOWN = (
 )
 
 
-def profile_direct(frames, end, configs, publish: bool, top: int) -> list[str]:
+def profile_direct(frames, end, configs, publish: bool, top: int, publish_every: int = 1) -> list[str]:
     """cProfile of the direct path: the share of each stage and the top functions."""
     bus = NullBus()
-    node = _node(bus, configs, publish)
+    node = _node(bus, configs, publish, publish_every)
     prof = cProfile.Profile()
     try:
         prof.enable()
@@ -280,19 +289,41 @@ def profile_direct(frames, end, configs, publish: bool, top: int) -> list[str]:
 
 # ----------------------------------------------------------------------------- command
 def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publish=True,
-            virtual=True, rate=None, rx_queue=2048, timeout=120.0):
+            virtual=True, rate=None, rx_queue=2048, timeout=120.0, publish_every=1):
     """(number of frames, {path: best PathResult}) for the paths asked for."""
     configs = [TrackerConfig(fs=fs, f0=f) for f in modes]
     frames, end = make_frames(fs, list(modes), seconds, seed)
-    results = {"direct": best([run_direct(frames, end, configs, publish) for _ in range(repeats)])}
+    every = publish_every
+    results = {"direct": best([run_direct(frames, end, configs, publish, every) for _ in range(repeats)])}
     if virtual:
-        results["virtual"] = best([run_virtual(frames, end, configs, publish, timeout)
+        results["virtual"] = best([run_virtual(frames, end, configs, publish, timeout, publish_every=every)
                                    for _ in range(repeats)])
-        results["virtual, pre-queued"] = best([run_virtual(frames, end, configs, publish, timeout, prequeue=True)
+        results["virtual, pre-queued"] = best([run_virtual(frames, end, configs, publish, timeout, prequeue=True,
+                                                           publish_every=every)
                                                for _ in range(repeats)])
     if rate:
-        results["paced"] = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue)
+        results["paced"] = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue,
+                                       publish_every=every)
     return (frames, end, configs), results
+
+
+def copy_costs(n: int = 20000) -> tuple[float, float]:
+    """Seconds per deep copy (what VirtualBus.send makes per receiver) of a can.Message and
+    of the gateway's Frame, measured side by side."""
+    import copy
+
+    from ..protocol.frame import Frame
+
+    payload = bytes(range(8))
+    plain = can.Message(arbitration_id=0x300, data=payload, is_extended_id=False)
+    frame = Frame.classic(0x300, payload)
+    out = []
+    for msg in (plain, frame):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            copy.deepcopy(msg)
+        out.append((time.perf_counter() - t0) / n)
+    return out[0], out[1]
 
 
 def run(args) -> int:
@@ -304,15 +335,22 @@ def run(args) -> int:
         raise UsageError(f"--rate must be positive, got {args.rate!r}")
     if args.rx_queue < 1:
         raise UsageError(f"--rx-queue must be at least 1, got {args.rx_queue}")
+    if args.publish_every < 1:
+        raise UsageError(f"--publish-every must be at least 1, got {args.publish_every}")
     modes = args.mode or [10.0, 20.0]
     publish = not args.no_publish
     t0 = time.perf_counter()
     (frames, end, configs), results = measure(args.seconds, args.fs, modes, args.seed, args.repeats, publish,
-                                              not args.no_virtual, args.rate, args.rx_queue, args.timeout)
+                                              not args.no_virtual, args.rate, args.rx_queue, args.timeout,
+                                              args.publish_every)
+    what = "not publishing"
+    if publish:
+        what = ("publishing ModalResult A+B for every estimate" if args.publish_every == 1 else
+                f"publishing ModalResult A+B for every {args.publish_every}th estimate")
     print(f"bench-gateway: {len(frames)} FilteredSample frames ({args.seconds:g} s of a simulated rig at "
-          f"{args.fs:g} Hz, modes " + ", ".join(f"{f:g}" for f in modes) + " Hz), "
-          f"{'publishing' if publish else 'not publishing'} ModalResult frames, best of {args.repeats}")
-    print(f"  {'path':<22s} {'frames/s':>10s} {'x 8000/s':>9s} {'x target':>9s}  checks")
+          f"{args.fs:g} Hz, modes " + ", ".join(f"{f:g}" for f in modes) + f" Hz), {what}, "
+          f"best of {args.repeats}")
+    print(f"  {'path':<22s} {'frames/s':>10s} {'x 8000/s':>9s} {'x target':>9s} {'bus frames/s':>13s}  checks")
     for name, r in results.items():
         checks = (f"E2E lost {r.lost}, errors {r.e2e_errors}, frame errors {r.frame_errors}, "
                   f"estimates {r.estimates}/{r.frames}")
@@ -321,12 +359,22 @@ def run(args) -> int:
         if name == "paced":
             checks += f", handled {r.processed}, dropped by the sender {r.dropped} (rx queue {args.rx_queue})"
         label = r.name if name == "paced" else name
-        print(f"  {label:<22s} {r.rate:10,.0f} {r.rate / BUS_LIMIT:9.2f} {r.rate / TARGET:9.2f}  {checks}")
+        print(f"  {label:<22s} {r.rate:10,.0f} {r.rate / BUS_LIMIT:9.2f} {r.rate / TARGET:9.2f} "
+              f"{r.bus_rate:13,.0f}  {checks}")
+    print("  (frames/s: FilteredSample frames consumed; bus frames/s: those plus the ModalResult "
+          "frames published)")
     direct = results["direct"]
-    verdict = "meets" if direct.rate >= TARGET else "is below"
-    print(f"direct path: {1e6 / direct.rate:.1f} us/frame; {verdict} the target of {TARGET:,.0f} frames/s")
+    for name in ("direct", "virtual, pre-queued"):
+        if name in results:
+            r = results[name]
+            verdict = "meets" if r.rate >= TARGET else "is below"
+            print(f"{name}: {1e6 / r.rate:.1f} us/frame; {verdict} the target of {TARGET:,.0f} frames/s")
+    if not args.no_virtual:
+        plain, frame = copy_costs()
+        print(f"virtual bus deep copy per frame and receiver: can.Message {1e6 * plain:.1f} us, "
+              f"gateway Frame {1e6 * frame:.1f} us ({plain / frame:.1f}x)")
     if args.profile == "on" or (args.profile == "auto" and direct.rate < TARGET):
-        for line in profile_direct(frames, end, configs, publish, args.top):
+        for line in profile_direct(frames, end, configs, publish, args.top, args.publish_every):
             print(line)
     print(f"({time.perf_counter() - t0:.1f} s)")
     failed = [name for name, r in results.items() if not r.ok]

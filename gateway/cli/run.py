@@ -22,6 +22,9 @@ def register(sub) -> None:
     add_tracker_options(p)
     p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
+    p.add_argument("--publish-every", type=int, default=1, metavar="N",
+                   help="send ModalResult frames for every N-th estimate of each mode, to cut the "
+                        "bus load (default 1: every estimate; the CSV always has every estimate)")
     p.add_argument("--idle-timeout", type=float, default=30.0, metavar="SECONDS",
                    help="give up when the bus is silent this long (default 30 s)")
     p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
@@ -37,10 +40,13 @@ def run(args) -> int:
     from ..node import BusLost, BusSilent, GatewayNode
 
     configs = tracker_configs(args, args.fs)
+    if args.publish_every < 1:
+        raise UsageError(f"--publish-every must be at least 1, got {args.publish_every}")
     bus = open_bus(args.bus, bitrate=args.bitrate)
     failure = None
     with CsvSink(args.out) as sink:
         node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
+                           publish_every=args.publish_every,
                            idle_timeout=args.idle_timeout,
                            reopen=lambda: open_bus(args.bus, bitrate=args.bitrate),
                            reconnect_timeout=args.reconnect_timeout)
