@@ -150,22 +150,8 @@ class CheckResult:
     lost: int = 0
 
 
-class E2EChecker:
-    """Receive-side E2E check for one data stream (one Data ID, one counter sequence).
-
-    ``check`` verifies the CRC and classifies the counter against the last one seen:
-    delta 0 gives REPEATED, 1 gives OK, 2..``max_delta_counter`` gives OK_SOME_LOST
-    (``delta - 1`` frames lost), anything larger, or a counter value the profile never
-    sends, gives WRONG_SEQUENCE. The first frame that passes the CRC synchronises the
-    checker and is OK. Every frame that passes the CRC with a valid counter becomes the new
-    reference, so after a WRONG_SEQUENCE the next frame in sequence is OK again. Losing a
-    whole multiple of the counter modulus cannot be seen from the counter.
-
-    With a ``timeout`` (in seconds of ``clock``, or of the ``now`` values passed in),
-    :meth:`poll` reports NO_NEW_DATA once no new frame (REPEATED does not count) has
-    arrived for that long. Supervision starts with the first good frame, and NO_NEW_DATA
-    is reported again after every further ``timeout``.
-    """
+class _CheckerSettings:
+    """What every receive-side checker is made with (validated once, here)."""
 
     def __init__(
         self,
@@ -182,6 +168,27 @@ class E2EChecker:
         self.max_delta_counter = max_delta_counter
         self.timeout = timeout
         self.clock = clock
+
+
+class E2EChecker(_CheckerSettings):
+    """Receive-side E2E check for one data stream (one Data ID, one counter sequence).
+
+    ``check`` verifies the CRC and classifies the counter against the last one seen:
+    delta 0 gives REPEATED, 1 gives OK, 2..``max_delta_counter`` gives OK_SOME_LOST
+    (``delta - 1`` frames lost), anything larger, or a counter value the profile never
+    sends, gives WRONG_SEQUENCE. The first frame that passes the CRC synchronises the
+    checker and is OK. Every frame that passes the CRC with a valid counter becomes the new
+    reference, so after a WRONG_SEQUENCE the next frame in sequence is OK again. Losing a
+    whole multiple of the counter modulus cannot be seen from the counter.
+
+    With a ``timeout`` (in seconds of ``clock``, or of the ``now`` values passed in),
+    :meth:`poll` reports NO_NEW_DATA once no new frame (REPEATED does not count) has
+    arrived for that long. Supervision starts with the first good frame, and NO_NEW_DATA
+    is reported again after every further ``timeout``.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         self.counters = E2ECounters()
         self._last_counter: int | None = None
         self._deadline: float | None = None
@@ -243,7 +250,7 @@ def c_ticks(seconds: float) -> int:
     return round(seconds * C_TICKS_PER_SECOND) & 0xFFFFFFFF
 
 
-class CE2EChecker:
+class CE2EChecker(_CheckerSettings):
     """:class:`E2EChecker` with its state in a C ``mgw_e2e_checker`` (csrc/mgw_frames.c).
 
     Same interface and results (tests/test_link_fastpath.py runs both side by side); times
@@ -251,31 +258,19 @@ class CE2EChecker:
     (``mgw_link_filtered``) can check frames into the very same counters.
     """
 
-    def __init__(
-        self,
-        data_id: int,
-        profile: E2EProfile = PROFILE_11,
-        max_delta_counter: int = 3,
-        timeout: float | None = None,
-        clock: Callable[[], float] = time.monotonic,
-    ):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         if _C_FRAMES is None:  # pragma: no cover - only without the compiled codec
             raise RuntimeError("the C frame codec is not built")
-        if not 1 <= max_delta_counter < profile.counter_modulus:
-            raise ValueError(f"max_delta_counter must be 1..{profile.counter_modulus - 1}")
+        timeout, profile, max_delta_counter = self.timeout, self.profile, self.max_delta_counter
         if timeout is not None and not 0 < timeout < 2**31 / C_TICKS_PER_SECOND:
             raise ValueError(f"timeout must be in (0, {2**31 / C_TICKS_PER_SECOND:g}) s, got {timeout!r}")
-        self.data_id = data_id
-        self.profile = profile
-        self.max_delta_counter = max_delta_counter
-        self.timeout = timeout
-        self.clock = clock
         ffi, lib = _C_FRAMES
         self._lib = lib
         self.cdata = ffi.new("mgw_e2e_checker *")
         code = {PROFILE_11.name: lib.MGW_E2E_P11, PROFILE_05.name: lib.MGW_E2E_P05}[profile.name]
         ticks = 0 if timeout is None else max(1, round(timeout * C_TICKS_PER_SECOND))
-        if lib.mgw_e2e_init(self.cdata, data_id, code, max_delta_counter, ticks) != 0:
+        if lib.mgw_e2e_init(self.cdata, self.data_id, code, max_delta_counter, ticks) != 0:
             raise ValueError("mgw_e2e_init rejected the checker")  # pragma: no cover
         self._lost = ffi.new("uint8_t *")
 
