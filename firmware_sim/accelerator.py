@@ -334,7 +334,8 @@ class AcceleratorNode:
         self.stats = NodeStats()
         n_modes = len(accelerator.channels)
         self._sent_instants = [0] * n_modes  # decimated instants sent, per mode
-        self._results_seen = [0] * n_modes  # ModalResultA received (or lost), per mode
+        self._results_seen = [0] * n_modes  # instants the gateway has published results up to
+        self._result_tags: list[int | None] = [None] * n_modes  # IndexTag of the last ModalResultA
         self._fd_buffers: dict[tuple[int, bool], list[FilterOutput]] = {}
         self._raw: list[float] = []  # bus input received but not yet filtered
         self._next_raw = 0  # index of the next raw sample expected from the DAQ
@@ -428,7 +429,7 @@ class AcceleratorNode:
         elif frame.name == "Heartbeat" and frame.signals["Node"] == self._daq_node:
             self._daq_done = self._daq_done or bool(frame.signals["EndOfStream"])
         elif frame.name == "ModalResultA" and frame.mode < len(self._results_seen):
-            self._results_seen[frame.mode] += 1 + frame.lost
+            self._on_result(frame.mode, int(frame.signals["IndexTag"]), frame.lost)
 
     def _on_tune_request(self, signals) -> None:
         mode, request_id = int(signals["Mode"]), int(signals["RequestId"])
@@ -496,6 +497,17 @@ class AcceleratorNode:
             self._send_fd(key)
 
     # -- flow control
+    def _on_result(self, mode: int, tag: int, lost: int) -> None:
+        """Count the instants a ModalResultA stands for: one, plus the results E2E found lost,
+        or more when its IndexTag (input index mod 256) moved on by several decimated
+        instants since the last one (a gateway publishing every N-th estimate). Tags tell
+        up to 255 input samples apart; beyond that, ``ahead_timeout`` lets the stream go on."""
+        last, self._result_tags[mode] = self._result_tags[mode], tag
+        step = 1 + lost
+        if last is not None:
+            step = max(step, ((tag - last) % 256) // self.accelerator.decimation(mode))
+        self._results_seen[mode] += step
+
     def _lag(self) -> int:
         """Decimated instants the gateway is behind, on its slowest mode."""
         return max(s - r for s, r in zip(self._sent_instants, self._results_seen))

@@ -342,3 +342,19 @@ def test_publish_every_sends_every_nth_estimate_with_continuous_counters(fast):
         assert tags == [int(round(t * 1000.0)) % 256 for t in want["time_s"]]
     with pytest.raises(ValueError, match="publish_every"):
         GatewayNode(RecordingBus(), configs, publish_every=0)
+
+
+@pytest.mark.virtual
+def test_paced_accelerator_keeps_pace_with_thinned_results():
+    """emulate --max-ahead M with run --publish-every N (M >= N): the accelerator counts the
+    instants each result stands for from its IndexTag, so it never waits out its timeout."""
+    from gateway.cli import _scenarios
+    from gateway.cli.demo import run_loop
+
+    sc, sim, f0s = _scenarios.simulate("rig", duration=20.0)
+    configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
+    node, accel = run_loop("virtual:link-fastpath-thinned", sim.signal, sim.fs, configs,
+                           max_ahead=4, publish_every=4, max_seconds=60.0)
+    assert node.stats.end_of_stream and node.stats.e2e["lost"] == 0
+    assert accel.stats.flow_stalls == 0
+    assert node.stats.estimates == sum(accel._sent_instants)

@@ -46,11 +46,16 @@ def _live(node) -> None:
 
 
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
-             listener=None, fd: bool = False):
+             listener=None, fd: bool = False, max_ahead: int = 0, publish_every: int = 1,
+             max_seconds: float | None = None):
     """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
 
     ``listener``, if given, is called with every frame the gateway receives (for tests that
-    replay the traffic). ``fd``: the accelerator sends FilteredSampleFD frames.
+    replay the traffic). ``fd``: the accelerator sends FilteredSampleFD frames. The
+    accelerator stays at most ``max_ahead`` instants ahead of the gateway's results (0:
+    lockstep, so retunes apply where the offline tracker applies them); the gateway publishes
+    every ``publish_every``-th estimate (lockstep needs every one). ``max_seconds`` bounds
+    the gateway's run (wall time).
     """
     from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
 
@@ -63,7 +68,7 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
                         estimator=configs[0].estimator)
     block = min(c.decimation for c in configs)
     accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
-                                 max_ahead=0, ahead_timeout=2.0, fd=fd)
+                                 max_ahead=max_ahead, ahead_timeout=2.0, fd=fd)
     failure: list[BaseException] = []
 
     def accel_thread():
@@ -74,7 +79,7 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
 
     thread = threading.Thread(target=accel_thread, name="accelerator", daemon=True)
     try:
-        node = GatewayNode(bus_gateway, configs, sink=sink)
+        node = GatewayNode(bus_gateway, configs, sink=sink, publish_every=publish_every)
         if listener is not None:
             handle = node.handle
 
@@ -84,7 +89,7 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
 
             node.handle = handle_and_listen
         thread.start()
-        node.run(progress=progress)
+        node.run(progress=progress, max_seconds=max_seconds)
         thread.join(timeout=10.0)
     finally:
         accel_node.stop()

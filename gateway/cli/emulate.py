@@ -38,7 +38,8 @@ def register(sub) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the input at fs")
     p.add_argument("--fd", action="store_true", help="CAN FD frames, several samples each")
     p.add_argument("--max-ahead", type=int, metavar="N",
-                   help="flow control: stay at most N decimated instants ahead of the gateway's results")
+                   help="flow control: stay at most N decimated instants ahead of the gateway's results "
+                        "(against run --publish-every M, use N >= M)")
     p.add_argument("--open-timeout", type=float, default=60.0,
                    help="--serve-slcan: seconds to wait for the gateway to open the port")
     p.set_defaults(func=run)
