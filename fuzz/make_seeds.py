@@ -64,7 +64,24 @@ def signal_seeds():
     write("signal_io", "npy", b"\x02" + buf.getvalue())
 
 
+def link_seeds():
+    # fuzz_link: mode/estimator byte, f0 byte, then 11-byte records (control, jitter, float32
+    # value, tail): a clean AR(2) stream at 10 Hz (control 0x0F: valid CRC, next counter, next
+    # index, Pending clear), one with some defects, one with allow_pending set.
+    rng = np.random.default_rng(5)
+    y = np.zeros(600)
+    for k in range(2, y.size):
+        y[k] = 1.6 * y[k - 1] - 0.95 * y[k - 2] + rng.standard_normal()
+    for name, head, controls in (("clean", bytes([0, 9]), [0x0F] * y.size),
+                                 ("defects", bytes([0x13, 19]), [0x0F, 0x0F, 0x0D, 0x0B, 0x07, 0x2F, 0x4F] * 86),
+                                 ("pending", bytes([0x02, 29]), [0x1F] * y.size)):
+        recs = b"".join(bytes([c, k % 256]) + struct.pack("<f", v) + bytes(5)
+                        for k, (c, v) in enumerate(zip(controls, y)))
+        write("link", name, head + recs)
+
+
 if __name__ == "__main__":
     kernel_seeds()
     frame_seeds()
     signal_seeds()
+    link_seeds()
