@@ -38,8 +38,9 @@ int mgw_link_filtered(mgw_mode *m, mgw_e2e_checker *chk, const uint8_t *data, si
     if (counter != (uint8_t)((chk->last_counter + 1u) % MGW_P11_COUNTER_MODULUS)) {
         return MGW_LINK_DEFER;
     }
-    next = io->last_index + (int64_t)m->decim;
-    ahead = next - io->unwrap_prev;
+    /* in uint64_t, so that no io value can overflow a signed type */
+    next = (int64_t)((uint64_t)io->last_index + (uint64_t)m->decim);
+    ahead = (int64_t)((uint64_t)next - (uint64_t)io->unwrap_prev);
     if ((uint32_t)fs.sample_index != ((uint32_t)next & INDEX_MASK) || ahead >= HALF_RANGE ||
         ahead < -HALF_RANGE) {
         return MGW_LINK_DEFER;

@@ -500,13 +500,16 @@ class AcceleratorNode:
     def _on_result(self, mode: int, tag: int, lost: int) -> None:
         """Count the instants a ModalResultA stands for: one, plus the results E2E found lost,
         or more when its IndexTag (input index mod 256) moved on by several decimated
-        instants since the last one (a gateway publishing every N-th estimate). Tags tell
-        up to 255 input samples apart; beyond that, ``ahead_timeout`` lets the stream go on."""
+        instants since the last one (a gateway publishing every N-th estimate), but never
+        beyond the instants sent. Tags tell up to 255 input samples apart; beyond that,
+        ``ahead_timeout`` lets the stream go on."""
         last, self._result_tags[mode] = self._result_tags[mode], tag
         step = 1 + lost
         if last is not None:
             step = max(step, ((tag - last) % 256) // self.accelerator.decimation(mode))
-        self._results_seen[mode] += step
+        # never more instants than were sent (a backward tag after a resync reads as a big step)
+        self._results_seen[mode] = min(self._results_seen[mode] + step,
+                                       max(self._sent_instants[mode], self._results_seen[mode]))
 
     def _lag(self) -> int:
         """Decimated instants the gateway is behind, on its slowest mode."""

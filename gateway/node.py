@@ -85,7 +85,7 @@ class ModeLink:
     carry: int = 0  # node status bits for the next estimate
     early: tuple[int, float] | None = None  # a pending output that came before its active one
     io: object = None  # mgw_link_io of the common path (None: general path only)
-    stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream
+    stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream, once made
     estimates: int = 0  # estimates of this mode so far (for publish_every)
 
 
@@ -174,14 +174,13 @@ class GatewayNode:
         self._link_buffer = ffi.buffer
         self._link_done, self._link_defer = lib.MGW_LINK_DONE, lib.MGW_LINK_DEFER
         for mode, link in enumerate(self.links):
-            stream = self.decoder.filtered_stream(mode)
-            if stream is None or link.estimator.precision != "double":
+            if not self.decoder.has_filtered_stream(mode) or link.estimator.precision != "double":
                 continue
             io = ffi.new("mgw_link_io *")
             io.mode = mode
             io.invalid_mask = NODE_INVALID_MASK
             io.retuning_mask = _RETUNING_BIT
-            link.io, link.stream = io, stream
+            link.io = io
             self._fast_ids[0x200 + mode] = mode
         self._result_ids = self.encoder.modal_result_ids
         self._decoder_clock = self.decoder.clock
@@ -251,7 +250,12 @@ class GatewayNode:
     def _handle_common(self, mode: int, msg: can.Message) -> bool:
         """The common path (see the module doc); False if it declined the frame untouched."""
         link = self.links[mode]
-        checker, unwrap = link.stream
+        stream = link.stream
+        if stream is None:  # the Decoder makes the stream's checker at its first frame
+            stream = link.stream = self.decoder.filtered_stream(mode)
+            if stream is None:
+                return False
+        checker, unwrap = stream
         if (link.stash is not None or link.early is not None or link.carry or link.history is None
                 or link.last_index is None or unwrap.previous is None):
             return False
@@ -271,7 +275,7 @@ class GatewayNode:
         publish = self.publish and count % self.publish_every == 0
         if publish:
             io.counter_a, io.counter_b = self.encoder.result_counters(mode)
-        data = bytes(msg.data)
+        data = bytes(msg.data or b"")
         rc = self._link_filtered(link.estimator.state, checker.cdata, data, len(data), io)
         if rc == self._link_defer:
             return False

@@ -58,7 +58,9 @@ def test_c_checker_equals_python_checker(profile, seed):
     counter, now = 0, 1000.0
     seen = set()
     for _ in range(3000):
-        now += rng.choice((0.001, 0.002, 0.01, 0.03, 0.2))
+        # steps and poll offsets that never land within a microsecond of a deadline (the C
+        # checker counts whole microseconds)
+        now += rng.choice((0.0011, 0.0023, 0.0107, 0.0331, 0.2003))
         kind = rng.random()
         if kind < 0.6:
             counter = (counter + 1) % profile.counter_modulus
@@ -75,7 +77,7 @@ def test_c_checker_equals_python_checker(profile, seed):
         a, b = py.check(bytes(data), now), c.check(bytes(data), now)
         assert a == b
         seen.add(a.status)
-        poll_at = now + rng.choice((0.0, 0.02, 0.06))
+        poll_at = now + rng.choice((0.0, 0.0213, 0.0617))
         assert py.poll(poll_at) == c.poll(poll_at)
         assert py.counters == c.counters
     assert len(seen) >= 5  # every check result occurred
@@ -118,20 +120,52 @@ def test_link_declines_off_path_frames_untouched():
         return rc, before, _snapshot(est, chk, io)
 
     good = bytes(frames[1].data)
-    cases = {
+
+    def second_frame(skip: int = 0, **kwargs) -> bytes:
+        """The frame at index D, with counter 1 + skip, built by a fresh encoder."""
+        e = Encoder()
+        for k in range(1 + skip):
+            e.filtered_sample(0, 0, 0.0, 0, False)
+        return bytes(e.filtered_sample(0, d, kwargs.get("value", 0.1), 0, kwargs.get("pending", False)).data)
+
+    assert second_frame() != good and second_frame()[2:4] == good[2:4]  # same counter and index
+    cases = {  # each differs from an acceptable frame in one respect only
         "wrong length": (good[:7], {}),
         "bad CRC": (bytes([good[0] ^ 1]) + good[1:], {}),
-        "counter skipped": (bytes(frames[2].data), {}),
+        "counter skipped": (second_frame(skip=1), {}),
+        "counter repeated": (bytes(Encoder().filtered_sample(0, d, 0.1, 0, False).data), {}),
         "index not next": (good, {"last_index": d}),
         "unwrap too far": (good, {"unwrap_prev": d + 40000}),
-        "pending output": (bytes(enc.filtered_sample(0, d, 0.1, 1, True).data), {}),
+        "pending output": (second_frame(pending=True), {}),
+        "retune pending, not allowed": (good, {"allow_pending": 0}),
     }
     for name, (data, fields) in cases.items():
         saved = (io.last_index, io.unwrap_prev)
+        if name.startswith("retune pending"):
+            est.state.pending = 1
         rc, before, after = call(data, **fields)
+        est.state.pending = 0
         assert rc == lib.MGW_LINK_DEFER, name
         assert before == after, name
         io.last_index, io.unwrap_prev = saved
+    # The same frame is accepted by a checker that is synchronised and uses Profile 11 only.
+    for name, other in (("not synchronised", CE2EChecker(0x5200, PROFILE_11)),
+                        ("Profile 5 checker", CE2EChecker(0x5200, PROFILE_05))):
+        if name == "Profile 5 checker":
+            other.cdata.synced, other.cdata.last_counter = 1, 0
+        before = (bytes(kernel.ffi.buffer(est.state)), bytes(kernel.ffi.buffer(other.cdata)))
+        rc = lib.mgw_link_filtered(est.state, other.cdata, good, len(good), io)
+        assert rc == lib.MGW_LINK_DEFER, name
+        assert before == (bytes(kernel.ffi.buffer(est.state)), bytes(kernel.ffi.buffer(other.cdata))), name
+    # With the retune requested but not acknowledged (allow_pending), it is taken.
+    est.state.pending = 1
+    rc, before, after = call(good, allow_pending=1)
+    assert rc != lib.MGW_LINK_DEFER and before != after
+    # Start again from the state before that call for the remaining checks.
+    est, chk, io = _link_setup()
+    chk.check(bytes(frames[0].data), 0.0)
+    est.update(float(np.float32(0.0)))
+    io.last_index, io.unwrap_prev, io.now = 0, 0, 0
     # A frame with another mode's CRC (Data ID) is declined too.
     other = Encoder().filtered_sample(1, d, 0.1, 0, False)
     rc, before, after = call(bytes(other.data))
@@ -185,13 +219,22 @@ CELLS = ["clean", "loss 5 %", "burst 100 (resync)", "duplicates 5 %", "reorder w
          "bit flip 2-4 bits 2 %", "tx loss 20 %", "accelerator restart"]
 
 
-def _replay(frames, configs, fast):
+def _replay(frames, configs, fast, publish_every=1, stale_every=0):
+    """Feed ``frames`` to a new node; with ``stale_every``, declare every mode stale (as a
+    second of silence would) before every stale_every-th frame."""
     bus = RecordingBus()
-    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1e9, fast=fast)
-    for m in frames:
+    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1.0, fast=fast,
+                       publish_every=publish_every)
+    for k, m in enumerate(frames):
+        if stale_every and k % stale_every == stale_every - 1:
+            node.check_stale(max(link.last_rx or 0.0 for link in node.links) + 2.0)
         node.handle(m)
     bus.shutdown()
     return node, bus.sent
+
+
+def _estimator_bytes(node):
+    return [bytes(kernel.ffi.buffer(link.estimator.state)) for link in node.links]
 
 
 @pytest.mark.virtual
@@ -211,13 +254,20 @@ def test_common_path_equals_general_path(name):
         np.testing.assert_array_equal(live.rows[col], rows_slow[col], err_msg=col)
     assert [(m.arbitration_id, bytes(m.data)) for m in sent_fast] == \
            [(m.arbitration_id, bytes(m.data)) for m in sent_slow]
-    assert fast.decoder.totals() == slow.decoder.totals()
+    assert fast.decoder.counters() == slow.decoder.counters()
     assert fast.decoder.frame_errors == slow.decoder.frame_errors
+    assert _estimator_bytes(fast) == _estimator_bytes(slow)
+    assert fast.encoder.frames_sent == slow.encoder.frames_sent
     for field in ("frames", "estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned",
                   "samples_bridged", "gaps", "late_samples", "resyncs", "rejected_frames"):
         assert getattr(fast.stats, field) == getattr(slow.stats, field), field
     filtered = sum(1 for m in live.received if 0x200 <= m.arbitration_id < 0x210)
     assert fast.stats.common_frames > (0.9 if name == "clean" else 0.5) * filtered
+    # Thinned results and stale marks on the same traffic: still the same.
+    fast, sent_fast = _replay(live.received, configs, fast=True, publish_every=3, stale_every=500)
+    slow, sent_slow = _replay(live.received, configs, fast=False, publish_every=3, stale_every=500)
+    _assert_same_node(fast, sent_fast, slow, sent_slow)
+    assert fast.stats.stale_events == slow.stats.stale_events > 0
 
 
 def _assert_same_node(fast, sent_fast, slow, sent_slow):
@@ -227,7 +277,9 @@ def _assert_same_node(fast, sent_fast, slow, sent_slow):
         np.testing.assert_array_equal(rows_fast[col], rows_slow[col], err_msg=col)
     assert [(m.arbitration_id, bytes(m.data)) for m in sent_fast] == \
            [(m.arbitration_id, bytes(m.data)) for m in sent_slow]
-    assert fast.decoder.totals() == slow.decoder.totals()
+    assert fast.decoder.counters() == slow.decoder.counters()
+    assert _estimator_bytes(fast) == _estimator_bytes(slow)
+    assert fast.encoder.frames_sent == slow.encoder.frames_sent
 
 
 @pytest.mark.virtual
@@ -358,3 +410,27 @@ def test_paced_accelerator_keeps_pace_with_thinned_results():
     assert node.stats.end_of_stream and node.stats.e2e["lost"] == 0
     assert accel.stats.flow_stalls == 0
     assert node.stats.estimates == sum(accel._sent_instants)
+
+
+def test_decoder_state_is_the_same_with_and_without_the_common_path():
+    """The common path adds no stream to the Decoder, and odd timeouts fall back to the
+    Python checker instead of raising on bus data."""
+    from gateway.protocol import Decoder
+
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    fast, slow = (GatewayNode(RecordingBus(), configs, fast=f) for f in (True, False))
+    assert fast.decoder.counters() == slow.decoder.counters() == {}
+    msg = Encoder().filtered_sample(0, 12, 0.5, 0, False)
+    for cycles in (0.0, 1e6):  # timeout 0 s and 10 000 s: outside the C checker's range
+        decoder = Decoder(timeout_cycles=cycles)
+        frame = decoder.decode(msg)
+        assert frame.ok and decoder.filtered_stream(0) is None
+    decoder = Decoder()
+    assert decoder.filtered_stream(0) is None  # not before the stream's first frame
+    assert decoder.decode(msg).ok and isinstance(decoder.filtered_stream(0)[0], CE2EChecker)
+    # A frame whose data is None is rejected on both paths, not raised.
+    for node in (fast, slow):
+        for k in range(3):
+            node.handle(Encoder().filtered_sample(0, 13 * k, 0.5, 0, False) if k == 0 else
+                        can.Message(arbitration_id=0x200, data=None, is_extended_id=False))
+    assert fast.stats.rejected_frames == slow.stats.rejected_frames == 2

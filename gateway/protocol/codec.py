@@ -612,7 +612,7 @@ class Decoder:
         if checker is None:
             timeout = spec.cycle_time * self._timeout_cycles if spec.cycle_time else None
             kind = (CE2EChecker if self._fast and spec.family == "FilteredSample"
-                    and spec.mode is not None else E2EChecker)
+                    and spec.mode is not None and CE2EChecker.accepts_timeout(timeout) else E2EChecker)
             checker = kind(spec.data_id, self._profiles.get(spec.name, spec.profile),
                            spec.max_delta_counter, timeout, self._clock)
             self._checkers[key] = checker
@@ -621,18 +621,20 @@ class Decoder:
     def filtered_stream(self, mode: int) -> tuple[CE2EChecker, IndexUnwrapper] | None:
         """(E2E checker, index unwrapper) of classic FilteredSample stream ``mode``, as
         :meth:`decode` uses them, for a receiver that checks the stream's common frames in
-        C itself (``mgw_link_filtered``); None without the C codec or for a mode the DBC
-        lacks."""
+        C itself (``mgw_link_filtered``). None until :meth:`decode` has passed a frame of the
+        stream, and when its checker is not a C one (no C codec, or a timeout out of its range)."""
         spec = self._filtered_specs.get(mode)
-        if spec is None or not self._fast:
+        if spec is None:
             return None
-        checker = self._checker(spec, mode)
         key = (spec.name, mode)
-        unwrap = self._unwrappers.get(key)
-        if unwrap is None:
-            unwrap = IndexUnwrapper(spec.message.get_signal_by_name("SampleIndex").length)
-            self._unwrappers[key] = unwrap
+        checker, unwrap = self._checkers.get(key), self._unwrappers.get(key)
+        if not isinstance(checker, CE2EChecker) or unwrap is None:
+            return None
         return checker, unwrap
+
+    def has_filtered_stream(self, mode: int) -> bool:
+        """True if the DBC has a classic FilteredSample message for ``mode``."""
+        return mode in self._filtered_specs
 
     @property
     def clock(self) -> Callable[[], float]:

@@ -198,7 +198,10 @@ class E2EChecker(_CheckerSettings):
         if not self.profile.crc_ok(data, self.data_id):
             self.counters.wrong_crc += 1
             return CheckResult(E2EStatus.WRONG_CRC)
-        counter = self.profile.counter(data)
+        return self.check_counter(self.profile.counter(data), now)
+
+    def check_counter(self, counter: int, now: float | None = None) -> CheckResult:
+        """The counter part of :meth:`check`, for a frame whose CRC is known to be right."""
         result = self._classify(counter)
         if counter < self.profile.counter_modulus:
             self._last_counter = counter
@@ -253,9 +256,11 @@ def c_ticks(seconds: float) -> int:
 class CE2EChecker(_CheckerSettings):
     """:class:`E2EChecker` with its state in a C ``mgw_e2e_checker`` (csrc/mgw_frames.c).
 
-    Same interface and results (tests/test_link_fastpath.py runs both side by side); times
-    are kept in microsecond ticks. The state is ``cdata``, so C code on the receive path
-    (``mgw_link_filtered``) can check frames into the very same counters.
+    Same interface and results (tests/test_link_fastpath.py runs both side by side), except
+    that times are rounded to whole microseconds (a poll within half a microsecond of a
+    deadline may fall on the other side of it) and timeouts must be below 2147 s. The state
+    is ``cdata``, so C code on the receive path (``mgw_link_filtered``) can check frames into
+    the very same counters.
     """
 
     def __init__(self, *args, **kwargs):
@@ -263,7 +268,7 @@ class CE2EChecker(_CheckerSettings):
         if _C_FRAMES is None:  # pragma: no cover - only without the compiled codec
             raise RuntimeError("the C frame codec is not built")
         timeout, profile, max_delta_counter = self.timeout, self.profile, self.max_delta_counter
-        if timeout is not None and not 0 < timeout < 2**31 / C_TICKS_PER_SECOND:
+        if not self.accepts_timeout(timeout):
             raise ValueError(f"timeout must be in (0, {2**31 / C_TICKS_PER_SECOND:g}) s, got {timeout!r}")
         ffi, lib = _C_FRAMES
         self._lib = lib
@@ -274,9 +279,14 @@ class CE2EChecker(_CheckerSettings):
             raise ValueError("mgw_e2e_init rejected the checker")  # pragma: no cover
         self._lost = ffi.new("uint8_t *")
 
+    @staticmethod
+    def accepts_timeout(timeout: float | None) -> bool:
+        """Whether the C checker can supervise ``timeout`` seconds (None: no supervision)."""
+        return timeout is None or 0 < timeout < 2**31 / C_TICKS_PER_SECOND
+
     @property
     def counters(self) -> E2ECounters:
-        """A snapshot of the counts."""
+        """A snapshot of the counts (uint32 in C: they wrap after 2^32 frames)."""
         c = self.cdata.counters
         return E2ECounters(c.ok, c.repeated, c.ok_some_lost, c.wrong_sequence, c.wrong_crc,
                            c.no_new_data, c.lost)
@@ -288,8 +298,9 @@ class CE2EChecker(_CheckerSettings):
         status = self._lib.mgw_e2e_check(self.cdata, data, len(data), c_ticks(now), self._lost)
         return CheckResult(_C_STATUS[status], self._lost[0])
 
-    def check_counter(self, counter: int, now: float) -> CheckResult:
+    def check_counter(self, counter: int, now: float | None = None) -> CheckResult:
         """The counter part of :meth:`check`, for a frame whose CRC is known to be right."""
+        now = self.clock() if now is None else now
         status = self._lib.mgw_e2e_check_counter(self.cdata, counter, c_ticks(now), self._lost)
         return CheckResult(_C_STATUS[status], self._lost[0])
 

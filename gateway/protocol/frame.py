@@ -44,7 +44,7 @@ class Frame(can.Message):
         return msg
 
     def __deepcopy__(self, memo) -> Frame:
-        new = Frame.__new__(Frame)
+        new = type(self).__new__(type(self))
         new.timestamp = self.timestamp
         new.arbitration_id = self.arbitration_id
         new.is_extended_id = self.is_extended_id
@@ -52,7 +52,8 @@ class Frame(can.Message):
         new.is_error_frame = self.is_error_frame
         channel = self.channel
         new.channel = channel if isinstance(channel, _IMMUTABLE_CHANNELS) else deepcopy(channel, memo)
-        new.data = bytearray(self.data)
+        data = self.data
+        new.data = bytearray(data) if isinstance(data, (bytearray, bytes)) else deepcopy(data, memo)
         new.dlc = self.dlc
         new.is_fd = self.is_fd
         new.is_rx = self.is_rx
