@@ -17,6 +17,9 @@ class CsvSink:
     """
 
     FORMATS = ("%.9f", "%d", "%.10g", "%.10g", "%.10g", "%.10g", "%.10g", "%d")
+    ROW_FORMAT = ",".join(FORMATS) + "\n"
+    #: Rows formatted by :meth:`write` are handed to the file this many at a time.
+    BATCH = 512
 
     def __init__(self, path: str):
         self.path = path
@@ -25,23 +28,32 @@ class CsvSink:
         self._fh = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
         self._fh.write(",".join(RESULT_COLUMNS + EXTRA_COLUMNS) + "\n")
         self.rows = 0
+        self._pending: list[str] = []  # rows from write() not yet handed to the file
 
     def write_rows(self, rows: np.ndarray) -> None:
         """Append ROW_DTYPE rows."""
         if len(rows):
+            self._flush()
             cols = [rows[name] for name in RESULT_COLUMNS + EXTRA_COLUMNS]
             np.savetxt(self._fh, np.column_stack(cols), fmt=self.FORMATS, delimiter=",")
             self.rows += len(rows)
 
     def write(self, time_s, mode, freq_hz, damping, freq_sigma_hz, damping_sigma, wavelet_freq_hz, status):
-        """Append one row."""
-        self._fh.write(
-            f"{time_s:.9f},{int(mode)},{freq_hz:.10g},{damping:.10g},{freq_sigma_hz:.10g},"
-            f"{damping_sigma:.10g},{wavelet_freq_hz:.10g},{int(status)}\n"
-        )
+        """Append one row (the same text as :meth:`write_rows` gives it)."""
+        pending = self._pending
+        pending.append(self.ROW_FORMAT % (time_s, mode, freq_hz, damping, freq_sigma_hz, damping_sigma,
+                                          wavelet_freq_hz, status))
         self.rows += 1
+        if len(pending) >= self.BATCH:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            self._fh.write("".join(self._pending))
+            self._pending.clear()
 
     def commit(self) -> None:
+        self._flush()
         self._fh.close()
         os.replace(self._tmp, self.path)
 
