@@ -9,7 +9,7 @@ from gateway.cli.bench_gateway import measure
 def test_every_path_is_loss_free_and_complete():
     (frames, end, _), results = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0)
     assert len(frames) > 800
-    assert set(results) == {"direct", "virtual", "virtual, pre-queued"}
+    assert set(results) == {"direct", "direct + CSV", "virtual", "virtual, pre-queued"}
     for name, r in results.items():
         assert r.frames == len(frames), name
         assert r.processed == len(frames), name
@@ -24,7 +24,7 @@ def test_command_prints_rates_and_profile(capsys):
                "--timeout", "30"])
     assert rc == 0
     out = capsys.readouterr().out
-    for path in ("direct", "virtual", "virtual, pre-queued"):
+    for path in ("direct", "direct + CSV", "virtual", "virtual, pre-queued"):
         assert f"\n  {path} " in out
     assert "E2E lost 0, errors 0, frame errors 0" in out
     assert "profile of the direct path" in out and "decode + E2E check" in out

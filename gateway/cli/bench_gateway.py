@@ -6,7 +6,8 @@ FilteredSample frame (``protocol.Encoder``), then an end-of-stream heartbeat. Th
 ``GatewayNode.handle`` consumes them:
 
 * ``direct``: a loop calls ``handle`` on every frame (decode + E2E + kernel + ModalResult
-  publishing to a bus that drops everything): the node's own cost.
+  publishing to a bus that drops everything): the node's own cost. ``direct + CSV`` also
+  writes every estimate to a CsvSink, as ``modal-gateway run --out`` does.
 * ``virtual``: a sender thread sends the frames over python-can's virtual bus as fast as it
   can and ``GatewayNode.run`` receives them (and publishes onto that bus) until the end of
   stream; both share one interpreter, so the figure includes the bus and the sender.
@@ -137,27 +138,38 @@ class PathResult:
                 and self.estimates == self.frames and self.processed >= self.frames)
 
 
-def _node(bus, configs, publish, publish_every=1):
+def _node(bus, configs, publish, publish_every=1, sink=None):
     from ..node import GatewayNode
 
-    return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0, publish_every=publish_every)
+    return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0, publish_every=publish_every,
+                       sink=sink)
 
 
-def run_direct(frames, end, configs, publish: bool, publish_every: int = 1) -> PathResult:
+def run_direct(frames, end, configs, publish: bool, publish_every: int = 1, csv: bool = False) -> PathResult:
+    """The direct path; with ``csv``, every estimate also goes to a CsvSink (as ``run --out``)."""
+    import tempfile
+
+    from ..sinks import CsvSink
+
     bus = NullBus()
-    try:
-        node = _node(bus, configs, publish, publish_every)
-        handle = node.handle
-        t0 = time.perf_counter()
-        for m in frames:
-            handle(m)
-        handle(end)
-        dt = time.perf_counter() - t0
-    finally:
-        bus.shutdown()
+    with tempfile.TemporaryDirectory(prefix="bench-gateway-") as tmp:
+        sink = CsvSink(os.path.join(tmp, "results.csv")) if csv else None
+        try:
+            node = _node(bus, configs, publish, publish_every, sink)
+            handle = node.handle
+            t0 = time.perf_counter()
+            for m in frames:
+                handle(m)
+            handle(end)
+            if sink is not None:
+                sink.commit()
+            dt = time.perf_counter() - t0
+        finally:
+            bus.shutdown()
     e2e = node.decoder.totals()
-    return PathResult("direct", len(frames), dt, node.stats.frames - 1, node.stats.estimates, e2e.lost,
-                      e2e.errors, sum(node.decoder.frame_errors.values()), bus.results)
+    return PathResult("direct + CSV" if csv else "direct", len(frames), dt, node.stats.frames - 1,
+                      node.stats.estimates, e2e.lost, e2e.errors, sum(node.decoder.frame_errors.values()),
+                      bus.results)
 
 
 def _virtual_pair(tag: str, rx_queue: int = 0):
@@ -294,7 +306,9 @@ def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publ
     configs = [TrackerConfig(fs=fs, f0=f) for f in modes]
     frames, end = make_frames(fs, list(modes), seconds, seed)
     every = publish_every
-    results = {"direct": best([run_direct(frames, end, configs, publish, every) for _ in range(repeats)])}
+    results = {"direct": best([run_direct(frames, end, configs, publish, every) for _ in range(repeats)]),
+               "direct + CSV": best([run_direct(frames, end, configs, publish, every, csv=True)
+                                     for _ in range(repeats)])}
     if virtual:
         results["virtual"] = best([run_virtual(frames, end, configs, publish, timeout, publish_every=every)
                                    for _ in range(repeats)])
