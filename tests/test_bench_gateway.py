@@ -46,3 +46,16 @@ def test_publish_every_thins_the_published_results_only():
     per_mode = [sum(1 for m in frames if m.arbitration_id == 0x200 + k) for k in range(2)]
     assert r.published == sum(2 * -(-n // 3) for n in per_mode)  # 1st, 4th, 7th ... of each mode
     assert r.bus_rate > r.rate
+
+
+def test_find_rate_brackets_a_loss_free_rate():
+    from gateway.cli.bench_gateway import find_rate, make_frames
+    from gateway.config import TrackerConfig
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 3.0, seed=1)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    rate, tried = find_rate(frames, end, configs, True, 30.0, rx_queue=8, low=1000.0, high=1e6, steps=4)
+    assert tried[0] == (1000.0, True)  # 1 000 frames/s is easy
+    assert 1000.0 <= rate < 1e6 and len(tried) == 5
+    assert any(not ok for _, ok in tried)  # 1e6 frames/s into an 8-frame queue is not
+    assert all(ok for r, ok in tried if r <= rate)

@@ -15,7 +15,9 @@ FilteredSample frame (``protocol.Encoder``), then an end-of-stream heartbeat. Th
   and the bus without the sender thread).
 * with ``--rate FPS``, ``paced``: the sender sends at FPS frames/s into a receive queue of
   --rx-queue frames and drops what does not fit, as a real CAN controller would; the E2E
-  counters then show whether the node keeps up.
+  counters then show whether the node keeps up. The sender keeps to its schedule within
+  1 ms (bursts of up to 1 ms of frames). ``--find-rate`` bisects the highest such rate with
+  no loss at all.
 
 Every path must be loss-free (E2E lost 0) and must give one estimate per frame; the command
 exits 1 if not. Rates are best of --repeats, compared with 8 000 frames/s (classic CAN at
@@ -41,6 +43,8 @@ from ..errors import UsageError
 BUS_LIMIT = 8000.0
 #: The issue's target (frames/s).
 TARGET = 45000.0
+#: The paced sender runs at most this far ahead of its schedule (s).
+PACE_SLACK = 0.001
 #: CAN IDs of ModalResultA and ModalResultB (see the DBC).
 RESULT_IDS = (0x300, 0x301)
 
@@ -59,6 +63,8 @@ def register(sub) -> None:
                    help="the node publishes every N-th estimate of each mode (default 1: every one)")
     p.add_argument("--no-virtual", action="store_true", help="only the direct path")
     p.add_argument("--rate", type=float, metavar="FPS", help="also send paced at FPS frames/s (may lose frames)")
+    p.add_argument("--find-rate", action="store_true",
+                   help="also search (bisection) the highest paced rate the node takes with no loss")
     p.add_argument("--rx-queue", type=int, default=2048, metavar="N",
                    help="receive queue of the node for --rate, frames (default 2048)")
     p.add_argument("--profile", choices=("auto", "on", "off"), default="auto",
@@ -196,9 +202,12 @@ def run_virtual(frames, end, configs, publish: bool, timeout: float, prequeue: b
                 if stop.is_set():
                     return
                 if rate:
-                    due = t_start + k / rate
-                    while (left := due - time.perf_counter()) > 0:
-                        time.sleep(min(left, 0.001))
+                    # Sleep only when more than PACE_SLACK ahead, then send what is due: at
+                    # most PACE_SLACK s of frames in a burst (far less than the receive
+                    # queue), and not a thread switch per frame.
+                    left = t_start + k / rate - time.perf_counter()
+                    if left > PACE_SLACK:
+                        time.sleep(left)
                     try:
                         sender_bus.send(m, timeout=0)
                     except can.CanError:
@@ -321,6 +330,31 @@ def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publ
     return (frames, end, configs), results
 
 
+def find_rate(frames, end, configs, publish: bool, timeout: float, rx_queue: int, publish_every: int = 1,
+              low: float = 2000.0, high: float = 256000.0, steps: int = 7):
+    """Highest paced rate (frames/s) at which the node lost nothing, by bisection between
+    ``low`` and ``high`` on a log scale: (rate, [(tried rate, loss-free), ...]). A rate
+    counts as loss-free when the sender dropped nothing into the receive queue, E2E saw no
+    loss or error and every frame gave an estimate. 0.0 if even ``low`` loses."""
+    tried = []
+
+    def clean(rate: float) -> bool:
+        r = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue,
+                        publish_every=publish_every)
+        ok = (r.dropped == 0 and r.lost == 0 and r.e2e_errors == 0 and r.frame_errors == 0
+              and r.estimates == r.frames)
+        tried.append((rate, ok))
+        return ok
+
+    if not clean(low):
+        return 0.0, tried
+    lo, hi = low, high
+    for _ in range(steps):
+        mid = (lo * hi) ** 0.5
+        lo, hi = (mid, hi) if clean(mid) else (lo, mid)
+    return lo, tried
+
+
 def copy_costs(n: int = 20000) -> tuple[float, float]:
     """Seconds per deep copy (what VirtualBus.send makes per receiver) of a can.Message and
     of the gateway's Frame, measured side by side."""
@@ -383,6 +417,13 @@ def run(args) -> int:
             r = results[name]
             verdict = "meets" if r.rate >= TARGET else "is below"
             print(f"{name}: {1e6 / r.rate:.1f} us/frame; {verdict} the target of {TARGET:,.0f} frames/s")
+    if args.find_rate:
+        sustained, tried = find_rate(frames, end, configs, publish, args.timeout, args.rx_queue,
+                                     args.publish_every)
+        steps = ", ".join(f"{r:,.0f} {'ok' if ok else 'lost'}" for r, ok in tried)
+        verdict = "meets" if sustained >= TARGET else "is below"
+        print(f"highest loss-free paced rate (sender in the same interpreter, rx queue {args.rx_queue}): "
+              f"{sustained:,.0f} frames/s, {verdict} the target ({steps})")
     if not args.no_virtual:
         plain, frame = copy_costs()
         print(f"virtual bus deep copy per frame and receiver: can.Message {1e6 * plain:.1f} us, "
