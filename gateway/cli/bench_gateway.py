@@ -45,6 +45,8 @@ BUS_LIMIT = 8000.0
 TARGET = 45000.0
 #: The paced sender runs at most this far ahead of its schedule (s).
 PACE_SLACK = 0.001
+#: A paced run counts only if the sender achieved at least this fraction of its rate.
+PACE_MIN_FRACTION = 0.95
 #: CAN IDs of ModalResultA and ModalResultB (see the DBC).
 RESULT_IDS = (0x300, 0x301)
 
@@ -334,15 +336,16 @@ def find_rate(frames, end, configs, publish: bool, timeout: float, rx_queue: int
               low: float = 2000.0, high: float = 256000.0, steps: int = 7):
     """Highest paced rate (frames/s) at which the node lost nothing, by bisection between
     ``low`` and ``high`` on a log scale: (rate, [(tried rate, loss-free), ...]). A rate
-    counts as loss-free when the sender dropped nothing into the receive queue, E2E saw no
-    loss or error and every frame gave an estimate. 0.0 if even ``low`` loses."""
+    counts as loss-free when the sender kept it (sent all frames at no less than
+    PACE_MIN_FRACTION of it), dropped nothing into the receive queue, E2E saw no loss or
+    error and every frame gave an estimate. 0.0 if even ``low`` fails."""
     tried = []
 
     def clean(rate: float) -> bool:
         r = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue,
                         publish_every=publish_every)
         ok = (r.dropped == 0 and r.lost == 0 and r.e2e_errors == 0 and r.frame_errors == 0
-              and r.estimates == r.frames)
+              and r.estimates == r.frames and r.sender_rate >= PACE_MIN_FRACTION * rate)
         tried.append((rate, ok))
         return ok
 
