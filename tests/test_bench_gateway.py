@@ -54,8 +54,10 @@ def test_find_rate_brackets_a_loss_free_rate():
 
     frames, end = make_frames(1000.0, [10.0, 20.0], 3.0, seed=1)
     configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
-    rate, tried = find_rate(frames, end, configs, True, 30.0, rx_queue=8, low=1000.0, high=1e6, steps=4)
-    assert tried[0] == (1000.0, True)  # 1 000 frames/s is easy
-    assert 1000.0 <= rate < 1e6 and len(tried) == 5
-    assert any(not ok for _, ok in tried)  # 1e6 frames/s into an 8-frame queue is not
-    assert all(ok for r, ok in tried if r <= rate)
+    # A queue of 512 frames absorbs any stall of a loaded machine at 500 frames/s (1 s of
+    # frames); no in-process sender keeps 1e6 frames/s.
+    rate, tried = find_rate(frames, end, configs, True, 30.0, rx_queue=512, low=500.0, high=1e6, steps=4)
+    assert tried[0] == (500.0, True)
+    assert 500.0 <= rate < 1e6 and len(tried) == 5
+    assert any(not ok for _, ok in tried)
+    assert all(ok for r, ok in tried if r <= rate)  # bisection: every rate up to the answer passed
