@@ -271,8 +271,7 @@ class GatewayNode:
         io.unwrap_prev = unwrap.previous
         now = self._decoder_clock()
         io.now = c_ticks(now)
-        count = link.estimates
-        publish = self.publish and count % self.publish_every == 0
+        publish = self.publish and link.estimates % self.publish_every == 0
         if publish:
             io.counter_a, io.counter_b = self.encoder.result_counters(mode)
         data = bytes(msg.data or b"")
@@ -292,13 +291,7 @@ class GatewayNode:
         if rc != self._link_done:  # fed, but the estimator asks for an action (or non-finite)
             self._after_update(mode, index, io.action, est)
             return True
-        t = (index + link.offset) / self.fs
-        stats.estimates += 1
-        self._rows.append((t, mode, *est))
-        self.latest[mode] = (t, est)
-        if self.sink is not None:
-            self.sink.write(t, mode, *est)
-        link.estimates = count + 1
+        self._record(mode, link, index, est)
         if publish:
             self.encoder.packed_modal_result(mode, io.counter_a, io.counter_b)
             id_a, id_b = self._result_ids
@@ -491,18 +484,21 @@ class GatewayNode:
                 and isfinite(est[4])):
             self.stats.nonfinite += 1
             est = (*(v if math.isfinite(v) else 0.0 for v in est[:5]), est[5] | STATUS_BITS["nonfinite"])
-        f, z, sf, sz, fw, status = est
-        t = (index + self.links[mode].offset) / self.fs
+        link = self.links[mode]
+        publish = self.publish and link.estimates % self.publish_every == 0
+        self._record(mode, link, index, est)
+        if publish:
+            self._publish(mode, index, est)
+
+    def _record(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
+        """One estimate of ``mode`` into the rows, ``latest``, the sink and the counts."""
+        t = (index + link.offset) / self.fs
         self.stats.estimates += 1
-        self._rows.append((t, mode, f, z, sf, sz, fw, status))
+        link.estimates += 1
+        self._rows.append((t, mode, *est))
         self.latest[mode] = (t, est)
         if self.sink is not None:
-            self.sink.write(t, mode, f, z, sf, sz, fw, status)
-        link = self.links[mode]
-        count = link.estimates
-        link.estimates = count + 1
-        if self.publish and count % self.publish_every == 0:
-            self._publish(mode, index, est)
+            self.sink.write(t, mode, *est)
 
     def _publish(self, mode: int, index: int, est: tuple) -> None:
         f, z, sf, sz, fw, status = est

@@ -189,11 +189,11 @@ class Encoder:
         self._db = load_database()
         specs = message_specs().values()
         self._fast = fast and _frames is not None
+        self._result_ids = (message_specs()["ModalResultA"].message.frame_id,
+                            message_specs()["ModalResultB"].message.frame_id)
         if self._fast:
             self._result = _ffi.new("mgw_modal_result *")
             self._out = (_ffi.new("uint8_t[8]"), _ffi.new("uint8_t[8]"))
-            self._result_ids = (message_specs()["ModalResultA"].message.frame_id,
-                                message_specs()["ModalResultB"].message.frame_id)
         self._filtered = {s.mode: s for s in specs if s.mode is not None}
         self._heartbeats = {s.node: s for s in specs if s.node}
         self._nodes = node_ids()
@@ -395,8 +395,7 @@ class Encoder:
     @property
     def modal_result_ids(self) -> tuple[int, int]:
         """CAN IDs of ModalResultA and ModalResultB."""
-        specs = message_specs()
-        return specs["ModalResultA"].message.frame_id, specs["ModalResultB"].message.frame_id
+        return self._result_ids
 
     def result_counters(self, mode: int) -> tuple[int, int]:
         """The alive counters the next ModalResultA and ModalResultB of ``mode`` carry."""
