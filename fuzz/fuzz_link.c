@@ -6,14 +6,17 @@
  * an index jitter byte, a float32 value and a 5-byte tail. The control byte says what the
  * harness makes right before the call: bit 0 a valid CRC, bit 1 the next alive counter,
  * bit 2 the next sample index, bit 3 Pending clear, bit 4 allow_pending, bit 5 a frame length
- * other than 8, bit 6 another mode's Data ID. The harness plays the caller: after DONE or
- * FED it moves last_index / unwrap_prev on; after DEFER it counts the frame in the checker
- * and unwraps its index as the general path would (without feeding the estimator).
+ * other than 8, bit 6 another mode's Data ID, bit 7 a retry due before the next instant
+ * (defer_after). The tail's byte 8 sets publish_every (0..3). The harness plays the caller:
+ * after DEFER it counts the frame in the checker and unwraps its index as the general path
+ * would (without feeding the estimator); io carries the stream's place otherwise.
  *
  * Checks: no crash or UB; the return is DONE, FED or DEFER; DEFER changes nothing (the
- * estimator, the checker and the caller's counters, compared byte for byte); DONE packs
- * ModalResultA and B with valid CRCs and the counters advanced by one; DONE and FED give
- * index = last_index + D and a finite value.
+ * estimator, the checker and the whole io but io.action, compared byte for byte); DONE and
+ * FED give index = last_index + D, move last_index, unwrap_prev, value and previous on, and
+ * give a finite value; DONE counts one estimate, and packs ModalResultA and B with valid
+ * CRCs and counters advanced by one exactly when that estimate's number is a multiple of
+ * publish_every (never with 0); FED counts none and packs nothing.
  */
 #include <stdint.h>
 #include <string.h>
@@ -48,6 +51,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     io.retuning_mask = MGW_ST_RETUNING;
     io.last_index = (int64_t)mode.decim - 1;
     io.unwrap_prev = io.last_index;
+    io.defer_after = INT64_MAX;
     for (pos = 2u; pos + RECORD <= size; pos += RECORD) {
         const uint8_t *r = data + pos;
         uint8_t frame[8];
@@ -58,7 +62,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         uint8_t ctr = (r[0] & 0x02u) ? (uint8_t)((chk.last_counter + 1u) % 15u) : (uint8_t)(r[1] & 0x0Fu);
         mgw_mode before_mode;
         mgw_e2e_checker before_chk;
-        uint8_t before_a, before_b;
+        mgw_link_io before_io;
         int rc;
         /* FilteredSample layout: CRC, counter | TuneId << 4 | Pending << 7, index, value */
         frame[0] = 0u;
@@ -74,18 +78,18 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         io.allow_pending = (uint8_t)((r[0] & 0x10u) ? 1u : 0u);
         io.now = (uint32_t)(pos * 3u);
-        io.counter_a = (uint8_t)(r[8] % 15u);
-        io.counter_b = (uint8_t)(r[9] % 15u);
+        io.defer_after = (r[0] & 0x80u) ? next - 1 : INT64_MAX;
+        io.publish_every = (uint32_t)(r[8] % 4u);
+        io.action = MGW_ACT_NONE;
         memcpy(&before_mode, &mode, sizeof mode);
         memcpy(&before_chk, &chk, sizeof chk);
-        before_a = io.counter_a;
-        before_b = io.counter_b;
+        memcpy(&before_io, &io, sizeof io);
         rc = mgw_link_filtered(&mode, &chk, frame, len, &io);
         CHECK(rc == MGW_LINK_DONE || rc == MGW_LINK_FED || rc == MGW_LINK_DEFER);
         if (rc == MGW_LINK_DEFER) {
             CHECK(memcmp(&before_mode, &mode, sizeof mode) == 0);
             CHECK(memcmp(&before_chk, &chk, sizeof chk) == 0);
-            CHECK(io.counter_a == before_a && io.counter_b == before_b);
+            CHECK(memcmp(&before_io, &io, sizeof io) == 0);
             /* the general path: count the frame, unwrap its index (estimator not fed) */
             if (len == 8u) {
                 mgw_filtered_sample fs;
@@ -103,14 +107,24 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             }
             continue;
         }
-        CHECK(io.index == next && isfinite(io.value));
-        io.last_index = io.unwrap_prev = io.index;
+        CHECK(io.index == next && isfinite(io.value) && next <= before_io.defer_after);
+        CHECK(io.last_index == next && io.unwrap_prev == next);
+        CHECK(memcmp(&io.previous, &before_io.value, sizeof io.value) == 0);
         if (rc == MGW_LINK_DONE) {
-            CHECK(io.counter_a == (uint8_t)((before_a + 1u) % 15u));
-            CHECK(io.counter_b == (uint8_t)((before_b + 1u) % 15u));
-            CHECK(io.frame_a[0] == mgw_e2e_p11_crc(io.frame_a, 8u, MGW_DATA_ID(MGW_ID_MODAL_RESULT_A)));
-            CHECK(io.frame_b[0] == mgw_e2e_p11_crc(io.frame_b, 8u, MGW_DATA_ID(MGW_ID_MODAL_RESULT_B)));
-        } else if (io.action == MGW_ACT_START) {
+            int due = before_io.publish_every != 0u && before_io.estimates % before_io.publish_every == 0u;
+            CHECK(io.estimates == before_io.estimates + 1u);
+            CHECK(io.published == (due ? 1u : 0u));
+            CHECK(io.counter_a == (due ? (uint8_t)((before_io.counter_a + 1u) % 15u) : before_io.counter_a));
+            CHECK(io.counter_b == (due ? (uint8_t)((before_io.counter_b + 1u) % 15u) : before_io.counter_b));
+            if (due) {
+                CHECK(io.frame_a[0] == mgw_e2e_p11_crc(io.frame_a, 8u, MGW_DATA_ID(MGW_ID_MODAL_RESULT_A)));
+                CHECK(io.frame_b[0] == mgw_e2e_p11_crc(io.frame_b, 8u, MGW_DATA_ID(MGW_ID_MODAL_RESULT_B)));
+            }
+        } else {
+            CHECK(io.estimates == before_io.estimates && io.published == 0u);
+            CHECK(io.counter_a == before_io.counter_a && io.counter_b == before_io.counter_b);
+        }
+        if (rc == MGW_LINK_FED && io.action == MGW_ACT_START) {
             mgw_mode_cancel_retune(&mode); /* no accelerator here to run the second filter */
         }
     }

@@ -118,19 +118,24 @@ LINK_CDEF = """
 #define MGW_LINK_FED ...
 #define MGW_LINK_DEFER ...
 typedef struct {
-    int64_t last_index;
-    int64_t unwrap_prev;
     uint32_t now;
     uint32_t invalid_mask;
     uint32_t retuning_mask;
+    uint32_t publish_every;
+    int64_t defer_after;
     uint8_t mode;
     uint8_t allow_pending;
     uint8_t counter_a;
     uint8_t counter_b;
+    int64_t last_index;
+    int64_t unwrap_prev;
+    uint64_t estimates;
+    mgw_real value;
+    mgw_real previous;
     int action;
     int64_t index;
-    mgw_real value;
     mgw_estimate est;
+    uint8_t published;
     uint8_t frame_a[8];
     uint8_t frame_b[8];
 } mgw_link_io;

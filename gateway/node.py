@@ -34,12 +34,17 @@ Faults on the bus (see tests/test_faults.py), per mode, on the active filter's s
 On clean input (indices advancing by D, no pause) none of this changes a result bit.
 
 Common path. A classic FilteredSample frame of the active filter with the next alive
-counter and the next instant, while no retune is in flight and nothing is owed to the
-mode (stash, carried flags), is handled by one C call, ``mgw_link_filtered``
-(csrc/mgw_link.c): unpack, E2E count in the Decoder's own (C) checker, estimator update,
-ModalResult A and B packed with the Encoder's counters. Every other frame, and every frame
-the call declines, takes the general path above, so both give the same bytes, estimates and
-counters (tests/test_link_fastpath.py); ``fast=False`` turns the common path off.
+counter and the next instant, while no retune is acknowledged or due for a retry and nothing
+is owed to the mode (stash, carried flags, a stale mark), is handled by one C call,
+``mgw_link_filtered`` (csrc/mgw_link.c): unpack, E2E count in the Decoder's own (C) checker,
+estimator update, ModalResult A and B packed with the Encoder's counters. While a mode is on
+that path ("hot"), its place in the stream, its last two values, its result counters and its
+estimate count live in its ``mgw_link_io``; the node takes them back (``_cool``) before
+anything else touches the mode (a frame the call declines, a TuneAck, a stale mark, a bus
+failure, the end of stream, :meth:`sync`) and hands them over again (``_heat``) once nothing
+is owed to it. Every other frame takes the general path above, so both give the same bytes,
+estimates and counters (tests/test_link_fastpath.py); ``fast=False`` turns the common path
+off.
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ import numpy as np
 from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
-from .protocol.e2e import c_ticks
+from .protocol.e2e import C_TICKS_PER_SECOND
 from .protocol.frame import Frame
 from .reference import ar2_from_modal
 from .results import ROW_DTYPE
@@ -64,6 +69,7 @@ TUNE_FREQ_STEP = 1e-4
 
 _VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
 _RETUNING_BIT = STATUS_BITS["retuning"]
+_NO_LIMIT = 2**63 - 1  # mgw_link_io.defer_after: no retry due
 
 
 @dataclass
@@ -87,6 +93,10 @@ class ModeLink:
     io: object = None  # mgw_link_io of the common path (None: general path only)
     stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream, once made
     estimates: int = 0  # estimates of this mode so far (for publish_every)
+    mode: int = 0
+    hot: bool = False  # on the common path: io holds last_index, history, counters, estimates
+    cstate: object = None  # the estimator's and the checker's C state, while hot
+    cchecker: object = None
 
 
 @dataclass
@@ -151,14 +161,15 @@ class GatewayNode:
         self.idle_timeout = idle_timeout
         self.max_bridge = max_bridge
         self.stale_after = stale_after
-        self.links = [ModeLink(ModeEstimator(c)) for c in configs]
+        self.links = [ModeLink(ModeEstimator(c), mode=m) for m, c in enumerate(configs)]
         self.encoder = Encoder()
         self.decoder = Decoder()
         self.stats = GatewayStats()
         self._next_request_id = 1
         self._rows: list[tuple] = []
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
-        self._fast_ids: dict[int, int] = {}  # CAN ID of FilteredSample_Mxx -> mode
+        self._fast_ids: dict[int, int] = {}  # CAN ID of FilteredSample_Mxx -> mode (common path built)
+        self._hot: dict[int, ModeLink] = {}  # CAN ID -> link, for the links on the common path
         if fast:
             self._setup_fast()
 
@@ -172,7 +183,7 @@ class GatewayNode:
             return
         self._link_filtered = lib.mgw_link_filtered
         self._link_buffer = ffi.buffer
-        self._link_done, self._link_defer = lib.MGW_LINK_DONE, lib.MGW_LINK_DEFER
+        self._link_done, self._link_fed = lib.MGW_LINK_DONE, lib.MGW_LINK_FED
         for mode, link in enumerate(self.links):
             if not self.decoder.has_filtered_stream(mode) or link.estimator.precision != "double":
                 continue
@@ -184,6 +195,62 @@ class GatewayNode:
             self._fast_ids[0x200 + mode] = mode
         self._result_ids = self.encoder.modal_result_ids
         self._decoder_clock = self.decoder.clock
+
+    def _heat(self, mode: int) -> None:
+        """Put ``mode`` on the common path if nothing is owed to it: its place in the stream,
+        history, result counters and estimate count move into its mgw_link_io."""
+        link = self.links[mode]
+        if link.hot or link.io is None:
+            return
+        stream = link.stream
+        if stream is None:  # the Decoder makes the stream's checker at its first frame
+            stream = link.stream = self.decoder.filtered_stream(mode)
+            if stream is None:
+                return
+        checker, unwrap = stream
+        if (link.stash is not None or link.early is not None or link.carry or link.history is None
+                or link.last_index is None or unwrap.previous is None or link.stale
+                or link.ack_index is not None):
+            return
+        io = link.io
+        if link.request_id is None:
+            io.allow_pending = 0
+            io.defer_after = _NO_LIMIT
+        else:  # requested, not acknowledged: fed alone until the retry is due
+            d = link.estimator.decimation
+            io.allow_pending = 1
+            io.defer_after = link.request_index + self.ack_timeout * d
+        io.last_index = link.last_index
+        io.unwrap_prev = unwrap.previous
+        io.value, io.previous = link.history
+        io.counter_a, io.counter_b = self.encoder.result_counters(mode)
+        io.estimates = link.estimates
+        io.publish_every = self.publish_every if self.publish else 0
+        link.cstate = link.estimator.state
+        link.cchecker = checker.cdata
+        link.hot = True
+        self._hot[0x200 + mode] = link
+
+    def _cool(self, mode: int) -> None:
+        """Take ``mode`` off the common path: its state back from its mgw_link_io."""
+        link = self.links[mode]
+        if not link.hot:
+            return
+        io = link.io
+        link.last_index = io.last_index
+        link.stream[1].previous = io.unwrap_prev
+        link.history = (io.value, io.previous)
+        self.encoder.set_result_counters(mode, io.counter_a, io.counter_b)
+        link.estimates = io.estimates
+        link.hot = False
+        link.cstate = link.cchecker = None
+        del self._hot[0x200 + mode]
+
+    def sync(self) -> None:
+        """Bring every mode's Python-side state up to date (the common path keeps it in C);
+        the modes return to the common path at their next frame."""
+        for mode in range(len(self.links)):
+            self._cool(mode)
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None) -> GatewayStats:
@@ -216,6 +283,7 @@ class GatewayNode:
             if last - checked > 0.2:
                 self.check_stale(last)
                 checked = last
+        self.sync()
         self.stats.e2e = self.decoder.totals().as_dict()
         self.stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
                                    for k, v in self.decoder.frame_errors.items()}
@@ -223,10 +291,20 @@ class GatewayNode:
 
     def handle(self, msg: can.Message) -> None:
         """Decode one frame and act on it."""
-        mode = self._fast_ids.get(msg.arbitration_id)
-        if (mode is not None and not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
-                and self._handle_common(mode, msg)):
+        link = self._hot.get(msg.arbitration_id)
+        if (link is not None and not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
+                and self._handle_common(link, msg)):
             return
+        # The general path: the frame's mode (known from its ID) leaves the common path
+        # while its frame is decoded and handled, and rejoins it if nothing is owed to it.
+        mode = self._fast_ids.get(msg.arbitration_id)
+        if mode is not None:
+            self._cool(mode)
+        self._handle_general(msg)
+        if mode is not None:
+            self._heat(mode)
+
+    def _handle_general(self, msg: can.Message) -> None:
         self.stats.frames += 1
         if msg.is_error_frame:
             self.stats.error_frames += 1
@@ -238,62 +316,52 @@ class GatewayNode:
             mode = frame.mode
             if mode is None or mode >= len(self.links):
                 return
+            self._cool(mode)  # an FD frame of the mode (another ID)
             pending = bool(frame.signals.get("Pending", 0))
             for index, value in frame.samples:
                 self._on_filtered(mode, index, value, pending)
+            self._heat(mode)
         elif frame.name == "TuneAck":
-            self._on_ack(frame.signals)
+            mode = frame.signals.get("Mode")
+            if mode is not None and mode < len(self.links):
+                self._cool(mode)
+                self._on_ack(frame.signals)
+                self._heat(mode)
         elif frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
+            self.sync()
             self._finish_stashes()
             self.stats.end_of_stream = True
 
-    def _handle_common(self, mode: int, msg: can.Message) -> bool:
+    def _handle_common(self, link: ModeLink, msg: can.Message) -> bool:
         """The common path (see the module doc); False if it declined the frame untouched."""
-        link = self.links[mode]
-        stream = link.stream
-        if stream is None:  # the Decoder makes the stream's checker at its first frame
-            stream = link.stream = self.decoder.filtered_stream(mode)
-            if stream is None:
-                return False
-        checker, unwrap = stream
-        if (link.stash is not None or link.early is not None or link.carry or link.history is None
-                or link.last_index is None or unwrap.previous is None):
-            return False
         io = link.io
-        if link.request_id is None:
-            io.allow_pending = 0
-        else:  # requested, not acknowledged, no retry due at the next instant: a plain update
-            d = link.estimator.decimation
-            if link.ack_index is not None or link.last_index + d - link.request_index > self.ack_timeout * d:
-                return False
-            io.allow_pending = 1
-        io.last_index = link.last_index
-        io.unwrap_prev = unwrap.previous
         now = self._decoder_clock()
-        io.now = c_ticks(now)
-        publish = self.publish and link.estimates % self.publish_every == 0
-        if publish:
-            io.counter_a, io.counter_b = self.encoder.result_counters(mode)
+        io.now = round(now * C_TICKS_PER_SECOND) & 0xFFFFFFFF  # c_ticks(now)
         data = bytes(msg.data or b"")
-        rc = self._link_filtered(link.estimator.state, checker.cdata, data, len(data), io)
-        if rc == self._link_defer:
+        rc = self._link_filtered(link.cstate, link.cchecker, data, len(data), io)
+        if rc != self._link_done and rc != self._link_fed:
             return False
         stats = self.stats
         stats.frames += 1
         stats.common_frames += 1
         link.last_rx = now if self._decoder_clock is time.monotonic else time.monotonic()
-        link.stale = False
-        index = unwrap.previous = link.last_index = io.index
-        y = io.value
-        link.history = (y, link.history[0])
         e = io.est
         est = (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz, e.status)
-        if rc != self._link_done:  # fed, but the estimator asks for an action (or non-finite)
-            self._after_update(mode, index, io.action, est)
+        mode = link.mode
+        if rc == self._link_fed:  # fed, but the estimator asks for an action (or non-finite)
+            self._cool(mode)
+            self._after_update(mode, link.last_index, io.action, est)
+            self._heat(mode)
             return True
-        self._record(mode, link, index, est)
-        if publish:
-            self.encoder.packed_modal_result(mode, io.counter_a, io.counter_b)
+        # _record, with the estimate count kept by mgw_link_filtered
+        t = (io.index + link.offset) / self.fs
+        stats.estimates += 1
+        self._rows.append((t, mode, *est))
+        self.latest[mode] = (t, est)
+        if self.sink is not None:
+            self.sink.write(t, mode, *est)
+        if io.published:
+            self.encoder.frames_sent += 2  # packed in C with the Encoder's counters
             id_a, id_b = self._result_ids
             buffer = self._link_buffer
             self._send(Frame.classic(id_a, buffer(io.frame_a)))
@@ -306,6 +374,7 @@ class GatewayNode:
         for mode, link in enumerate(self.links):
             if link.stale or link.last_rx is None or now - link.last_rx <= self.stale_after:
                 continue
+            self._cool(mode)
             link.stale = True
             self.stats.stale_events += 1
             self.decoder.poll()
@@ -520,6 +589,7 @@ class GatewayNode:
         if self.reopen is None:
             raise BusLost(f"bus failed: {exc}") from exc
         self.stats.bus_failures += 1
+        self.sync()
         for link in self.links:
             link.carry |= STATUS_BITS["stale"]
         try:

@@ -92,13 +92,16 @@ def _link_setup(fs=1000.0, f0=10.0):
     io.mode = 0
     io.invalid_mask = NODE_INVALID_MASK
     io.retuning_mask = STATUS_BITS["retuning"]
+    io.publish_every = 1
+    io.defer_after = 2**63 - 1
     return est, chk, io
 
 
 def _snapshot(est, chk, io):
     return (bytes(kernel.ffi.buffer(est.state)), tuple(vars(chk.counters).values()),
             chk.cdata.last_counter, chk.cdata.synced, chk.cdata.deadline,
-            io.counter_a, io.counter_b)
+            io.counter_a, io.counter_b, io.last_index, io.unwrap_prev, io.estimates, io.value,
+            io.previous, io.published)
 
 
 def test_link_declines_off_path_frames_untouched():
@@ -138,6 +141,7 @@ def test_link_declines_off_path_frames_untouched():
         "unwrap too far": (good, {"unwrap_prev": d + 40000}),
         "pending output": (second_frame(pending=True), {}),
         "retune pending, not allowed": (good, {"allow_pending": 0}),
+        "retry due": (good, {"defer_after": d - 1}),
     }
     for name, (data, fields) in cases.items():
         saved = (io.last_index, io.unwrap_prev)
@@ -148,6 +152,7 @@ def test_link_declines_off_path_frames_untouched():
         assert rc == lib.MGW_LINK_DEFER, name
         assert before == after, name
         io.last_index, io.unwrap_prev = saved
+        io.defer_after = 2**63 - 1
     # The same frame is accepted by a checker that is synchronised and uses Profile 11 only.
     for name, other in (("not synchronised", CE2EChecker(0x5200, PROFILE_11)),
                         ("Profile 5 checker", CE2EChecker(0x5200, PROFILE_05))):
@@ -212,6 +217,65 @@ def test_link_packs_what_the_encoder_packs():
             assert [bytes(m.data) for m in want] == [bytes(io.frame_a), bytes(io.frame_b)]
             done += 1
     assert done > len(frames) // 2
+
+
+@pytest.mark.parametrize("every", [0, 1, 3])
+def test_link_carries_the_stream_from_call_to_call(every):
+    """Set up once, io follows the stream: the place in it, the last two values, the estimate
+    count; results are packed for the estimates number 0, N, 2N, ... (none with N = 0), the
+    counters advancing only then; an instant past defer_after is declined."""
+    est, chk, io = _link_setup()
+    ref = ModeEstimator(est.config)
+    d = est.decimation
+    enc = Encoder()
+    rng = np.random.default_rng(5)
+    y = np.zeros(300)
+    for k in range(2, len(y)):
+        y[k] = 1.6 * y[k - 1] - 0.95 * y[k - 2] + rng.normal()
+    frames = [bytes(enc.filtered_sample(0, k * d, float(v), 0, False).data) for k, v in enumerate(y)]
+    chk.check(frames[0], 0.0)
+    v0 = float(np.float32(y[0]))
+    est.update(v0)
+    ref.update(v0)
+    io.last_index = io.unwrap_prev = 0
+    io.value, io.previous = v0, 0.0
+    io.publish_every = every
+    io.counter_a, io.counter_b = 7, 11
+    io.defer_after = 250 * d
+    io.estimates = 5  # as if 5 estimates had gone before
+    published, counted = 0, 5
+    for k in range(1, len(frames)):
+        before = _snapshot(est, chk, io)
+        prev_value = io.value
+        rc = kernel.lib.mgw_link_filtered(est.state, chk.cdata, frames[k], len(frames[k]), io)
+        if k > 250:
+            assert rc == kernel.lib.MGW_LINK_DEFER and _snapshot(est, chk, io) == before
+            continue
+        action, e = ref.update(float(np.float32(y[k])))
+        assert rc != kernel.lib.MGW_LINK_DEFER
+        assert io.index == io.last_index == io.unwrap_prev == k * d
+        assert io.value == float(np.float32(y[k])) and io.previous == prev_value
+        if rc == kernel.lib.MGW_LINK_FED:
+            assert io.estimates == counted and not io.published
+            ref_counted = counted + 1  # the caller counts it on its own path
+            io.estimates = counted = ref_counted
+            if action == 1:
+                est.cancel_retune()
+                ref.cancel_retune()
+            continue
+        due = every != 0 and counted % every == 0
+        counted += 1
+        assert io.estimates == counted and io.published == due
+        if due:
+            published += 1
+            assert (io.counter_a, io.counter_b) == ((7 + published) % 15, (11 + published) % 15)
+        else:
+            assert (io.counter_a, io.counter_b) == before[5:7]
+    assert bytes(kernel.ffi.buffer(est.state)) == bytes(kernel.ffi.buffer(ref.state))
+    if every == 0:
+        assert published == 0
+    else:
+        assert published > 200 // (every + 1)
 
 
 # ----------------------------------------------------------------------------- the node

@@ -402,13 +402,12 @@ class Encoder:
         counters = self._counters
         return counters.get(("ModalResultA", mode), 0), counters.get(("ModalResultB", mode), 0)
 
-    def packed_modal_result(self, mode: int, next_a: int, next_b: int) -> None:
-        """Account for a ModalResult pair of ``mode`` packed outside the Encoder (in C by
-        ``mgw_link_filtered``) with :meth:`result_counters`: the counters go on from
-        ``next_a`` and ``next_b``."""
+    def set_result_counters(self, mode: int, next_a: int, next_b: int) -> None:
+        """Take back the ModalResult counters of ``mode`` from a packer outside the Encoder
+        (``mgw_link_filtered``, which started from :meth:`result_counters`): they go on from
+        ``next_a`` and ``next_b``. The packer's caller adds its frames to ``frames_sent``."""
         self._counters[("ModalResultA", mode)] = next_a
         self._counters[("ModalResultB", mode)] = next_b
-        self.frames_sent += 2
 
     def _wrap(self, name: str, signal: str, value: int) -> int:
         """``value`` modulo the range of the (unsigned, unscaled) DBC signal."""
