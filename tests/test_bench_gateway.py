@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import pytest
+
 from gateway.cli import main
-from gateway.cli.bench_gateway import measure
+from gateway.cli.bench_gateway import measure, run_bus_alone
 
 
 def test_every_path_is_loss_free_and_complete():
-    (frames, end, _), results = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0)
+    (frames, end, _), results, alone = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0)
+    assert alone > 0
     assert len(frames) > 800
     assert set(results) == {"direct", "direct + CSV", "virtual", "virtual, pre-queued"}
     for name, r in results.items():
@@ -28,6 +31,17 @@ def test_command_prints_rates_and_profile(capsys):
         assert f"\n  {path} " in out
     assert "E2E lost 0, errors 0, frame errors 0" in out
     assert "profile of the direct path" in out and "decode + E2E check" in out
+    assert "virtual bus alone, pre-queued" in out and "the node on the bus runs at" in out
+
+
+@pytest.mark.parametrize("every", [1, 3])
+def test_bus_alone_sends_what_the_node_sends(every):
+    """The bus-alone reference carries the same frames as the node's pre-queued run."""
+    (frames, end, _), results, _ = measure(seconds=3.0, modes=(10.0, 20.0), repeats=1, timeout=30.0,
+                                           publish_every=every)
+    seconds, sent = run_bus_alone(frames, end, True, every)
+    assert seconds > 0 and sent == results["virtual, pre-queued"].published > 0
+    assert run_bus_alone(frames, end, False)[1] == 0
 
 
 def test_paced_sender_reports_drops_not_failure(capsys):
@@ -39,8 +53,9 @@ def test_paced_sender_reports_drops_not_failure(capsys):
 
 
 def test_publish_every_thins_the_published_results_only():
-    (frames, _, _), results = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0,
-                                      virtual=False, publish_every=3)
+    (frames, _, _), results, alone = measure(seconds=4.0, modes=(10.0, 20.0), repeats=1, timeout=30.0,
+                                             virtual=False, publish_every=3)
+    assert alone is None  # the bus alone is measured with the virtual paths only
     r = results["direct"]
     assert r.estimates == len(frames) and r.lost == 0
     per_mode = [sum(1 for m in frames if m.arbitration_id == 0x200 + k) for k in range(2)]

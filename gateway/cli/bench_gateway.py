@@ -257,6 +257,38 @@ def run_virtual(frames, end, configs, publish: bool, timeout: float, prequeue: b
                       backlog=info["backlog"], dropped=info["dropped"], sender_rate=sender_rate)
 
 
+def run_bus_alone(frames, end, publish: bool, publish_every: int = 1) -> tuple[float, int]:
+    """(seconds, frames sent) of the virtual bus alone doing what ``virtual, pre-queued``
+    does: every frame queued first, then received, and two 8-byte frames sent (a ModalResult
+    pair) for the 1st, (N+1)th, ... FilteredSample of each mode, with no node work at all: the
+    bus's share of the pre-queued path, measured on the same machine in the same run."""
+    from ..protocol.frame import Frame
+
+    sender_bus, node_bus = _virtual_pair("alone")
+    pair = (Frame.classic(RESULT_IDS[0], bytes(8)), Frame.classic(RESULT_IDS[1], bytes(8)))
+    try:
+        for m in frames:
+            sender_bus.send(m)
+        sender_bus.send(end)
+        end_id, seen, sent = end.arbitration_id, [0] * 16, 0
+        t0 = time.perf_counter()
+        while (m := node_bus.recv(timeout=1.0)) is not None and m.arbitration_id != end_id:
+            mode = m.arbitration_id - 0x200
+            if publish and 0 <= mode < 16:
+                if seen[mode] % publish_every == 0:
+                    node_bus.send(pair[0])
+                    node_bus.send(pair[1])
+                    sent += 2
+                seen[mode] += 1
+        dt = time.perf_counter() - t0
+    finally:
+        sender_bus.shutdown()
+        node_bus.shutdown()
+    if m is None:
+        raise UsageError("virtual bus alone: the end-of-stream frame never arrived")
+    return dt, sent
+
+
 def best(runs: list[PathResult]) -> PathResult:
     bad = [r for r in runs if not r.ok]
     return bad[0] if bad else min(runs, key=lambda r: r.seconds)
@@ -326,10 +358,13 @@ def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publ
         results["virtual, pre-queued"] = best([run_virtual(frames, end, configs, publish, timeout, prequeue=True,
                                                            publish_every=every)
                                                for _ in range(repeats)])
+    alone = None
+    if virtual:
+        alone = len(frames) / min(run_bus_alone(frames, end, publish, every)[0] for _ in range(repeats))
     if rate:
         results["paced"] = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue,
                                        publish_every=every)
-    return (frames, end, configs), results
+    return (frames, end, configs), results, alone
 
 
 def find_rate(frames, end, configs, publish: bool, timeout: float, rx_queue: int, publish_every: int = 1,
@@ -391,7 +426,7 @@ def run(args) -> int:
     modes = args.mode or [10.0, 20.0]
     publish = not args.no_publish
     t0 = time.perf_counter()
-    (frames, end, configs), results = measure(args.seconds, args.fs, modes, args.seed, args.repeats, publish,
+    (frames, end, configs), results, alone = measure(args.seconds, args.fs, modes, args.seed, args.repeats, publish,
                                               not args.no_virtual, args.rate, args.rx_queue, args.timeout,
                                               args.publish_every)
     what = "not publishing"
@@ -420,6 +455,12 @@ def run(args) -> int:
             r = results[name]
             verdict = "meets" if r.rate >= TARGET else "is below"
             print(f"{name}: {1e6 / r.rate:.1f} us/frame; {verdict} the target of {TARGET:,.0f} frames/s")
+    if alone is not None:
+        node = results["virtual, pre-queued"].rate
+        print(f"virtual bus alone, pre-queued (each frame received, the same ModalResult frames sent, "
+              f"no node work): {alone:,.0f} frames/s, {1e6 / alone:.1f} us/frame, {alone / TARGET:.2f}x the "
+              f"target; the node on the bus runs at {node / alone:.2f} of it "
+              f"(+{1e6 / node - 1e6 / alone:.1f} us/frame)")
     if args.find_rate:
         sustained, tried = find_rate(frames, end, configs, publish, args.timeout, args.rx_queue,
                                      args.publish_every)
