@@ -139,13 +139,18 @@ class GatewayNode:
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
-                 reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1):
+                 reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1,
+                 keep_rows: bool = True):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its estimators and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
 
         ``publish_every``: ModalResult frames carry the 1st, (N+1)th, (2N+1)th ... estimate of
-        each mode (a stale mark is always sent); the sink and :meth:`rows` get every one."""
+        each mode (a stale mark is always sent); the sink and :meth:`rows` get every one.
+
+        ``keep_rows=False``: the node keeps no rows in memory (:meth:`rows` is then an error),
+        only the sink and ``latest`` get them: what a gateway that runs for days needs (two
+        modes at 125 estimates/s would otherwise keep about 5 GB a day)."""
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
             raise ValueError(f"publish_every must be an integer >= 1, got {publish_every!r}")
         self.publish_every = publish_every
@@ -166,7 +171,7 @@ class GatewayNode:
         self.decoder = Decoder()
         self.stats = GatewayStats()
         self._next_request_id = 1
-        self._rows: list[tuple] = []
+        self._rows: list[tuple] | None = [] if keep_rows else None
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
         self._fast_ids: dict[int, int] = {}  # CAN ID of FilteredSample_Mxx -> mode (common path built)
         self._hot: dict[int, ModeLink] = {}  # CAN ID -> link, for the links on the common path
@@ -356,7 +361,9 @@ class GatewayNode:
         # _record, with the estimate count kept by mgw_link_filtered
         t = (io.index + link.offset) / self.fs
         stats.estimates += 1
-        self._rows.append((t, mode, *est))
+        rows = self._rows
+        if rows is not None:
+            rows.append((t, mode, *est))
         self.latest[mode] = (t, est)
         if self.sink is not None:
             self.sink.write(t, mode, *est)
@@ -564,7 +571,8 @@ class GatewayNode:
         t = (index + link.offset) / self.fs
         self.stats.estimates += 1
         link.estimates += 1
-        self._rows.append((t, mode, *est))
+        if self._rows is not None:
+            self._rows.append((t, mode, *est))
         self.latest[mode] = (t, est)
         if self.sink is not None:
             self.sink.write(t, mode, *est)
@@ -610,4 +618,6 @@ class GatewayNode:
 
     def rows(self) -> np.ndarray:
         """All result rows so far (ROW_DTYPE)."""
+        if self._rows is None:
+            raise RuntimeError("this node keeps no rows (keep_rows=False): they went to its sink")
         return np.array(self._rows, dtype=ROW_DTYPE)

@@ -49,7 +49,8 @@ def run(args) -> int:
                            publish_every=args.publish_every,
                            idle_timeout=args.idle_timeout,
                            reopen=lambda: open_bus(args.bus, bitrate=args.bitrate),
-                           reconnect_timeout=args.reconnect_timeout)
+                           reconnect_timeout=args.reconnect_timeout,
+                           keep_rows=False)  # every row is in the CSV; a run may last for days
         try:
             stats = node.run()
         except (BusLost, BusSilent, can.CanError, OSError) as exc:
