@@ -31,14 +31,14 @@ test: $(VENV)/.installed
 # The VM's output goes through a file: virtme reopens its stdout, which would truncate a log.
 test-vcan: $(VENV)/.installed
 	@if [ -e /sys/class/net/vcan0 ]; then \
-		$(PY) -m pytest -q -m vcan tests/test_hil.py; \
+		$(PY) -m pytest -q -m vcan tests/test_hil.py tests/test_controller_errors.py; \
 	else \
 		$(PY) -m pip install --quiet virtme-ng || exit 1; \
 		log=$$(mktemp); \
 		PATH=$(abspath $(VENV))/bin:$$PATH vng --disable-kvm --run $$(ls /boot/vmlinuz-* | tail -n 1) \
 			--user root --rwdir /tmp -- "modprobe vcan && ip link add dev vcan0 type vcan && \
 			ip link set up vcan0 && cd $(CURDIR) && $(abspath $(PY)) -m pytest -q -p no:cacheprovider \
-			-m vcan tests/test_hil.py" > $$log 2>&1; \
+			-m vcan tests/test_hil.py tests/test_controller_errors.py" > $$log 2>&1; \
 		rc=$$?; cat $$log; rm -f $$log; exit $$rc; \
 	fi
 

@@ -28,8 +28,13 @@ Faults on the bus (see tests/test_faults.py), per mode, on the active filter's s
   republished flagged ``stale`` (ModalResult without VALID) once, and the E2E supervision
   (NO_NEW_DATA) is polled.
 * A non-finite estimate field (the kernel is not expected to produce one) is written as 0
-  and flagged ``nonfinite``. Error frames are counted and otherwise ignored, as is every
-  frame the decoder does not pass as new, intact data.
+  and flagged ``nonfinite``. Every frame the decoder does not pass as new, intact data is
+  ignored.
+* Error frames: the controller's reports (``protocol.controller``: bus-off, error passive,
+  warnings, overflows, restarts, ...) are counted by name in ``stats.controller``. A bus-off
+  flags every mode's last estimate ``stale`` at once (the controller is off the bus: no
+  sample can arrive and no mark can be sent); the first fresh sample after the controller
+  restarts clears it, and the E2E counters show what was lost meanwhile.
 
 On clean input (indices advancing by D, no pause) none of this changes a result bit.
 
@@ -59,6 +64,7 @@ import numpy as np
 from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
+from .protocol.controller import controller_error
 from .protocol.e2e import C_TICKS_PER_SECOND
 from .protocol.frame import Frame
 from .reference import ar2_from_modal
@@ -115,6 +121,7 @@ class GatewayStats:
     resyncs: int = 0
     stale_events: int = 0
     error_frames: int = 0
+    controller: dict = field(default_factory=dict)  # controller error events by name (error frames)
     rejected_frames: int = 0  # frames the decoder did not pass (E2E or frame errors)
     nonfinite: int = 0
     bus_failures: int = 0  # the bus raised on receive or send
@@ -140,7 +147,7 @@ class GatewayNode:
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
                  reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1,
-                 keep_rows: bool = True):
+                 keep_rows: bool = True, error_frames: str | None = "socketcan"):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its estimators and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
@@ -150,7 +157,14 @@ class GatewayNode:
 
         ``keep_rows=False``: the node keeps no rows in memory (:meth:`rows` is then an error),
         only the sink and ``latest`` get them: what a gateway that runs for days needs (two
-        modes at 125 estimates/s would otherwise keep about 5 GB a day)."""
+        modes at 125 estimates/s would otherwise keep about 5 GB a day).
+
+        ``error_frames``: how the bus's error frames encode the controller's reports:
+        ``"socketcan"`` (linux/can/error.h, what python-can's socketcan backend delivers; see
+        ``protocol.controller``) or None (count error frames, decode nothing)."""
+        if error_frames not in ("socketcan", None):
+            raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
+        self.error_frames = error_frames
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
             raise ValueError(f"publish_every must be an integer >= 1, got {publish_every!r}")
         self.publish_every = publish_every
@@ -313,6 +327,8 @@ class GatewayNode:
         self.stats.frames += 1
         if msg.is_error_frame:
             self.stats.error_frames += 1
+            if self.error_frames == "socketcan":
+                self._on_controller_error(controller_error(msg))
         frame = self.decoder.decode(msg)
         if not frame.ok:
             self.stats.rejected_frames += 1
@@ -381,16 +397,33 @@ class GatewayNode:
         for mode, link in enumerate(self.links):
             if link.stale or link.last_rx is None or now - link.last_rx <= self.stale_after:
                 continue
-            self._cool(mode)
-            link.stale = True
-            self.stats.stale_events += 1
-            self.decoder.poll()
-            if mode in self.latest:
-                t, est = self.latest[mode]
-                est = (*est[:5], est[5] | STATUS_BITS["stale"])
-                self.latest[mode] = (t, est)
-                if self.publish:
-                    self._publish(mode, link.last_index or 0, est)
+            self._mark_stale(mode, publish=self.publish)
+
+    def _mark_stale(self, mode: int, publish: bool) -> None:
+        """Flag ``mode``'s last estimate stale (and publish it so flagged) until fresh data."""
+        link = self.links[mode]
+        self._cool(mode)
+        link.stale = True
+        self.stats.stale_events += 1
+        self.decoder.poll()
+        if mode in self.latest:
+            t, est = self.latest[mode]
+            est = (*est[:5], est[5] | STATUS_BITS["stale"])
+            self.latest[mode] = (t, est)
+            if publish:
+                self._publish(mode, link.last_index or 0, est)
+
+    def _on_controller_error(self, err) -> None:
+        """Count what the controller reported. Bus-off: the controller receives nothing more
+        until it restarts, so every mode's last estimate is stale at once (not published:
+        nothing can be sent); fresh samples after the restart clear it as after a silence."""
+        counts = self.stats.controller
+        for event in err.events():
+            counts[event] = counts.get(event, 0) + 1
+        if err.bus_off:
+            for mode, link in enumerate(self.links):
+                if not link.stale and link.last_rx is not None:
+                    self._mark_stale(mode, publish=False)
 
     def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
         link = self.links[mode]

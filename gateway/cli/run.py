@@ -33,10 +33,19 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+#: python-can interfaces whose error frames carry SocketCAN's encoding (linux/can/error.h).
+SOCKETCAN_ERROR_FRAMES = ("socketcan", "virtual")
+
+
+def error_frames_of(interface: str) -> str | None:
+    """How the node decodes error frames on ``interface`` (GatewayNode's error_frames)."""
+    return "socketcan" if interface in SOCKETCAN_ERROR_FRAMES else None
+
+
 def run(args) -> int:
     import can
 
-    from ..bus import open_bus
+    from ..bus import open_bus, parse_spec
     from ..node import BusLost, BusSilent, GatewayNode
 
     configs = tracker_configs(args, args.fs)
@@ -50,7 +59,8 @@ def run(args) -> int:
                            idle_timeout=args.idle_timeout,
                            reopen=lambda: open_bus(args.bus, bitrate=args.bitrate),
                            reconnect_timeout=args.reconnect_timeout,
-                           keep_rows=False)  # every row is in the CSV; a run may last for days
+                           keep_rows=False,  # every row is in the CSV; a run may last for days
+                           error_frames=error_frames_of(parse_spec(args.bus)[0]))
         try:
             stats = node.run()
         except (BusLost, BusSilent, can.CanError, OSError) as exc:
@@ -67,4 +77,7 @@ def run(args) -> int:
           f"{stats.tune_retries} tune retries; E2E: {e2e}")
     if stats.frame_errors:
         print("frame errors: " + ", ".join(f"{k} {v}" for k, v in stats.frame_errors.items()))
+    if stats.error_frames:
+        events = ", ".join(f"{k} {v}" for k, v in sorted(stats.controller.items())) or "not decoded"
+        print(f"controller: {stats.error_frames} error frames ({events})")
     return 0
