@@ -93,8 +93,9 @@ def test_gateway_on_decoded_frames_is_bit_identical_to_kernel():
     assert [int(r["status"]) for r in rows] == [e[5] for e in replay]
 
 
-def _run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False):
-    """Start the emulator and the gateway as two processes; returns the gateway's stdout."""
+def _run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False, stderr=None):
+    """Start the emulator and the gateway as two processes; returns the gateway's stdout
+    (and puts its stderr into the list ``stderr``, if given)."""
     procs = []
     try:
         if start_gateway_first:
@@ -118,6 +119,8 @@ def _run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_fir
             procs.append(gw)
         out, err = gw.communicate(timeout=timeout)
         assert gw.returncode == 0, err
+        if stderr is not None:
+            stderr.append(err)
         assert em.wait(timeout=60) == 0, em.stderr.read()
         return out
     finally:
@@ -137,10 +140,16 @@ def _check_two_process_result(out_csv, stdout, name="rig-ramp", seconds=40.0):
 @pytest.mark.slcan
 def test_slcan_two_processes(tmp_path):
     out = tmp_path / "slcan.csv"
+    err = []
     stdout = _run_pair(
         ["--serve-slcan", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
-        ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--out", str(out)])
+        ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--out", str(out), "--progress"],
+        stderr=err)
     _check_two_process_result(out, stdout)
+    # --progress: status lines (stderr is a pipe here: one line per report) with bounds
+    lines = [line for line in err[0].splitlines() if line.startswith("t = ")]
+    assert lines and all("lost 0" in line for line in lines), err[0]
+    assert " Hz " in lines[-1] and "±" in lines[-1] and lines[-1].count("m0 ") == 1
 
 
 def _can_unshare() -> str | None:

@@ -18,6 +18,7 @@ from ..config import INVALID_MASK, TrackerConfig
 from ..errors import UsageError
 from ..sinks import CsvSink
 from . import _scenarios
+from ._live import LiveStatus
 
 
 def register(sub) -> None:
@@ -31,18 +32,6 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="seconds of simulated signal")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=run)
-
-
-def _live(node) -> None:
-    parts = []
-    for mode in sorted(node.latest):
-        t, (f, z, sf, sz, fw, status) = node.latest[mode]
-        flag = "" if not status & INVALID_MASK else "*"
-        parts.append(f"m{mode} {f:7.3f} Hz {100 * z:6.2f} %{flag}")
-    t = max((v[0] for v in node.latest.values()), default=0.0)
-    line = f"\r  t = {t:6.1f} s  frames {node.stats.frames:7d}  " + "  ".join(parts)
-    sys.stderr.write(line)
-    sys.stderr.flush()
 
 
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
@@ -112,11 +101,11 @@ def run(args) -> int:
           + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
     started = time.monotonic()
     results = os.path.join(args.out, "results.csv")
+    live = LiveStatus(sys.stderr)
     with CsvSink(results) as sink:
         node, accel_node = run_loop(spec, sim.signal, sim.fs, configs, sink=sink,
-                                    progress=_live if sys.stderr.isatty() else None)
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")
+                                    progress=live if live.tty else None)
+    live.close()
     elapsed = time.monotonic() - started
     stats = node.stats
     rows = node.rows()

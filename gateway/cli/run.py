@@ -8,9 +8,11 @@ end of stream and prints the E2E counters.
 
 from __future__ import annotations
 
+import sys
 
 from ..errors import UsageError
 from ..sinks import CsvSink
+from ._live import LiveStatus
 from .track import add_tracker_options, tracker_configs
 
 
@@ -28,6 +30,9 @@ def register(sub) -> None:
     p.add_argument("--idle-timeout", type=float, default=30.0, metavar="SECONDS",
                    help="give up when the bus is silent this long (default 30 s)")
     p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
+    p.add_argument("--progress", action="store_true",
+                   help="print a status line about once a second to stderr: frames, E2E losses and "
+                        "each mode's latest frequency and damping with 3-sigma bounds")
     p.add_argument("--reconnect-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="when the bus fails (adapter unplugged), keep trying to reopen it this long")
     p.set_defaults(func=run)
@@ -61,11 +66,14 @@ def run(args) -> int:
                            reconnect_timeout=args.reconnect_timeout,
                            keep_rows=False,  # every row is in the CSV; a run may last for days
                            error_frames=error_frames_of(parse_spec(args.bus)[0]))
+        live = LiveStatus(sys.stderr) if args.progress else None
         try:
-            stats = node.run()
+            stats = node.run(progress=live)
         except (BusLost, BusSilent, can.CanError, OSError) as exc:
             failure = exc  # the results so far are still written
         finally:
+            if live is not None:
+                live.close()
             try:
                 node.bus.shutdown()
             except (can.CanError, OSError):
