@@ -14,6 +14,7 @@ import threading
 import time
 
 
+from ..affinity import one_cpu
 from ..config import INVALID_MASK, TrackerConfig
 from ..errors import UsageError
 from ..sinks import CsvSink
@@ -36,7 +37,7 @@ def register(sub) -> None:
 
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
              listener=None, fd: bool = False, max_ahead: int = 0, publish_every: int = 1,
-             max_seconds: float | None = None):
+             max_seconds: float | None = None, pin: bool = True):
     """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
 
     ``listener``, if given, is called with every frame the gateway receives (for tests that
@@ -44,7 +45,8 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
     accelerator stays at most ``max_ahead`` instants ahead of the gateway's results (0:
     lockstep, so retunes apply where the offline tracker applies them); the gateway publishes
     every ``publish_every``-th estimate (lockstep needs every one). ``max_seconds`` bounds
-    the gateway's run (wall time).
+    the gateway's run (wall time). ``pin``: both threads run on one CPU meanwhile (they share
+    the GIL; see gateway/affinity.py).
     """
     from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
 
@@ -77,9 +79,10 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
                 handle(msg)
 
             node.handle = handle_and_listen
-        thread.start()
-        node.run(progress=progress, max_seconds=max_seconds)
-        thread.join(timeout=10.0)
+        with one_cpu(pin):
+            thread.start()
+            node.run(progress=progress, max_seconds=max_seconds)
+            thread.join(timeout=10.0)
     finally:
         accel_node.stop()
         bus_accel.shutdown()

@@ -8,6 +8,7 @@ end of stream and prints the E2E counters.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 from ..errors import UsageError
@@ -67,6 +68,10 @@ def run(args) -> int:
                            keep_rows=False,  # every row is in the CSV; a run may last for days
                            error_frames=error_frames_of(parse_spec(args.bus)[0]))
         live = LiveStatus(sys.stderr) if args.progress else None
+        # Start-up objects (modules, the DBC database, the node) live as long as the process:
+        # out of the cyclic collector's full scans, which then walk only what the run makes.
+        gc.collect()
+        gc.freeze()
         try:
             stats = node.run(progress=live)
         except (BusLost, BusSilent, can.CanError, OSError) as exc:
