@@ -65,7 +65,7 @@ bench: $(VENV)/.installed
 	$(CLI) bench
 
 bench-gateway: $(VENV)/.installed
-	$(CLI) bench-gateway
+	$(CLI) bench-gateway --seconds 120 --repeats 3 --find-rate
 
 clean:
 	$(MAKE) -C firmware clean
