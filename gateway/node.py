@@ -152,6 +152,9 @@ class GatewayNode:
         adapter, a bus interface gone): the node keeps its estimators and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
 
+        ``ack_timeout``, ``publish`` and ``publish_every`` are fixed at construction (the
+        common path holds copies of them).
+
         ``publish_every``: ModalResult frames carry the 1st, (N+1)th, (2N+1)th ... estimate of
         each mode (a stale mark is always sent); the sink and :meth:`rows` get every one.
 
@@ -238,7 +241,7 @@ class GatewayNode:
         else:  # requested, not acknowledged: fed alone until the retry is due
             d = link.estimator.decimation
             io.allow_pending = 1
-            io.defer_after = link.request_index + self.ack_timeout * d
+            io.defer_after = math.floor(link.request_index + self.ack_timeout * d)  # the retry's test
         io.last_index = link.last_index
         io.unwrap_prev = unwrap.previous
         io.value, io.previous = link.history
@@ -277,6 +280,16 @@ class GatewayNode:
 
         ``progress(node)`` is called about once a second of wall time.
         """
+        try:
+            self._serve(max_seconds, progress)
+        finally:
+            self.sync()  # BusSilent, BusLost, the time limit: the mirrors are up to date
+        self.stats.e2e = self.decoder.totals().as_dict()
+        self.stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
+                                   for k, v in self.decoder.frame_errors.items()}
+        return self.stats
+
+    def _serve(self, max_seconds: float | None, progress) -> None:
         start = last = shown = checked = time.monotonic()
         while not self.stats.end_of_stream:
             now = time.monotonic()
@@ -302,11 +315,6 @@ class GatewayNode:
             if last - checked > 0.2:
                 self.check_stale(last)
                 checked = last
-        self.sync()
-        self.stats.e2e = self.decoder.totals().as_dict()
-        self.stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
-                                   for k, v in self.decoder.frame_errors.items()}
-        return self.stats
 
     def handle(self, msg: can.Message) -> None:
         """Decode one frame and act on it."""
@@ -442,6 +450,8 @@ class GatewayNode:
         if newest is not None and newest - self.max_bridge * d <= index <= newest:
             self.stats.late_samples += 1  # repeated, or overtaken by newer ones
             return
+        if link.early is not None and link.early[0] < index:
+            link.early = None  # a pending output whose active partner is gone: it can never pair
         if link.stash is not None:
             # The pending partner of the stashed instant never came: abandon the transition.
             stashed_index, y = link.stash
@@ -488,6 +498,7 @@ class GatewayNode:
         link.estimator = ModeEstimator(link.estimator.config)
         self._clear_request(link)
         link.stash = None
+        link.early = None
         link.history = None
         link.last_index = None
         link.carry |= STATUS_BITS["resync"]
@@ -627,10 +638,10 @@ class GatewayNode:
 
     def _reconnect(self, exc: Exception) -> None:
         """The bus failed: mark every mode stale and open it again, or raise BusLost."""
+        self.sync()
         if self.reopen is None:
             raise BusLost(f"bus failed: {exc}") from exc
         self.stats.bus_failures += 1
-        self.sync()
         for link in self.links:
             link.carry |= STATUS_BITS["stale"]
         try:

@@ -498,3 +498,101 @@ def test_decoder_state_is_the_same_with_and_without_the_common_path():
             node.handle(Encoder().filtered_sample(0, 13 * k, 0.5, 0, False) if k == 0 else
                         can.Message(arbitration_id=0x200, data=None, is_extended_id=False))
     assert fast.stats.rejected_frames == slow.stats.rejected_frames == 2
+
+
+def _loop_with_answers(fast, drop_pending=0, seconds=60.0):
+    """Accelerator emulator in step with a node on a recording bus, answering its tune
+    requests; the ``drop_pending``-th pending output (1-based) is lost on the way."""
+    from firmware_sim.accelerator import Accelerator, TuneRejected
+    from firmware_sim.plants import simulate
+    from gateway.protocol import AckStatus
+    from gateway.protocol.codec import load_database
+
+    db = load_database()
+    fs, f0s = 1000.0, [10.0, 20.0]
+    sim = simulate("rig", fs=fs, duration=seconds, seed=2)
+    accel = Accelerator(fs, f0s)
+    bus = RecordingBus()
+    node = GatewayNode(bus, [TrackerConfig(fs=fs, f0=f) for f in f0s], fast=fast)
+    enc = Encoder()
+    seen = pending = 0
+    per_mode = {0: [0, 0], 1: [0, 0]}  # frames, of which on the common path
+    for start in range(0, len(sim.signal), 100):
+        for e in accel.push(sim.signal[start:start + 100]):
+            msg = enc.filtered_sample(e.mode, e.index % 65536, e.value, e.tune_id, e.pending)
+            if e.pending:
+                pending += 1
+                if pending == drop_pending:
+                    continue
+            before = node.stats.common_frames
+            node.handle(msg)
+            per_mode[e.mode][0] += 1
+            per_mode[e.mode][1] += node.stats.common_frames - before
+        for m in bus.sent[seen:]:
+            if m.arbitration_id == 0x080:  # TuneRequest
+                sig = db.decode_message(m.arbitration_id, bytes(m.data))
+                mode, rid = int(sig["Mode"]), int(sig["RequestId"])
+                try:
+                    eff, status = accel.tune(mode, float(sig["FreqHz"]), float(sig["Cycles"]), rid), AckStatus.APPLIED
+                except TuneRejected:
+                    eff, status = accel.next_instant(mode), AckStatus.REJECTED_BUSY
+                node.handle(enc.tune_ack(mode, rid, eff, status))
+        seen = len(bus.sent)
+    node.handle(enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True))
+    bus.shutdown()
+    return node, bus.sent, per_mode
+
+
+def test_a_transition_lost_to_a_dropped_pending_frame_leaves_the_common_path_open():
+    """The pending outputs that follow an abandoned transition can never pair: they must not
+    keep the mode off the common path (they once did, for the rest of the run)."""
+    fast, sent_fast, per_mode = _loop_with_answers(True, drop_pending=3)
+    slow, sent_slow, _ = _loop_with_answers(False, drop_pending=3)
+    assert slow.stats.transitions_lost == 1 and slow.stats.retunes >= 1
+    _assert_same_node(fast, sent_fast, slow, sent_slow)
+    for mode, (frames, common) in per_mode.items():
+        assert common > 0.9 * frames, (mode, frames, common)
+    assert all(link.early is None for link in fast.links)
+
+
+def test_a_fractional_ack_timeout_works_on_both_paths():
+    from gateway.cli.bench_gateway import make_frames
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 20.0, seed=2)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    nodes = []
+    for fast in (True, False):
+        bus = RecordingBus()
+        node = GatewayNode(bus, configs, fast=fast, ack_timeout=12.5)
+        for m in [*frames, end]:
+            node.handle(m)
+        bus.shutdown()
+        nodes.append((node, bus.sent))
+    (fast, sent_fast), (slow, sent_slow) = nodes
+    _assert_same_node(fast, sent_fast, slow, sent_slow)
+    assert slow.stats.tune_retries > 0 and fast.stats.tune_retries == slow.stats.tune_retries
+
+
+def test_run_leaves_no_mode_on_the_common_path_when_the_bus_falls_silent():
+    """BusSilent (and BusLost) end run() with the Python-side state up to date."""
+    from gateway.cli.bench_gateway import make_frames
+    from gateway.node import BusSilent
+
+    frames, _ = make_frames(1000.0, [10.0], 5.0, seed=1)
+
+    class OnceBus(RecordingBus):
+        def __init__(self, queue):
+            super().__init__()
+            self.queue = list(queue)
+
+        def _recv_internal(self, timeout):
+            return (self.queue.pop(0) if self.queue else None), False
+
+    bus = OnceBus(frames)
+    node = GatewayNode(bus, [TrackerConfig(fs=1000.0, f0=10.0)], idle_timeout=0.3)
+    with pytest.raises(BusSilent):
+        node.run()
+    bus.shutdown()
+    link = node.links[0]
+    assert node._hot == {} and not link.hot and node.stats.common_frames > 0.9 * len(frames)
+    assert link.last_index == link.stream[1].previous and link.estimates == node.stats.estimates
