@@ -6,7 +6,8 @@ for the other CPU to wake the thread that takes it over, and a loop that hands o
 time (the in-process accelerator and gateway of ``demo``; ``bench-gateway``'s sender thread
 and node) spends much of its time waiting. On this project's 2-CPU test machines the paced
 sender and node of ``bench-gateway`` lost frames from 35 000 frames/s on when spread, and none
-up to 60 000 frames/s on one CPU; ``demo``'s loop ran in 3.3 s instead of 4.7 s.
+up to 60 000 frames/s on one CPU; ``demo``'s loop, measured side by side, took 3.3-5 s on one
+CPU against 4.7-15 s spread (the more the host is loaded, the larger the gap).
 
 :func:`one_cpu` pins the calling thread, and so every thread it starts meanwhile (Linux
 threads inherit their creator's affinity), to one of the CPUs it may use, and restores the
