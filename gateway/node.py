@@ -65,7 +65,7 @@ from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from .kernel import ModeEstimator
 from .protocol import AckStatus, Decoder, Encoder, ResultStatus
 from .protocol.controller import controller_error
-from .protocol.e2e import C_TICKS_PER_SECOND
+from .protocol.e2e import c_ticks
 from .protocol.frame import Frame
 from .reference import ar2_from_modal
 from .results import ROW_DTYPE
@@ -365,7 +365,7 @@ class GatewayNode:
         """The common path (see the module doc); False if it declined the frame untouched."""
         io = link.io
         now = self._decoder_clock()
-        io.now = round(now * C_TICKS_PER_SECOND) & 0xFFFFFFFF  # c_ticks(now)
+        io.now = c_ticks(now)
         data = bytes(msg.data or b"")
         rc = self._link_filtered(link.cstate, link.cchecker, data, len(data), io)
         if rc != self._link_done and rc != self._link_fed:
@@ -382,15 +382,7 @@ class GatewayNode:
             self._after_update(mode, link.last_index, io.action, est)
             self._heat(mode)
             return True
-        # _record, with the estimate count kept by mgw_link_filtered
-        t = (io.index + link.offset) / self.fs
-        stats.estimates += 1
-        rows = self._rows
-        if rows is not None:
-            rows.append((t, mode, *est))
-        self.latest[mode] = (t, est)
-        if self.sink is not None:
-            self.sink.write(t, mode, *est)
+        self._store(mode, link, io.index, est)  # the estimate count is mgw_link_filtered's
         if io.published:
             self.encoder.frames_sent += 2  # packed in C with the Encoder's counters
             id_a, id_b = self._result_ids
@@ -611,10 +603,14 @@ class GatewayNode:
             self._publish(mode, index, est)
 
     def _record(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
-        """One estimate of ``mode`` into the rows, ``latest``, the sink and the counts."""
+        """One estimate of ``mode`` into the mode's count, the rows, ``latest`` and the sink."""
+        link.estimates += 1
+        self._store(mode, link, index, est)
+
+    def _store(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
+        """One estimate into the rows, ``latest``, the sink and the node's count."""
         t = (index + link.offset) / self.fs
         self.stats.estimates += 1
-        link.estimates += 1
         if self._rows is not None:
             self._rows.append((t, mode, *est))
         self.latest[mode] = (t, est)

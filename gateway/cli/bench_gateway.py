@@ -369,9 +369,9 @@ def measure(seconds=60.0, fs=1000.0, modes=(10.0, 20.0), seed=1, repeats=3, publ
             results["virtual, pre-queued"] = best([run_virtual(frames, end, configs, publish, timeout, prequeue=True,
                                                                publish_every=every, pin=pin)
                                                    for _ in range(repeats)])
-        alone = None
-        if virtual:
             alone = len(frames) / min(run_bus_alone(frames, end, publish, every)[0] for _ in range(repeats))
+        else:
+            alone = None
         if rate:
             results["paced"] = run_virtual(frames, end, configs, publish, timeout, rate=rate, rx_queue=rx_queue,
                                            publish_every=every, pin=pin)
