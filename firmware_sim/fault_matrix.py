@@ -210,9 +210,9 @@ def clean_rows(signal, configs):
 
 
 def simulate(seed: int = 0):
-    from gateway.cli import _scenarios
+    from . import scenarios
 
-    sc, sim, f0s = _scenarios.simulate(SCENARIO, duration=DURATION, seed=seed)
+    sc, sim, f0s = scenarios.simulate(SCENARIO, duration=DURATION, seed=seed)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=MEMORY) for f0 in f0s]
     return sim, configs
 

@@ -16,8 +16,8 @@ import time
 import numpy as np
 import pytest
 
-from gateway.cli import _scenarios
-from gateway.cli.demo import run_loop
+from firmware_sim import scenarios
+from firmware_sim.hil_loop import run_loop
 from gateway.config import TrackerConfig
 from gateway.kernel import ModeEstimator
 from gateway.node import TUNE_FREQ_STEP
@@ -31,7 +31,7 @@ CLI = [sys.executable, "-m", "gateway"]
 
 
 def scenario(name="rig-ramp", seconds=60.0):
-    sc, sim, f0s = _scenarios.simulate(name, duration=seconds)
+    sc, sim, f0s = scenarios.simulate(name, duration=seconds)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     return sim, f0s, configs
 

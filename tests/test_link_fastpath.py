@@ -349,10 +349,10 @@ def _assert_same_node(fast, sent_fast, slow, sent_slow):
 @pytest.mark.virtual
 def test_common_path_through_retunes():
     """A drifting mode (rig-ramp): retune requests, acknowledges and filter transitions."""
-    from gateway.cli import _scenarios
-    from gateway.cli.demo import run_loop
+    from firmware_sim import scenarios
+    from firmware_sim.hil_loop import run_loop
 
-    sc, sim, f0s = _scenarios.simulate("rig-ramp", duration=60.0)
+    sc, sim, f0s = scenarios.simulate("rig-ramp", duration=60.0)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     received = []
     live, _ = run_loop("virtual:link-fastpath-ramp", sim.signal, sim.fs, configs, listener=received.append)
@@ -464,10 +464,10 @@ def test_publish_every_sends_every_nth_estimate_with_continuous_counters(fast):
 def test_paced_accelerator_keeps_pace_with_thinned_results():
     """emulate --max-ahead M with run --publish-every N (M >= N): the accelerator counts the
     instants each result stands for from its IndexTag, so it never waits out its timeout."""
-    from gateway.cli import _scenarios
-    from gateway.cli.demo import run_loop
+    from firmware_sim import scenarios
+    from firmware_sim.hil_loop import run_loop
 
-    sc, sim, f0s = _scenarios.simulate("rig", duration=20.0)
+    sc, sim, f0s = scenarios.simulate("rig", duration=20.0)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     node, accel = run_loop("virtual:link-fastpath-thinned", sim.signal, sim.fs, configs,
                            max_ahead=4, publish_every=4, max_seconds=60.0)

@@ -6,7 +6,7 @@ import io
 
 import can
 
-from gateway.cli._live import LiveStatus, status_line
+from gateway.status_line import LiveStatus, status_line
 from gateway.cli.bench_gateway import make_frames
 from gateway.config import TrackerConfig
 from gateway.node import GatewayNode

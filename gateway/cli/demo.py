@@ -10,22 +10,21 @@ from __future__ import annotations
 
 import os
 import sys
-import threading
 import time
 
 
-from ..affinity import one_cpu
+from firmware_sim import scenarios
+from firmware_sim.hil_loop import run_loop
+
 from ..config import INVALID_MASK, TrackerConfig
-from ..errors import UsageError
 from ..sinks import CsvSink
-from . import _scenarios
-from ._live import LiveStatus
+from ..status_line import LiveStatus
 
 
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the full HIL loop on a simulated structure (no hardware)",
                        description=__doc__)
-    p.add_argument("--scenario", default="flutter", choices=sorted(_scenarios.SCENARIOS),
+    p.add_argument("--scenario", default="flutter", choices=sorted(scenarios.SCENARIOS),
                    help="simulated structure (default flutter)")
     p.add_argument("--bus", default=None, metavar="SPEC",
                    help="bus for both nodes (default virtual:<private name>); e.g. socketcan:vcan0")
@@ -35,68 +34,11 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
-             listener=None, fd: bool = False, max_ahead: int = 0, publish_every: int = 1,
-             max_seconds: float | None = None, pin: bool = True):
-    """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
-
-    ``listener``, if given, is called with every frame the gateway receives (for tests that
-    replay the traffic). ``fd``: the accelerator sends FilteredSampleFD frames. The
-    accelerator stays at most ``max_ahead`` instants ahead of the gateway's results (0:
-    lockstep, so retunes apply where the offline tracker applies them); the gateway publishes
-    every ``publish_every``-th estimate (lockstep needs every one). ``max_seconds`` bounds
-    the gateway's run (wall time). ``pin``: both threads run on one CPU meanwhile (they share
-    the GIL; see gateway/affinity.py).
-    """
-    from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
-
-    from ..bus import open_bus
-    from ..node import GatewayNode
-
-    bus_accel, bus_gateway = open_bus(spec), open_bus(spec)
-    accel = Accelerator(fs, [c.f0 for c in configs], cycles=configs[0].cycles,
-                        samples_per_period=configs[0].samples_per_period,
-                        estimator=configs[0].estimator)
-    block = min(c.decimation for c in configs)
-    accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
-                                 max_ahead=max_ahead, ahead_timeout=2.0, fd=fd)
-    failure: list[BaseException] = []
-
-    def accel_thread():
-        try:
-            accel_node.run()
-        except BaseException as exc:  # reported by the caller's thread
-            failure.append(exc)
-
-    thread = threading.Thread(target=accel_thread, name="accelerator", daemon=True)
-    try:
-        node = GatewayNode(bus_gateway, configs, sink=sink, publish_every=publish_every)
-        if listener is not None:
-            handle = node.handle
-
-            def handle_and_listen(msg):
-                listener(msg)
-                handle(msg)
-
-            node.handle = handle_and_listen
-        with one_cpu(pin):
-            thread.start()
-            node.run(progress=progress, max_seconds=max_seconds)
-            thread.join(timeout=10.0)
-    finally:
-        accel_node.stop()
-        bus_accel.shutdown()
-        bus_gateway.shutdown()
-    if failure:
-        raise UsageError(f"accelerator node failed: {failure[0]}")
-    return node, accel_node
-
-
 def run(args) -> int:
     from ..plot import plot_results
     from ..truth import Truth
 
-    sc, sim, f0s = _scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
+    sc, sim, f0s = scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
     os.makedirs(args.out, exist_ok=True)
     spec = args.bus or f"virtual:modal-demo-{os.getpid()}"

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import sys
 
+from firmware_sim import scenarios
+
 from ..errors import UsageError
-from . import _scenarios
 
 
 def register(sub) -> None:
@@ -22,7 +23,7 @@ def register(sub) -> None:
     where.add_argument("--serve-slcan", action="store_true",
                        help="present the node as an SLCAN adapter on a new pseudo-terminal")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--scenario", choices=sorted(_scenarios.SCENARIOS), help="simulated structure")
+    src.add_argument("--scenario", choices=sorted(scenarios.SCENARIOS), help="simulated structure")
     src.add_argument("--input", metavar="FILE", help="raw signal: one-column CSV or .npy (needs --fs)")
     src.add_argument("--from-bus", action="store_true", help="filter the DAQ's RawSample frames")
     p.add_argument("--fs", type=float, help="sampling rate of --input / --from-bus, Hz")
@@ -47,7 +48,7 @@ def register(sub) -> None:
 
 def _signal(args):
     if args.scenario:
-        sc, sim, f0s = _scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
+        sc, sim, f0s = scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
         if args.cycles is None:
             args.cycles = sc.cycles
         return sim.signal, sim.fs, f0s

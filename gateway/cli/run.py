@@ -13,7 +13,7 @@ import sys
 
 from ..errors import UsageError
 from ..sinks import CsvSink
-from ._live import LiveStatus
+from ..status_line import LiveStatus
 from .track import add_tracker_options, tracker_configs
 
 

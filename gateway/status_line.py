@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 
-from ..config import NODE_INVALID_MASK, STATUS_BITS
+from .config import NODE_INVALID_MASK, STATUS_BITS
 
 _STALE = STATUS_BITS["stale"]
 

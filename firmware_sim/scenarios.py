@@ -1,10 +1,10 @@
-"""Demo scenarios: a simulated structure and the tracker settings that suit it."""
+"""Simulated scenarios (demo, emulate, the fault matrix, the HIL tests): a simulated structure and the tracker settings that suit it."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import UsageError
+from gateway.errors import UsageError
 
 
 @dataclass(frozen=True)
