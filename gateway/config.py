@@ -13,6 +13,13 @@ ESTIMATORS = {"riv": 0, "ls": 1}
 SPP_MIN, SPP_MAX = 2.5, 32.0
 
 
+def _plain(value) -> str:
+    try:
+        return format(float(value), "g")
+    except (TypeError, ValueError):
+        return repr(value)
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """Settings of one tracked mode (defaults are the kernel's ``mgw_mode_config_default``)."""
@@ -27,10 +34,10 @@ class TrackerConfig:
     estimator: str = "riv"
     adapt: bool = True
 
-    def __post_init__(self) -> None:
+    def __post_init__(self) -> None:  # noqa: C901 - one check per field
         def finite_positive(name: str, value: float) -> None:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise UsageError(f"{name} must be a positive finite number, got {value!r}")
+                raise UsageError(f"{name} must be a positive finite number, got {_plain(value)}")
 
         finite_positive("fs", self.fs)
         finite_positive("mode frequency", self.f0)
@@ -41,12 +48,12 @@ class TrackerConfig:
         finite_positive("cycles", self.cycles)
         finite_positive("memory", self.memory)
         if not 0 < self.tolerance < 1:
-            raise UsageError(f"tolerance must be in (0, 1), got {self.tolerance!r}")
+            raise UsageError(f"tolerance must be in (0, 1), got {_plain(self.tolerance)}")
         if not (math.isfinite(self.min_retune) and self.min_retune >= 0):
-            raise UsageError(f"minimum retune interval must be >= 0 s, got {self.min_retune!r}")
+            raise UsageError(f"minimum retune interval must be >= 0 s, got {_plain(self.min_retune)}")
         if not SPP_MIN <= self.samples_per_period <= SPP_MAX:
             raise UsageError(
-                f"samples per period must be in [{SPP_MIN:g}, {SPP_MAX:g}], got {self.samples_per_period!r}"
+                f"samples per period must be in [{SPP_MIN:g}, {SPP_MAX:g}], got {_plain(self.samples_per_period)}"
             )
         if self.estimator not in ESTIMATORS:
             raise UsageError(f"unknown estimator {self.estimator!r}; choose one of {sorted(ESTIMATORS)}")
@@ -57,7 +64,8 @@ class TrackerConfig:
             )
         if self.memory < self.decimation / self.fs:
             raise UsageError(
-                f"memory {self.memory:g} s is shorter than one estimator step ({self.decimation / self.fs:g} s)"
+                f"mode frequency {self.f0:g} Hz is too low for memory {self.memory:g} s: one estimator step "
+                f"(1/{self.samples_per_period:g} of its period) is {self.decimation / self.fs:g} s"
             )
 
     @property
@@ -113,3 +121,24 @@ def describe_status(status: int) -> str:
     """'warmup|held' style text of a status word ('ok' when no bit is set)."""
     names = [name for name, bit in STATUS_BITS.items() if status & bit]
     return "|".join(names) if names else "ok"
+
+
+def why_no_valid_estimate(statuses) -> str:
+    """Why a mode whose estimates have these status words has none valid, in words."""
+    statuses = [int(v) for v in statuses]
+    if not statuses:
+        return "no estimate at all: the signal is shorter than one decimated instant"
+    seen = 0
+    for v in statuses:
+        seen |= v
+    last = statuses[-1]
+    reasons = []
+    if last & STATUS_BITS["warmup"]:
+        reasons.append("warm-up not finished: the signal is shorter than the estimator needs at this memory")
+    if seen & STATUS_BITS["no_excitation"]:
+        reasons.append("no excitation: the filtered signal has no energy")
+    if seen & STATUS_BITS["real_poles"]:
+        reasons.append("no oscillating mode in the filter's band (real poles)")
+    if seen & STATUS_BITS["bad_input"]:
+        reasons.append("bad input samples")
+    return "; ".join(reasons) or f"every estimate flagged {describe_status(last)}"

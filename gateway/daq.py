@@ -24,6 +24,7 @@ multiplexer selects another group does not carry the signal and is skipped. Nest
 from __future__ import annotations
 
 import difflib
+import logging
 import math
 import os
 import time
@@ -57,14 +58,27 @@ def load_dbc(path: str):
 
     if not os.path.isfile(path):
         raise UsageError(f"DBC file not found: {path}")
+    # cantools logs what it notices (a duplicate frame ID, ...): checked below, not leaked.
+    quiet = logging.getLogger("cantools")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
     try:
         db = cantools.database.load_file(path)
     except Exception as exc:  # cantools raises many types for a bad file
         raise UsageError(f"cannot read DBC {path}: {_one_line(exc)}") from None
+    finally:
+        quiet.setLevel(level)
     if not isinstance(db, cantools.database.can.Database):
         raise UsageError(f"{path} is not a CAN database")
     if not db.messages:
         raise UsageError(f"DBC {path} defines no message")
+    seen: dict[tuple[int, bool], str] = {}
+    for msg in db.messages:
+        key = (msg.frame_id, bool(msg.is_extended_frame))
+        if key in seen:
+            raise UsageError(f"DBC {path}: messages {seen[key]} and {msg.name} have the same frame ID "
+                             f"0x{msg.frame_id:X}: a frame could not be told apart")
+        seen[key] = msg.name
     return db
 
 
@@ -432,15 +446,69 @@ def check_publish_ids(source: SignalSource) -> None:
 
 
 # ----------------------------------------------------------------------------- inputs
+#: Log formats python-can reads that are text, one frame per line.
+TEXT_LOGS = (".asc", ".log", ".csv", ".trc")
+
+
+def _check_complete(path: str) -> None:
+    """Refuse a log that was cut short (a copy that stopped, a logger that was killed), by
+    the same rule for every format: a text log must end with a whole line (and an ASC log
+    that opens a trigger block must close it); a BLF log must be as long as its header says.
+    A compressed log (``.gz``) is checked by gzip's own end-of-stream marker while read."""
+    suffix = os.path.splitext(path)[1].lower()
+    size = os.path.getsize(path)
+    if size == 0:
+        raise UsageError(f"log {path} is empty")
+    if suffix == ".blf":
+        try:
+            with can.BLFReader(path) as reader:
+                declared = reader.file_size  # 0 in a log whose writer never closed it
+        except Exception:  # not a BLF file at all: reported when it is read
+            return
+        if declared and size < declared:
+            raise UsageError(f"log {path} is truncated: {size} bytes of the {declared} its header declares")
+        return
+    with open(path, "rb") as fh:
+        if suffix not in TEXT_LOGS:
+            return
+        fh.seek(max(0, size - 4096))
+        tail = fh.read()
+        if not tail.endswith(b"\n"):
+            raise UsageError(f"log {path} is truncated: its last line is incomplete")
+        if suffix == ".asc":
+            fh.seek(0)
+            head = fh.read(4096)
+            if b"Begin TriggerBlock" in head and b"End TriggerBlock" not in tail:
+                raise UsageError(f"log {path} is truncated: its trigger block is not closed (no 'End TriggerBlock')")
+
+
+class _ReaderComplaints(logging.Handler):
+    """python-can's readers log a line they skip (e.g. TRCReader's 'Failed to parse message')
+    instead of raising: collected here so that a skipped frame is an error, not a silent loss."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.first: str | None = None
+
+    def emit(self, record):
+        if self.first is None:
+            self.first = record.getMessage()
+
+
 def read_log(path: str) -> Iterator[can.Message]:
-    """The messages of a python-can log file (format by suffix); UsageError if unreadable."""
+    """The messages of a python-can log file (format by suffix); UsageError if unreadable,
+    truncated, or if the reader skips any line."""
     if not os.path.isfile(path):
         raise UsageError(f"log file not found: {path}")
+    _check_complete(path)
     try:
         reader = can.LogReader(path)
     except Exception as exc:  # unknown suffix, bad header, missing optional package
         raise UsageError(f"cannot read log {path}: {_one_line(exc)}") from None
     count = 0
+    complaints = _ReaderComplaints()
+    logger = logging.getLogger("can")
+    logger.addHandler(complaints)
     try:
         it = iter(reader)
         while True:
@@ -451,9 +519,12 @@ def read_log(path: str) -> Iterator[can.Message]:
             except Exception as exc:  # each reader raises its own types on a damaged file
                 raise UsageError(f"cannot read log {path} after {count} frames: "
                                  f"{type(exc).__name__}: {_one_line(exc)}") from None
+            if complaints.first is not None:
+                raise UsageError(f"cannot read log {path} after {count} frames: {_one_line(complaints.first)}")
             count += 1
             yield msg
     finally:
+        logger.removeHandler(complaints)
         stop = getattr(reader, "stop", None)
         if stop is not None:
             stop()
@@ -468,8 +539,12 @@ class AcquireResult:
 
 def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarray], None],
             idle_timeout: float, max_seconds: float | None = None, poll: float = 0.1,
-            burst: int = 512, clock: Callable[[], float] = time.monotonic) -> AcquireResult:
-    """Serve ``bus`` until ``max_seconds``, ``idle_timeout`` s without a sample, Ctrl-C or a bus error.
+            burst: int = 512, clock: Callable[[], float] = time.monotonic,
+            stop: Callable[[], bool] | None = None,
+            tick: Callable[[], None] | None = None) -> AcquireResult:
+    """Serve ``bus`` until ``max_seconds``, ``idle_timeout`` s without a sample, a stop request
+    (``stop()`` true: SIGINT/SIGTERM, see gateway.stopping), Ctrl-C or a bus error.
+    ``tick()``, if given, is called at every look at the bus (at least every ``poll`` s).
 
     Frames are read in bursts of up to ``burst``; after each burst the new samples go
     through the kernel and their rows to ``on_rows``. Returns why it stopped; the samples
@@ -479,6 +554,11 @@ def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarr
     reason, detail = "max_seconds", ""
     try:
         while True:
+            if stop is not None and stop():
+                reason = "interrupted"
+                break
+            if tick is not None:
+                tick()
             now = clock()
             if max_seconds is not None and now - start >= max_seconds:
                 reason = "max_seconds"
@@ -585,13 +665,7 @@ def add_source_options(p) -> None:
 
 def check_rate(args) -> None:
     if not (args.fs > 0 and math.isfinite(args.fs)):
-        raise UsageError(f"--fs must be a positive finite rate, got {args.fs!r}")
-
-
-def check_out(path: str) -> None:
-    out_dir = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(out_dir):
-        raise UsageError(f"output directory does not exist: {out_dir}")
+        raise UsageError(f"--fs must be a positive finite rate, got {args.fs:g}")
 
 
 def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool) -> SignalTracker:

@@ -128,6 +128,7 @@ class GatewayStats:
     send_failures: int = 0
     reconnects: int = 0
     end_of_stream: bool = False
+    stopped: bool = False  # run() ended on a stop request (SIGINT/SIGTERM), not the end of stream
     e2e: dict = field(default_factory=dict)
     frame_errors: dict = field(default_factory=dict)
 
@@ -275,13 +276,15 @@ class GatewayNode:
             self._cool(mode)
 
     # ------------------------------------------------------------------ main loop
-    def run(self, max_seconds: float | None = None, progress=None) -> GatewayStats:
+    def run(self, max_seconds: float | None = None, progress=None, stop=None) -> GatewayStats:
         """Serve the bus until the accelerator's end of stream (or the time limit).
 
-        ``progress(node)`` is called about once a second of wall time.
+        ``progress(node)`` is called about once a second of wall time. ``stop``, if given,
+        is polled between frames (at least every 0.2 s): once true, the run ends as at the
+        end of stream, with ``stats.stopped`` set (see gateway.stopping).
         """
         try:
-            self._serve(max_seconds, progress)
+            self._serve(max_seconds, progress, stop)
         finally:
             self.sync()  # BusSilent, BusLost, the time limit: the mirrors are up to date
         self.stats.e2e = self.decoder.totals().as_dict()
@@ -289,9 +292,12 @@ class GatewayNode:
                                    for k, v in self.decoder.frame_errors.items()}
         return self.stats
 
-    def _serve(self, max_seconds: float | None, progress) -> None:
+    def _serve(self, max_seconds: float | None, progress, stop) -> None:
         start = last = shown = checked = time.monotonic()
         while not self.stats.end_of_stream:
+            if stop is not None and stop():
+                self.stats.stopped = True
+                break
             now = time.monotonic()
             if max_seconds is not None and now - start > max_seconds:
                 break

@@ -4,16 +4,60 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import output
 from .config import INVALID_MASK
+from .errors import UsageError
 from .results import ROW_DTYPE
 from .truth import Truth
 
 SIGMAS = 3.0
 
 
-def plot_results(rows: np.ndarray, path: str, truth: Truth | None = None, title: str = "",
+def plot_formats() -> dict[str, str]:
+    """File suffixes matplotlib can write (without the dot) -> description."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return FigureCanvasBase.get_supported_filetypes()
+
+
+def plot_target(spec: str, option: str = "--plot", inputs=()) -> output.Target:
+    """Check a plot output (gateway.output.resolve) and that its suffix names an image format."""
+    target = output.resolve(spec, option, inputs=inputs)
+    suffix = spec.rsplit(".", 1)[-1].lower() if "." in spec.rsplit("/", 1)[-1] else ""
+    formats = plot_formats()
+    if suffix not in formats:
+        raise UsageError(f"{option} {spec}: give an image file name ending in one of "
+                         + ", ".join("." + f for f in sorted(formats)))
+    return target
+
+
+def render_plot(rows: np.ndarray, target: output.Target, truth: Truth | None = None, title: str = "",
+                modes_f0: list[float] | None = None) -> output.AtomicFile:
+    """Draw into a staged file for ``target`` (format from its suffix) and return it
+    uncommitted: the caller commits it with the other outputs, or aborts it."""
+    name = target.spec.rsplit("/", 1)[-1]
+    fmt = name.rsplit(".", 1)[-1].lower() if "." in name else "png"
+    staged = output.AtomicFile(target, binary=True)
+    try:
+        _draw(rows, staged.fh, truth, title, modes_f0, fmt)
+    except BaseException:
+        staged.abort()
+        raise
+    return staged
+
+
+def plot_results(rows: np.ndarray, path, truth: Truth | None = None, title: str = "",
                  modes_f0: list[float] | None = None) -> None:
-    """Write a PNG: one column per mode, frequency on top, damping (%) below."""
+    """Draw one column per mode, frequency on top, damping (%) below, into ``path`` (a file
+    name or a checked :class:`gateway.output.Target`), written atomically."""
+    target = path if isinstance(path, output.Target) else output.resolve(path, "plot")
+    render_plot(rows, target, truth=truth, title=title, modes_f0=modes_f0).commit()
+
+
+def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -62,5 +106,5 @@ def plot_results(rows: np.ndarray, path: str, truth: Truth | None = None, title:
     if title:
         fig.suptitle(title, fontsize=10, wrap=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format=fmt)
     plt.close(fig)

@@ -1,19 +1,28 @@
-"""Where results go: a CSV file written atomically (nothing is left behind on failure)."""
+"""Where results go: a results CSV, offline (atomic) or live (streamed), per gateway.output."""
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 
 import numpy as np
 
+from . import output
 from .results import EXTRA_COLUMNS, RESULT_COLUMNS
+
+HEADER = ",".join(RESULT_COLUMNS + EXTRA_COLUMNS) + "\n"
 
 
 class CsvSink:
-    """Results CSV: rows are written to a temporary file that replaces ``path`` on commit.
+    """Results CSV at ``target`` (a path, or a :class:`gateway.output.Target` already checked).
 
-    Use as a context manager: the file appears only if the block ends without an exception.
+    Offline (default): the rows go to a temporary file that replaces the target on
+    :meth:`commit`; :meth:`abort` leaves nothing. ``live=True`` (``run``, ``daq``): the file
+    appears with the first row and grows, flushed and synced at least once a second (call
+    :meth:`poll` from the receive loop); :meth:`commit` and :meth:`abort` both close it with
+    every row written, and a run that fails before its first row leaves an existing file as
+    it was. ``rotation``: numbered parts (live only, see gateway.output.StreamingFile).
+
+    Use as a context manager: on an exception the sink aborts, else it commits.
     """
 
     FORMATS = ("%.9f", "%d", "%.10g", "%.10g", "%.10g", "%.10g", "%.10g", "%d")
@@ -21,21 +30,39 @@ class CsvSink:
     #: Rows formatted by :meth:`write` are handed to the file this many at a time.
     BATCH = 512
 
-    def __init__(self, path: str):
-        self.path = path
-        directory = os.path.dirname(os.path.abspath(path))
-        fd, self._tmp = tempfile.mkstemp(prefix=".results-", suffix=".csv", dir=directory)
-        self._fh = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
-        self._fh.write(",".join(RESULT_COLUMNS + EXTRA_COLUMNS) + "\n")
+    def __init__(self, target, live: bool = False, rotation: output.Rotation | None = None):
+        if not isinstance(target, output.Target):
+            target = output.resolve(target)
+        self.target = target
+        self.path = target.path
+        self.live = live
+        if live:
+            self._stream = output.StreamingFile(target, HEADER, rotation=rotation)
+            self._file = None
+            self._write = self._stream.write
+        else:
+            if rotation is not None:
+                raise ValueError("rotation is for live sinks")
+            self._stream = None
+            self._file = output.AtomicFile(target)
+            self._file.fh.write(HEADER)
+            self._write = self._file.fh.write
         self.rows = 0
         self._pending: list[str] = []  # rows from write() not yet handed to the file
+
+    @property
+    def paths(self) -> list[str]:
+        """The files written (live: every part so far; offline: the target)."""
+        return self._stream.paths if self._stream is not None else [str(self.target)]
 
     def write_rows(self, rows: np.ndarray) -> None:
         """Append ROW_DTYPE rows."""
         if len(rows):
             self._flush()
             cols = [rows[name] for name in RESULT_COLUMNS + EXTRA_COLUMNS]
-            np.savetxt(self._fh, np.column_stack(cols), fmt=self.FORMATS, delimiter=",")
+            text = io.StringIO()
+            np.savetxt(text, np.column_stack(cols), fmt=self.FORMATS, delimiter=",")
+            self._write(text.getvalue())
             self.rows += len(rows)
 
     def write(self, time_s, mode, freq_hz, damping, freq_sigma_hz, damping_sigma, wavelet_freq_hz, status):
@@ -49,20 +76,31 @@ class CsvSink:
 
     def _flush(self) -> None:
         if self._pending:
-            self._fh.write("".join(self._pending))
+            self._write("".join(self._pending))
             self._pending.clear()
+
+    def poll(self) -> None:
+        """Live: hand the rows so far to the file if a second has passed (call it about once a
+        second, also while no row comes)."""
+        if self._stream is not None:
+            self._flush()
+            self._stream.poll()
 
     def commit(self) -> None:
         self._flush()
-        self._fh.close()
-        os.replace(self._tmp, self.path)
+        if self._stream is not None:
+            if not self._stream.opened:
+                self._stream.write("")  # a complete run with no row: the header alone
+            self._stream.close()
+        else:
+            self._file.commit()
 
     def abort(self) -> None:
-        self._fh.close()
-        try:
-            os.unlink(self._tmp)
-        except FileNotFoundError:
-            pass
+        if self._stream is not None:
+            self._flush()  # a live file keeps every row it had
+            self._stream.close()
+        else:
+            self._file.abort()
 
     def __enter__(self) -> "CsvSink":
         return self

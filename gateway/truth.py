@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import UsageError
+
 
 @dataclass
 class Truth:
@@ -31,13 +33,25 @@ def truth_path(signal_path: str) -> str:
 
 
 def read_truth(path: str) -> Truth:
-    with open(path, "r", encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """A truth file; UsageError (one line) if it is missing, not text or lacks the columns."""
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, encoding="utf-8")
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise UsageError(f"cannot read truth file {path}: {str(exc).splitlines()[0] if str(exc) else exc}") from None
     col = {name: i for i, name in enumerate(header)}
+    if "time_s" not in col or "freq_hz_0" not in col or "damping_0" not in col:
+        raise UsageError(f"truth file {path}: expected columns time_s,freq_hz_0,damping_0,... "
+                         f"(as simulate writes), got {','.join(header)[:80]}")
+    if data.shape[0] == 0 or data.shape[1] != len(header):
+        raise UsageError(f"truth file {path}: {data.shape[0]} rows of {data.shape[1]} values under "
+                         f"{len(header)} column names")
+    if not np.isfinite(data[:, col["time_s"]]).all():
+        raise UsageError(f"truth file {path}: time_s is not finite everywhere")
     k = 0
     freqs, damps = [], []
-    while f"freq_hz_{k}" in col:
+    while f"freq_hz_{k}" in col and f"damping_{k}" in col:
         freqs.append(data[:, col[f"freq_hz_{k}"]])
         damps.append(data[:, col[f"damping_{k}"]])
         k += 1

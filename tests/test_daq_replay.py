@@ -265,7 +265,7 @@ def test_daq_on_virtual_bus_matches_and_publishes(tmp_path, db, daq, capsys):
     assert not failure, failure
     assert rc == 0
     stdout = capsys.readouterr().out
-    assert "stopped: no frame carrying DAQ_Accel.Accel for 1 s; results so far are written" in stdout
+    assert "stopped: no frame carrying DAQ_Accel.Accel for 1 s; the 4153 rows are in" in stdout
     assert "frames not decoded: wrong_length 1" in stdout
     assert out.read_text() == expected_csv(values[:n], tmp_path / "expected.csv")
 
@@ -316,7 +316,7 @@ def test_daq_ctrl_c_commits_what_was_processed(tmp_path, db, daq, capsys):
         sender.shutdown()
     assert not failure, failure
     assert rc == 0
-    assert "stopped: interrupted; results so far are written" in capsys.readouterr().out
+    assert "stopped: interrupted (SIGINT/SIGTERM); the " in capsys.readouterr().out
     assert out.read_text() == expected_csv(values[:n], tmp_path / "expected.csv")
 
 

@@ -15,8 +15,10 @@ import time
 import numpy as np
 
 from ..config import TrackerConfig
+from ..errors import UsageError
 from ..kernel import Tracker
 from ..reference import ReferenceTracker
+from . import _checks
 
 
 def register(sub) -> None:
@@ -88,7 +90,18 @@ def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[st
     return rows
 
 
+#: Bytes held per input sample of the C kernel's run (the signal and the numpy engines' copies).
+BYTES_PER_INPUT = 64
+
+
 def run(args) -> int:
+    _checks.positive(args.fs, "--fs")
+    _checks.positive(args.mode, "--mode")
+    if not args.mode < args.fs / 2:
+        raise UsageError(f"--mode {args.mode:g} Hz is not below the Nyquist frequency {args.fs / 2:g} Hz")
+    _checks.positive(args.seconds, "--seconds")
+    _checks.fits_in_memory(args.seconds * args.fs, BYTES_PER_INPUT, f"--seconds {args.seconds:g} at --fs {args.fs:g}")
+    _checks.at_least(args.repeats, "--repeats", 1)
     rows = measure(args.fs, args.mode, args.seconds, args.repeats)
     c_rate = rows[0][1]
     print(f"bench: fs = {args.fs:g} Hz, mode {args.mode:g} Hz, one mode, one core, best of {args.repeats}")

@@ -41,6 +41,7 @@ import can
 from ..affinity import one_cpu
 from ..config import TrackerConfig
 from ..errors import UsageError
+from . import _checks
 
 #: Saturated classic CAN at 1 Mbit/s, 8-byte frames (frames/s).
 BUS_LIMIT = 8000.0
@@ -167,7 +168,7 @@ def run_direct(frames, end, configs, publish: bool, publish_every: int = 1, csv:
 
     bus = NullBus()
     with tempfile.TemporaryDirectory(prefix="bench-gateway-") as tmp:
-        sink = CsvSink(os.path.join(tmp, "results.csv")) if csv else None
+        sink = CsvSink(os.path.join(tmp, "results.csv"), live=True) if csv else None
         try:
             node = _node(bus, configs, publish, publish_every, sink)
             handle = node.handle
@@ -447,17 +448,20 @@ def copy_costs(n: int = 20000) -> tuple[float, float]:
     return out[0], out[1]
 
 
+#: Bytes held per input sample: the simulated signal and its prebuilt frames (two modes).
+BYTES_PER_INPUT = 512
+
+
 def run(args) -> int:
-    if not (args.seconds > 0 and args.fs > 0):
-        raise UsageError("--seconds and --fs must be positive")
-    if args.repeats < 1:
-        raise UsageError(f"--repeats must be at least 1, got {args.repeats}")
-    if args.rate is not None and not args.rate > 0:
-        raise UsageError(f"--rate must be positive, got {args.rate!r}")
-    if args.rx_queue < 1:
-        raise UsageError(f"--rx-queue must be at least 1, got {args.rx_queue}")
-    if args.publish_every < 1:
-        raise UsageError(f"--publish-every must be at least 1, got {args.publish_every}")
+    _checks.positive(args.seconds, "--seconds")
+    _checks.positive(args.fs, "--fs")
+    _checks.fits_in_memory(args.seconds * args.fs, BYTES_PER_INPUT, f"--seconds {args.seconds:g} at --fs {args.fs:g}")
+    _checks.at_least(args.repeats, "--repeats", 1)
+    _checks.positive(args.rate, "--rate")
+    _checks.at_least(args.rx_queue, "--rx-queue", 1)
+    _checks.at_least(args.publish_every, "--publish-every", 1)
+    _checks.at_least(args.top, "--top", 1)
+    _checks.positive(args.timeout, "--timeout")
     modes = args.mode or [10.0, 20.0]
     publish = not args.no_publish
     t0 = time.perf_counter()

@@ -13,9 +13,12 @@ from __future__ import annotations
 
 import sys
 
+from ..daq import add_source_options, check_rate, tracker_from_args
 from ..errors import UsageError
 from ..sinks import CsvSink
-from ..daq import add_source_options, check_out, check_rate, tracker_from_args
+from ..stopping import stop_on_signals
+from . import _checks
+from ._outputs import add_live_output_options, live_target, written
 from .track import add_tracker_options, tracker_configs
 
 
@@ -24,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. socketcan:can0")
     add_source_options(p)
     add_tracker_options(p)
-    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    add_live_output_options(p)
     pub = p.add_mutually_exclusive_group()
     pub.add_argument("--publish-bus", metavar="SPEC", help="send ModalResult frames here instead of --bus")
     pub.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
@@ -40,12 +43,12 @@ def run(args) -> int:
     from ..daq import ResultPublisher, RowSink, acquire, check_publish_ids, last_estimates, summary
 
     check_rate(args)
-    if not args.idle_timeout > 0:
-        raise UsageError(f"--idle-timeout must be positive, got {args.idle_timeout!r}")
-    if args.max_seconds is not None and not args.max_seconds > 0:
-        raise UsageError(f"--max-seconds must be positive, got {args.max_seconds!r}")
-    tracker = tracker_from_args(args, tracker_configs(args, args.fs), strict_channel=False)
-    check_out(args.out)
+    _checks.positive(args.idle_timeout, "--idle-timeout")
+    _checks.positive(args.max_seconds, "--max-seconds")
+    _checks.positive(args.bitrate, "--bitrate")
+    configs = tracker_configs(args, args.fs)
+    target, rotation = live_target(args, inputs=[args.dbc])
+    tracker = tracker_from_args(args, configs, strict_channel=False)
     publish = not args.no_publish
     if publish and len(tracker.configs) > 16:
         raise UsageError(f"ModalResult frames carry modes 0..15; {len(tracker.configs)} modes given "
@@ -58,12 +61,14 @@ def run(args) -> int:
         if publish and args.publish_bus:
             out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
         publisher = ResultPublisher(out_bus or bus, tracker.fs) if publish else None
+        report = sys.stderr if target.kind == "stdout" else sys.stdout
         print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes "
-              + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True)
-        with CsvSink(args.out) as sink:
+              + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True, file=report)
+        with CsvSink(target, live=True, rotation=rotation) as sink:
             rows = RowSink(sink, publisher)
-            result = acquire(bus, tracker, rows, idle_timeout=args.idle_timeout,
-                             max_seconds=args.max_seconds)
+            with stop_on_signals() as stop:
+                result = acquire(bus, tracker, rows, idle_timeout=args.idle_timeout,
+                                 max_seconds=args.max_seconds, stop=stop.is_set, tick=sink.poll)
             if tracker.stats.samples == 0:
                 why = _why(args, tracker, result)
                 if result.reason != "idle":
@@ -73,16 +78,16 @@ def run(args) -> int:
         bus.shutdown()
         if out_bus is not None:
             out_bus.shutdown()
-    print(f"stopped: {_why(args, tracker, result)}; results so far are written ({result.seconds:.1f} s)")
+    print(f"stopped: {_why(args, tracker, result)}; {written(sink)} ({result.seconds:.1f} s)", file=report)
     for line in summary(tracker) + last_estimates(rows.last):
-        print(line)
+        print(line, file=report)
     if publisher is not None:
         line = f"published {publisher.frames} ModalResult frames"
         if publisher.send_errors or publisher.unencodable:
             line += (f"; {publisher.send_errors} send errors, {publisher.unencodable} estimates not encodable"
                      f" (last: {publisher.last_error})")
-        print(line)
-    print(f"wrote {rows.rows} rows to {args.out}")
+        print(line, file=report)
+    print(f"wrote {rows.rows} rows to {target}", file=report)
     if result.reason == "bus_error":
         print(f"modal-gateway daq: error: bus {args.bus} failed: {result.detail}", file=sys.stderr)
         return 2
@@ -96,5 +101,5 @@ def _why(args, tracker, result) -> str:
     if result.reason == "max_seconds":
         return f"--max-seconds {args.max_seconds:g} reached"
     if result.reason == "interrupted":
-        return "interrupted"
+        return "interrupted (SIGINT/SIGTERM)"
     return f"bus {args.bus} failed: {result.detail}"

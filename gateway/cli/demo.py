@@ -16,9 +16,12 @@ import time
 from firmware_sim import scenarios
 from firmware_sim.hil_loop import run_loop
 
-from ..config import INVALID_MASK, TrackerConfig
+from .. import output
+from ..config import INVALID_MASK, TrackerConfig, why_no_valid_estimate
+from ..errors import NO_VALID_ESTIMATE, UsageError
 from ..sinks import CsvSink
 from ..status_line import LiveStatus
+from . import _checks
 
 
 def register(sub) -> None:
@@ -34,42 +37,69 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _out_dir(spec: str) -> tuple[str, bool]:
+    """The demo's output directory, checked (and made) before any work: (path, made here)."""
+    if spec == "":
+        raise UsageError("--out is empty: give a directory")
+    if os.path.exists(spec) and not os.path.isdir(spec):
+        raise UsageError(f"--out {spec} exists and is not a directory")
+    if os.path.isdir(spec):
+        return spec, False
+    try:
+        os.makedirs(spec)
+    except OSError as exc:
+        raise UsageError(f"--out {spec}: cannot make the directory ({exc.strerror or exc})") from None
+    return spec, True
+
+
 def run(args) -> int:
-    from ..plot import plot_results
+    from ..plot import plot_target, render_plot
     from ..truth import Truth
 
+    _checks.positive(args.duration, "--duration")
     sc, sim, f0s = scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
     configs = [TrackerConfig(fs=sim.fs, f0=f0, memory=sc.memory, cycles=sc.cycles) for f0 in f0s]
-    os.makedirs(args.out, exist_ok=True)
-    spec = args.bus or f"virtual:modal-demo-{os.getpid()}"
-    print(f"demo: {sc.about}; {len(sim.signal)} samples at {sim.fs:g} Hz; modes "
-          + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
-    started = time.monotonic()
-    results = os.path.join(args.out, "results.csv")
-    live = LiveStatus(sys.stderr)
-    with CsvSink(results) as sink:
-        node, accel_node = run_loop(spec, sim.signal, sim.fs, configs, sink=sink,
-                                    progress=live if live.tty else None)
-    live.close()
+    out_dir, made = _out_dir(args.out)
+    try:
+        results = output.resolve(os.path.join(out_dir, "results.csv"), "--out")
+        plot = plot_target(os.path.join(out_dir, "plot.png"), "--out")
+        spec = args.bus or f"virtual:modal-demo-{os.getpid()}"
+        print(f"demo: {sc.about}; {len(sim.signal)} samples at {sim.fs:g} Hz; modes "
+              + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
+        started = time.monotonic()
+        live = LiveStatus(sys.stderr)
+        with CsvSink(results) as sink:
+            node, accel_node = run_loop(spec, sim.signal, sim.fs, configs, sink=sink,
+                                        progress=live if live.tty else None)
+            live.close()
+            rows = node.rows()
+            truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
+            render_plot(rows, plot, truth=truth, modes_f0=f0s,
+                        title=f"HIL demo: {sc.about}, memory {sc.memory:g} s, {sc.cycles:g} cycles").commit()
+    except BaseException:
+        if made and not os.listdir(out_dir):
+            os.rmdir(out_dir)  # nothing was written: leave no empty directory behind
+        raise
     elapsed = time.monotonic() - started
     stats = node.stats
-    rows = node.rows()
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"frames received by the gateway: {stats.frames}; E2E: {e2e}")
     print(f"accelerator: {accel_node.stats.outputs} filtered outputs, {accel_node.stats.tunes_applied} tunes "
           f"applied; gateway: {stats.estimates} estimates, {stats.tune_requests} tune requests, "
           f"{stats.retunes} retunes, {stats.tune_retries} retries; {elapsed:.1f} s")
     n = len(sim.signal) - 1
+    all_valid = True
     for mode, k in enumerate(sc.modes):
         r = rows[rows["mode"] == mode]
         ok = (r["status"] & INVALID_MASK) == 0
-        last = r[ok][-1] if ok.any() else r[-1]
+        truth_text = (f"(truth {sim.truth_freq[n, k]:.4f} Hz, damping {100 * sim.truth_damping[n, k]:.3f} %)")
+        if not ok.any():
+            all_valid = False
+            print(f"mode {mode}: no valid estimate ({why_no_valid_estimate(r['status'])}) {truth_text}")
+            continue
+        last = r[ok][-1]
         print(f"mode {mode}: f = {last['freq_hz']:.4f} Hz +- {3 * last['freq_sigma_hz']:.4f}  "
               f"(truth {sim.truth_freq[n, k]:.4f}),  damping = {100 * last['damping']:.3f} % "
               f"+- {300 * last['damping_sigma']:.3f}  (truth {100 * sim.truth_damping[n, k]:.3f} %)")
-    truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
-    plot = os.path.join(args.out, "plot.png")
-    plot_results(rows, plot, truth=truth, modes_f0=f0s,
-                 title=f"HIL demo: {sc.about}, memory {sc.memory:g} s, {sc.cycles:g} cycles")
     print(f"wrote {results} ({len(rows)} rows) and {plot}")
-    return 0
+    return 0 if all_valid else NO_VALID_ESTIMATE

@@ -9,10 +9,13 @@ Writes the results CSV (the columns of ``track``); nothing is written if the log
 
 from __future__ import annotations
 
+import sys
+
+from .. import output
+from ..daq import add_source_options, check_rate, tracker_from_args
 from ..errors import UsageError
 from ..pipeline import min_samples
 from ..sinks import CsvSink
-from ..daq import add_source_options, check_out, check_rate, tracker_from_args
 from .track import add_tracker_options, tracker_configs
 
 
@@ -22,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("log", metavar="LOG", help="python-can log file (.asc, .blf, .log, .csv, .trc, ...)")
     add_source_options(p)
     add_tracker_options(p)
-    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV (- for standard output)")
     p.set_defaults(func=run)
 
 
@@ -31,10 +34,10 @@ def run(args) -> int:
 
     check_rate(args)
     configs = tracker_configs(args, args.fs)
+    out = output.resolve(args.out, "--out", inputs=[args.log, args.dbc])
     tracker = tracker_from_args(args, configs, strict_channel=True)
-    check_out(args.out)
     messages = read_log(args.log)
-    with CsvSink(args.out) as sink:
+    with CsvSink(out) as sink:
         rows = RowSink(sink)
         for block in tracker.feed(messages):
             rows(block)
@@ -57,7 +60,8 @@ def run(args) -> int:
                         f"does it count the frames?")
             raise UsageError(f"signal too short: {st.samples} samples in {args.log}, need at least {need} "
                              f"for these modes at fs={args.fs:g} Hz{hint}")
+    report = sys.stderr if out.kind == "stdout" else sys.stdout
     for line in summary(tracker) + last_estimates(rows.last):
-        print(line)
-    print(f"wrote {rows.rows} rows to {args.out}")
+        print(line, file=report)
+    print(f"wrote {rows.rows} rows to {out}", file=report)
     return 0

@@ -14,6 +14,9 @@ import sys
 from ..errors import UsageError
 from ..sinks import CsvSink
 from ..status_line import LiveStatus
+from ..stopping import stop_on_signals
+from . import _checks
+from ._outputs import add_live_output_options, live_target, written
 from .track import add_tracker_options, tracker_configs
 
 
@@ -23,7 +26,7 @@ def register(sub) -> None:
     p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
                    help="the accelerator's input sampling rate (default 1000 Hz)")
     add_tracker_options(p)
-    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    add_live_output_options(p)
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
     p.add_argument("--publish-every", type=int, default=1, metavar="N",
                    help="send ModalResult frames for every N-th estimate of each mode, to cut the "
@@ -55,11 +58,22 @@ def run(args) -> int:
     from ..node import BusLost, BusSilent, GatewayNode
 
     configs = tracker_configs(args, args.fs)
-    if args.publish_every < 1:
-        raise UsageError(f"--publish-every must be at least 1, got {args.publish_every}")
+    _checks.at_least(args.publish_every, "--publish-every", 1)
+    _checks.positive(args.idle_timeout, "--idle-timeout")
+    _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
+    _checks.positive(args.bitrate, "--bitrate")
+    target, rotation = live_target(args)
     bus = open_bus(args.bus, bitrate=args.bitrate)
     failure = None
-    with CsvSink(args.out) as sink:
+    sink = CsvSink(target, live=True, rotation=rotation)
+    live = LiveStatus(sys.stderr) if args.progress else None
+
+    def each_second(node):
+        sink.poll()  # rows reach the file at least once a second
+        if live is not None:
+            live(node)
+
+    try:
         node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
                            publish_every=args.publish_every,
                            idle_timeout=args.idle_timeout,
@@ -67,30 +81,39 @@ def run(args) -> int:
                            reconnect_timeout=args.reconnect_timeout,
                            keep_rows=False,  # every row is in the CSV; a run may last for days
                            error_frames=error_frames_of(parse_spec(args.bus)[0]))
-        live = LiveStatus(sys.stderr) if args.progress else None
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
         gc.collect()
         gc.freeze()
-        try:
-            stats = node.run(progress=live)
-        except (BusLost, BusSilent, can.CanError, OSError) as exc:
-            failure = exc  # the results so far are still written
-        finally:
-            if live is not None:
-                live.close()
+        with stop_on_signals() as stop:
             try:
-                node.bus.shutdown()
-            except (can.CanError, OSError):
-                pass
+                stats = node.run(progress=each_second, stop=stop.is_set)
+            except (BusLost, BusSilent, can.CanError, OSError) as exc:
+                failure = exc  # the results so far are still written
+            finally:
+                if live is not None:
+                    live.close()
+                try:
+                    node.bus.shutdown()
+                except (can.CanError, OSError):
+                    pass
+    except BaseException:
+        sink.abort()  # a live file keeps the rows it has; none: an existing file stays as it was
+        raise
     if failure is not None:
-        raise UsageError(f"bus {args.bus}: {failure}; the {sink.rows} rows so far are in {args.out}")
+        sink.abort()
+        where = written(sink) if sink.rows else f"nothing was written ({target} unchanged)"
+        raise UsageError(f"bus {args.bus}: {failure}; {where}")
+    sink.commit()
+    report = sys.stderr if target.kind == "stdout" else sys.stdout
+    if stats.stopped:
+        print(f"gateway: stopped by {stop.name}; " + written(sink), file=report)
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
-          f"{stats.tune_retries} tune retries; E2E: {e2e}")
+          f"{stats.tune_retries} tune retries; E2E: {e2e}", file=report)
     if stats.frame_errors:
-        print("frame errors: " + ", ".join(f"{k} {v}" for k, v in stats.frame_errors.items()))
+        print("frame errors: " + ", ".join(f"{k} {v}" for k, v in stats.frame_errors.items()), file=report)
     if stats.error_frames:
         events = ", ".join(f"{k} {v}" for k, v in sorted(stats.controller.items())) or "not decoded"
-        print(f"controller: {stats.error_frames} error frames ({events})")
+        print(f"controller: {stats.error_frames} error frames ({events})", file=report)
     return 0

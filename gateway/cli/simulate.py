@@ -10,15 +10,15 @@ directory and renamed into place, so a failure leaves no partial file.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from firmware_sim.plants import OUTPUTS, SCENARIOS, Simulation, simulate
 
+from .. import output
 from ..errors import UsageError
+from . import _checks
 
 FLOAT_FORMAT = "%.17g"
 
@@ -69,36 +69,53 @@ def truth_table(sim: Simulation) -> tuple[list[str], np.ndarray]:
 
 def _write_atomically(tables: dict[Path, tuple[list[str], np.ndarray]]) -> None:
     """Write every ``path: (header, data)`` to a temporary file, then rename all into place."""
-    staged: list[tuple[str, Path]] = []
+    staged = []
     try:
         for path, (header, data) in tables.items():
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            staged.append((tmp, path))
-            with os.fdopen(fd, "w", newline="\n") as fh:
-                np.savetxt(fh, data, fmt=FLOAT_FORMAT, delimiter=",",
-                           header=",".join(header), comments="")
-        for tmp, path in staged:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in staged:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+            f = output.AtomicFile(output.resolve(str(path), "--out", allow_stream=False))
+            staged.append(f)
+            np.savetxt(f.fh, data, fmt=FLOAT_FORMAT, delimiter=",", header=",".join(header), comments="")
+    except BaseException:
+        for f in staged:
+            f.abort()
+        raise
+    for f in staged:
+        f.commit()
+
+
+#: Bytes held per simulated sample, generously: the response, every mode's truth, the
+#: integrator's states and the text being written.
+BYTES_PER_SAMPLE = 256
+
+
+def _scenario_default(name: str, param: str):
+    import inspect
+
+    factory = SCENARIOS.get(name)
+    if factory is None:
+        return None
+    p = inspect.signature(factory).parameters.get(param)
+    return None if p is None or p.default is inspect.Parameter.empty else p.default
 
 
 def run(args) -> int:
-    out: Path = args.out
-    if out.is_dir():
-        raise UsageError(f"--out {out} is a directory, not a file")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {out}: directory {out.parent} does not exist")
+    _checks.positive(args.fs, "--fs")
+    _checks.positive(args.duration, "--duration")
+    _checks.nonnegative(args.noise, "--noise")
+    if args.name not in SCENARIOS:
+        raise UsageError(f"unknown scenario {args.name!r}; valid names: {', '.join(SCENARIOS)}")
+    fs = args.fs if args.fs is not None else _scenario_default(args.name, "fs")
+    duration = args.duration if args.duration is not None else _scenario_default(args.name, "duration")
+    if fs is not None and duration is not None:
+        _checks.fits_in_memory(fs * duration, BYTES_PER_SAMPLE, f"--duration {duration:g} s at {fs:g} Hz")
+    target = output.resolve(str(args.out), "--out", allow_stream=False)
+    out = Path(target.path)
+    output.resolve(str(truth_path(Path(args.out))), "--out (its truth file)", allow_stream=False)
     kw = {name: value for name, value in (("noise", args.noise), ("output", args.output))
           if value is not None}
     sim = simulate(args.name, fs=args.fs, duration=args.duration, seed=args.seed, **kw)
     truth = truth_path(out)
-    try:
-        _write_atomically({out: (["response"], sim.signal[:, None]), truth: truth_table(sim)})
-    except OSError as exc:
-        raise UsageError(f"cannot write {exc.filename or out}: {exc.strerror or exc}") from None
+    _write_atomically({out: (["response"], sim.signal[:, None]), truth: truth_table(sim)})
     summary = (f"{sim.name}: fs {sim.fs:g} Hz, {sim.signal.size} samples, "
                f"{sim.n_modes} mode{'s' if sim.n_modes != 1 else ''}")
     if "flutter_speed_m_s" in sim.meta:

@@ -5,12 +5,16 @@ from __future__ import annotations
 import os
 import sys
 
-from ..config import TrackerConfig
-from ..errors import UsageError
+import numpy as np
+
+from .. import output
+from ..config import INVALID_MASK, TrackerConfig, why_no_valid_estimate
+from ..errors import NO_VALID_ESTIMATE, UsageError
 from ..pipeline import ENGINES, min_samples, track
 from ..results import merge, rows_from_estimates
 from ..signal_io import read_signal
 from ..sinks import CsvSink
+from . import _checks
 
 
 def add_tracker_options(p) -> None:
@@ -32,16 +36,31 @@ def add_tracker_options(p) -> None:
     p.add_argument("--no-adapt", action="store_true", help="keep the wavelet filters at F0")
 
 
+#: TrackerConfig's names for its fields, as the options the user typed.
+OPTION_NAMES = (("mode frequency", "--mode"), ("minimum retune interval", "--min-retune"),
+                ("samples per period", "--samples-per-period"), ("memory", "--memory"),
+                ("cycles", "--cycles"), ("tolerance", "--tolerance"), ("fs", "--fs"))
+
+
 def tracker_configs(args, fs: float) -> list[TrackerConfig]:
-    """One checked configuration per --mode."""
-    return [
-        TrackerConfig(
-            fs=fs, f0=f0, cycles=args.cycles, memory=args.memory, tolerance=args.tolerance,
-            min_retune=args.min_retune, samples_per_period=args.samples_per_period,
-            estimator=args.estimator, adapt=not args.no_adapt,
-        )
-        for f0 in args.mode
-    ]
+    """One checked configuration per --mode; errors name the options."""
+    try:
+        return [
+            TrackerConfig(
+                fs=fs, f0=f0, cycles=args.cycles, memory=args.memory, tolerance=args.tolerance,
+                min_retune=args.min_retune, samples_per_period=args.samples_per_period,
+                estimator=args.estimator, adapt=not args.no_adapt,
+            )
+            for f0 in args.mode
+        ]
+    except UsageError as exc:
+        text = str(exc)
+        for field_name, option in OPTION_NAMES:
+            if text.startswith(field_name + " "):
+                text = option + text[len(field_name):]
+                break
+        text = text.replace(" memory ", " --memory ")
+        raise UsageError(text) from None
 
 
 def register(sub) -> None:
@@ -51,7 +70,7 @@ def register(sub) -> None:
     p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
     add_tracker_options(p)
     p.add_argument("--engine", choices=ENGINES, default="c", help="c kernel (default) or numpy reference")
-    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV")
+    p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV (- for standard output)")
     p.add_argument("--plot", metavar="OUT.png", help="also draw frequency and damping with 3-sigma bands")
     p.add_argument("--truth", metavar="TRUTH.csv", help="truth file to overlay on the plot")
     p.set_defaults(func=run)
@@ -72,9 +91,45 @@ class _Progress:
             self.stream.flush()
 
 
+def check_outputs(args, inputs) -> tuple:
+    """(results target, plot target or None), checked before any work (gateway.output)."""
+    out = output.resolve(args.out, "--out", inputs=inputs)
+    plot = None
+    if getattr(args, "plot", None) is not None:
+        from ..plot import plot_target
+
+        plot = plot_target(args.plot, "--plot", inputs=inputs)
+        if plot.path == out.path:
+            raise UsageError(f"--plot {args.plot} is the same file as --out")
+    return out, plot
+
+
+def summary_lines(results, fs: float) -> tuple[list[str], bool]:
+    """One line per mode: its last valid estimate, or why it has none; and whether every
+    mode has a valid estimate."""
+    lines, all_valid = [], True
+    for k, r in enumerate(results):
+        est = r.estimates
+        ok = (est["status"] & INVALID_MASK) == 0 if len(est) else np.zeros(0, bool)
+        if ok.any():
+            last = est[ok][-1]
+            lines.append(f"mode {k}: f = {last['freq_hz']:.4f} Hz +- {3 * last['freq_sigma_hz']:.4f} (3 sigma), "
+                         f"damping = {100 * last['damping']:.3f} % +- {300 * last['damping_sigma']:.3f}, "
+                         f"{r.retunes} retunes")
+        else:
+            all_valid = False
+            lines.append(f"mode {k}: no valid estimate ({why_no_valid_estimate(est['status'])})")
+    return lines, all_valid
+
+
 def run(args) -> int:
-    if not (args.fs > 0 and args.fs < float("inf")):
-        raise UsageError(f"--fs must be a positive finite rate, got {args.fs!r}")
+    _checks.positive(args.fs, "--fs")
+    out, plot = check_outputs(args, [args.input, args.truth])
+    truth = None
+    if args.truth:
+        from ..truth import read_truth
+
+        truth = read_truth(args.truth)
     configs = tracker_configs(args, args.fs)
     signal = read_signal(args.input)
     need = max(min_samples(c) for c in configs)
@@ -82,25 +137,28 @@ def run(args) -> int:
         raise UsageError(
             f"signal too short: {signal.size} samples, need at least {need} for these modes at fs={args.fs:g} Hz"
         )
-    out_dir = os.path.dirname(os.path.abspath(args.out))
-    if not os.path.isdir(out_dir):
-        raise UsageError(f"output directory does not exist: {out_dir}")
     results = track(signal, configs, engine=args.engine, progress=_Progress())
     rows = merge([rows_from_estimates(r.estimates, k, args.fs) for k, r in enumerate(results)])
-    with CsvSink(args.out) as sink:
+    sink = CsvSink(out)
+    staged_plot = None
+    try:
         sink.write_rows(rows)
-    if args.plot:
-        from ..plot import plot_results
-        from ..truth import read_truth
+        if plot is not None:
+            from ..plot import render_plot
 
-        truth = read_truth(args.truth) if args.truth else None
-        plot_results(rows, args.plot, truth=truth, modes_f0=args.mode,
-                     title=f"{os.path.basename(args.input)}: {args.estimator}, memory {args.memory:g} s")
-    for k, r in enumerate(results):
-        last = r.estimates[-1] if len(r.estimates) else None
-        if last is not None:
-            print(f"mode {k}: f = {last['freq_hz']:.4f} Hz +- {3 * last['freq_sigma_hz']:.4f} (3 sigma), "
-                  f"damping = {100 * last['damping']:.3f} % +- {300 * last['damping_sigma']:.3f}, "
-                  f"{r.retunes} retunes")
-    print(f"wrote {len(rows)} rows to {args.out}")
-    return 0
+            staged_plot = render_plot(rows, plot, truth=truth, modes_f0=args.mode,
+                                      title=f"{os.path.basename(args.input)}: {args.estimator}, "
+                                            f"memory {args.memory:g} s")
+    except BaseException:
+        sink.abort()
+        raise
+    sink.commit()
+    if staged_plot is not None:
+        staged_plot.commit()
+    # With the results on standard output, the summary goes to stderr.
+    report = sys.stderr if out.kind == "stdout" else sys.stdout
+    lines, all_valid = summary_lines(results, args.fs)
+    for line in lines:
+        print(line, file=report)
+    print(f"wrote {len(rows)} rows to {out}", file=report)
+    return 0 if all_valid else NO_VALID_ESTIMATE
