@@ -54,6 +54,12 @@ fuzz: $(VENV)/.installed
 	$(PY) -m pip install --quiet atheris
 	FUZZ_SECONDS=$(FUZZ_SECONDS) FUZZ_SEED=$(FUZZ_SEED) PY=$(PY) fuzz/run.sh
 
+# Regenerate csrc/mgw_dbc.[ch], the frames' bit layout, from the DBC with cantools (commit
+# them with the DBC change; tests/test_frames_generated.py fails while they differ).
+.PHONY: frames-c
+frames-c: $(VENV)/.installed
+	$(PY) scripts/generate_frames_c.py
+
 # The fault-injection matrix over the HIL loop, as a table.
 fault-matrix: $(VENV)/.installed
 	$(PY) scripts/fault_matrix.py

@@ -9,9 +9,19 @@
  * semantics of gateway.protocol.E2EChecker. docs/protocol.md describes the protocol; the DBC
  * is the single source of truth, and tests/test_c_frames.py checks this file against it.
  *
- * Layout: every signal of the DBC is Intel (little-endian, '@1'): bit n of the frame is bit
- * n % 8 of byte n / 8. The bytes are assembled with shifts, so the code does not depend on the
- * host's byte order. Bits no signal covers are sent as 0 and ignored on receive.
+ * Three files do the work:
+ *  - mgw_dbc.[ch]: the bit layout, generated from the DBC by `cantools generate_c_source`
+ *    (scripts/generate_frames_c.py, `make frames-c`; never edited by hand, and
+ *    tests/test_frames_generated.py fails when they are not the DBC's). The CAN IDs, lengths
+ *    and cycle times below come from its header;
+ *  - mgw_e2e.[ch]: the CRCs, where each profile keeps CRC and counter, and the checker
+ *    (included here, so that this header declares everything);
+ *  - mgw_frames.c: this API over the two: the value checks, the scaling and clamping policy
+ *    of the Encoder, the E2E CRC and counter around the generated pack and unpack.
+ *
+ * Layout: every signal of the DBC is Intel (little-endian, '@1'); the generated code assembles
+ * the bytes with shifts, so nothing depends on the host's byte order. Bits no signal covers
+ * are sent as 0 and ignored on receive.
  *
  * Values. The structures hold physical values:
  *  - float32 signals (RawSample/FilteredSample Value, the FD samples) are `float`, moved
@@ -73,6 +83,8 @@
  * Cost: the scaled signals need a few double operations per frame (software double on a
  * Cortex-M4F or Nios II: a few hundred cycles); float32 signals and the CRCs (4-bit tables)
  * are integer code. Build without -ffinite-math-only / -ffast-math: NaN and inf must be seen.
+ * Build mgw_frames.c, mgw_e2e.c and mgw_dbc.c; on a target compile with -ffunction-sections
+ * and link with --gc-sections, which drops the generated functions mgw_frames.c does not call.
  *
  * C99, no heap, no stdio, no global mutable state; <math.h> for floor, isfinite and isnan.
  */
@@ -83,16 +95,8 @@
 #include <stdint.h>
 
 #include "mgw_config.h"
-
-/** @name Status of pack and unpack */
-/**@{*/
-#define MGW_FRAME_OK 0
-#define MGW_FRAME_CLAMPED 1        /**< pack of a modal result: written, with a value clamped */
-#define MGW_FRAME_WRONG_LENGTH -1  /**< unpack: not the DBC length */
-#define MGW_FRAME_WRONG_CRC -2     /**< unpack: CRC mismatch (corruption, other Data ID) */
-#define MGW_FRAME_BAD_VALUE -3     /**< pack: value rejected; unpack: decoded, but unusable */
-#define MGW_FRAME_ERR_NULL -4      /**< null pointer */
-/**@}*/
+#include "mgw_dbc.h"
+#include "mgw_e2e.h" /* MGW_FRAME_OK ... MGW_FRAME_ERR_NULL, the CRCs, mgw_e2e_checker */
 
 /** @name Message kinds (mgw_frame_classify, mgw_frame_info_get) */
 /**@{*/
@@ -108,17 +112,20 @@
 #define MGW_MSG_HEARTBEAT 9           /**< sub = node id (CAN ID 0x700 + node) */
 /**@}*/
 
-/** @name CAN IDs (standard 11-bit), E2E Data IDs, lengths */
+/** @name CAN IDs (standard 11-bit; from the generated mgw_dbc.h), E2E Data IDs, lengths */
 /**@{*/
-#define MGW_ID_TUNE_REQUEST 0x080u
-#define MGW_ID_TUNE_ACK 0x081u
-#define MGW_ID_RAW_SAMPLE 0x100u
-#define MGW_ID_RAW_SAMPLE_FD 0x101u
-#define MGW_ID_FILTERED_SAMPLE(mode) (0x200u + (unsigned)(mode))
-#define MGW_ID_FILTERED_SAMPLE_FD 0x210u
-#define MGW_ID_MODAL_RESULT_A 0x300u
-#define MGW_ID_MODAL_RESULT_B 0x301u
-#define MGW_ID_HEARTBEAT(node) (0x700u + (unsigned)(node))
+#define MGW_ID_TUNE_REQUEST MGW_DBC_TUNE_REQUEST_FRAME_ID     /* 0x080 */
+#define MGW_ID_TUNE_ACK MGW_DBC_TUNE_ACK_FRAME_ID             /* 0x081 */
+#define MGW_ID_RAW_SAMPLE MGW_DBC_RAW_SAMPLE_FRAME_ID         /* 0x100 */
+#define MGW_ID_RAW_SAMPLE_FD MGW_DBC_RAW_SAMPLE_FD_FRAME_ID   /* 0x101 */
+/** 0x200 + mode: FilteredSample_M<mode> (scripts/generate_frames_c.py checks the DBC). */
+#define MGW_ID_FILTERED_SAMPLE(mode) (MGW_DBC_FILTERED_SAMPLE_M00_FRAME_ID + (unsigned)(mode))
+#define MGW_ID_FILTERED_SAMPLE_FD MGW_DBC_FILTERED_SAMPLE_FD_FRAME_ID /* 0x210 */
+#define MGW_ID_MODAL_RESULT_A MGW_DBC_MODAL_RESULT_A_FRAME_ID /* 0x300 */
+#define MGW_ID_MODAL_RESULT_B MGW_DBC_MODAL_RESULT_B_FRAME_ID /* 0x301 */
+/** 0x700 + node: Heartbeat_DAQ (node 1), _ACCEL (2), _GATEWAY (3). */
+#define MGW_ID_HEARTBEAT(node) \
+    (MGW_DBC_HEARTBEAT_DAQ_FRAME_ID - MGW_NODE_DAQ + (unsigned)(node))
 /** E2EDataID of every message: 0x5000 + its CAN ID (never sent, enters the CRC only). */
 #define MGW_DATA_ID(can_id) ((uint16_t)(0x5000u + (unsigned)(can_id)))
 #define MGW_CLASSIC_LEN 8u
@@ -323,91 +330,11 @@ int mgw_unpack_filtered_sample_fd(const uint8_t in[64], uint8_t len, mgw_filtere
                                   uint8_t *counter);
 /**@}*/
 
-/** @name E2E: CRCs */
+/** @name E2E: the checker of one message (the rest of the E2E API is in mgw_e2e.h) */
 /**@{*/
-#define MGW_E2E_P11 11u /**< Profile 11 variant 11A (= Profile 1 mode BOTH): CRC-8, counter 0..14 */
-#define MGW_E2E_P05 5u  /**< Profile 5: CRC-16, counter 0..255 */
-#define MGW_P11_COUNTER_MODULUS 15u
-#define MGW_P05_COUNTER_MODULUS 256u
-
-/** Standard CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, final XOR 0xFF): "123456789" -> 0x4B. */
-uint8_t mgw_crc8_sae_j1850(const uint8_t *data, size_t len);
-/** Profile 11A CRC of a frame: CRC-8 poly 0x1D, start 0x00, no final XOR, over the Data ID
- *  low byte, high byte, then data[1 .. len-1] (byte 0 is the CRC itself). */
-uint8_t mgw_e2e_p11_crc(const uint8_t *data, size_t len, uint16_t data_id);
-/** Profile 5 CRC of a frame: CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) over
- *  data[2 .. len-1], then the Data ID low and high byte. It is sent little-endian in bytes 0..1. */
-uint16_t mgw_e2e_p05_crc(const uint8_t *data, size_t len, uint16_t data_id);
-/**@}*/
-
-/** @name E2E: receive check, as gateway.protocol.E2EChecker */
-/**@{*/
-#define MGW_E2E_NONE -1 /**< mgw_e2e_poll: deadline not passed, or no supervision */
-#define MGW_E2E_OK 0             /**< counter = last + 1, or the first good frame */
-#define MGW_E2E_REPEATED 1       /**< counter = last */
-#define MGW_E2E_OK_SOME_LOST 2   /**< counter = last + 2 .. last + max_delta_counter */
-#define MGW_E2E_WRONG_SEQUENCE 3 /**< larger jump, or counter 15 under Profile 11 */
-#define MGW_E2E_WRONG_CRC 4      /**< CRC mismatch */
-#define MGW_E2E_NO_NEW_DATA 5    /**< mgw_e2e_poll: no new frame for `timeout` ticks */
-
-/** How often each result occurred, plus the frames lost (E2ECounters). */
-typedef struct {
-    uint32_t ok;
-    uint32_t repeated;
-    uint32_t ok_some_lost;
-    uint32_t wrong_sequence;
-    uint32_t wrong_crc;
-    uint32_t no_new_data;
-    uint32_t lost;
-} mgw_e2e_counters;
-
-/** One checker per received stream: (message, mode) or (message, none). Initialise with
- *  mgw_e2e_init or mgw_e2e_init_msg; the fields are read-only for the caller. */
-typedef struct {
-    mgw_e2e_counters counters;
-    uint32_t timeout;      /**< ticks; 0 = no timeout supervision */
-    uint32_t deadline;     /**< tick of the next NO_NEW_DATA, valid when `armed` */
-    uint16_t data_id;
-    uint8_t profile;       /**< MGW_E2E_P11 or MGW_E2E_P05 */
-    uint8_t max_delta;     /**< largest counter jump still OK_SOME_LOST */
-    uint8_t last_counter;  /**< last valid counter, when `synced` */
-    uint8_t synced;        /**< a frame with a good CRC and a valid counter has been seen */
-    uint8_t armed;         /**< timeout supervision running (since the first new frame) */
-} mgw_e2e_checker;
-
-/**
- * @brief Start a checker (counters zero, not synchronised).
- * @param timeout ticks of the caller's clock without a new frame before NO_NEW_DATA; 0 for
- *        none (event messages). The Decoder uses 5 x GenMsgCycleTime.
- * @return MGW_FRAME_OK, MGW_FRAME_BAD_VALUE (unknown profile, max_delta_counter not in
- *         1 .. modulus-1), MGW_FRAME_ERR_NULL
- */
-int mgw_e2e_init(mgw_e2e_checker *chk, uint16_t data_id, uint8_t profile,
-                 uint8_t max_delta_counter, uint32_t timeout);
 /** @brief mgw_e2e_init with the Data ID, profile and max delta of message `msg` (sub: mode of
  *  FilteredSample, node of Heartbeat). */
 int mgw_e2e_init_msg(mgw_e2e_checker *chk, int msg, uint8_t sub, uint32_t timeout);
-
-/**
- * @brief Check one received frame (E2EChecker.check): CRC, then the counter.
- * @param data the frame's data bytes, len of them (the CRC covers all of them)
- * @param now the caller's clock in ticks (wraps mod 2^32; intervals must stay below 2^31)
- * @param lost frames found missing before this one (out, may be NULL)
- * @return MGW_E2E_OK, _REPEATED, _OK_SOME_LOST, _WRONG_SEQUENCE, _WRONG_CRC;
- *         MGW_FRAME_ERR_NULL for a null checker or data
- */
-int mgw_e2e_check(mgw_e2e_checker *chk, const uint8_t *data, size_t len, uint32_t now,
-                  uint8_t *lost);
-/** @brief The counter part of mgw_e2e_check, for a frame whose CRC mgw_unpack_* has verified
- *  (it returned MGW_FRAME_OK or MGW_FRAME_BAD_VALUE); `counter` as unpacked. */
-int mgw_e2e_check_counter(mgw_e2e_checker *chk, uint8_t counter, uint32_t now, uint8_t *lost);
-/** @brief Count a frame whose unpack gave MGW_FRAME_WRONG_CRC; returns MGW_E2E_WRONG_CRC. */
-int mgw_e2e_record_wrong_crc(mgw_e2e_checker *chk);
-/** @brief MGW_E2E_NO_NEW_DATA if the deadline has passed at `now` (and re-arm it for another
- *  `timeout`), else MGW_E2E_NONE. REPEATED frames do not move the deadline. */
-int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now);
-/** @brief E2E errors: repeated + wrong sequence + wrong CRC + no new data (saturating). */
-uint32_t mgw_e2e_errors(const mgw_e2e_counters *counters);
 /**@}*/
 
 #endif /* MGW_FRAMES_H */

@@ -21,6 +21,7 @@ ARM_PREFIX ?= arm-none-eabi-
 ARM_CC := $(ARM_PREFIX)gcc
 ARM_SIZE := $(ARM_PREFIX)size
 ARM_NM := $(ARM_PREFIX)nm
+ARM_LD := $(ARM_PREFIX)ld
 QEMU ?= qemu-system-arm
 QEMU_TIMEOUT ?= 120
 HOST_CC ?= gcc
@@ -30,6 +31,12 @@ VALGRIND ?= valgrind
 KERNEL := mgw_wavelet mgw_ar2 mgw_modal mgw_mode mgw_tracker
 KERNEL_SRC := $(KERNEL:%=$(CSRC)/%.c)
 DRIVER := run_vectors report
+# The CAN side, for the size table and lint (the test image does not call it): the frame API,
+# its E2E half, the bit layout generated from the DBC (mgw_dbc.c, scripts/generate_frames_c.py)
+# and the gateway's common path. An image that uses it links with --gc-sections (as ARM_LDFLAGS
+# do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_link
+FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.
@@ -152,10 +159,14 @@ $(BUILD)/arm-Os/%.o: $(CSRC)/%.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -Os -c $< -o $@
 
-size: $(BUILD)/fw.elf $(PROBES) $(KERNEL_OBJS) $(KERNEL_OS_OBJS)
-	@$(PY) size_table.py --size $(ARM_SIZE) --nm $(ARM_NM) --image $(BUILD)/fw.elf \
+FRAMES_OBJS := $(FRAMES:%=$(ARM_OBJ)/%.o)
+FRAMES_OS_OBJS := $(FRAMES:%=$(BUILD)/arm-Os/%.o)
+
+size: $(BUILD)/fw.elf $(PROBES) $(KERNEL_OBJS) $(KERNEL_OS_OBJS) $(FRAMES_OBJS) $(FRAMES_OS_OBJS)
+	@$(PY) size_table.py --size $(ARM_SIZE) --nm $(ARM_NM) --ld $(ARM_LD) --image $(BUILD)/fw.elf \
 		--vectors-object $(ARM_OBJ)/vectors_data.o $(foreach p,$(PROBES),--probe $(p)) \
-		--label=$(ARM_OPT) --kernel $(KERNEL_OBJS) --kernel-os $(KERNEL_OS_OBJS)
+		--label=$(ARM_OPT) --kernel $(KERNEL_OBJS) --kernel-os $(KERNEL_OS_OBJS) \
+		--frames $(FRAMES_OBJS) --frames-os $(FRAMES_OS_OBJS) --generated mgw_dbc.o
 
 # Stack frame of every kernel function (GCC -fstack-usage, image flags), largest last.
 stack:
@@ -205,9 +216,11 @@ callgrind: $(BUILD)/host_bench_double $(BUILD)/host_bench_float $(BUILD)/vectors
 # -Wmaybe-uninitialized depends on the optimiser: check every level a build may use.
 LINT_OPTS := -O0 -O2 -O3 -Os
 
+# The generated mgw_dbc.c is held to the same warnings, but left out of cppcheck's style checks
+# (cantools' code, regenerated, never edited: tests/test_frames_generated.py).
 lint:
 	@mkdir -p $(BUILD)/lint
-	@set -e; for src in $(KERNEL_SRC); do for opt in $(LINT_OPTS); do \
+	@set -e; for src in $(KERNEL_SRC) $(FRAMES_SRC); do for opt in $(LINT_OPTS); do \
 		obj=$(BUILD)/lint/$$(basename $$src .c)$$opt; \
 		$(HOST_CC) $(WARN) $$opt -c $$src -o $$obj.host.o; \
 		$(HOST_CC) $(WARN) $$opt -DMGW_USE_FLOAT -c $$src -o $$obj.hostf.o; \
@@ -215,9 +228,10 @@ lint:
 		$(ARM_CC) $(ARM_ARCH) -ffreestanding $(WARN) $$opt -DMGW_USE_FLOAT -DMGW_MAX_TAPS=1024u \
 			-DMGW_MAX_HIST=128u -c $$src -o $$obj.arm-small.o; \
 	done; done
-	$(CPPCHECK) --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 -q $(CSRC)
 	$(CPPCHECK) --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 -q \
-		-DMGW_USE_FLOAT $(CSRC)
+		-i$(CSRC)/mgw_dbc.c $(CSRC)
+	$(CPPCHECK) --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 -q \
+		-DMGW_USE_FLOAT -i$(CSRC)/mgw_dbc.c $(CSRC)
 	@echo "lint: csrc/ clean at $(LINT_OPTS): host gcc double and float, arm-none-eabi-gcc float, cppcheck"
 
 clean:

@@ -6,8 +6,16 @@ without the test vectors. RAM per mode: ``arm-none-eabi-nm -S`` of ram_probe.o o
 symbols are one ``mgw_tracker`` and one ``mgw_mode`` built with the MGW_MAX_TAPS / MGW_MAX_HIST
 encoded in the object's name (``taps1024_hist128.o``) or with the defaults (``default.o``).
 
-Usage: size_table.py [--size TOOL] [--nm TOOL] --image fw.elf [--vectors-object vectors_data.o]
-                     [--probe OBJ ...] [--label=-O2] --kernel OBJ... [--kernel-os OBJ...]
+CAN side: the same for the frame objects (mgw_frames, mgw_e2e, the generated mgw_dbc, mgw_link),
+which the test image does not link, and the code a firmware keeps of kernel + link + frames:
+a partial link (``ld -r --gc-sections``) of all these objects rooted at every global function
+of the hand-written ones, so that the generated functions nothing calls are dropped, as in an
+image linked with --gc-sections.
+
+Usage: size_table.py [--size TOOL] [--nm TOOL] [--ld TOOL] --image fw.elf
+                     [--vectors-object vectors_data.o] [--probe OBJ ...] [--label=-O2]
+                     --kernel OBJ... [--kernel-os OBJ...] [--frames OBJ...] [--frames-os OBJ...]
+                     [--generated mgw_dbc.o]
 """
 
 from __future__ import annotations
@@ -17,6 +25,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 
 DEFAULT_TAPS, DEFAULT_HIST = 4096, 256
 
@@ -41,6 +50,24 @@ def symbol_sizes(tool: str, path: str) -> dict[str, int]:
     return sizes
 
 
+def gc_linked_text(ld: str, nm: str, size: str, objects: list[str], generated: list[str]) -> int:
+    """.text of ``objects`` after ``ld -r --gc-sections`` rooted at the global functions of the
+    objects not named in ``generated`` (what an image calling all of their API keeps)."""
+    roots = set()
+    for path in objects:
+        if os.path.basename(path) in generated:
+            continue
+        out = subprocess.run([nm, "-g", "--defined-only", path], check=True, capture_output=True,
+                             text=True).stdout
+        roots.update(w[2] for w in (line.split() for line in out.splitlines())
+                     if len(w) == 3 and w[1] == "T")
+    with tempfile.TemporaryDirectory() as tmp:
+        linked = os.path.join(tmp, "linked.o")
+        subprocess.run([ld, "-r", "--gc-sections", *(f"--undefined={r}" for r in sorted(roots)),
+                        *objects, "-o", linked], check=True)
+        return berkeley_sizes(size, [linked])["linked.o"][0]
+
+
 def probe_limits(path: str) -> tuple[int, int]:
     name = os.path.basename(path)
     taps = re.search(r"taps(\d+)", name)
@@ -52,12 +79,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="arm-none-eabi-size")
     parser.add_argument("--nm", default="arm-none-eabi-nm")
+    parser.add_argument("--ld", default="arm-none-eabi-ld")
     parser.add_argument("--image", required=True)
     parser.add_argument("--vectors-object", help="object of the test vectors linked into the image")
     parser.add_argument("--probe", action="append", default=[])
     parser.add_argument("--label", default="-O2", help="optimisation of the --kernel objects")
     parser.add_argument("--kernel", nargs="+", required=True, help="kernel objects of the image")
     parser.add_argument("--kernel-os", nargs="*", default=[], help="the same objects built -Os")
+    parser.add_argument("--frames", nargs="*", default=[],
+                        help="CAN-side objects (frames, E2E, generated layout, link)")
+    parser.add_argument("--frames-os", nargs="*", default=[], help="the same objects built -Os")
+    parser.add_argument("--generated", nargs="*", default=["mgw_dbc.o"],
+                        help="objects whose functions are kept only when called")
     args = parser.parse_args(argv)
 
     main_sizes = berkeley_sizes(args.size, args.kernel)
@@ -72,6 +105,22 @@ def main(argv=None) -> int:
         print(f"  {name:<24} {text:>10} {data:>6} {bss:>6}" + (f" {small:>10}" if os_sizes else ""))
     print(f"  {'kernel (5 objects)':<24} {totals[0]:>10} {totals[1]:>6} {totals[2]:>6}"
           + (f" {totals[3]:>10}" if os_sizes else ""))
+    if args.frames:
+        frames = berkeley_sizes(args.size, args.frames)
+        frames_os = berkeley_sizes(args.size, args.frames_os) if args.frames_os else {}
+        for name, (text, data, bss) in frames.items():
+            small = frames_os.get(name, (0, 0, 0))[0]
+            note = "  (generated; before --gc-sections)" if name in args.generated else ""
+            print(f"  {name:<24} {text:>10} {data:>6} {bss:>6}"
+                  + (f" {small:>10}" if frames_os else "") + note)
+        linked = gc_linked_text(args.ld, args.nm, args.size, args.kernel + args.frames,
+                                args.generated)
+        line = f"  {'kernel+link+frames, gc':<24} {linked:>10} {'':>6} {'':>6}"
+        if frames_os and args.kernel_os:
+            line += f" {gc_linked_text(args.ld, args.nm, args.size, args.kernel_os + args.frames_os, args.generated):>10}"
+        print(line)
+        print("  gc: linked with --gc-sections, rooted at every function of the hand-written")
+        print("  objects; of the generated mgw_dbc.o only what mgw_frames.o calls remains")
 
     image = berkeley_sizes(args.size, [args.image])[os.path.basename(args.image)]
     print(f"  {'test image':<24} {image[0]:>10} {image[1]:>6} {image[2]:>6}")

@@ -31,7 +31,7 @@ def TestOneInput(data: bytes) -> None:
     try:
         if kind == 0:
             text = raw.decode("utf-8", errors="surrogateescape")
-            check(_parse_csv(text, "fuzz"))
+            check(_parse_csv(text, "fuzz")[0])
             return
         path = os.path.join(TMP, "in.npy" if kind == 2 else "in.csv")
         with open(path, "wb") as f:

@@ -5,8 +5,9 @@
 #   fuzz/run.sh kernel protocol some of them (kernel kernel_f32 frames link protocol signal_io)
 #
 # libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined): kernel (double build),
-# kernel_f32 (MGW_USE_FLOAT), frames (csrc/mgw_frames.c, if present), link (csrc/mgw_link.c:
-# the gateway's common path over the kernel and the frames). atheris targets
+# kernel_f32 (MGW_USE_FLOAT), frames (csrc/mgw_frames.c over mgw_e2e.c and the generated
+# mgw_dbc.c, if present), link (csrc/mgw_link.c: the gateway's common path over the kernel
+# and the frames). atheris targets
 # (pip install atheris, in the .venv): protocol, signal_io. The seed corpora are
 # fuzz/corpus/<target>/ (read only); new inputs go to $FUZZ_OUT/corpus/<target>/ and
 # findings (crash-*, timeout-*, oom-*) to $FUZZ_OUT/findings/<target>/. A summary line per
@@ -19,6 +20,7 @@ PY=${PY:-.venv/bin/python}
 CC=${FUZZ_CC:-clang}
 CFLAGS="-g -O1 -std=c99 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -Icsrc"
 KERNEL_SRC="csrc/mgw_ar2.c csrc/mgw_modal.c csrc/mgw_mode.c csrc/mgw_tracker.c csrc/mgw_wavelet.c"
+FRAMES_SRC="csrc/mgw_frames.c csrc/mgw_e2e.c csrc/mgw_dbc.c"
 TARGETS=${*:-kernel kernel_f32 frames link protocol signal_io}
 mkdir -p "$FUZZ_OUT"
 status=0
@@ -29,8 +31,8 @@ build() {  # target -> binary path, or empty
   case $t in
     kernel) $CC $CFLAGS fuzz/fuzz_kernel.c $KERNEL_SRC -lm -o "$bin" ;;
     kernel_f32) $CC $CFLAGS -DMGW_USE_FLOAT fuzz/fuzz_kernel.c $KERNEL_SRC -lm -o "$bin" ;;
-    frames) $CC $CFLAGS fuzz/fuzz_frames.c csrc/mgw_frames.c -lm -o "$bin" ;;
-    link) $CC $CFLAGS fuzz/fuzz_link.c csrc/mgw_link.c csrc/mgw_frames.c $KERNEL_SRC -lm -o "$bin" ;;
+    frames) $CC $CFLAGS fuzz/fuzz_frames.c $FRAMES_SRC -lm -o "$bin" ;;
+    link) $CC $CFLAGS fuzz/fuzz_link.c csrc/mgw_link.c $FRAMES_SRC $KERNEL_SRC -lm -o "$bin" ;;
   esac
 }
 

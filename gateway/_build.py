@@ -15,6 +15,9 @@ from cffi import FFI
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
 SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c"]
+#: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
+#: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
+FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
 
 CDEF = """
 typedef REAL mgw_real;
@@ -155,7 +158,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi.cdef(CDEF.replace("REAL", real))
     if frames is not None:
         ffi.cdef(LINK_CDEF)
-        sources += ["mgw_frames.c", "mgw_link.c"]
+        sources += [*FRAMES_SOURCES, "mgw_link.c"]
         header += '#include "mgw_link.h"\n'
     ffi.set_source(
         module,
@@ -210,13 +213,14 @@ uint16_t mgw_e2e_p05_crc(const uint8_t *data, size_t len, uint16_t data_id);
 
 
 def make_frames_builder() -> FFI:
-    """The C frame codec (csrc/mgw_frames.c, double build) for the protocol's hot paths."""
+    """The C frame codec (csrc/mgw_frames.c and its two halves, double build) for the
+    protocol's hot paths."""
     ffi = FFI()
     ffi.cdef(FRAMES_CDEF)
     ffi.set_source(
         "gateway.protocol._mgw_frames",
         '#include "mgw_frames.h"\n',
-        sources=[os.path.join(CSRC, "mgw_frames.c")],
+        sources=[os.path.join(CSRC, name) for name in FRAMES_SOURCES],
         include_dirs=[CSRC],
         extra_compile_args=["-std=c99", "-O2", "-fno-math-errno"],
         libraries=["m"],

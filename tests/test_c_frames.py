@@ -1,6 +1,7 @@
 """The C frames (csrc/mgw_frames.[ch]) against cantools and gateway.protocol, frame by frame.
 
-csrc/mgw_frames.c and the shim tests/c/frames_harness.c are compiled with gcc (the kernel's
+csrc/mgw_frames.c (with mgw_e2e.c and the generated mgw_dbc.c it stands on) and the shim
+tests/c/frames_harness.c are compiled with gcc (the kernel's
 warning flags plus -Werror) into a shared library in tmp_path, in double and in float
 (-DMGW_USE_FLOAT), and loaded with cffi in ABI mode. For every message of the DBC:
 
@@ -57,10 +58,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CSRC = os.path.join(ROOT, "csrc")
 TESTS_C = os.path.join(ROOT, "tests", "c")
 FIRMWARE = os.path.join(ROOT, "firmware")
-# the library, then the test shims: layout table, and the digest workout shared with the M4 image
-SOURCES = [os.path.join(CSRC, "mgw_frames.c"), os.path.join(TESTS_C, "frames_harness.c"),
-           os.path.join(TESTS_C, "frames_vectors.c")]
-HEADER = os.path.join(CSRC, "mgw_frames.h")
+# the library: the API, the E2E half and the layout generated from the DBC
+LIB_SOURCES = [os.path.join(CSRC, name) for name in ("mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c")]
+# the test shims: layout table, and the digest workout shared with the M4 image
+HARNESS = os.path.join(TESTS_C, "frames_harness.c")
+VECTORS = os.path.join(TESTS_C, "frames_vectors.c")
+SOURCES = [*LIB_SOURCES, HARNESS, VECTORS]
+HEADERS = [os.path.join(CSRC, "mgw_frames.h"), os.path.join(CSRC, "mgw_e2e.h")]
 
 WARN = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion",
         "-Werror"]
@@ -158,9 +162,11 @@ STRUCTS = ["mgw_tune_request", "mgw_tune_ack", "mgw_raw_sample", "mgw_filtered_s
 
 
 def header_constants() -> dict[str, float]:
-    """The integer and floating ``#define MGW_... value`` lines of mgw_frames.h."""
-    with open(HEADER) as f:
-        text = f.read()
+    """The integer and floating ``#define MGW_... value`` lines of mgw_frames.h and mgw_e2e.h."""
+    text = ""
+    for header in HEADERS:
+        with open(header) as f:
+            text += f.read()
     out: dict[str, Any] = {}
     for name, value in re.findall(r"^#define (MGW_\w+) (-?(?:0x[0-9A-Fa-f]+|\d+))u?\b", text, re.M):
         out[name] = int(value, 0)
@@ -191,9 +197,10 @@ def f32(value: float) -> float:
     return struct.unpack("<f", struct.pack("<f", value))[0]
 
 
-def compile_cmd(compiler: str, out: str, precision: str, extra: list[str]) -> list[str]:
+def compile_cmd(compiler: str, out: str, precision: str, extra: list[str],
+                sources: list[str] = SOURCES) -> list[str]:
     defines = ["-DMGW_USE_FLOAT"] if precision == "float" else []
-    return [compiler, *WARN, *extra, *defines, f"-I{CSRC}", f"-I{TESTS_C}", *SOURCES, "-o", out]
+    return [compiler, *WARN, *extra, *defines, f"-I{CSRC}", f"-I{TESTS_C}", *sources, "-o", out]
 
 
 @pytest.fixture(scope="module", params=["double", "float"])
@@ -1013,20 +1020,21 @@ def test_e2e_timeout_across_the_tick_wrap(c):
 
 
 def compile_all(tmp_path, compiler: str, flags: list[list[str]]):
-    """Compile csrc/mgw_frames.c alone with each flag set, in double and float, in parallel;
-    every build must pass the kernel's warning flags (-Werror)."""
+    """Compile each library file (csrc/mgw_frames.c, mgw_e2e.c and the generated mgw_dbc.c)
+    alone with each flag set, in double and float, two at a time; every build must pass the
+    kernel's warning flags (-Werror). The generated file is held to the same flags."""
     if shutil.which(compiler) is None:
         pytest.skip(f"{compiler} not found on PATH")
-    jobs = []
-    for k, (extra, precision) in enumerate(itertools.product(flags, ("double", "float"))):
-        cmd = compile_cmd(compiler, str(tmp_path / f"frames{k}.o"), precision, [*extra, "-c"])
-        for shim in SOURCES[1:]:  # the library file on its own, without the test shims
-            cmd.remove(shim)
-        jobs.append((cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                           text=True)))
-    for cmd, job in jobs:
-        _, err = job.communicate(timeout=120)
-        assert job.returncode == 0, f"{' '.join(cmd)}\n{err}"
+    cmds = [compile_cmd(compiler, str(tmp_path / f"frames{k}.o"), precision, [*extra, "-c"],
+                        [source])
+            for k, (source, extra, precision) in enumerate(
+                itertools.product(LIB_SOURCES, flags, ("double", "float")))]
+    for pair in range(0, len(cmds), 2):
+        jobs = [(cmd, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                       text=True)) for cmd in cmds[pair:pair + 2]]
+        for cmd, job in jobs:
+            _, err = job.communicate(timeout=120)
+            assert job.returncode == 0, f"{' '.join(cmd)}\n{err}"
 
 
 def test_host_build_is_warning_clean(tmp_path):
@@ -1068,7 +1076,8 @@ def test_cortex_m4_image_matches_the_host(c, tmp_path):
     defines = ["-DMGW_USE_FLOAT"] if c.precision == "float" else []
     cmd = ["arm-none-eabi-gcc", *ARM, *WARN, "-O2", "-fno-math-errno", "-ffp-contract=off",
            *defines, f"-DFRAMES_N={M4_N}u", f"-DFRAMES_SEED={M4_SEED}u", f"-I{CSRC}",
-           f"-I{TESTS_C}", f"-I{FIRMWARE}", SOURCES[0], SOURCES[2],
+           f"-I{TESTS_C}", f"-I{FIRMWARE}", "-ffunction-sections", "-fdata-sections",
+           *LIB_SOURCES, VECTORS,
            os.path.join(TESTS_C, "frames_m4_main.c"), os.path.join(FIRMWARE, "startup.c"),
            os.path.join(FIRMWARE, "semihost.c"), "-nostartfiles", "--specs=nano.specs",
            "--specs=nosys.specs", "-T", os.path.join(FIRMWARE, "mps2_an386.ld"),

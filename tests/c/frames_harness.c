@@ -3,8 +3,9 @@
  * @brief Test shim for tests/test_c_frames.py: the layout of the csrc/mgw_frames.h structures,
  * so that the test can check its cffi declarations against the compiler's.
  *
- * Built together with csrc/mgw_frames.c into a shared library that the test loads with cffi
- * in ABI mode (cffi.FFI().dlopen); everything else the test calls is the public API.
+ * Built together with csrc/mgw_frames.c, mgw_e2e.c and the generated mgw_dbc.c into a shared
+ * library that the test loads with cffi in ABI mode (cffi.FFI().dlopen); everything else the
+ * test calls is the public API.
  */
 #include <stddef.h>
 #include <string.h>
