@@ -10,7 +10,19 @@ This is an implementation of the filter bank independent of ``gateway.kernel`` a
 * *Decimation.* The filter of a mode is evaluated only at its decimated instants, the
   D-th, 2D-th, ... input sample (input index D-1, 2D-1, ...), on the newest 2K+1 inputs
   (zeros before the first one). D = max(1, floor(fs / (samples_per_period f0) + 0.5)) is
-  fixed per mode by its start-up frequency f0.
+  fixed per mode by its start-up frequency f0: the one given at construction, or the one of
+  the gateway's start-up TuneRequest (the gateway derives its D by the same rule from its
+  f0, so both sides need the same ``samples_per_period``).
+* *Start-up configuration.* Built with ``modes=None`` the accelerator has no filter yet: the
+  gateway configures it (docs/protocol.md, "Start-up configuration"). Every TuneRequest with
+  RequestId 0 sets a mode's start-up filter (TuneId 0) at the request's FreqHz and Cycles,
+  read as the exact decimal values of the wire (raw / 10^4 Hz, raw / 10^3 cycles, so that
+  ``--mode 10`` on the gateway builds the same filter as ``Accelerator(fs, [10.0])``), and is
+  answered with a TuneAck whose EffectiveIndex is the mode's first decimated instant D - 1.
+  Streaming begins once modes 0 .. n-1 are configured and the gateway's Heartbeat_GATEWAY
+  has been received after the last of those requests. An accelerator that already has its
+  filters answers a RequestId-0 request that matches a mode's active filter on the wire's
+  grid with APPLIED and changes nothing; any other RequestId-0 request is an ordinary retune.
 * *Retune.* A tune request, taken between two input blocks, starts a new filter at the
   mode's next decimated instant (the TuneAck's EffectiveIndex). For exactly
   N = history_needed(estimator, q_new) instants both filters run: the old one is sent with
@@ -48,11 +60,33 @@ import numpy as np
 
 from gateway.errors import UsageError
 from gateway.protocol import AckStatus, Decoder, Encoder, node_ids
+from gateway.protocol.codec import load_database
 
 SUPPORT_SIGMAS = 3.0  # taps cover +-3 standard deviations of the Morlet envelope
 ESTIMATORS = ("riv", "ls")
 MAX_MODES = 16  # FilteredSample_M00 .. M15
 FD_OUTPUTS_PER_FRAME = 13  # Sample00 .. Sample12 of FilteredSampleFD
+STARTUP_REQUEST_ID = 0  # RequestId of the gateway's start-up TuneRequests (retunes use 1 .. 255)
+
+
+def _wire_steps(signal: str) -> int:
+    """Steps per unit of TuneRequest's scaled ``signal`` (the DBC's factor: 1e-4 -> 10000)."""
+    scale = load_database().get_message_by_name("TuneRequest").get_signal_by_name(signal).scale
+    return round(1.0 / scale)
+
+
+FREQ_STEPS, CYCLES_STEPS = _wire_steps("FreqHz"), _wire_steps("Cycles")
+
+
+def wire_value(value: float, steps: int) -> float:
+    """The decimal value a scaled TuneRequest signal stands for: raw / steps, exactly rounded
+    (cantools decodes raw x factor, which can be one ulp off: 123456 x 1e-4 = 12.345600000000001)."""
+    return round(value * steps) / steps
+
+
+def same_on_wire(a: float, b: float, steps: int) -> bool:
+    """True when ``a`` and ``b`` encode to the same raw value of a signal with ``steps`` per unit."""
+    return round(a * steps) == round(b * steps)
 
 
 # ----------------------------------------------------------------------------- filter design
@@ -182,15 +216,17 @@ class Accelerator:
     """The wavelet filter bank: raw samples in, decimated filter outputs of every mode out.
 
     ``modes`` are the start-up centre frequencies (Hz), which also fix each mode's
-    decimation. ``estimator`` ("riv" or "ls") is the gateway's, and sets how long a new
-    filter runs in parallel with the old one. ``max_taps`` is the tap memory per filter.
+    decimation; None leaves the accelerator unconfigured until :meth:`configure` and
+    :meth:`start` (the gateway's start-up TuneRequests, see the module doc). ``estimator``
+    ("riv" or "ls") is the gateway's, and sets how long a new filter runs in parallel with
+    the old one. ``max_taps`` is the tap memory per filter.
     """
 
-    def __init__(self, fs: float, modes: Sequence[float], cycles: float = 3.0,
+    def __init__(self, fs: float, modes: Optional[Sequence[float]], cycles: float = 3.0,
                  samples_per_period: float = 8.0, estimator: str = "riv", max_taps: int = 4096):
         if not (math.isfinite(fs) and fs > 0):
             raise UsageError(f"sampling rate must be positive and finite, got {fs!r}")
-        if not 1 <= len(modes) <= MAX_MODES:
+        if modes is not None and not 1 <= len(modes) <= MAX_MODES:
             raise UsageError(f"1 to {MAX_MODES} modes are supported, got {len(modes)}")
         if not (math.isfinite(samples_per_period) and samples_per_period > 0):
             raise UsageError(f"samples per period must be positive, got {samples_per_period!r}")
@@ -199,16 +235,54 @@ class Accelerator:
         self.fs = float(fs)
         self.estimator = estimator
         self.max_taps = max_taps
+        self.samples_per_period = float(samples_per_period)
         self.channels: list[ModeChannel] = []
-        for mode, f0 in enumerate(modes):
+        self._staged: dict[int, tuple[float, float]] = {}  # mode -> (f0, cycles) before start()
+        for mode, f0 in enumerate(modes or ()):
             problem = self._design_problem(f0, cycles)
             if problem:
                 raise UsageError(f"mode {mode}: {problem}")
-            self.channels.append(ModeChannel(MorletFilter.design(fs, f0, cycles, 0),
-                                             decimation_factor(fs, f0, samples_per_period)))
+            self.channels.append(self._channel(f0, cycles))
         self._history = np.zeros(max_taps - 1)  # the newest inputs, zeros before the first
         #: Number of input samples pushed so far (= index of the next one).
         self.index = 0
+
+    def _channel(self, f0: float, cycles: float) -> ModeChannel:
+        return ModeChannel(MorletFilter.design(self.fs, f0, cycles, 0),
+                           decimation_factor(self.fs, f0, self.samples_per_period))
+
+    # -- start-up configuration (modes=None)
+    @property
+    def configured(self) -> bool:
+        """True once the accelerator has its modes (given at construction, or :meth:`start`)."""
+        return bool(self.channels)
+
+    def configure(self, mode: int, freq_hz: float, cycles: float) -> int:
+        """Before :meth:`start`: set the start-up filter (TuneId 0) of ``mode``; a mode set
+        again is replaced. Returns the mode's first decimated instant, D - 1 (the TuneAck's
+        EffectiveIndex). Raises :class:`TuneRejected` (REJECTED_OUT_OF_RANGE) for a mode
+        beyond FilteredSample_M15 or an impossible filter."""
+        if self.configured:
+            raise RuntimeError("the accelerator is configured already: retune with tune()")
+        if not 0 <= mode < MAX_MODES:
+            raise TuneRejected(AckStatus.REJECTED_OUT_OF_RANGE, f"no mode {mode} (at most {MAX_MODES})")
+        problem = self._design_problem(freq_hz, cycles)
+        if problem:
+            raise TuneRejected(AckStatus.REJECTED_OUT_OF_RANGE, problem)
+        self._staged[mode] = (freq_hz, cycles)
+        return decimation_factor(self.fs, freq_hz, self.samples_per_period) - 1
+
+    def staged_modes(self) -> int:
+        """n when modes 0 .. n-1 (and no other) are configured, else 0."""
+        n = len(self._staged)
+        return n if set(self._staged) == set(range(n)) else 0
+
+    def start(self) -> None:
+        """Install the configured modes' filters; the accelerator then takes samples."""
+        n = self.staged_modes()
+        if self.configured or n == 0:
+            raise RuntimeError(f"cannot start: configured modes {sorted(self._staged)} are not 0 .. n-1")
+        self.channels = [self._channel(*self._staged[mode]) for mode in range(n)]
 
     def decimation(self, mode: int) -> int:
         """Decimation factor D of ``mode``."""
@@ -250,6 +324,8 @@ class Accelerator:
 
     def push(self, samples) -> list[FilterOutput]:
         """Filter a block of raw samples; the outputs in time order (index, mode, pending)."""
+        if not self.channels:
+            raise RuntimeError("the accelerator has no modes yet: configure() and start() first")
         x = np.asarray(samples, dtype=np.float64).reshape(-1)
         if not np.all(np.isfinite(x)):
             raise ValueError("raw samples must be finite")
@@ -294,6 +370,13 @@ class NodeStats:
     tunes_rejected: int = 0
     raw_gaps: int = 0  # bus input only: missing raw samples, replaced by zeros
     flow_stalls: int = 0  # max_ahead waits that timed out
+    configure_requests: int = 0  # start-up TuneRequests (RequestId 0) taken while unconfigured
+    configured_modes: int = 0  # modes the gateway configured (0: given at construction)
+    tunes_unchanged: int = 0  # RequestId-0 requests that matched the active filter: acknowledged only
+
+
+class ConfigureTimeout(UsageError):
+    """No gateway configured the accelerator within ``configure_timeout``."""
 
 
 class AcceleratorNode:
@@ -310,6 +393,11 @@ class AcceleratorNode:
     one filter each) instead of one FilteredSample frame per output. ``max_ahead`` and
     ``ahead_timeout``: flow control, see the module docstring. Heartbeat_ACCEL goes out
     every fs / ``heartbeat_hz`` input samples, and with EndOfStream=1 at the end.
+
+    An unconfigured ``accelerator`` (``modes=None``) first waits, for up to
+    ``configure_timeout`` s, for the gateway's start-up TuneRequests and its
+    Heartbeat_GATEWAY (module doc), and raises :class:`ConfigureTimeout` if they do not come.
+    Raw samples the DAQ sends meanwhile are kept and filtered once streaming begins.
     """
 
     MAX_FRAMES_PER_SERVICE = 1000  # frames handled per look at the bus, then the node moves on
@@ -317,9 +405,8 @@ class AcceleratorNode:
     def __init__(self, bus: can.BusABC, accelerator: Accelerator,
                  source: Optional[Iterable] = None, realtime: bool = False, fd: bool = False,
                  max_ahead: Optional[int] = None, ahead_timeout: float = 1.0,
-                 heartbeat_hz: float = 10.0, daq_timeout: float = 5.0):
-        if fd and any(c.decimation > 255 for c in accelerator.channels):
-            raise UsageError("FilteredSampleFD holds a decimation factor of at most 255")
+                 heartbeat_hz: float = 10.0, daq_timeout: float = 5.0,
+                 configure_timeout: float = 60.0):
         self.bus = bus
         self.accelerator = accelerator
         self.source = source
@@ -328,29 +415,48 @@ class AcceleratorNode:
         self.max_ahead = max_ahead
         self.ahead_timeout = ahead_timeout
         self.daq_timeout = daq_timeout
+        self.configure_timeout = configure_timeout
         self.heartbeat_period = max(1, round(accelerator.fs / heartbeat_hz))
         self.encoder = Encoder()
         self.decoder = Decoder()
         self.stats = NodeStats()
-        n_modes = len(accelerator.channels)
-        self._sent_instants = [0] * n_modes  # decimated instants sent, per mode
-        self._results_seen = [0] * n_modes  # instants the gateway has published results up to
-        self._result_tags: list[int | None] = [None] * n_modes  # IndexTag of the last ModalResultA
+        self._sent_instants: list[int] = []  # decimated instants sent, per mode
+        self._results_seen: list[int] = []  # instants the gateway has published results up to
+        self._result_tags: list[int | None] = []  # IndexTag of the last ModalResultA
+        self._gateway_heartbeat = False  # Heartbeat_GATEWAY seen since the last start-up request
+        if accelerator.configured:
+            self._begin_streams()
         self._fd_buffers: dict[tuple[int, bool], list[FilterOutput]] = {}
         self._raw: list[float] = []  # bus input received but not yet filtered
         self._next_raw = 0  # index of the next raw sample expected from the DAQ
         self._last_raw_time = 0.0  # when the last raw frame came (monotonic clock)
         self._daq_done = False
         self._next_heartbeat = self.heartbeat_period
-        self._daq_node = node_ids()["DAQ"]
+        ids = node_ids()
+        self._daq_node, self._gateway_node = ids["DAQ"], ids["GATEWAY"]
         self._stop = threading.Event()
+
+    def _begin_streams(self) -> None:
+        """Per-mode output state, once the accelerator has its modes."""
+        channels = self.accelerator.channels
+        if self.fd and any(c.decimation > 255 for c in channels):
+            raise UsageError("FilteredSampleFD holds a decimation factor of at most 255")
+        n_modes = len(channels)
+        self._sent_instants = [0] * n_modes
+        self._results_seen = [0] * n_modes
+        self._result_tags = [None] * n_modes
 
     def stop(self) -> None:
         """Ask :meth:`run` (in another thread) to end the stream early."""
         self._stop.set()
 
     def run(self) -> NodeStats:
-        """Filter the whole source, serving tune requests; ends with EndOfStream."""
+        """Filter the whole source, serving tune requests; ends with EndOfStream.
+
+        An unconfigured accelerator is configured by the gateway first (:meth:`await_configuration`).
+        """
+        if not self.accelerator.configured and not self.await_configuration():
+            return self.stats  # stopped while waiting
         for block in self._blocks():
             self._process(block)
             self._service_bus(0.0)
@@ -359,6 +465,36 @@ class AcceleratorNode:
         self.bus.send(self.encoder.status("ACCEL", self.encoder.frames_sent,
                                        self.decoder.error_count(), end_of_stream=True))
         return self.stats
+
+    def await_configuration(self) -> bool:
+        """Serve the bus until the gateway has configured modes 0 .. n-1 and its
+        Heartbeat_GATEWAY has come after the last start-up request; then install the filters.
+        False if stopped meanwhile; raises :class:`ConfigureTimeout` after ``configure_timeout`` s."""
+        accel = self.accelerator
+        deadline = time.monotonic() + self.configure_timeout
+        while not (self._gateway_heartbeat and accel.staged_modes()):
+            if self._stop.is_set():
+                return False
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ConfigureTimeout(self._configure_timeout_message())
+            self._service_bus(min(left, 0.05))
+        accel.start()
+        self.stats.configured_modes = len(accel.channels)
+        self._begin_streams()
+        return True
+
+    def _configure_timeout_message(self) -> str:
+        staged = sorted(self.accelerator._staged)
+        waited = f"no gateway configured the accelerator within {self.configure_timeout:g} s"
+        if not staged:
+            return (f"{waited}: no start-up TuneRequest came (run the gateway, `modal-gateway run "
+                    f"--mode F0 ...`, on the same bus, or give emulate --mode F0)")
+        modes = ", ".join(map(str, staged))
+        if not self.accelerator.staged_modes():
+            return f"{waited}: modes {modes} were configured, which are not 0 .. n-1"
+        return (f"{waited}: modes {modes} were configured, but no Heartbeat_GATEWAY came after "
+                f"the last request to start the stream")
 
     # -- input
     def _blocks(self) -> Iterator[np.ndarray]:
@@ -421,6 +557,9 @@ class AcceleratorNode:
         if not frame.ok:
             return
         if frame.name == "TuneRequest":
+            if not self.accelerator.configured:
+                self._on_configure_request(frame.signals)
+                return
             if self._raw:  # the raw samples received before the request come first
                 self._process(self._take_raw())
             self._on_tune_request(frame.signals)
@@ -428,11 +567,48 @@ class AcceleratorNode:
             self._on_raw(frame.samples)
         elif frame.name == "Heartbeat" and frame.signals["Node"] == self._daq_node:
             self._daq_done = self._daq_done or bool(frame.signals["EndOfStream"])
+        elif frame.name == "Heartbeat" and frame.signals["Node"] == self._gateway_node:
+            self._gateway_heartbeat = True
         elif frame.name == "ModalResultA" and frame.mode < len(self._results_seen):
             self._on_result(frame.mode, int(frame.signals["IndexTag"]), frame.lost)
 
+    def _on_configure_request(self, signals) -> None:
+        """A TuneRequest before streaming: RequestId 0 configures a mode; any other is refused
+        (REJECTED_BUSY: the accelerator is not streaming yet)."""
+        mode, request_id = int(signals["Mode"]), int(signals["RequestId"])
+        effective = 0
+        if request_id != STARTUP_REQUEST_ID:
+            status = AckStatus.REJECTED_BUSY
+            self.stats.tunes_rejected += 1
+        else:
+            freq = wire_value(float(signals["FreqHz"]), FREQ_STEPS)
+            cycles = wire_value(float(signals["Cycles"]), CYCLES_STEPS)
+            try:
+                effective = self.accelerator.configure(mode, freq, cycles)
+                status = AckStatus.APPLIED
+                self.stats.configure_requests += 1
+                self._gateway_heartbeat = False  # the stream starts after a heartbeat after this
+            except TuneRejected as exc:
+                status = exc.status
+                self.stats.tunes_rejected += 1
+        self.bus.send(self.encoder.tune_ack(mode, request_id, effective, status))
+
+    def _unchanged(self, mode: int, signals) -> bool:
+        """A start-up request (RequestId 0) that asks for ``mode``'s active filter, on the wire's grid."""
+        if int(signals["RequestId"]) != STARTUP_REQUEST_ID or not 0 <= mode < len(self.accelerator.channels):
+            return False
+        channel = self.accelerator.channels[mode]
+        active = channel.active
+        return (channel.pending is None
+                and same_on_wire(active.freq_hz, float(signals["FreqHz"]), FREQ_STEPS)
+                and same_on_wire(active.cycles, float(signals["Cycles"]), CYCLES_STEPS))
+
     def _on_tune_request(self, signals) -> None:
         mode, request_id = int(signals["Mode"]), int(signals["RequestId"])
+        if self._unchanged(mode, signals):  # a gateway's start-up request for what is running
+            self.stats.tunes_unchanged += 1
+            self.bus.send(self.encoder.tune_ack(mode, request_id, self.accelerator.next_instant(mode)))
+            return
         try:
             effective = self.accelerator.tune(mode, float(signals["FreqHz"]),
                                               float(signals["Cycles"]), request_id)

@@ -232,9 +232,13 @@ def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
     d = configs[0].decimation
     start_sample = int(FAULT_START * fs) // d * d
     first, last = _frame_window(fs / d, FAULT_START, FAULT_END)
+    # The gateway's start-up handshake puts frames before the stream: a TuneAck per mode in,
+    # a TuneRequest per mode and Heartbeat_GATEWAY out. The windows move by as many, so that
+    # the faults hit the same stream frames as without it.
+    startup = {id(cell.rx): len(configs), id(cell.tx): len(configs) + 1}
     for cfg in (cell.rx, cell.tx):
         if cfg.active_from == 0 and cfg.active_until is None:
-            cfg.active_from, cfg.active_until = first, last
+            cfg.active_from, cfg.active_until = first + startup[id(cfg)], last + startup[id(cfg)]
     channel = f"faults-{id(cell)}-{time.monotonic_ns()}"
     bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -243,7 +247,9 @@ def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
     out: dict = {}
     thread = threading.Thread(target=_accelerator_thread, daemon=True,
                               args=(bus_accel, fs, configs, sim.signal, cell, start_sample, stop, out))
-    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1.0)
+    # configure_retry: the accelerator answers at once; a resend (a loaded machine) would
+    # move the windows by a frame
+    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1.0, configure_retry=1.0)
     error = ""
     started = time.monotonic()
     thread.start()

@@ -16,8 +16,15 @@ from .accelerator import Accelerator, AcceleratorNode, signal_blocks
 
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
              listener=None, fd: bool = False, max_ahead: int = 0, publish_every: int = 1,
-             max_seconds: float | None = None, pin: bool = True):
+             max_seconds: float | None = None, pin: bool = True, configured_by_gateway: bool = False,
+             configure_timeout: float = 10.0):
     """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
+
+    The gateway starts with its start-up handshake (docs/protocol.md). By default the
+    accelerator is built with the gateway's f0s, so it streams at once and the handshake
+    changes nothing (the results are ``track``'s); ``configured_by_gateway`` builds it without
+    modes, so that it waits (up to ``configure_timeout`` s) for the gateway's start-up
+    TuneRequests, and its filters are then at the f0s on the request's 1e-4 Hz grid.
 
     ``listener``, if given, is called with every frame the gateway receives (for tests that
     replay the traffic). ``fd``: the accelerator sends FilteredSampleFD frames. The
@@ -28,12 +35,13 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
     the GIL; see gateway/affinity.py).
     """
     bus_accel, bus_gateway = open_bus(spec), open_bus(spec)
-    accel = Accelerator(fs, [c.f0 for c in configs], cycles=configs[0].cycles,
-                        samples_per_period=configs[0].samples_per_period,
+    accel = Accelerator(fs, None if configured_by_gateway else [c.f0 for c in configs],
+                        cycles=configs[0].cycles, samples_per_period=configs[0].samples_per_period,
                         estimator=configs[0].estimator)
     block = min(c.decimation for c in configs)
     accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
-                                 max_ahead=max_ahead, ahead_timeout=2.0, fd=fd)
+                                 max_ahead=max_ahead, ahead_timeout=2.0, fd=fd,
+                                 configure_timeout=configure_timeout)
     failure: list[BaseException] = []
 
     def accel_thread():

@@ -38,6 +38,22 @@ Faults on the bus (see tests/test_faults.py), per mode, on the active filter's s
 
 On clean input (indices advancing by D, no pause) none of this changes a result bit.
 
+Start-up configuration (docs/protocol.md, "Start-up configuration"). ``run`` first sends,
+for every mode, a TuneRequest with RequestId 0 (retunes use 1 .. 255), the mode's f0 rounded
+to the request's 1e-4 Hz step as a retune rounds it, and its cycles; the kernel keeps its
+exact f0, so an accelerator already running that filter changes nothing and the results are
+those of ``track``. The handshake completes inside the receive loop, so frames that arrive
+meanwhile (an accelerator that streams on its own configuration) are served as usual: a
+request without its TuneAck is sent again after ``configure_retry`` s (the interval doubling
+up to 2 s) until ``configure_timeout`` s have passed. Once every mode is acknowledged the node
+sends Heartbeat_GATEWAY, which starts an accelerator that waits for its configuration, and
+repeats it every 0.2 s until the first filtered sample. An accelerator that rejects a mode,
+or stays silent for ``configure_timeout`` s, raises :class:`ConfigureError`; one that streams
+without ever acknowledging (a source that does not implement the handshake) is tracked as it
+streams, and counted in ``stats.configure_unanswered``. ``configure=False`` skips it all
+(a node fed by frames that no accelerator sends, as in ``bench-gateway``). None of this is
+on the common path: the retries run on the loop's 0.2 s checks.
+
 Common path. A classic FilteredSample frame of the active filter with the next alive
 counter and the next instant, while no retune is acknowledged or due for a retry and nothing
 is owed to the mode (stash, carried flags, a stale mark), is handled by one C call,
@@ -72,6 +88,10 @@ from .results import ROW_DTYPE
 
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
 TUNE_FREQ_STEP = 1e-4
+#: RequestId of the start-up TuneRequests; the retune path uses 1 .. 255.
+STARTUP_REQUEST_ID = 0
+_MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a start-up request
+_HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample has come
 
 _VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
 _RETUNING_BIT = STATUS_BITS["retuning"]
@@ -129,6 +149,10 @@ class GatewayStats:
     reconnects: int = 0
     end_of_stream: bool = False
     stopped: bool = False  # run() ended on a stop request (SIGINT/SIGTERM), not the end of stream
+    configured: bool = False  # every mode's start-up TuneRequest was acknowledged
+    configure_requests: int = 0  # start-up TuneRequests sent (first sends and resends)
+    configure_retries: int = 0  # of which resends
+    configure_unanswered: int = 0  # modes never acknowledged by an accelerator that streamed anyway
     e2e: dict = field(default_factory=dict)
     frame_errors: dict = field(default_factory=dict)
 
@@ -141,6 +165,25 @@ class BusLost(RuntimeError):
     """The bus failed and could not be opened again."""
 
 
+class ConfigureError(BusSilent):
+    """The accelerator did not take the start-up configuration: no TuneAck (and no frame)
+    within ``configure_timeout``, a rejected mode, or no stream after the acknowledgements.
+    A BusSilent, so that callers that handle a silent bus handle it too."""
+
+
+@dataclass
+class _Startup:
+    """The start-up handshake in progress (see the module doc)."""
+
+    deadline: float
+    next_send: float
+    interval: float
+    acked: set = field(default_factory=set)
+    sends: int = 1  # times each unacknowledged request has been sent
+    heartbeat_sent: bool = False
+    streaming: bool = False  # a filtered sample has come
+
+
 class GatewayNode:
     """Runs the kernel's per-sample part for every mode on the frames of an accelerator."""
 
@@ -148,7 +191,9 @@ class GatewayNode:
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
                  reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1,
-                 keep_rows: bool = True, error_frames: str | None = "socketcan"):
+                 keep_rows: bool = True, error_frames: str | None = "socketcan",
+                 configure: bool = True, configure_timeout: float | None = None,
+                 configure_retry: float = 0.2):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its estimators and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
@@ -184,6 +229,13 @@ class GatewayNode:
         self.idle_timeout = idle_timeout
         self.max_bridge = max_bridge
         self.stale_after = stale_after
+        self.configure_at_start = configure
+        self.configure_timeout = idle_timeout if configure_timeout is None else configure_timeout
+        if not (configure_retry > 0 and self.configure_timeout > 0):
+            raise ValueError(f"configure_retry and configure_timeout must be positive, got "
+                             f"{configure_retry!r}, {configure_timeout!r}")
+        self.configure_retry = configure_retry
+        self._startup: _Startup | None = None
         self.links = [ModeLink(ModeEstimator(c), mode=m) for m, c in enumerate(configs)]
         self.encoder = Encoder()
         self.decoder = Decoder()
@@ -294,6 +346,8 @@ class GatewayNode:
 
     def _serve(self, max_seconds: float | None, progress, stop) -> None:
         start = last = shown = checked = time.monotonic()
+        if self.configure_at_start and not self.stats.configured and self._startup is None:
+            self.configure(start)
         while not self.stats.end_of_stream:
             if stop is not None and stop():
                 self.stats.stopped = True
@@ -313,6 +367,8 @@ class GatewayNode:
             if msg is None:
                 now = time.monotonic()
                 self.check_stale(now)
+                if self._startup is not None:
+                    self._configure_tick(now)
                 if now - last > self.idle_timeout:
                     raise BusSilent(f"no frame for {self.idle_timeout:g} s")
                 continue
@@ -320,7 +376,88 @@ class GatewayNode:
             self.handle(msg)
             if last - checked > 0.2:
                 self.check_stale(last)
+                if self._startup is not None:
+                    self._configure_tick(last)
                 checked = last
+
+    # ------------------------------------------------------------------ start-up configuration
+    def configure(self, now: float | None = None) -> None:
+        """Start the start-up handshake: every mode's TuneRequest with RequestId 0 (module doc).
+
+        :meth:`run` calls it (``configure=True``) and completes it as frames arrive; called
+        by hand, it only sends the requests, and ``run(...)`` then waits for the answers.
+        """
+        now = time.monotonic() if now is None else now
+        self._startup = _Startup(deadline=now + self.configure_timeout,
+                                 next_send=now + self.configure_retry, interval=self.configure_retry)
+        for mode in range(len(self.links)):
+            self._send_startup_request(mode)
+
+    def _send_startup_request(self, mode: int) -> None:
+        cfg = self.configs[mode]
+        fw = round(cfg.f0 / TUNE_FREQ_STEP) * TUNE_FREQ_STEP  # as _request rounds a retune
+        self.stats.configure_requests += 1
+        self._send(self.encoder.tune_request(mode, fw, cfg.cycles, STARTUP_REQUEST_ID))
+
+    def _send_gateway_heartbeat(self) -> None:
+        self._send(self.encoder.status("GATEWAY", self.encoder.frames_sent, self.decoder.error_count()))
+
+    def _configure_tick(self, now: float) -> None:
+        """The handshake's timers (on the loop's 0.2 s checks): resends, heartbeat, the bound."""
+        s = self._startup
+        if not s.heartbeat_sent:
+            missing = [m for m in range(len(self.links)) if m not in s.acked]
+            if now >= s.deadline:
+                if s.streaming:  # streams on its own configuration, never answers: track it as is
+                    self.stats.configure_unanswered = len(missing)
+                    self._startup = None
+                    return
+                raise ConfigureError(
+                    f"the accelerator did not acknowledge the start-up TuneRequest of mode"
+                    f"{'s' if len(missing) > 1 else ''} {', '.join(map(str, missing))} within "
+                    f"{self.configure_timeout:g} s ({s.sends} sends each) and sent no filtered sample")
+            if now >= s.next_send:
+                for mode in missing:
+                    self.stats.configure_retries += 1
+                    self._send_startup_request(mode)
+                s.sends += 1
+                s.interval = min(2.0 * s.interval, _MAX_CONFIGURE_INTERVAL)
+                s.next_send = now + s.interval
+            return
+        if now >= s.deadline:
+            raise ConfigureError(f"the accelerator acknowledged every mode's start-up TuneRequest "
+                                 f"but sent no filtered sample within {self.configure_timeout:g} s")
+        if now >= s.next_send:  # the heartbeat may have been lost
+            self._send_gateway_heartbeat()
+            s.next_send = now + _HEARTBEAT_REPEAT
+
+    def _on_startup_ack(self, signals) -> None:
+        s = self._startup
+        mode = signals["Mode"]
+        if s.heartbeat_sent or mode in s.acked:
+            return
+        status = signals.get("AckStatus")
+        if status == AckStatus.REJECTED_BUSY:
+            return  # in a transition: the next resend asks again
+        if status != AckStatus.APPLIED:
+            cfg = self.configs[mode]
+            name = getattr(status, "name", str(status))
+            raise ConfigureError(f"the accelerator rejected the start-up configuration of mode {mode} "
+                                 f"({cfg.f0:g} Hz, {cfg.cycles:g} cycles): {name} (it has fewer modes, "
+                                 f"or cannot build that filter)")
+        s.acked.add(mode)
+        if len(s.acked) == len(self.links):
+            self._send_gateway_heartbeat()  # configuration complete: the accelerator may stream
+            s.heartbeat_sent = True
+            s.next_send = time.monotonic() + _HEARTBEAT_REPEAT
+            s.deadline = time.monotonic() + self.configure_timeout
+            self._configured()
+
+    def _configured(self) -> None:
+        s = self._startup
+        if s.heartbeat_sent and s.streaming:
+            self.stats.configured = True
+            self._startup = None
 
     def handle(self, msg: can.Message) -> None:
         """Decode one frame and act on it."""
@@ -351,6 +488,9 @@ class GatewayNode:
             mode = frame.mode
             if mode is None or mode >= len(self.links):
                 return
+            if self._startup is not None:
+                self._startup.streaming = True
+                self._configured()
             self._cool(mode)  # an FD frame of the mode (another ID)
             pending = bool(frame.signals.get("Pending", 0))
             for index, value in frame.samples:
@@ -358,6 +498,10 @@ class GatewayNode:
             self._heat(mode)
         elif frame.name == "TuneAck":
             mode = frame.signals.get("Mode")
+            if frame.signals.get("RequestId") == STARTUP_REQUEST_ID:  # no retune uses it
+                if self._startup is not None and mode is not None and mode < len(self.links):
+                    self._on_startup_ack(frame.signals)
+                return
             if mode is not None and mode < len(self.links):
                 self._cool(mode)
                 self._on_ack(frame.signals)

@@ -40,6 +40,7 @@ def _run(results, name):
 def test_fault_cell(results, name):
     r = _run(results, name)
     assert not r.error, r.error
+    assert r.stats.configured  # the start-up handshake, before the faults
     assert not r.nan
     rows = r.rows
     assert len(rows) > 0

@@ -152,6 +152,21 @@ def test_slcan_two_processes(tmp_path):
     assert " Hz " in lines[-1] and "±" in lines[-1] and lines[-1].count("m0 ") == 1
 
 
+@pytest.mark.slcan
+def test_slcan_accelerator_configured_by_the_gateway(tmp_path):
+    """emulate --input without --mode waits for the gateway's start-up configuration."""
+    sim, _, _ = scenario("rig-ramp", 30.0)
+    signal = tmp_path / "x.npy"
+    np.save(signal, sim.signal)
+    out = tmp_path / "configured.csv"
+    stdout = _run_pair(
+        ["--serve-slcan", "--input", str(signal), "--fs", str(sim.fs), "--max-ahead", "0"],
+        ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--fs", str(sim.fs), "--out", str(out)])
+    configs = [TrackerConfig(fs=sim.fs, f0=10.0, memory=6.0)]
+    assert_loop_matches_offline(read_results(str(out)), offline_rows(sim.signal, sim.fs, configs))
+    assert "lost 0" in stdout and "wrong_crc 0" in stdout and "errors 0" in stdout
+
+
 def _can_unshare() -> str | None:
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         return "needs unshare and ip (util-linux, iproute2)"

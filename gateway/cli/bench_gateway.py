@@ -156,8 +156,9 @@ class PathResult:
 def _node(bus, configs, publish, publish_every=1, sink=None):
     from ..node import GatewayNode
 
+    # Prebuilt frames, no accelerator to configure: no start-up handshake.
     return GatewayNode(bus, configs, publish=publish, idle_timeout=5.0, publish_every=publish_every,
-                       sink=sink)
+                       sink=sink, configure=False)
 
 
 def run_direct(frames, end, configs, publish: bool, publish_every: int = 1, csv: bool = False) -> PathResult:

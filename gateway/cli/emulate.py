@@ -1,10 +1,18 @@
 """``modal-gateway emulate``: the FPGA wavelet accelerator as a CAN node.
 
 Raw samples come from a simulated structure (``--scenario``), a file (``--input`` with
-``--fs``), or RawSample frames of a DAQ on the bus (``--from-bus``). The node filters them at
-the commanded centre frequencies, serves tune requests and ends with an end-of-stream
-heartbeat. ``--serve-slcan`` puts it behind an emulated SLCAN adapter on a pseudo-terminal
-(printed as ``PORT <path>``) for a gateway in another process: ``run --bus slcan:<path>``.
+``--fs``), or RawSample frames of a DAQ on the bus (``--from-bus``). The node filters them,
+serves tune requests and ends with an end-of-stream heartbeat.
+
+Which modes it filters: with ``--mode`` (or a scenario's modes) the accelerator is
+stand-alone and streams at once; a gateway's start-up TuneRequests are then answered without
+a change when they ask for the filter already running (otherwise they are ordinary retunes).
+Without ``--mode``, ``--input`` and ``--from-bus`` wait, up to ``--configure-timeout``
+seconds, for the gateway (``modal-gateway run --mode F0 ...``) to configure every mode with
+its start-up TuneRequests and its heartbeat, as a real accelerator is configured
+(docs/protocol.md, "Start-up configuration"). ``--serve-slcan`` puts the node behind an
+emulated SLCAN adapter on a pseudo-terminal (printed as ``PORT <path>``) for a gateway in
+another process: ``run --bus slcan:<path>``.
 """
 
 from __future__ import annotations
@@ -13,7 +21,9 @@ import sys
 
 from firmware_sim import scenarios
 
+from ..config import SPP_MAX, SPP_MIN
 from ..errors import UsageError
+from . import _checks
 
 
 def register(sub) -> None:
@@ -28,12 +38,20 @@ def register(sub) -> None:
     src.add_argument("--from-bus", action="store_true", help="filter the DAQ's RawSample frames")
     p.add_argument("--fs", type=float, help="sampling rate of --input / --from-bus, Hz")
     p.add_argument("--mode", type=float, action="append", metavar="F0",
-                   help="start-up centre frequency of a mode (default: the scenario's modes)")
+                   help="start-up centre frequency of a mode, for a stand-alone accelerator that "
+                        "streams at once (default: the scenario's modes; with --input / --from-bus, "
+                        "none: the gateway configures the modes at start-up)")
     p.add_argument("--cycles", type=float, default=None,
-                   help="wavelet cycles (default: the scenario's, else 3)")
-    p.add_argument("--samples-per-period", type=float, default=8.0)
+                   help="wavelet cycles of the --mode / scenario filters (default: the scenario's, "
+                        "else 3); a gateway-configured accelerator takes the gateway's")
+    p.add_argument("--samples-per-period", type=float, default=8.0, metavar="N",
+                   help="sets each mode's decimation from its start-up frequency, as the gateway "
+                        "does: give both the same value (default 8, the gateway's default)")
     p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
                    help="the gateway's estimator (sets how long old and new filters run together)")
+    p.add_argument("--configure-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="without --mode: how long to wait for the gateway's start-up configuration "
+                        "(default 60 s)")
     p.add_argument("--duration", type=float, help="scenario length, s")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--realtime", action="store_true", help="pace the input at fs")
@@ -47,15 +65,16 @@ def register(sub) -> None:
 
 
 def _signal(args):
+    """(signal or None for --from-bus, fs, start-up f0s or None: configured by the gateway)."""
     if args.scenario:
         sc, sim, f0s = scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
         if args.cycles is None:
             args.cycles = sc.cycles
-        return sim.signal, sim.fs, f0s
+        return sim.signal, sim.fs, args.mode or f0s
     if not args.fs or args.fs <= 0:
         raise UsageError("--input and --from-bus need --fs HZ")
-    if not args.mode:
-        raise UsageError("--input and --from-bus need at least one --mode F0")
+    if not args.mode and args.cycles is not None:
+        raise UsageError("--cycles needs --mode: without it the gateway's start-up requests set the filters")
     if args.from_bus:
         return None, args.fs, args.mode
     from ..signal_io import read_signal
@@ -70,19 +89,35 @@ def run(args) -> int:
 
     from ..bus import open_bus
 
+    _checks.positive(args.configure_timeout, "--configure-timeout")
+    _checks.positive(args.open_timeout, "--open-timeout")
+    _checks.positive(args.fs, "--fs")
+    _checks.positive(args.cycles, "--cycles")
+    _checks.positive(args.duration, "--duration")
+    _checks.at_least(args.max_ahead, "--max-ahead", 0)
+    for f0 in args.mode or ():
+        _checks.positive(f0, "--mode")
+        if args.fs is not None and not f0 < args.fs / 2:
+            raise UsageError(f"--mode {f0:g} Hz is not below the Nyquist frequency {args.fs / 2:g} Hz")
+    if not SPP_MIN <= args.samples_per_period <= SPP_MAX:
+        raise UsageError(f"--samples-per-period must be in [{SPP_MIN:g}, {SPP_MAX:g}], "
+                         f"got {_checks.plain(args.samples_per_period)}")
     signal, fs, f0s = _signal(args)
     if args.cycles is None:
         args.cycles = 3.0
-    if args.mode:
-        f0s = args.mode
     accel = Accelerator(fs, f0s, cycles=args.cycles, samples_per_period=args.samples_per_period,
                         estimator=args.estimator)
-    block = min(accel.decimation(k) for k in range(len(f0s)))
-    source = None if signal is None else signal_blocks(signal, block)
+
+    def blocks():
+        # Served between blocks of the shortest decimation: read once the modes are known
+        # (after the gateway's configuration, when it configures them).
+        yield from signal_blocks(signal, min(c.decimation for c in accel.channels))
+
+    source = None if signal is None else blocks()
 
     def node(bus):
         return AcceleratorNode(bus, accel, source, realtime=args.realtime, fd=args.fd,
-                               max_ahead=args.max_ahead)
+                               max_ahead=args.max_ahead, configure_timeout=args.configure_timeout)
 
     if args.serve_slcan:
         from firmware_sim.slcan_device import SlcanDevice
@@ -103,6 +138,9 @@ def run(args) -> int:
             stats = node(bus).run()
         finally:
             bus.shutdown()
-    print(f"accelerator: {stats.samples} samples, {stats.outputs} filtered outputs, "
+    n = stats.configured_modes
+    configured = (f"{n} mode{'' if n == 1 else 's'} configured by the gateway, "
+                  if stats.configured_modes else "")
+    print(f"accelerator: {configured}{stats.samples} samples, {stats.outputs} filtered outputs, "
           f"{stats.tunes_applied} tunes applied, {stats.tunes_rejected} rejected", file=sys.stderr)
     return 0
