@@ -147,6 +147,123 @@ int mgw_link_filtered(mgw_mode *m, mgw_e2e_checker *chk, const uint8_t *data, si
 """
 
 
+#: One mode's whole gateway logic (csrc/mgw_channel.c), in the double build only.
+CHANNEL_CDEF = """
+#define MGW_CHANNEL_OK ...
+#define MGW_CHANNEL_IGNORED ...
+#define MGW_CHANNEL_ERR_NULL ...
+#define MGW_CHANNEL_ERR_CONFIG ...
+#define MGW_CHANNEL_ERR_BUFFER ...
+#define MGW_CHANNEL_MAX_BRIDGE ...
+#define MGW_ST_STALE ...
+#define MGW_ST_BRIDGED ...
+#define MGW_ST_RESYNC ...
+#define MGW_ST_NONFINITE ...
+#define MGW_ST_NODE_INVALID_MASK ...
+#define MGW_FILTERED_SAMPLE_FD_SLOTS ...
+typedef struct {
+    uint32_t first_index;
+    float samples[13];
+    uint8_t mode;
+    uint8_t count;
+    uint8_t tune_id;
+    uint8_t pending;
+    uint8_t index_step;
+} mgw_filtered_sample_fd;
+typedef struct {
+    uint32_t effective_index;
+    uint8_t mode;
+    uint8_t request_id;
+    uint8_t ack_status;
+} mgw_tune_ack;
+typedef struct {
+    mgw_mode_config mode_cfg;
+    uint8_t mode;
+    uint8_t publish;
+    uint8_t max_retries;
+    uint32_t publish_every;
+    uint32_t ack_timeout;
+    uint32_t max_bridge;
+    uint32_t stale_after;
+    uint32_t timeout_classic;
+    uint32_t timeout_fd;
+    uint32_t timeout_ack;
+    uint8_t *request_ids;
+} mgw_channel_config;
+typedef struct {
+    int64_t index;
+    int64_t time_index;
+    mgw_estimate est;
+} mgw_channel_row;
+typedef struct {
+    uint16_t can_id;
+    uint8_t len;
+    uint8_t data[8];
+} mgw_channel_frame;
+typedef struct {
+    uint64_t frames;
+    uint64_t rejected_frames;
+    uint64_t estimates;
+    uint64_t published;
+    uint32_t retunes;
+    uint32_t tune_requests;
+    uint32_t tune_retries;
+    uint32_t tunes_abandoned;
+    uint32_t transitions_lost;
+    uint32_t samples_bridged;
+    uint32_t gaps;
+    uint32_t late_samples;
+    uint32_t resyncs;
+    uint32_t stale_events;
+    uint32_t nonfinite;
+    uint32_t frames_sent;
+    uint32_t pack_failures;
+} mgw_channel_stats;
+typedef struct {
+    mgw_channel_row *rows;
+    mgw_channel_frame *frames;
+    uint32_t rows_cap;
+    uint32_t frames_cap;
+    uint32_t n_rows;
+    uint32_t n_frames;
+} mgw_channel_out;
+typedef struct {
+    mgw_channel_config cfg;
+    mgw_mode est;
+    mgw_e2e_checker chk;
+    mgw_e2e_checker chk_crc;
+    mgw_e2e_checker chk_fd;
+    mgw_e2e_checker chk_ack;
+    mgw_channel_out out;
+    mgw_channel_stats stats;
+    mgw_estimate latest;
+    uint8_t stale;
+    uint8_t have_latest;
+    uint8_t have_rx;
+    ...;
+} mgw_channel;
+uint32_t mgw_channel_rows_per_call(uint32_t max_bridge);
+uint32_t mgw_channel_frames_per_call(uint32_t max_bridge);
+void mgw_channel_config_default(mgw_channel_config *cfg, const mgw_mode_config *mode_cfg, uint8_t mode);
+int mgw_channel_init(mgw_channel *ch, const mgw_channel_config *cfg, mgw_channel_row *rows,
+                     uint32_t rows_cap, mgw_channel_frame *frames, uint32_t frames_cap);
+int mgw_channel_filtered(mgw_channel *ch, const uint8_t *data, size_t len, uint32_t now);
+int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, uint8_t counter,
+                            int unpack_status, uint32_t now);
+int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
+                    uint32_t now);
+int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
+int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark);
+int mgw_channel_bus_failed(mgw_channel *ch);
+int mgw_channel_finish(mgw_channel *ch);
+void mgw_channel_poll(mgw_channel *ch, uint32_t now);
+void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total);
+int mgw_unpack_filtered_sample_fd(const uint8_t in[64], uint8_t len, mgw_filtered_sample_fd *msg,
+                                  uint8_t *counter);
+int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uint8_t *counter);
+"""
+
+
 def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
                  frames: FFI | None = None) -> FFI:
     """The kernel in ``real``; with ``frames`` (the frames module's FFI) also mgw_link."""
@@ -158,8 +275,11 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi.cdef(CDEF.replace("REAL", real))
     if frames is not None:
         ffi.cdef(LINK_CDEF)
-        sources += [*FRAMES_SOURCES, "mgw_link.c"]
-        header += '#include "mgw_link.h"\n'
+        ffi.cdef(CHANNEL_CDEF)
+        sources += [*FRAMES_SOURCES, "mgw_link.c", "mgw_channel.c"]
+        header += ('#include "mgw_link.h"\n#include "mgw_channel.h"\n'
+                   "static uint32_t mgw_channel_rows_per_call(uint32_t b) { return MGW_CHANNEL_ROWS_PER_CALL(b); }\n"
+                   "static uint32_t mgw_channel_frames_per_call(uint32_t b) { return MGW_CHANNEL_FRAMES_PER_CALL(b); }\n")
     ffi.set_source(
         module,
         header,

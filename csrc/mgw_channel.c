@@ -1,0 +1,569 @@
+/**
+ * @file mgw_channel.c
+ * @brief One mode's gateway logic (see mgw_channel.h): E2E, unwrapping, bridging, resync, the
+ *        retune handshake, stale marks, publishing.
+ */
+#include "mgw_channel.h"
+
+#include <math.h>
+#include <string.h>
+
+#define CLASSIC_INDEX_BITS 16u /* FilteredSample.SampleIndex */
+#define FD_INDEX_BITS 32u      /* FilteredSampleFD.FirstIndex */
+#define TUNE_FREQ_STEP 1e-4    /* TuneRequest.FreqHz resolution (the DBC's factor) */
+
+/* ----------------------------------------------------------------------------- helpers */
+
+/** The value congruent to raw modulo 2^bits nearest to previous (within -2^(bits-1) .. +). */
+static int64_t unwrap(uint32_t raw, int64_t previous, int have_previous, unsigned bits)
+{
+    uint64_t modulus = (uint64_t)1u << bits;
+    uint64_t delta;
+    if (!have_previous) {
+        return (int64_t)raw;
+    }
+    delta = ((uint64_t)raw - (uint64_t)previous) & (modulus - 1u);
+    if (delta >= (modulus >> 1)) {
+        return (int64_t)((uint64_t)previous + delta - modulus);
+    }
+    return (int64_t)((uint64_t)previous + delta);
+}
+
+static int e2e_new_data(int e2e)
+{
+    return e2e == MGW_E2E_OK || e2e == MGW_E2E_OK_SOME_LOST;
+}
+
+static mgw_channel_row *next_row(mgw_channel *ch)
+{
+    /* The capacity is checked at init against the most one call can make. */
+    return &ch->out.rows[ch->out.n_rows++];
+}
+
+static void send_frame(mgw_channel *ch, uint16_t can_id, const uint8_t data[8])
+{
+    mgw_channel_frame *f = &ch->out.frames[ch->out.n_frames++];
+    f->can_id = can_id;
+    f->len = 8u;
+    memcpy(f->data, data, 8u);
+    ch->stats.frames_sent++;
+}
+
+static uint8_t next_counter(uint8_t c)
+{
+    return (uint8_t)((c + 1u) % MGW_P11_COUNTER_MODULUS);
+}
+
+static void clear_request(mgw_channel *ch)
+{
+    ch->request_id = 0u;
+    ch->have_ack = 0u;
+    ch->retries = 0u;
+}
+
+static void send_tune_request(mgw_channel *ch)
+{
+    mgw_tune_request tr;
+    uint8_t data[8];
+    tr.freq_hz = ch->request_freq;
+    tr.cycles = ch->cfg.mode_cfg.cycles;
+    tr.mode = ch->cfg.mode;
+    tr.request_id = ch->request_id;
+    if (mgw_pack_tune_request(&tr, ch->counter_tune, data) < 0) {
+        ch->stats.pack_failures++; /* a centre frequency the frame cannot carry */
+        return;
+    }
+    ch->counter_tune = next_counter(ch->counter_tune);
+    send_frame(ch, (uint16_t)MGW_ID_TUNE_REQUEST, data);
+}
+
+static void publish(mgw_channel *ch, int64_t index, const mgw_estimate *e)
+{
+    mgw_modal_result r;
+    uint8_t fa[8], fb[8];
+    r.freq_hz = e->freq_hz;
+    r.freq_sigma = e->freq_sigma_hz;
+    r.damping = e->damping;
+    r.damping_sigma = e->damping_sigma;
+    r.mode = ch->cfg.mode;
+    r.index_tag = (uint8_t)((uint64_t)index & 0xFFu);
+    r.status = (uint8_t)(((e->status & MGW_ST_NODE_INVALID_MASK) != 0u ? 0u : MGW_RESULT_VALID) |
+                         ((e->status & MGW_ST_RETUNING) != 0u ? MGW_RESULT_RETUNING : 0u));
+    if (mgw_pack_modal_result(&r, ch->counter_a, ch->counter_b, fa, fb) < 0) {
+        ch->stats.pack_failures++; /* not reached: the estimate is finite, the mode valid */
+        return;
+    }
+    ch->counter_a = next_counter(ch->counter_a);
+    ch->counter_b = next_counter(ch->counter_b);
+    send_frame(ch, (uint16_t)MGW_ID_MODAL_RESULT_A, fa);
+    send_frame(ch, (uint16_t)MGW_ID_MODAL_RESULT_B, fb);
+    ch->stats.published++;
+}
+
+/** The row of one estimate, its count, and its ModalResult frames when due. */
+static void emit(mgw_channel *ch, int64_t index, mgw_estimate e)
+{
+    mgw_channel_row *row;
+    int due;
+    if (!(isfinite(e.freq_hz) && isfinite(e.damping) && isfinite(e.freq_sigma_hz) &&
+          isfinite(e.damping_sigma) && isfinite(e.wavelet_freq_hz))) {
+        ch->stats.nonfinite++;
+        e.freq_hz = isfinite(e.freq_hz) ? e.freq_hz : MGW_C(0.0);
+        e.damping = isfinite(e.damping) ? e.damping : MGW_C(0.0);
+        e.freq_sigma_hz = isfinite(e.freq_sigma_hz) ? e.freq_sigma_hz : MGW_C(0.0);
+        e.damping_sigma = isfinite(e.damping_sigma) ? e.damping_sigma : MGW_C(0.0);
+        e.wavelet_freq_hz = isfinite(e.wavelet_freq_hz) ? e.wavelet_freq_hz : MGW_C(0.0);
+        e.status |= MGW_ST_NONFINITE;
+    }
+    due = ch->cfg.publish && ch->estimates % ch->cfg.publish_every == 0u;
+    ch->estimates++;
+    row = next_row(ch);
+    row->index = index;
+    row->time_index = index + ch->offset;
+    row->est = e;
+    ch->latest = e;
+    ch->latest_time_index = row->time_index;
+    ch->have_latest = 1u;
+    ch->stats.estimates++;
+    if (due) {
+        publish(ch, index, &e);
+    }
+}
+
+static void request_retune(mgw_channel *ch, int64_t index)
+{
+    mgw_real wanted = ch->est.fw_pending;
+    mgw_real fw = (mgw_real)(rint((double)wanted / TUNE_FREQ_STEP) * TUNE_FREQ_STEP);
+    uint8_t *ids = ch->cfg.request_ids;
+    if (mgw_mode_retarget(&ch->est, fw) != MGW_OK) {
+        fw = wanted;
+    }
+    ch->request_id = *ids;
+    *ids = (uint8_t)(*ids % 255u + 1u);
+    ch->request_freq = fw;
+    ch->request_index = index;
+    ch->retries = 0u;
+    ch->have_ack = 0u;
+    ch->stats.tune_requests++;
+    send_tune_request(ch);
+}
+
+static void retry_request(mgw_channel *ch, int64_t index)
+{
+    if (ch->retries >= ch->cfg.max_retries) {
+        mgw_mode_cancel_retune(&ch->est);
+        clear_request(ch);
+        ch->stats.tunes_abandoned++;
+        return;
+    }
+    ch->retries++;
+    ch->request_index = index;
+    ch->stats.tune_retries++;
+    send_tune_request(ch);
+}
+
+/** What follows an estimator update: carried flags, the retune handshake, the result. */
+static void after_update(mgw_channel *ch, int64_t index, int action, mgw_estimate e)
+{
+    if (ch->carry != 0u) {
+        e.status |= ch->carry;
+        ch->carry = 0u;
+    }
+    /* The tune request goes out before this instant's result: an accelerator that paces
+       itself on results then applies it at its very next instant, as the offline tracker. */
+    if (action == MGW_ACT_START) {
+        request_retune(ch, index);
+    } else if (action == MGW_ACT_SWAP) {
+        ch->stats.retunes++;
+        clear_request(ch);
+    } else if (ch->request_id != 0u && !ch->have_ack) {
+        if (index - ch->request_index > (int64_t)ch->cfg.ack_timeout * (int64_t)ch->est.decim) {
+            retry_request(ch, index);
+        }
+    }
+    emit(ch, index, e);
+}
+
+static void update(mgw_channel *ch, int64_t index, mgw_real y, int has_pending, mgw_real y_pending)
+{
+    mgw_estimate e;
+    int action = mgw_mode_update(&ch->est, y, y_pending, has_pending, &e);
+    ch->last_index = index;
+    ch->have_last = 1u;
+    ch->hist_y2 = ch->have_hist ? ch->hist_y1 : MGW_C(0.0);
+    ch->hist_y1 = y;
+    ch->have_hist = 1u;
+    after_update(ch, index, action, e);
+}
+
+/** Outputs of the pending filter still needed before the swap (0 when none is pending). */
+static uint32_t pending_needed(const mgw_channel *ch)
+{
+    uint32_t need;
+    if (!ch->est.pending) {
+        return 0u;
+    }
+    need = ch->est.cfg.estimator == MGW_EST_LS ? 2u : ch->est.q_pending + 3u;
+    return need > ch->est.pcount ? need - ch->est.pcount : 0u;
+}
+
+/** AR(2) coefficients of the last estimate at the decimated rate (the bridging model). */
+static void bridge_model(const mgw_channel *ch, mgw_real *a1, mgw_real *a2)
+{
+    mgw_real f = ch->have_latest ? ch->latest.freq_hz : (mgw_real)NAN;
+    mgw_real z = ch->have_latest ? ch->latest.damping : (mgw_real)NAN;
+    mgw_real td = (mgw_real)ch->est.decim / ch->cfg.mode_cfg.fs;
+    mgw_real w, rad;
+    if (!(isfinite(f) && f > MGW_C(0.0) && f < MGW_C(0.5) / td && isfinite(z) && z >= MGW_C(0.0) &&
+          z < MGW_C(1.0))) {
+        f = ch->est.fw;
+        z = MGW_C(0.02);
+    }
+    w = MGW_C(2.0) * MGW_PI * f;
+    rad = MGW_EXP(-z * w * td);
+    *a1 = MGW_C(2.0) * rad * MGW_COS(w * MGW_SQRT(MGW_C(1.0) - z * z) * td);
+    *a2 = -rad * rad;
+}
+
+/** Bridge the gap before @p index with predicted outputs, or resynchronise. */
+static void bridge(mgw_channel *ch, int64_t index)
+{
+    int64_t d = (int64_t)ch->est.decim;
+    int64_t step = index - ch->last_index;
+    int64_t missing, k;
+    mgw_real a1, a2;
+    if (step > 0 && step % d == 0 && step / d - 1 <= (int64_t)ch->cfg.max_bridge && ch->have_hist) {
+        missing = step / d - 1;
+        if (ch->request_id != 0u && ch->have_ack) {
+            mgw_mode_cancel_retune(&ch->est); /* no pending outputs for the missing instants */
+            clear_request(ch);
+            ch->stats.transitions_lost++;
+        }
+        ch->stats.gaps++;
+        bridge_model(ch, &a1, &a2);
+        for (k = 0; k < missing; k++) {
+            ch->carry |= MGW_ST_BRIDGED;
+            ch->stats.samples_bridged++;
+            update(ch, ch->last_index + d, a1 * ch->hist_y1 + a2 * ch->hist_y2, 0, MGW_C(0.0));
+        }
+        return;
+    }
+    /* A jump no gap explains: start the mode afresh on the new stream. */
+    ch->stats.resyncs++;
+    if (step < 0) {
+        ch->offset += ch->last_index + d - index;
+    }
+    (void)mgw_mode_init(&ch->est, &ch->cfg.mode_cfg); /* accepted at mgw_channel_init */
+    clear_request(ch);
+    ch->have_stash = 0u;
+    ch->have_early = 0u;
+    ch->have_hist = 0u;
+    ch->have_last = 0u;
+    ch->carry |= MGW_ST_RESYNC;
+}
+
+/** One received filtered output (active or pending filter) at unwrapped @p index. */
+static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pending, uint32_t now)
+{
+    int64_t d = (int64_t)ch->est.decim;
+    int64_t newest;
+    int have_newest;
+    ch->last_rx = now;
+    ch->have_rx = 1u;
+    ch->stale = 0u;
+    if (pending) {
+        if (ch->have_stash && ch->stash_index == index) {
+            ch->have_stash = 0u;
+            update(ch, index, ch->stash_y, 1, value);
+        } else { /* FD frames batch each filter separately: the active output may follow */
+            ch->early_index = index;
+            ch->early_y = value;
+            ch->have_early = 1u;
+        }
+        return;
+    }
+    have_newest = ch->have_stash || ch->have_last;
+    newest = ch->have_stash ? ch->stash_index : ch->last_index;
+    if (have_newest && newest - (int64_t)ch->cfg.max_bridge * d <= index && index <= newest) {
+        ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
+        return;
+    }
+    if (ch->have_early && ch->early_index < index) {
+        ch->have_early = 0u; /* a pending output whose active partner is gone: it can never pair */
+    }
+    if (ch->have_stash) {
+        /* The pending partner of the stashed instant never came: abandon the transition. */
+        ch->have_stash = 0u;
+        mgw_mode_cancel_retune(&ch->est);
+        clear_request(ch);
+        ch->stats.transitions_lost++;
+        update(ch, ch->stash_index, ch->stash_y, 0, MGW_C(0.0));
+    }
+    if (ch->have_last && index != ch->last_index + d) {
+        bridge(ch, index);
+    }
+    if (pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index) {
+        if (ch->have_early && ch->early_index == index) {
+            ch->have_early = 0u;
+            update(ch, index, value, 1, ch->early_y);
+            return;
+        }
+        ch->stash_index = index;
+        ch->stash_y = value;
+        ch->have_stash = 1u;
+        return;
+    }
+    update(ch, index, value, 0, MGW_C(0.0));
+}
+
+static void begin_call(mgw_channel *ch)
+{
+    ch->out.n_rows = 0u;
+    ch->out.n_frames = 0u;
+}
+
+static int rejected(mgw_channel *ch)
+{
+    ch->stats.rejected_frames++;
+    return MGW_CHANNEL_IGNORED;
+}
+
+/* ----------------------------------------------------------------------------- API */
+
+void mgw_channel_config_default(mgw_channel_config *cfg, const mgw_mode_config *mode_cfg, uint8_t mode)
+{
+    mgw_frame_info info;
+    if (cfg == NULL || mode_cfg == NULL) {
+        return;
+    }
+    memset(cfg, 0, sizeof *cfg);
+    cfg->mode_cfg = *mode_cfg;
+    cfg->mode = mode;
+    cfg->publish = 1u;
+    cfg->max_retries = 3u;
+    cfg->publish_every = 1u;
+    cfg->ack_timeout = 25u;
+    cfg->max_bridge = 64u;
+    cfg->stale_after = 1000000u; /* 1 s in microseconds */
+    /* E2E supervision at 5 cycle times of the DBC, in microseconds (as the Python Decoder) */
+    if (mgw_frame_info_get(MGW_MSG_FILTERED_SAMPLE, mode, &info) == MGW_FRAME_OK) {
+        cfg->timeout_classic = 5000u * info.cycle_ms;
+    }
+    if (mgw_frame_info_get(MGW_MSG_FILTERED_SAMPLE_FD, 0u, &info) == MGW_FRAME_OK) {
+        cfg->timeout_fd = 5000u * info.cycle_ms;
+    }
+    if (mgw_frame_info_get(MGW_MSG_TUNE_ACK, 0u, &info) == MGW_FRAME_OK) {
+        cfg->timeout_ack = 5000u * info.cycle_ms;
+    }
+    cfg->request_ids = NULL;
+}
+
+int mgw_channel_init(mgw_channel *ch, const mgw_channel_config *cfg, mgw_channel_row *rows,
+                     uint32_t rows_cap, mgw_channel_frame *frames, uint32_t frames_cap)
+{
+    if (ch == NULL || cfg == NULL || rows == NULL || frames == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    if (cfg->mode >= MGW_NUM_MODES || cfg->publish_every == 0u || cfg->max_bridge > MGW_CHANNEL_MAX_BRIDGE) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    if (rows_cap < MGW_CHANNEL_ROWS_PER_CALL(cfg->max_bridge) ||
+        frames_cap < MGW_CHANNEL_FRAMES_PER_CALL(cfg->max_bridge)) {
+        return MGW_CHANNEL_ERR_BUFFER;
+    }
+    memset(ch, 0, sizeof *ch);
+    ch->cfg = *cfg;
+    if (mgw_mode_init(&ch->est, &cfg->mode_cfg) != MGW_OK) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    if (mgw_e2e_init_msg(&ch->chk, MGW_MSG_FILTERED_SAMPLE, cfg->mode, cfg->timeout_classic) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&ch->chk_crc, MGW_MSG_FILTERED_SAMPLE, cfg->mode, 0u) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&ch->chk_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, cfg->timeout_fd) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&ch->chk_ack, MGW_MSG_TUNE_ACK, 0u, cfg->timeout_ack) != MGW_FRAME_OK) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    ch->own_request_ids = 1u;
+    if (ch->cfg.request_ids == NULL) {
+        ch->cfg.request_ids = &ch->own_request_ids;
+    }
+    if (*ch->cfg.request_ids == 0u) {
+        *ch->cfg.request_ids = 1u;
+    }
+    ch->out.rows = rows;
+    ch->out.frames = frames;
+    ch->out.rows_cap = rows_cap;
+    ch->out.frames_cap = frames_cap;
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_filtered(mgw_channel *ch, const uint8_t *data, size_t len, uint32_t now)
+{
+    mgw_filtered_sample fs;
+    uint8_t counter = 0u;
+    int st, e2e;
+    int64_t index;
+    if (ch == NULL || data == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->stats.frames++;
+    st = len == MGW_CLASSIC_LEN ? mgw_unpack_filtered_sample(data, (uint8_t)len, ch->cfg.mode, &fs, &counter)
+                                : MGW_FRAME_WRONG_LENGTH;
+    if (st == MGW_FRAME_WRONG_LENGTH) {
+        return rejected(ch);
+    }
+    if (st == MGW_FRAME_WRONG_CRC) {
+        (void)mgw_e2e_record_wrong_crc(&ch->chk_crc);
+        return rejected(ch);
+    }
+    e2e = mgw_e2e_check_counter(&ch->chk, counter, now, NULL);
+    if (st != MGW_FRAME_OK) {
+        return rejected(ch);
+    }
+    index = unwrap(fs.sample_index, ch->unwrap_prev, ch->have_unwrap, CLASSIC_INDEX_BITS);
+    ch->unwrap_prev = index;
+    ch->have_unwrap = 1u;
+    if (!e2e_new_data(e2e)) {
+        return rejected(ch);
+    }
+    on_filtered(ch, index, (mgw_real)fs.value, fs.pending != 0u, now);
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, uint8_t counter,
+                            int unpack_status, uint32_t now)
+{
+    int e2e;
+    int64_t first;
+    uint8_t k;
+    if (ch == NULL || fd == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->stats.frames++;
+    e2e = mgw_e2e_check_counter(&ch->chk_fd, counter, now, NULL);
+    if (unpack_status != MGW_FRAME_OK || fd->count > MGW_FILTERED_SAMPLE_FD_SLOTS) {
+        return rejected(ch);
+    }
+    first = unwrap(fd->first_index, ch->unwrap_fd_prev, ch->have_unwrap_fd, FD_INDEX_BITS);
+    ch->unwrap_fd_prev = first;
+    ch->have_unwrap_fd = 1u;
+    if (!e2e_new_data(e2e)) {
+        return rejected(ch);
+    }
+    for (k = 0u; k < fd->count; k++) {
+        on_filtered(ch, first + (int64_t)k * (int64_t)fd->index_step, (mgw_real)fd->samples[k],
+                    fd->pending != 0u, now);
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
+                    uint32_t now)
+{
+    int e2e;
+    if (ch == NULL || ack == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->stats.frames++;
+    e2e = mgw_e2e_check_counter(&ch->chk_ack, counter, now, NULL);
+    if (unpack_status != MGW_FRAME_OK || !e2e_new_data(e2e)) {
+        return rejected(ch);
+    }
+    if (ch->request_id == 0u || ack->request_id != ch->request_id || ch->have_ack) {
+        return MGW_CHANNEL_OK; /* not the answer to the retune in flight */
+    }
+    if (ack->ack_status != MGW_ACK_APPLIED) {
+        mgw_mode_cancel_retune(&ch->est);
+        clear_request(ch);
+        ch->stats.tunes_abandoned++;
+        return MGW_CHANNEL_OK;
+    }
+    ch->ack_index = (int64_t)ack->effective_index;
+    ch->have_ack = 1u;
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now)
+{
+    if (ch == NULL || ch->stale || !ch->have_rx) {
+        return 0;
+    }
+    return (uint32_t)(now - ch->last_rx) > ch->cfg.stale_after;
+}
+
+int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark)
+{
+    if (ch == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->stale = 1u;
+    ch->stats.stale_events++;
+    if (ch->have_latest) {
+        ch->latest.status |= MGW_ST_STALE;
+        if (publish_mark && ch->cfg.publish) {
+            publish(ch, ch->have_last ? ch->last_index : 0, &ch->latest);
+        }
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_bus_failed(mgw_channel *ch)
+{
+    if (ch == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->carry |= MGW_ST_STALE;
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_finish(mgw_channel *ch)
+{
+    if (ch == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    if (ch->have_stash) {
+        ch->have_stash = 0u;
+        mgw_mode_cancel_retune(&ch->est);
+        update(ch, ch->stash_index, ch->stash_y, 0, MGW_C(0.0));
+    }
+    return MGW_CHANNEL_OK;
+}
+
+void mgw_channel_poll(mgw_channel *ch, uint32_t now)
+{
+    if (ch == NULL) {
+        return;
+    }
+    (void)mgw_e2e_poll(&ch->chk, now);
+    (void)mgw_e2e_poll(&ch->chk_crc, now);
+    (void)mgw_e2e_poll(&ch->chk_fd, now);
+    (void)mgw_e2e_poll(&ch->chk_ack, now);
+}
+
+static void add_counters(mgw_e2e_counters *t, const mgw_e2e_counters *c)
+{
+    t->ok += c->ok;
+    t->repeated += c->repeated;
+    t->ok_some_lost += c->ok_some_lost;
+    t->wrong_sequence += c->wrong_sequence;
+    t->wrong_crc += c->wrong_crc;
+    t->no_new_data += c->no_new_data;
+    t->lost += c->lost;
+}
+
+void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total)
+{
+    if (ch == NULL || total == NULL) {
+        return;
+    }
+    memset(total, 0, sizeof *total);
+    add_counters(total, &ch->chk.counters);
+    add_counters(total, &ch->chk_crc.counters);
+    add_counters(total, &ch->chk_fd.counters);
+    add_counters(total, &ch->chk_ack.counters);
+}

@@ -1,0 +1,213 @@
+/**
+ * @file mgw_channel.h
+ * @brief The gateway's whole logic for one mode: frames in, frames and estimate rows out.
+ *
+ * What the paper's soft processor runs next to the FPGA filter for one tracked mode. The
+ * channel owns everything about the mode: the E2E checkers of its streams (FilteredSample_Mxx,
+ * the mode's FilteredSampleFD and TuneAck frames), index unwrapping, the bridging of short
+ * gaps with the last model's prediction, resynchronisation after a jump, the retune handshake
+ * (TuneRequest, acknowledge, retries, abandon), the old and new filters' paired outputs
+ * during a transition, stale marking, publish_every, the mapping of the estimate's status to
+ * ModalResult flags, and its counters. Time comes in as an argument (ticks of the caller's
+ * clock, microseconds in the Python runner); no clock, heap or stdio.
+ *
+ * Lifecycle (CMSIS style: the caller owns the state and the output buffers):
+ *
+ *     mgw_channel ch; mgw_channel_config cfg;
+ *     mgw_channel_config_default(&cfg, &mode_cfg, mode);
+ *     mgw_channel_init(&ch, &cfg, rows, n_rows, frames, n_frames);   // buffers: see below
+ *     per received frame of the mode (the dispatcher routes by ID, see mgw_channel_route):
+ *         mgw_channel_filtered(&ch, data, len, now)       FilteredSample_Mxx (classic)
+ *         mgw_channel_filtered_fd(&ch, &fd, counter, now) FilteredSampleFD of this mode
+ *         mgw_channel_ack(&ch, &ack, counter, now)        TuneAck of this mode
+ *     about every 0.2 s:  mgw_channel_stale_due(&ch, now) -> mgw_channel_mark_stale(&ch, 1)
+ *     controller bus-off: mgw_channel_mark_stale(&ch, 0) (if it has had samples)
+ *     bus failed, reopened: mgw_channel_bus_failed(&ch)
+ *     end of stream:      mgw_channel_finish(&ch)
+ *     after each call:    ch.out.n_rows rows (estimates, in order) to store;
+ *                         ch.out.n_frames frames (TuneRequest, ModalResultA/B) to send.
+ *
+ * Output capacity: one call makes at most MGW_CHANNEL_ROWS_PER_CALL(max_bridge) rows and
+ * MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) frames; mgw_channel_init refuses smaller buffers.
+ *
+ * C99, no heap, no stdio, no global state.
+ */
+#ifndef MGW_CHANNEL_H
+#define MGW_CHANNEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "mgw_config.h"
+#include "mgw_frames.h"
+#include "mgw_mode.h"
+
+/** @name Status bits the channel sets (beyond the kernel's MGW_ST_*) */
+/**@{*/
+#define MGW_ST_STALE 0x0400u     /**< no fresh filtered sample for stale_after ticks */
+#define MGW_ST_BRIDGED 0x0800u   /**< this instant's sample was lost: predicted, not measured */
+#define MGW_ST_RESYNC 0x1000u    /**< the stream jumped: the estimator started afresh */
+#define MGW_ST_NONFINITE 0x2000u /**< a non-finite estimate field was replaced by 0 */
+/** An estimate with any of these bits is published without MGW_RESULT_VALID. */
+#define MGW_ST_NODE_INVALID_MASK (MGW_ST_INVALID_MASK | MGW_ST_STALE | MGW_ST_BRIDGED | MGW_ST_NONFINITE)
+/**@}*/
+
+/** Largest max_bridge (lost instants predicted) a channel accepts. */
+#define MGW_CHANNEL_MAX_BRIDGE 1024u
+/** Rows one call can make: every sample of an FD frame may bridge a gap, plus a stash. */
+#define MGW_CHANNEL_ROWS_PER_CALL(max_bridge) \
+    ((uint32_t)MGW_FILTERED_SAMPLE_FD_SLOTS * ((uint32_t)(max_bridge) + 2u) + 1u)
+/** Frames one call can make: a TuneRequest and ModalResult A and B per row, and a stale mark. */
+#define MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) (3u * MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + 2u)
+
+/** @name Return codes */
+/**@{*/
+#define MGW_CHANNEL_OK 0
+#define MGW_CHANNEL_IGNORED 1        /**< the frame was not new intact data (counted, not used) */
+#define MGW_CHANNEL_ERR_NULL -1
+#define MGW_CHANNEL_ERR_CONFIG -2    /**< a setting out of range (see mgw_channel_init) */
+#define MGW_CHANNEL_ERR_BUFFER -3    /**< an output buffer smaller than one call can fill */
+/**@}*/
+
+/** Settings of one channel (fixed at init). */
+typedef struct {
+    mgw_mode_config mode_cfg;   /**< the estimator's configuration */
+    uint8_t mode;               /**< 0..15: CAN IDs and the Mode signal */
+    uint8_t publish;            /**< nonzero: send ModalResult frames */
+    uint8_t max_retries;        /**< TuneRequest resends before a retune is abandoned */
+    uint32_t publish_every;     /**< >= 1: publish estimates number 0, N, 2N, ... */
+    uint32_t ack_timeout;       /**< decimated instants without TuneAck before a resend */
+    uint32_t max_bridge;        /**< longest gap (lost instants) bridged; longer: resync */
+    uint32_t stale_after;       /**< ticks without a filtered sample before the stale mark */
+    uint32_t timeout_classic;   /**< E2E NO_NEW_DATA supervision of FilteredSample_Mxx, ticks (0: none) */
+    uint32_t timeout_fd;        /**< ... of the mode's FilteredSampleFD stream */
+    uint32_t timeout_ack;       /**< ... of its TuneAck stream */
+    uint8_t *request_ids;       /**< shared RequestId counter (1..255) of the gateway's channels;
+                                     NULL: the channel counts its own */
+} mgw_channel_config;
+
+/** One estimate for the results (caller-owned buffer). */
+typedef struct {
+    int64_t index;      /**< unwrapped sample index of the instant (IndexTag: its low 8 bits) */
+    int64_t time_index; /**< index + the stream's offset: the row's time is time_index / fs */
+    mgw_estimate est;   /**< estimate; status carries the MGW_ST_* channel bits */
+} mgw_channel_row;
+
+/** One classic frame to send. */
+typedef struct {
+    uint16_t can_id;
+    uint8_t len;
+    uint8_t data[8];
+} mgw_channel_frame;
+
+/** Counters of one channel (read them; the channel writes them). */
+typedef struct {
+    uint64_t frames;           /**< frames of this mode handed to the channel */
+    uint64_t rejected_frames;  /**< of which not new intact data (E2E, CRC, value, length) */
+    uint64_t estimates;
+    uint64_t published;        /**< estimates sent as ModalResult A and B */
+    uint32_t retunes;
+    uint32_t tune_requests;
+    uint32_t tune_retries;
+    uint32_t tunes_abandoned;
+    uint32_t transitions_lost;
+    uint32_t samples_bridged;  /**< lost instants predicted */
+    uint32_t gaps;             /**< gaps bridged */
+    uint32_t late_samples;     /**< repeated or out-of-order instants dropped */
+    uint32_t resyncs;
+    uint32_t stale_events;
+    uint32_t nonfinite;
+    uint32_t frames_sent;
+    uint32_t pack_failures;    /**< frames that could not be packed (not expected) */
+} mgw_channel_stats;
+
+/** What one call produced (points into the caller's buffers). */
+typedef struct {
+    mgw_channel_row *rows;
+    mgw_channel_frame *frames;
+    uint32_t rows_cap, frames_cap;
+    uint32_t n_rows, n_frames;
+} mgw_channel_out;
+
+/** State of one channel (caller-owned; fields read-only for the caller). */
+typedef struct {
+    mgw_channel_config cfg;
+    mgw_mode est;
+    mgw_e2e_checker chk;        /**< FilteredSample_Mxx */
+    mgw_e2e_checker chk_crc;    /**< FilteredSample_Mxx frames with a wrong CRC */
+    mgw_e2e_checker chk_fd;     /**< FilteredSampleFD of this mode */
+    mgw_e2e_checker chk_ack;    /**< TuneAck of this mode */
+    mgw_channel_out out;
+    mgw_channel_stats stats;
+    mgw_estimate latest;        /**< the last estimate stored (stale mark, bridging model) */
+    int64_t latest_time_index;
+    int64_t unwrap_prev, unwrap_fd_prev;
+    int64_t last_index, offset;
+    int64_t stash_index, early_index;
+    int64_t request_index, ack_index;
+    uint64_t estimates;         /**< for publish_every */
+    mgw_real hist_y1, hist_y2;  /**< the last two active outputs fed, newest first */
+    mgw_real stash_y, early_y;
+    mgw_real request_freq;
+    uint32_t last_rx;           /**< tick of the last filtered sample */
+    uint32_t carry;             /**< channel status bits for the next estimate */
+    uint8_t own_request_ids;
+    uint8_t request_id;         /**< of the retune in flight; 0: none */
+    uint8_t retries;
+    uint8_t counter_a, counter_b, counter_tune;
+    uint8_t have_unwrap, have_unwrap_fd, have_last, have_hist, have_stash, have_early;
+    uint8_t have_ack, have_rx, have_latest, stale;
+} mgw_channel;
+
+/**
+ * @brief Default settings for mode @p mode with estimator configuration @p mode_cfg: publish
+ *        every estimate, ack_timeout 25 instants, 3 retries, max_bridge 64, stale after 1 s
+ *        and E2E supervision at 5 cycle times of the DBC, in microsecond ticks.
+ */
+void mgw_channel_config_default(mgw_channel_config *cfg, const mgw_mode_config *mode_cfg, uint8_t mode);
+
+/**
+ * @brief Check the settings and start a channel.
+ * @param ch state (caller-owned)
+ * @param cfg settings (copied)
+ * @param rows, rows_cap, frames, frames_cap output buffers (kept by the channel)
+ * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (mode > 15, publish_every 0, max_bridge above
+ *         MGW_CHANNEL_MAX_BRIDGE, or mgw_mode_init refused mode_cfg), MGW_CHANNEL_ERR_BUFFER,
+ *         MGW_CHANNEL_ERR_NULL
+ */
+int mgw_channel_init(mgw_channel *ch, const mgw_channel_config *cfg, mgw_channel_row *rows,
+                     uint32_t rows_cap, mgw_channel_frame *frames, uint32_t frames_cap);
+
+/** @brief A received FilteredSample_Mxx frame of this mode (@p len data bytes). */
+int mgw_channel_filtered(mgw_channel *ch, const uint8_t *data, size_t len, uint32_t now);
+
+/** @brief A FilteredSampleFD frame of this mode, unpacked with a right CRC (MGW_FRAME_OK or
+ *         MGW_FRAME_BAD_VALUE from mgw_unpack_filtered_sample_fd: @p unpack_status). */
+int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, uint8_t counter,
+                            int unpack_status, uint32_t now);
+
+/** @brief A TuneAck frame of this mode, unpacked with a right CRC (@p unpack_status as above). */
+int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
+                    uint32_t now);
+
+/** @brief 1 if the mode has had samples, none for more than stale_after ticks, and is not
+ *         marked stale yet. */
+int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
+
+/** @brief Flag the last estimate stale until fresh data (and republish it so flagged if
+ *         @p publish and the channel publishes); counts a stale event. */
+int mgw_channel_mark_stale(mgw_channel *ch, int publish);
+
+/** @brief The bus failed and was reopened: the next estimate carries MGW_ST_STALE. */
+int mgw_channel_bus_failed(mgw_channel *ch);
+
+/** @brief End of stream: an active output still waiting for its pending partner is fed alone. */
+int mgw_channel_finish(mgw_channel *ch);
+
+/** @brief Poll the channel's E2E checkers for NO_NEW_DATA at @p now. */
+void mgw_channel_poll(mgw_channel *ch, uint32_t now);
+
+/** @brief The channel's E2E counters added up (all its streams). */
+void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total);
+
+#endif /* MGW_CHANNEL_H */

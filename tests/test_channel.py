@@ -1,0 +1,237 @@
+"""The C channel (csrc/mgw_channel.c) against the Python gateway node, frame for frame.
+
+gateway.node.GatewayNode is an independent implementation of the same per-mode logic (the
+Python general path, written first); the same received traffic goes into both, and they must
+give the same rows bit for bit, the same frames sent (bytes and order), the same E2E totals
+and the same counters. The traffic: what the gateway received in the fault-matrix loops
+(clean, losses, bursts with resync, duplicates, reordering, bit flips, tx loss, accelerator
+restart), a loop with retunes and their acknowledges, tune requests nobody answers (retries,
+abandoned retunes), FD frames, stale marks, a bus-off, a lost pending output.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+
+import can
+import numpy as np
+import pytest
+
+from firmware_sim import fault_matrix as fm
+from gateway.config import TrackerConfig
+from gateway.node import GatewayNode
+from gateway.protocol import Encoder
+
+kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
+from gateway.channel import ChannelNode  # noqa: E402
+
+CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
+
+
+class RecordingBus(can.BusABC):
+    """Keeps every frame sent; delivers none."""
+
+    def __init__(self):
+        super().__init__(channel="recording")
+        self.sent: list[can.Message] = []
+
+    def send(self, msg, timeout=None):
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
+         "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames")
+
+
+def replay_both(frames, configs, publish_every=1, stale_every=0, events=None):
+    """The same frames into a GatewayNode (oracle) and a ChannelNode; ``stale_every``: every
+    mode stale (as after a second of silence) before every stale_every-th frame; ``events``:
+    {frame number: callable(node) for both}."""
+    py_bus, c_bus = RecordingBus(), RecordingBus()
+    py = GatewayNode(py_bus, configs, idle_timeout=3.0, stale_after=1.0, publish_every=publish_every,
+                     configure=False)
+    ch = ChannelNode(c_bus, configs, publish_every=publish_every, stale_after=1.0)
+    for k, m in enumerate(frames):
+        if stale_every and k % stale_every == stale_every - 1:
+            later = max(link.last_rx or 0.0 for link in py.links) + 2.0
+            py.check_stale(later)
+            ch.check_stale(ch.clock() + 2.0)
+        if events and k in events:
+            events[k](py)
+            events[k](ch)
+        py.handle(m)
+        ch.handle(m)
+    py.sync()
+    py_bus.shutdown()
+    c_bus.shutdown()
+    return py, py_bus.sent, ch, c_bus.sent
+
+
+def assert_same(py, sent_py, ch, sent_ch):
+    rows_py, rows_c = py.rows(), ch.rows()
+    assert len(rows_py) == len(rows_c) > 0
+    for col in rows_py.dtype.names:  # bit for bit
+        np.testing.assert_array_equal(rows_c[col], rows_py[col], err_msg=col)
+    assert [(m.arbitration_id, bytes(m.data)) for m in sent_ch] == \
+           [(m.arbitration_id, bytes(m.data)) for m in sent_py]
+    assert ch.e2e() == vars(py.decoder.totals())
+    stats = ch.stats()
+    for name in STATS:
+        assert stats[name] == getattr(py.stats, name), name
+    assert ch.end_of_stream == py.stats.end_of_stream
+
+
+CELLS = ["clean", "loss 20 %", "burst 50 (x3)", "burst 100 (resync)", "duplicates 5 %", "reorder w=3 5 %",
+         "bit flip 2-4 bits 2 %", "masquerade 2 %", "error frames 2 %", "tx loss 20 %", "accelerator restart"]
+
+
+@pytest.fixture(scope="module")
+def fault_traffic():
+    _, configs = fm.simulate(0)
+    got = {}
+    for name in CELLS:
+        cell = next(c for c in fm.cells() if c.name == name)
+        live = fm.run_cell(cell)
+        assert not live.error, live.error
+        got[name] = live.received
+    return configs, got
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("name", CELLS)
+def test_channel_equals_python_node_on_the_fault_matrix(name, fault_traffic):
+    configs, traffic = fault_traffic
+    assert_same(*replay_both(traffic[name], configs))
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("name", ["clean", "loss 20 %", "accelerator restart"])
+def test_channel_equals_python_node_with_thinned_results_and_stale_marks(name, fault_traffic):
+    configs, traffic = fault_traffic
+    py, sent_py, ch, sent_ch = replay_both(traffic[name], configs, publish_every=3, stale_every=500)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.stale_events > 0
+
+
+def _retune_traffic(seconds=60.0, drop_pending=0, fd=False):
+    """What a gateway receives from the accelerator emulator tracking a stiffness ramp, with
+    its tune requests answered (recorded once from a Python node, then replayed)."""
+    from firmware_sim.accelerator import Accelerator, TuneRejected
+    from firmware_sim.plants import simulate
+    from gateway.protocol import AckStatus
+    from gateway.protocol.codec import load_database
+
+    db = load_database()
+    fs = 1000.0
+    sim = simulate("rig-ramp", fs=fs, duration=seconds, seed=2)
+    f0s = [10.0, 25.0]
+    configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
+    accel = Accelerator(fs, f0s)
+    bus = RecordingBus()
+    node = GatewayNode(bus, configs, configure=False)
+    enc = Encoder()
+    received, seen, pending = [], 0, 0
+    for start in range(0, len(sim.signal), 130):
+        outs = accel.push(sim.signal[start:start + 130])
+        msgs = []
+        if fd:
+            for mode in range(len(f0s)):
+                for pend in (False, True):
+                    part = [e for e in outs if e.mode == mode and bool(e.pending) == pend]
+                    if part:
+                        for k in range(0, len(part), 13):
+                            chunk = part[k:k + 13]
+                            msgs.append(enc.filtered_samples_fd(mode, chunk[0].index, [e.value for e in chunk],
+                                                                chunk[0].tune_id, accel.decimation(mode),
+                                                                pending=pend))
+        else:
+            for e in outs:
+                if e.pending:
+                    pending += 1
+                    if pending == drop_pending:
+                        continue
+                msgs.append(enc.filtered_sample(e.mode, e.index % 65536, e.value, e.tune_id, e.pending))
+        for msg in msgs:
+            received.append(msg)
+            node.handle(msg)
+        for m in bus.sent[seen:]:
+            if m.arbitration_id == 0x080:  # TuneRequest
+                sig = db.decode_message(m.arbitration_id, bytes(m.data))
+                mode, rid = int(sig["Mode"]), int(sig["RequestId"])
+                try:
+                    eff, status = accel.tune(mode, float(sig["FreqHz"]), float(sig["Cycles"]), rid), \
+                        AckStatus.APPLIED
+                except TuneRejected:
+                    eff, status = accel.next_instant(mode), AckStatus.REJECTED_BUSY
+                ack = enc.tune_ack(mode, rid, eff, status)
+                received.append(ack)
+                node.handle(ack)
+        seen = len(bus.sent)
+    received.append(enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True))
+    return configs, received, node
+
+
+def test_channel_equals_python_node_through_retunes():
+    configs, received, live = _retune_traffic()
+    assert live.stats.retunes >= 2
+    py, sent_py, ch, sent_ch = replay_both(received, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.retunes == live.stats.retunes
+
+
+def test_channel_equals_python_node_when_a_pending_output_is_lost():
+    configs, received, live = _retune_traffic(drop_pending=3)
+    py, sent_py, ch, sent_ch = replay_both(received, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.transitions_lost >= 1
+
+
+def test_channel_equals_python_node_on_fd_frames():
+    configs, received, live = _retune_traffic(fd=True)
+    assert any(m.arbitration_id == 0x210 for m in received)
+    py, sent_py, ch, sent_ch = replay_both(received, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+
+
+def test_channel_equals_python_node_while_requests_go_unanswered():
+    from gateway.cli.bench_gateway import make_frames
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 20.0, seed=2)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+    py, sent_py, ch, sent_ch = replay_both([*frames, end], configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.tune_retries > 0 and py.stats.tunes_abandoned > 0
+
+
+def test_channel_equals_python_node_after_a_bus_off():
+    configs, received, _ = _retune_traffic(seconds=20.0)
+    # SocketCAN's encoding (linux/can/error.h): bus-off with the controller's passive state, restarted
+    bus_off = can.Message(arbitration_id=0x040 | 0x004, is_error_frame=True, data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0]))
+    restarted = can.Message(arbitration_id=0x100, is_error_frame=True, data=bytes(8))
+    traffic = received[:4000] + [bus_off, restarted] + received[4000:]
+    py, sent_py, ch, sent_ch = replay_both(traffic, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.stale_events == len(configs)
+    assert ch.controller == py.stats.controller
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("cc", ["gcc", "clang", "arm-none-eabi-gcc"])
+def test_channel_compiles_warnings_clean(tmp_path, cc, real):
+    import shutil
+
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (the firmware toolchain is in .ci/run's apt step)")
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion", "-Wpedantic",
+             "-Werror", "-O2", f"-I{CSRC}"]
+    if cc.startswith("arm"):
+        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
+    if real == "float":
+        flags.append("-DMGW_USE_FLOAT")
+    job = subprocess.run([cc, *flags, "-c", f"{CSRC}/mgw_channel.c", "-o", str(tmp_path / "ch.o")],
+                         capture_output=True, text=True)
+    assert job.returncode == 0, job.stderr
