@@ -485,12 +485,37 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
     return MGW_CHANNEL_OK;
 }
 
+int mgw_channel_configure(mgw_channel *ch)
+{
+    mgw_tune_request tr;
+    uint8_t data[8];
+    if (ch == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    tr.freq_hz = (mgw_real)(rint((double)ch->cfg.mode_cfg.f0 / TUNE_FREQ_STEP) * TUNE_FREQ_STEP);
+    tr.cycles = ch->cfg.mode_cfg.cycles;
+    tr.mode = ch->cfg.mode;
+    tr.request_id = MGW_CHANNEL_STARTUP_REQUEST_ID;
+    if (mgw_pack_tune_request(&tr, ch->counter_tune, data) < 0) {
+        ch->stats.pack_failures++;
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    ch->counter_tune = next_counter(ch->counter_tune);
+    send_frame(ch, (uint16_t)MGW_ID_TUNE_REQUEST, data);
+    return MGW_CHANNEL_OK;
+}
+
 int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now)
 {
+    uint32_t elapsed;
     if (ch == NULL || ch->stale || !ch->have_rx) {
         return 0;
     }
-    return (uint32_t)(now - ch->last_rx) > ch->cfg.stale_after;
+    /* The interval as a signed tick count (clock readings less than 2^31 ticks apart): a
+       check at a reading taken before the last sample's is not late. */
+    elapsed = (uint32_t)(now - ch->last_rx);
+    return elapsed < 0x80000000u && elapsed > ch->cfg.stale_after;
 }
 
 int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark)

@@ -20,6 +20,7 @@
  *         mgw_channel_filtered(&ch, data, len, now)       FilteredSample_Mxx (classic)
  *         mgw_channel_filtered_fd(&ch, &fd, counter, now) FilteredSampleFD of this mode
  *         mgw_channel_ack(&ch, &ack, counter, now)        TuneAck of this mode
+ *     before streaming:   mgw_channel_configure(&ch) (the start-up TuneRequest; resend until acked)
  *     about every 0.2 s:  mgw_channel_stale_due(&ch, now) -> mgw_channel_mark_stale(&ch, 1)
  *     controller bus-off: mgw_channel_mark_stale(&ch, 0) (if it has had samples)
  *     bus failed, reopened: mgw_channel_bus_failed(&ch)
@@ -190,8 +191,22 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
 
+/** RequestId of the start-up configuration (retunes use 1..255; see docs/protocol.md). */
+#define MGW_CHANNEL_STARTUP_REQUEST_ID 0u
+
+/**
+ * @brief The start-up TuneRequest of this mode (RequestId 0, f0 on the request's 1e-4 Hz grid,
+ *        the configured cycles) into the output, with the mode's TuneRequest alive counter.
+ *        The caller sends it (again while unacknowledged) before the stream starts; the
+ *        accelerator's TuneAck with RequestId 0 answers it (mgw_channel_ack ignores it: the
+ *        caller reads the unpacked frame).
+ * @return MGW_CHANNEL_OK, or MGW_CHANNEL_ERR_CONFIG if f0 or cycles do not fit the frame
+ */
+int mgw_channel_configure(mgw_channel *ch);
+
 /** @brief 1 if the mode has had samples, none for more than stale_after ticks, and is not
- *         marked stale yet. */
+ *         marked stale yet. @p now may be a reading taken before the last sample's (not late
+ *         then); readings compared must be less than 2^31 ticks apart. */
 int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
 
 /** @brief Flag the last estimate stale until fresh data (and republish it so flagged if

@@ -35,7 +35,7 @@ DRIVER := run_vectors report
 # its E2E half, the bit layout generated from the DBC (mgw_dbc.c, scripts/generate_frames_c.py)
 # and the gateway's common path. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_link
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
 FW_ONLY := startup semihost main_fw
 

@@ -6,7 +6,7 @@ without the test vectors. RAM per mode: ``arm-none-eabi-nm -S`` of ram_probe.o o
 symbols are one ``mgw_tracker`` and one ``mgw_mode`` built with the MGW_MAX_TAPS / MGW_MAX_HIST
 encoded in the object's name (``taps1024_hist128.o``) or with the defaults (``default.o``).
 
-CAN side: the same for the frame objects (mgw_frames, mgw_e2e, the generated mgw_dbc, mgw_link),
+CAN side: the same for the frame objects (mgw_frames, mgw_e2e, the generated mgw_dbc, mgw_channel),
 which the test image does not link, and the code a firmware keeps of kernel + link + frames:
 a partial link (``ld -r --gc-sections``) of all these objects rooted at every global function
 of the hand-written ones, so that the generated functions nothing calls are dropped, as in an
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     parser.add_argument("--kernel", nargs="+", required=True, help="kernel objects of the image")
     parser.add_argument("--kernel-os", nargs="*", default=[], help="the same objects built -Os")
     parser.add_argument("--frames", nargs="*", default=[],
-                        help="CAN-side objects (frames, E2E, generated layout, link)")
+                        help="CAN-side objects (frames, E2E, generated layout, channel)")
     parser.add_argument("--frames-os", nargs="*", default=[], help="the same objects built -Os")
     parser.add_argument("--generated", nargs="*", default=["mgw_dbc.o"],
                         help="objects whose functions are kept only when called")
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
                   + (f" {small:>10}" if frames_os else "") + note)
         linked = gc_linked_text(args.ld, args.nm, args.size, args.kernel + args.frames,
                                 args.generated)
-        line = f"  {'kernel+link+frames, gc':<24} {linked:>10} {'':>6} {'':>6}"
+        line = f"  {'kernel+channel+frames, gc':<26}{linked:>9} {'':>6} {'':>6}"
         if frames_os and args.kernel_os:
             line += f" {gc_linked_text(args.ld, args.nm, args.size, args.kernel_os + args.frames_os, args.generated):>10}"
         print(line)

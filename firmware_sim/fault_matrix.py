@@ -263,7 +263,7 @@ def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
         stop.set()
         thread.join(timeout=10.0)
         wall = time.monotonic() - started
-        node.stats.e2e = node.decoder.totals().as_dict()
+        node.stats.e2e = node.e2e_totals().as_dict()
         node.stats.frame_errors = {k.value: v for k, v in node.decoder.frame_errors.items()}
         bus.shutdown()
         bus_accel.shutdown()

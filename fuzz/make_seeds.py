@@ -64,24 +64,35 @@ def signal_seeds():
     write("signal_io", "npy", b"\x02" + buf.getvalue())
 
 
-def link_seeds():
-    # fuzz_link: mode/estimator byte, f0 byte, then 11-byte records (control, jitter, float32
-    # value, tail): a clean AR(2) stream at 10 Hz (control 0x0F: valid CRC, next counter, next
-    # index, Pending clear), one with some defects, one with allow_pending set.
-    rng = np.random.default_rng(5)
-    y = np.zeros(600)
-    for k in range(2, y.size):
-        y[k] = 1.6 * y[k - 1] - 0.95 * y[k - 2] + rng.standard_normal()
-    for name, head, controls in (("clean", bytes([0, 9]), [0x0F] * y.size),
-                                 ("defects", bytes([0x13, 19]), [0x0F, 0x0F, 0x0D, 0x0B, 0x07, 0x2F, 0x4F] * 86),
-                                 ("pending", bytes([0x02, 29]), [0x1F] * y.size)):
-        recs = b"".join(bytes([c, k % 256]) + struct.pack("<f", v) + bytes(5)
-                        for k, (c, v) in enumerate(zip(controls, y)))
-        write("link", name, head + recs)
+def channel_seeds():
+    # fuzz_channel: estimator/publish_every/max_bridge byte, f0 byte, then 12-byte records
+    # (kind and control, jitter, float32 value, count, request-id byte, time step in ms, two
+    # status bytes): a clean classic stream at 10 Hz with acknowledges, the same as FD frames,
+    # and one with corrupt frames and gaps; each ends with a stale check and the end of stream.
+    import math
+    import random
+
+    def rec(kind, flags, jitter=0, value=0.0, b6=0, b7=0, dt=10, b10=1, b11=0):
+        return (bytes([kind | flags, jitter]) + struct.pack("<f", value) + bytes([b6, b7])
+                + struct.pack("<H", dt) + bytes([b10, b11]))
+
+    for seed in range(3):
+        rng = random.Random(seed)
+        out = bytes([seed * 9 & 0xFF, 9])
+        for k in range(300):
+            v = math.sin(2 * math.pi * 10 * k * 0.0125) + 0.1 * rng.gauss(0, 1)
+            out += rec(0 if seed != 1 else 1, 0x30, value=v, b6=12, b7=1, dt=12)
+            if k % 50 == 49:
+                out += rec(2, 0x10, jitter=3, b10=1, b11=0)
+            if seed == 2 and k % 70 == 69:
+                out += rec(0, 0x08 | 0x10, value=v)  # a corrupt frame
+                out += rec(0, 0x00, jitter=40, value=v)  # a gap
+        out += rec(3, 0, dt=2000) + rec(6, 0)
+        write("channel", f"seed{seed}", out)
 
 
 if __name__ == "__main__":
     kernel_seeds()
     frame_seeds()
     signal_seeds()
-    link_seeds()
+    channel_seeds()

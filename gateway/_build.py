@@ -113,40 +113,6 @@ size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_esti
 """
 
 
-#: The gateway's per-frame common path (csrc/mgw_link.c), in the double build only. Its E2E
-#: checker type comes from the frames module (ffi.include), so a checker the protocol
-#: Decoder owns is passed straight in.
-LINK_CDEF = """
-#define MGW_LINK_DONE ...
-#define MGW_LINK_FED ...
-#define MGW_LINK_DEFER ...
-typedef struct {
-    uint32_t now;
-    uint32_t invalid_mask;
-    uint32_t retuning_mask;
-    uint32_t publish_every;
-    int64_t defer_after;
-    uint8_t mode;
-    uint8_t allow_pending;
-    uint8_t counter_a;
-    uint8_t counter_b;
-    int64_t last_index;
-    int64_t unwrap_prev;
-    uint64_t estimates;
-    mgw_real value;
-    mgw_real previous;
-    int action;
-    int64_t index;
-    mgw_estimate est;
-    uint8_t published;
-    uint8_t frame_a[8];
-    uint8_t frame_b[8];
-} mgw_link_io;
-int mgw_link_filtered(mgw_mode *m, mgw_e2e_checker *chk, const uint8_t *data, size_t len,
-                      mgw_link_io *io);
-"""
-
-
 #: One mode's whole gateway logic (csrc/mgw_channel.c), in the double build only.
 CHANNEL_CDEF = """
 #define MGW_CHANNEL_OK ...
@@ -155,6 +121,7 @@ CHANNEL_CDEF = """
 #define MGW_CHANNEL_ERR_CONFIG ...
 #define MGW_CHANNEL_ERR_BUFFER ...
 #define MGW_CHANNEL_MAX_BRIDGE ...
+#define MGW_CHANNEL_STARTUP_REQUEST_ID ...
 #define MGW_ST_STALE ...
 #define MGW_ST_BRIDGED ...
 #define MGW_ST_RESYNC ...
@@ -252,6 +219,7 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
                             int unpack_status, uint32_t now);
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
+int mgw_channel_configure(mgw_channel *ch);
 int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
 int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark);
 int mgw_channel_bus_failed(mgw_channel *ch);
@@ -266,7 +234,7 @@ int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uin
 
 def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
                  frames: FFI | None = None) -> FFI:
-    """The kernel in ``real``; with ``frames`` (the frames module's FFI) also mgw_link."""
+    """The kernel in ``real``; with ``frames`` (the frames module's FFI) also mgw_channel."""
     ffi = FFI()
     sources = list(SOURCES)
     header = '#include "mgw_tracker.h"\n'
@@ -274,10 +242,9 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
         ffi.include(frames)
     ffi.cdef(CDEF.replace("REAL", real))
     if frames is not None:
-        ffi.cdef(LINK_CDEF)
         ffi.cdef(CHANNEL_CDEF)
-        sources += [*FRAMES_SOURCES, "mgw_link.c", "mgw_channel.c"]
-        header += ('#include "mgw_link.h"\n#include "mgw_channel.h"\n'
+        sources += [*FRAMES_SOURCES, "mgw_channel.c"]
+        header += ('#include "mgw_channel.h"\n'
                    "static uint32_t mgw_channel_rows_per_call(uint32_t b) { return MGW_CHANNEL_ROWS_PER_CALL(b); }\n"
                    "static uint32_t mgw_channel_frames_per_call(uint32_t b) { return MGW_CHANNEL_FRAMES_PER_CALL(b); }\n")
     ffi.set_source(

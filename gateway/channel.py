@@ -4,27 +4,15 @@
 FD, TuneAck), a stale mark, a bus failure, the end of stream; estimate rows and frames to
 send out. It keeps no state of its own: everything is in the C struct.
 
-:class:`ChannelNode` routes a bus's frames to its channels by CAN ID, one C call per frame,
-and sends what they return; frames that are no channel's (heartbeats, a DAQ's raw samples,
-unknown IDs) are decoded by the protocol codec for the end of stream and the counters.
-It is the gateway node built on the channels, checked frame for frame against
-:class:`gateway.node.GatewayNode` (tests/test_channel.py).
+:class:`gateway.node.GatewayNode` routes a bus's frames to its channels.
 """
 
 from __future__ import annotations
 
-import time
-
-import can
-import numpy as np
-
 from .config import TrackerConfig
 from .errors import UsageError
-from .protocol import Decoder
-from .protocol.controller import controller_error
 from .protocol.e2e import c_ticks
 from .protocol.frame import Frame
-from .results import ROW_DTYPE
 
 try:
     from ._mgw_kernel import ffi, lib
@@ -127,134 +115,3 @@ class Channel:
         total = ffi.new("mgw_e2e_counters *")
         lib.mgw_channel_e2e_totals(self.c, total)
         return {name: int(getattr(total, name)) for name in E2E_FIELDS}
-
-
-class ChannelNode:
-    """A gateway node of C channels behind ``bus`` (see the module doc); ``handle(msg)`` per
-    received frame, ``check_stale(now)`` about every 0.2 s."""
-
-    def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
-                 publish_every: int = 1, ack_timeout: int = 25, max_retries: int = 3, max_bridge: int = 64,
-                 stale_after: float = 1.0, clock=time.monotonic, error_frames: str | None = "socketcan"):
-        self.bus, self.sink, self.clock = bus, sink, clock
-        self.fs = configs[0].fs
-        self.error_frames = error_frames
-        self._request_ids = ffi.new("uint8_t *", 1)  # one RequestId sequence for all modes
-        self.channels = [Channel(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
-                                 max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
-                                 request_ids=self._request_ids)
-                         for m, c in enumerate(configs)]
-        self.decoder = Decoder(clock=clock)  # the frames that are no channel's
-        self._fd, self._ack = ffi.new("mgw_filtered_sample_fd *"), ffi.new("mgw_tune_ack *")
-        self._counter = ffi.new("uint8_t *")
-        # Frames with a wrong CRC whose mode cannot be trusted: (FilteredSampleFD, none), (TuneAck, none).
-        self._crc_fd, self._crc_ack = ffi.new("mgw_e2e_checker *"), ffi.new("mgw_e2e_checker *")
-        lib.mgw_e2e_init(self._crc_fd, 0x5000 + FILTERED_FD, lib.MGW_E2E_P05, 1, 0)
-        lib.mgw_e2e_init(self._crc_ack, 0x5000 + TUNE_ACK, lib.MGW_E2E_P11, 1, 0)
-        self._rows: list[tuple] = []
-        self.frames = self.error_frame_count = self.node_rejected = 0
-        self.controller: dict = {}
-        self.end_of_stream = False
-
-    def handle(self, msg: can.Message) -> None:
-        self.frames += 1
-        now = self.clock()
-        mid = msg.arbitration_id
-        if not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame):
-            data = bytes(msg.data or b"")
-            n = len(self.channels)
-            if FILTERED_BASE <= mid < FILTERED_BASE + n:
-                ch = self.channels[mid - FILTERED_BASE]
-                ch.filtered(data, now)
-                self._collect(ch)
-                return
-            if mid == FILTERED_FD and len(data) == 64:
-                st = lib.mgw_unpack_filtered_sample_fd(data, len(data), self._fd, self._counter)
-                if st == lib.MGW_FRAME_WRONG_CRC:
-                    lib.mgw_e2e_record_wrong_crc(self._crc_fd)
-                    self.node_rejected += 1
-                    return
-                if self._fd.mode < n:
-                    ch = self.channels[self._fd.mode]
-                    ch.filtered_fd(self._fd, self._counter[0], st, now)
-                    self._collect(ch)
-                    return
-            if mid == TUNE_ACK and len(data) == 8:
-                st = lib.mgw_unpack_tune_ack(data, len(data), self._ack, self._counter)
-                if st == lib.MGW_FRAME_WRONG_CRC:
-                    lib.mgw_e2e_record_wrong_crc(self._crc_ack)
-                    self.node_rejected += 1
-                    return
-                if self._ack.mode < n:
-                    ch = self.channels[self._ack.mode]
-                    ch.ack(self._ack, self._counter[0], st, now)
-                    self._collect(ch)
-                    return
-        if msg.is_error_frame:
-            self.error_frame_count += 1
-            if self.error_frames == "socketcan":
-                err = controller_error(msg)
-                for event in err.events():
-                    self.controller[event] = self.controller.get(event, 0) + 1
-                if err.bus_off:
-                    self._stale_all(now, publish=False)
-        frame = self.decoder.decode(msg, now)
-        if not frame.ok:
-            self.node_rejected += 1
-            return
-        if frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
-            for ch in self.channels:
-                ch.finish()
-                self._collect(ch)
-            self.end_of_stream = True
-
-    def check_stale(self, now: float) -> None:
-        """Flag the modes without a filtered sample for ``stale_after`` s (once per silence)."""
-        for ch in self.channels:
-            if ch.stale_due(now):
-                self._mark_stale(ch, now, publish=True)
-
-    def _stale_all(self, now: float, publish: bool) -> None:
-        for ch in self.channels:
-            if not ch.c.stale and ch.c.have_rx:
-                self._mark_stale(ch, now, publish)
-
-    def _mark_stale(self, ch: Channel, now: float, publish: bool) -> None:
-        ch.mark_stale(publish)
-        self._collect(ch)
-        polled = self.clock()  # E2E supervision of every stream, at the time of the mark
-        for other in self.channels:
-            other.poll(polled)
-        self.decoder.poll(polled)
-
-    def _collect(self, ch: Channel) -> None:
-        sink = self.sink
-        for row in ch.rows():
-            self._rows.append(row)
-            if sink is not None:
-                sink.write(*row)
-        for frame in ch.frames():
-            self.bus.send(frame)
-
-    # -------------------------------------------------------------- counters
-    def e2e(self) -> dict:
-        total = {name: 0 for name in E2E_FIELDS}
-        parts = [ch.e2e() for ch in self.channels]
-        parts.append(vars(self.decoder.totals()))
-        for c in (self._crc_fd, self._crc_ack):
-            parts.append({name: int(getattr(c.counters, name)) for name in E2E_FIELDS})
-        for part in parts:
-            for name in E2E_FIELDS:
-                total[name] += part[name]
-        return total
-
-    def stats(self) -> dict:
-        total = {name: 0 for name in STAT_FIELDS}
-        for ch in self.channels:
-            for name, v in ch.stats().items():
-                total[name] += v
-        total["rejected_frames"] += self.node_rejected
-        return total
-
-    def rows(self) -> np.ndarray:
-        return np.array(self._rows, dtype=ROW_DTYPE)

@@ -152,12 +152,6 @@ class ModeEstimator:
         return int(self._state.decim)
 
     @property
-    def state(self):
-        """The ``mgw_mode *`` itself, for C code on the receive path (``mgw_link_filtered``,
-        double precision only); the estimator's methods stay its only other users."""
-        return self._state
-
-    @property
     def wavelet_freq_hz(self) -> float:
         return float(self._state.fw)
 

@@ -1,8 +1,17 @@
-"""The gateway node: filtered samples from the bus -> C kernel (software part) -> results.
+"""The gateway node: frames from the bus -> one C channel per mode -> results.
 
-Data flow, one way: bus -> ``protocol.Decoder`` (E2E) -> one ``kernel.ModeEstimator`` per mode
--> result rows -> sinks (CSV, ModalResult frames on the bus). The only thing sent back
-upstream is what the kernel decides: a TuneRequest when a mode has drifted from its filter.
+Data flow, one way: bus -> the mode's ``mgw_channel`` (csrc/mgw_channel.c, bound in
+gateway.channel; one C call per frame) -> result rows -> sinks (CSV, ModalResult frames on
+the bus). The only thing sent back upstream is what a channel decides: a TuneRequest when its
+mode has drifted from its filter. The node keeps no per-mode state: it routes frames by CAN
+ID (FilteredSample_Mxx by its ID, FilteredSampleFD and TuneAck by the mode they carry), sends
+what the channels return, and does what only a host does: the receive loop, idle and stale
+timing, reconnecting a bus, the start-up handshake's timers, controller error frames. Frames
+that are no channel's (heartbeats, a DAQ's raw samples, unknown IDs) go through the protocol
+Decoder, for the end of stream and the counters.
+
+What each channel does (all of it in C; tests/test_channel.py holds it, frame for frame,
+to tests/reference_node.py, the Python implementation this replaced):
 
 Retune handshake, per mode: the kernel asks for a filter at f (MGW_ACT_START); the node
 rounds f to the TuneRequest's resolution, retargets the kernel to that value and sends the
@@ -53,37 +62,22 @@ without ever acknowledging (a source that does not implement the handshake) is t
 streams, and counted in ``stats.configure_unanswered``. ``configure=False`` skips it all
 (a node fed by frames that no accelerator sends, as in ``bench-gateway``). None of this is
 on the common path: the retries run on the loop's 0.2 s checks.
-
-Common path. A classic FilteredSample frame of the active filter with the next alive
-counter and the next instant, while no retune is acknowledged or due for a retry and nothing
-is owed to the mode (stash, carried flags, a stale mark), is handled by one C call,
-``mgw_link_filtered`` (csrc/mgw_link.c): unpack, E2E count in the Decoder's own (C) checker,
-estimator update, ModalResult A and B packed with the Encoder's counters. While a mode is on
-that path ("hot"), its place in the stream, its last two values, its result counters and its
-estimate count live in its ``mgw_link_io``; the node takes them back (``_cool``) before
-anything else touches the mode (a frame the call declines, a TuneAck, a stale mark, a bus
-failure, the end of stream, :meth:`sync`) and hands them over again (``_heat``) once nothing
-is owed to it. Every other frame takes the general path above, so both give the same bytes,
-estimates and counters (tests/test_link_fastpath.py); ``fast=False`` turns the common path
-off.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import can
 import numpy as np
 
-from .config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
-from .kernel import ModeEstimator
-from .protocol import AckStatus, Decoder, Encoder, ResultStatus
+from .channel import FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, ffi, lib
+from .config import STATUS_BITS, TrackerConfig
+from .protocol import AckStatus, Decoder, Encoder
 from .protocol.controller import controller_error
-from .protocol.e2e import c_ticks
+from .protocol.e2e import E2ECounters, c_ticks
 from .protocol.frame import Frame
-from .reference import ar2_from_modal
 from .results import ROW_DTYPE
 
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
@@ -92,43 +86,15 @@ TUNE_FREQ_STEP = 1e-4
 STARTUP_REQUEST_ID = 0
 _MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a start-up request
 _HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample has come
-
-_VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
-_RETUNING_BIT = STATUS_BITS["retuning"]
-_NO_LIMIT = 2**63 - 1  # mgw_link_io.defer_after: no retry due
-
-
-@dataclass
-class ModeLink:
-    """Gateway-side state of one mode."""
-
-    estimator: ModeEstimator
-    stash: tuple[int, float] | None = None  # active output waiting for its pending partner
-    request_id: int | None = None
-    request_freq: float = 0.0
-    request_index: int = 0  # index of the instant at which the request was (re)sent
-    retries: int = 0
-    ack_index: int | None = None  # E: first index with pending outputs
-    last_index: int | None = None  # index of the last instant fed to the kernel
-    offset: int = 0  # added to stream indices for the result times (after a backward resync)
-    history: tuple[float, float] | None = None  # the last two active outputs fed, newest first
-    last_rx: float | None = None  # monotonic time of the last filtered sample
-    stale: bool = False
-    carry: int = 0  # node status bits for the next estimate
-    early: tuple[int, float] | None = None  # a pending output that came before its active one
-    io: object = None  # mgw_link_io of the common path (None: general path only)
-    stream: tuple | None = None  # the Decoder's (C checker, unwrapper) of this mode's stream, once made
-    estimates: int = 0  # estimates of this mode so far (for publish_every)
-    mode: int = 0
-    hot: bool = False  # on the common path: io holds last_index, history, counters, estimates
-    cstate: object = None  # the estimator's and the checker's C state, while hot
-    cchecker: object = None
+_STALE = STATUS_BITS["stale"]
+#: GatewayStats fields that are the channels' counters added up.
+_CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
+                 "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite")
 
 
 @dataclass
 class GatewayStats:
     frames: int = 0
-    common_frames: int = 0  # of which handled by the C common path (mgw_link_filtered)
     estimates: int = 0
     retunes: int = 0
     tune_requests: int = 0
@@ -142,7 +108,7 @@ class GatewayStats:
     stale_events: int = 0
     error_frames: int = 0
     controller: dict = field(default_factory=dict)  # controller error events by name (error frames)
-    rejected_frames: int = 0  # frames the decoder did not pass (E2E or frame errors)
+    rejected_frames: int = 0  # frames that were not new intact data (E2E, CRC, length, value)
     nonfinite: int = 0
     bus_failures: int = 0  # the bus raised on receive or send
     send_failures: int = 0
@@ -185,21 +151,18 @@ class _Startup:
 
 
 class GatewayNode:
-    """Runs the kernel's per-sample part for every mode on the frames of an accelerator."""
+    """One C channel per mode behind a bus (see the module doc)."""
 
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
                  max_bridge: int = 64, stale_after: float = 1.0, reopen=None,
-                 reconnect_timeout: float = 10.0, fast: bool = True, publish_every: int = 1,
+                 reconnect_timeout: float = 10.0, publish_every: int = 1,
                  keep_rows: bool = True, error_frames: str | None = "socketcan",
                  configure: bool = True, configure_timeout: float | None = None,
-                 configure_retry: float = 0.2):
+                 configure_retry: float = 0.2, clock=time.monotonic):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
-        adapter, a bus interface gone): the node keeps its estimators and retries for
+        adapter, a bus interface gone): the node keeps its channels and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
-
-        ``ack_timeout``, ``publish`` and ``publish_every`` are fixed at construction (the
-        common path holds copies of them).
 
         ``publish_every``: ModalResult frames carry the 1st, (N+1)th, (2N+1)th ... estimate of
         each mode (a stale mark is always sent); the sink and :meth:`rows` get every one.
@@ -210,12 +173,16 @@ class GatewayNode:
 
         ``error_frames``: how the bus's error frames encode the controller's reports:
         ``"socketcan"`` (linux/can/error.h, what python-can's socketcan backend delivers; see
-        ``protocol.controller``) or None (count error frames, decode nothing)."""
+        ``protocol.controller``) or None (count error frames, decode nothing).
+
+        ``clock``: seconds, for the frames' times (E2E supervision, stale marks)."""
         if error_frames not in ("socketcan", None):
             raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
-        self.error_frames = error_frames
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
             raise ValueError(f"publish_every must be an integer >= 1, got {publish_every!r}")
+        if lib is None:  # pragma: no cover - only without the compiled kernel
+            raise RuntimeError("the C kernel is not built (pip install -e .)")
+        self.error_frames = error_frames
         self.publish_every = publish_every
         self.bus = bus
         self.reopen = reopen
@@ -224,11 +191,9 @@ class GatewayNode:
         self.fs = configs[0].fs
         self.sink = sink
         self.publish = publish
-        self.ack_timeout = ack_timeout
-        self.max_retries = max_retries
         self.idle_timeout = idle_timeout
-        self.max_bridge = max_bridge
         self.stale_after = stale_after
+        self.clock = clock
         self.configure_at_start = configure
         self.configure_timeout = idle_timeout if configure_timeout is None else configure_timeout
         if not (configure_retry > 0 and self.configure_timeout > 0):
@@ -236,96 +201,43 @@ class GatewayNode:
                              f"{configure_retry!r}, {configure_timeout!r}")
         self.configure_retry = configure_retry
         self._startup: _Startup | None = None
-        self.links = [ModeLink(ModeEstimator(c), mode=m) for m, c in enumerate(configs)]
-        self.encoder = Encoder()
-        self.decoder = Decoder()
-        self.stats = GatewayStats()
-        self._next_request_id = 1
+        self._request_ids = ffi.new("uint8_t *", 1)  # one RequestId sequence for all modes
+        self.channels = [Channel(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
+                                 max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
+                                 request_ids=self._request_ids)
+                         for m, c in enumerate(configs)]
+        self._by_id = {FILTERED_BASE + m: ch for m, ch in enumerate(self.channels)}
+        self.encoder = Encoder()  # the node's own frames (Heartbeat_GATEWAY)
+        self.decoder = Decoder(clock=clock)  # the frames that are no channel's
+        self._fd, self._ack = ffi.new("mgw_filtered_sample_fd *"), ffi.new("mgw_tune_ack *")
+        self._counter = ffi.new("uint8_t *")
+        # FD and TuneAck frames with a wrong CRC cannot be trusted to name their mode.
+        self._crc_fd, self._crc_ack = ffi.new("mgw_e2e_checker *"), ffi.new("mgw_e2e_checker *")
+        lib.mgw_e2e_init(self._crc_fd, 0x5000 + FILTERED_FD, lib.MGW_E2E_P05, 1, 0)
+        lib.mgw_e2e_init(self._crc_ack, 0x5000 + TUNE_ACK, lib.MGW_E2E_P11, 1, 0)
+        self._stats = GatewayStats()
         self._rows: list[tuple] | None = [] if keep_rows else None
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
-        self._fast_ids: dict[int, int] = {}  # CAN ID of FilteredSample_Mxx -> mode (common path built)
-        self._hot: dict[int, ModeLink] = {}  # CAN ID -> link, for the links on the common path
-        if fast:
-            self._setup_fast()
+        self._filtered = lib.mgw_channel_filtered
+        self._buffer = ffi.buffer
 
-    def _setup_fast(self) -> None:
-        """Give every mode the C common path, if the C codec and the double kernel are built."""
-        try:
-            from ._mgw_kernel import ffi, lib
-        except ImportError:  # pragma: no cover - only without the compiled kernel
-            return
-        if not hasattr(lib, "mgw_link_filtered"):  # pragma: no cover
-            return
-        self._link_filtered = lib.mgw_link_filtered
-        self._link_buffer = ffi.buffer
-        self._link_done, self._link_fed = lib.MGW_LINK_DONE, lib.MGW_LINK_FED
-        for mode, link in enumerate(self.links):
-            if not self.decoder.has_filtered_stream(mode) or link.estimator.precision != "double":
-                continue
-            io = ffi.new("mgw_link_io *")
-            io.mode = mode
-            io.invalid_mask = NODE_INVALID_MASK
-            io.retuning_mask = _RETUNING_BIT
-            link.io = io
-            self._fast_ids[0x200 + mode] = mode
-        self._result_ids = self.encoder.modal_result_ids
-        self._decoder_clock = self.decoder.clock
+    @property
+    def stats(self) -> GatewayStats:
+        """The node's counters with the channels' added up (read them; the node writes them)."""
+        st = self._stats
+        sums = dict.fromkeys(_CHANNEL_SUMS, 0)
+        rejected = 0
+        for ch in self.channels:
+            s = ch.c.stats
+            for name in _CHANNEL_SUMS:
+                sums[name] += getattr(s, name)
+            rejected += s.rejected_frames
+        for name, value in sums.items():
+            setattr(st, name, int(value))
+        st.rejected_frames = self._node_rejected + int(rejected)
+        return st
 
-    def _heat(self, mode: int) -> None:
-        """Put ``mode`` on the common path if nothing is owed to it: its place in the stream,
-        history, result counters and estimate count move into its mgw_link_io."""
-        link = self.links[mode]
-        if link.hot or link.io is None:
-            return
-        stream = link.stream
-        if stream is None:  # the Decoder makes the stream's checker at its first frame
-            stream = link.stream = self.decoder.filtered_stream(mode)
-            if stream is None:
-                return
-        checker, unwrap = stream
-        if (link.stash is not None or link.early is not None or link.carry or link.history is None
-                or link.last_index is None or unwrap.previous is None or link.stale
-                or link.ack_index is not None):
-            return
-        io = link.io
-        if link.request_id is None:
-            io.allow_pending = 0
-            io.defer_after = _NO_LIMIT
-        else:  # requested, not acknowledged: fed alone until the retry is due
-            d = link.estimator.decimation
-            io.allow_pending = 1
-            io.defer_after = math.floor(link.request_index + self.ack_timeout * d)  # the retry's test
-        io.last_index = link.last_index
-        io.unwrap_prev = unwrap.previous
-        io.value, io.previous = link.history
-        io.counter_a, io.counter_b = self.encoder.result_counters(mode)
-        io.estimates = link.estimates
-        io.publish_every = self.publish_every if self.publish else 0
-        link.cstate = link.estimator.state
-        link.cchecker = checker.cdata
-        link.hot = True
-        self._hot[0x200 + mode] = link
-
-    def _cool(self, mode: int) -> None:
-        """Take ``mode`` off the common path: its state back from its mgw_link_io."""
-        link = self.links[mode]
-        if not link.hot:
-            return
-        io = link.io
-        link.last_index = io.last_index
-        link.stream[1].previous = io.unwrap_prev
-        link.history = (io.value, io.previous)
-        self.encoder.set_result_counters(mode, io.counter_a, io.counter_b)
-        link.estimates = io.estimates
-        link.hot = False
-        link.cstate = link.cchecker = None
-        del self._hot[0x200 + mode]
-
-    def sync(self) -> None:
-        """Bring every mode's Python-side state up to date (the common path keeps it in C);
-        the modes return to the common path at their next frame."""
-        for mode in range(len(self.links)):
-            self._cool(mode)
+    _node_rejected = 0
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None, stop=None) -> GatewayStats:
@@ -338,21 +250,22 @@ class GatewayNode:
         try:
             self._serve(max_seconds, progress, stop)
         finally:
-            self.sync()  # BusSilent, BusLost, the time limit: the mirrors are up to date
-        self.stats.e2e = self.decoder.totals().as_dict()
-        self.stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
-                                   for k, v in self.decoder.frame_errors.items()}
+            self._stats.e2e = self.e2e_totals().as_dict()
+            self._stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
+                                        for k, v in self.decoder.frame_errors.items()}
         return self.stats
 
     def _serve(self, max_seconds: float | None, progress, stop) -> None:
-        start = last = shown = checked = time.monotonic()
-        if self.configure_at_start and not self.stats.configured and self._startup is None:
+        clock = self.clock
+        start = last = shown = checked = clock()
+        st = self._stats
+        if self.configure_at_start and not st.configured and self._startup is None:
             self.configure(start)
-        while not self.stats.end_of_stream:
+        while not st.end_of_stream:
             if stop is not None and stop():
-                self.stats.stopped = True
+                st.stopped = True
                 break
-            now = time.monotonic()
+            now = clock()
             if max_seconds is not None and now - start > max_seconds:
                 break
             if progress is not None and now - shown >= 1.0:
@@ -362,17 +275,17 @@ class GatewayNode:
                 msg = self.bus.recv(timeout=0.2)
             except (can.CanError, OSError) as exc:
                 self._reconnect(exc)
-                last = time.monotonic()
+                last = clock()
                 continue
             if msg is None:
-                now = time.monotonic()
+                now = clock()
                 self.check_stale(now)
                 if self._startup is not None:
                     self._configure_tick(now)
                 if now - last > self.idle_timeout:
                     raise BusSilent(f"no frame for {self.idle_timeout:g} s")
                 continue
-            last = time.monotonic()
+            last = clock()
             self.handle(msg)
             if last - checked > 0.2:
                 self.check_stale(last)
@@ -390,26 +303,31 @@ class GatewayNode:
         now = time.monotonic() if now is None else now
         self._startup = _Startup(deadline=now + self.configure_timeout,
                                  next_send=now + self.configure_retry, interval=self.configure_retry)
-        for mode in range(len(self.links)):
+        for mode in range(len(self.channels)):
             self._send_startup_request(mode)
 
     def _send_startup_request(self, mode: int) -> None:
-        cfg = self.configs[mode]
-        fw = round(cfg.f0 / TUNE_FREQ_STEP) * TUNE_FREQ_STEP  # as _request rounds a retune
-        self.stats.configure_requests += 1
-        self._send(self.encoder.tune_request(mode, fw, cfg.cycles, STARTUP_REQUEST_ID))
+        """The mode's start-up TuneRequest, packed by its channel (the mode's TuneRequest
+        stream has one alive counter, the channel's): f0 on the request's grid, its cycles."""
+        ch = self.channels[mode]
+        if lib.mgw_channel_configure(ch.c) != lib.MGW_CHANNEL_OK:
+            cfg = self.configs[mode]
+            raise ConfigureError(f"mode {mode}: {cfg.f0:g} Hz, {cfg.cycles:g} cycles do not fit a TuneRequest")
+        self._stats.configure_requests += 1
+        self._collect(ch)
 
     def _send_gateway_heartbeat(self) -> None:
-        self._send(self.encoder.status("GATEWAY", self.encoder.frames_sent, self.decoder.error_count()))
+        sent = self.encoder.frames_sent + sum(ch.c.stats.frames_sent for ch in self.channels)
+        self._send(self.encoder.status("GATEWAY", sent, min(self.error_count(), 65535)))
 
     def _configure_tick(self, now: float) -> None:
         """The handshake's timers (on the loop's 0.2 s checks): resends, heartbeat, the bound."""
         s = self._startup
         if not s.heartbeat_sent:
-            missing = [m for m in range(len(self.links)) if m not in s.acked]
+            missing = [m for m in range(len(self.channels)) if m not in s.acked]
             if now >= s.deadline:
                 if s.streaming:  # streams on its own configuration, never answers: track it as is
-                    self.stats.configure_unanswered = len(missing)
+                    self._stats.configure_unanswered = len(missing)
                     self._startup = None
                     return
                 raise ConfigureError(
@@ -418,7 +336,7 @@ class GatewayNode:
                     f"{self.configure_timeout:g} s ({s.sends} sends each) and sent no filtered sample")
             if now >= s.next_send:
                 for mode in missing:
-                    self.stats.configure_retries += 1
+                    self._stats.configure_retries += 1
                     self._send_startup_request(mode)
                 s.sends += 1
                 s.interval = min(2.0 * s.interval, _MAX_CONFIGURE_INTERVAL)
@@ -446,7 +364,7 @@ class GatewayNode:
                                  f"({cfg.f0:g} Hz, {cfg.cycles:g} cycles): {name} (it has fewer modes, "
                                  f"or cannot build that filter)")
         s.acked.add(mode)
-        if len(s.acked) == len(self.links):
+        if len(s.acked) == len(self.channels):
             self._send_gateway_heartbeat()  # configuration complete: the accelerator may stream
             s.heartbeat_sent = True
             s.next_send = time.monotonic() + _HEARTBEAT_REPEAT
@@ -456,340 +374,151 @@ class GatewayNode:
     def _configured(self) -> None:
         s = self._startup
         if s.heartbeat_sent and s.streaming:
-            self.stats.configured = True
+            self._stats.configured = True
             self._startup = None
 
+    # ------------------------------------------------------------------ frames
     def handle(self, msg: can.Message) -> None:
-        """Decode one frame and act on it."""
-        link = self._hot.get(msg.arbitration_id)
-        if (link is not None and not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame)
-                and self._handle_common(link, msg)):
-            return
-        # The general path: the frame's mode (known from its ID) leaves the common path
-        # while its frame is decoded and handled, and rejoins it if nothing is owed to it.
-        mode = self._fast_ids.get(msg.arbitration_id)
-        if mode is not None:
-            self._cool(mode)
-        self._handle_general(msg)
-        if mode is not None:
-            self._heat(mode)
-
-    def _handle_general(self, msg: can.Message) -> None:
-        self.stats.frames += 1
+        """Route one received frame to its channel (one C call) and send what it returns."""
+        self._stats.frames += 1
+        if not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame):
+            mid = msg.arbitration_id
+            ch = self._by_id.get(mid)
+            if ch is not None:  # FilteredSample_Mxx: the common case
+                data = bytes(msg.data or b"")
+                rc = self._filtered(ch.c, data, len(data), c_ticks(self.clock()))
+                if self._startup is not None and rc == lib.MGW_CHANNEL_OK:
+                    self._startup.streaming = True
+                    self._configured()
+                self._collect(ch)
+                return
+            if mid == FILTERED_FD or mid == TUNE_ACK:
+                if self._routed(msg, mid):
+                    return
         if msg.is_error_frame:
-            self.stats.error_frames += 1
+            self._stats.error_frames += 1
             if self.error_frames == "socketcan":
                 self._on_controller_error(controller_error(msg))
         frame = self.decoder.decode(msg)
         if not frame.ok:
-            self.stats.rejected_frames += 1
+            self._node_rejected += 1
             return
-        if frame.name == "FilteredSample":
-            mode = frame.mode
-            if mode is None or mode >= len(self.links):
-                return
-            if self._startup is not None:
+        if frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
+            for ch in self.channels:
+                ch.finish()
+                self._collect(ch)
+            self._stats.end_of_stream = True
+
+    def _routed(self, msg: can.Message, mid: int) -> bool:
+        """An FD or TuneAck frame to the channel of the mode it carries; False: not routable
+        (wrong length, a mode without a channel), for the Decoder to count."""
+        data = bytes(msg.data or b"")
+        now = self.clock()
+        n = len(self.channels)
+        if mid == FILTERED_FD:
+            if len(data) != 64:
+                return False
+            st = lib.mgw_unpack_filtered_sample_fd(data, 64, self._fd, self._counter)
+            if st == lib.MGW_FRAME_WRONG_CRC:
+                lib.mgw_e2e_record_wrong_crc(self._crc_fd)
+                self._node_rejected += 1
+                return True
+            if self._fd.mode >= n:
+                return False
+            ch = self.channels[self._fd.mode]
+            rc = ch.filtered_fd(self._fd, self._counter[0], st, now)
+            if self._startup is not None and rc == lib.MGW_CHANNEL_OK:
                 self._startup.streaming = True
                 self._configured()
-            self._cool(mode)  # an FD frame of the mode (another ID)
-            pending = bool(frame.signals.get("Pending", 0))
-            for index, value in frame.samples:
-                self._on_filtered(mode, index, value, pending)
-            self._heat(mode)
-        elif frame.name == "TuneAck":
-            mode = frame.signals.get("Mode")
-            if frame.signals.get("RequestId") == STARTUP_REQUEST_ID:  # no retune uses it
-                if self._startup is not None and mode is not None and mode < len(self.links):
-                    self._on_startup_ack(frame.signals)
-                return
-            if mode is not None and mode < len(self.links):
-                self._cool(mode)
-                self._on_ack(frame.signals)
-                self._heat(mode)
-        elif frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
-            self.sync()
-            self._finish_stashes()
-            self.stats.end_of_stream = True
-
-    def _handle_common(self, link: ModeLink, msg: can.Message) -> bool:
-        """The common path (see the module doc); False if it declined the frame untouched."""
-        io = link.io
-        now = self._decoder_clock()
-        io.now = c_ticks(now)
-        data = bytes(msg.data or b"")
-        rc = self._link_filtered(link.cstate, link.cchecker, data, len(data), io)
-        if rc != self._link_done and rc != self._link_fed:
-            return False
-        stats = self.stats
-        stats.frames += 1
-        stats.common_frames += 1
-        link.last_rx = now if self._decoder_clock is time.monotonic else time.monotonic()
-        e = io.est
-        est = (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz, e.status)
-        mode = link.mode
-        if rc == self._link_fed:  # fed, but the estimator asks for an action (or non-finite)
-            self._cool(mode)
-            self._after_update(mode, link.last_index, io.action, est)
-            self._heat(mode)
+            self._collect(ch)
             return True
-        self._store(mode, link, io.index, est)  # the estimate count is mgw_link_filtered's
-        if io.published:
-            self.encoder.frames_sent += 2  # packed in C with the Encoder's counters
-            id_a, id_b = self._result_ids
-            buffer = self._link_buffer
-            self._send(Frame.classic(id_a, buffer(io.frame_a)))
-            self._send(Frame.classic(id_b, buffer(io.frame_b)))
+        if len(data) != 8:
+            return False
+        st = lib.mgw_unpack_tune_ack(data, 8, self._ack, self._counter)
+        if st == lib.MGW_FRAME_WRONG_CRC:
+            lib.mgw_e2e_record_wrong_crc(self._crc_ack)
+            self._node_rejected += 1
+            return True
+        if self._ack.mode >= n:
+            return False
+        ch = self.channels[self._ack.mode]
+        rc = ch.ack(self._ack, self._counter[0], st, now)
+        self._collect(ch)
+        if rc == lib.MGW_CHANNEL_OK and self._ack.request_id == STARTUP_REQUEST_ID and self._startup is not None:
+            self._on_startup_ack({"Mode": int(self._ack.mode), "AckStatus": AckStatus(self._ack.ack_status)
+                                  if self._ack.ack_status <= 2 else int(self._ack.ack_status)})
         return True
+
+    def _collect(self, ch: Channel) -> None:
+        """The rows and frames of the channel's last call: to the rows, ``latest``, the sink, the bus."""
+        out = ch.c.out
+        n = out.n_rows
+        if n:
+            rows, fs, mode, sink, keep = out.rows, self.fs, ch.mode, self.sink, self._rows
+            latest = self.latest
+            for k in range(n):
+                r = rows[k]
+                e = r.est
+                t = r.time_index / fs
+                est = (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz, e.status)
+                if keep is not None:
+                    keep.append((t, mode, *est))
+                latest[mode] = (t, est)
+                if sink is not None:
+                    sink.write(t, mode, *est)
+        n = out.n_frames
+        if n:
+            frames, buffer = out.frames, self._buffer
+            for k in range(n):
+                f = frames[k]
+                self._send(Frame.classic(f.can_id, buffer(f.data, f.len)))
 
     # ------------------------------------------------------------------ per mode
     def check_stale(self, now: float) -> None:
         """Flag the modes without a filtered sample for ``stale_after`` s (once per silence)."""
-        for mode, link in enumerate(self.links):
-            if link.stale or link.last_rx is None or now - link.last_rx <= self.stale_after:
-                continue
-            self._mark_stale(mode, publish=self.publish)
+        for ch in self.channels:
+            if ch.stale_due(now):
+                self._mark_stale(ch, publish=self.publish)
 
-    def _mark_stale(self, mode: int, publish: bool) -> None:
-        """Flag ``mode``'s last estimate stale (and publish it so flagged) until fresh data."""
-        link = self.links[mode]
-        self._cool(mode)
-        link.stale = True
-        self.stats.stale_events += 1
-        self.decoder.poll()
-        if mode in self.latest:
-            t, est = self.latest[mode]
-            est = (*est[:5], est[5] | STATUS_BITS["stale"])
-            self.latest[mode] = (t, est)
-            if publish:
-                self._publish(mode, link.last_index or 0, est)
+    def _mark_stale(self, ch: Channel, publish: bool) -> None:
+        """Flag the mode's last estimate stale (and publish it so flagged) until fresh data;
+        the E2E supervision of every stream is polled."""
+        ch.mark_stale(publish)
+        if ch.mode in self.latest:
+            t, est = self.latest[ch.mode]
+            self.latest[ch.mode] = (t, (*est[:5], est[5] | _STALE))
+        self._collect(ch)
+        now = self.clock()
+        for other in self.channels:
+            other.poll(now)
+        self.decoder.poll(now)
 
     def _on_controller_error(self, err) -> None:
         """Count what the controller reported. Bus-off: the controller receives nothing more
         until it restarts, so every mode's last estimate is stale at once (not published:
         nothing can be sent); fresh samples after the restart clear it as after a silence."""
-        counts = self.stats.controller
+        counts = self._stats.controller
         for event in err.events():
             counts[event] = counts.get(event, 0) + 1
         if err.bus_off:
-            for mode, link in enumerate(self.links):
-                if not link.stale and link.last_rx is not None:
-                    self._mark_stale(mode, publish=False)
-
-    def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
-        link = self.links[mode]
-        link.last_rx = time.monotonic()
-        link.stale = False
-        if pending:
-            if link.stash is not None and link.stash[0] == index:
-                _, y = link.stash
-                link.stash = None
-                self._update(mode, index, y, value)
-            else:  # FD frames batch each filter separately: the active output may follow
-                link.early = (index, value)
-            return
-        newest = link.stash[0] if link.stash is not None else link.last_index
-        d = link.estimator.decimation
-        if newest is not None and newest - self.max_bridge * d <= index <= newest:
-            self.stats.late_samples += 1  # repeated, or overtaken by newer ones
-            return
-        if link.early is not None and link.early[0] < index:
-            link.early = None  # a pending output whose active partner is gone: it can never pair
-        if link.stash is not None:
-            # The pending partner of the stashed instant never came: abandon the transition.
-            stashed_index, y = link.stash
-            link.stash = None
-            link.estimator.cancel_retune()
-            self._clear_request(link)
-            self.stats.transitions_lost += 1
-            self._update(mode, stashed_index, y, None)
-        if link.last_index is not None and index != link.last_index + d:
-            self._bridge(mode, index)
-        if link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index:
-            if link.early is not None and link.early[0] == index:
-                _, y_pending = link.early
-                link.early = None
-                self._update(mode, index, value, y_pending)
-                return
-            link.stash = (index, value)
-            return
-        self._update(mode, index, value, None)
-
-    def _bridge(self, mode: int, index: int) -> None:
-        """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
-        link = self.links[mode]
-        d = link.estimator.decimation
-        step = index - link.last_index
-        missing = step // d - 1
-        if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
-            if link.request_id is not None and link.ack_index is not None:
-                link.estimator.cancel_retune()  # no pending outputs for the missing instants
-                self._clear_request(link)
-                self.stats.transitions_lost += 1
-            self.stats.gaps += 1
-            a1, a2 = self._ar2(mode)
-            for _ in range(missing):
-                y1, y2 = link.history
-                link.carry |= STATUS_BITS["bridged"]
-                self.stats.samples_bridged += 1
-                self._update(mode, link.last_index + d, a1 * y1 + a2 * y2, None)
-            return
-        # A jump no gap explains: start the mode afresh on the new stream.
-        self.stats.resyncs += 1
-        if step < 0:
-            link.offset += link.last_index + d - index
-        link.estimator = ModeEstimator(link.estimator.config)
-        self._clear_request(link)
-        link.stash = None
-        link.early = None
-        link.history = None
-        link.last_index = None
-        link.carry |= STATUS_BITS["resync"]
-
-    def _ar2(self, mode: int) -> tuple[float, float]:
-        """AR(2) coefficients (a1, a2) of the last estimate at the decimated rate."""
-        link = self.links[mode]
-        f = z = float("nan")
-        if mode in self.latest:
-            f, z = self.latest[mode][1][:2]
-        td = link.estimator.decimation / self.fs
-        if not (math.isfinite(f) and 0 < f < 0.5 / td and math.isfinite(z) and 0 <= z < 1):
-            f, z = link.estimator.wavelet_freq_hz, 0.02
-        return ar2_from_modal(f, z, td)
-
-    def _finish_stashes(self) -> None:
-        for mode, link in enumerate(self.links):
-            if link.stash is not None:
-                index, y = link.stash
-                link.stash = None
-                link.estimator.cancel_retune()
-                self._update(mode, index, y, None)
-
-    def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
-        link = self.links[mode]
-        action, est = link.estimator.update(y, y_pending)
-        link.last_index = index
-        link.history = (y, link.history[0] if link.history is not None else 0.0)
-        self._after_update(mode, index, action, est)
-
-    def _after_update(self, mode: int, index: int, action: int, est: tuple) -> None:
-        """What follows an estimator update: carried flags, the retune handshake, the result."""
-        link = self.links[mode]
-        if link.carry:
-            est = (*est[:5], est[5] | link.carry)
-            link.carry = 0
-        # The tune request goes out before this instant's result: an accelerator that paces
-        # itself on results then applies it at its very next instant, as the offline tracker.
-        if action == 1:  # MGW_ACT_START
-            self._request(mode, index)
-        elif action == 2:  # MGW_ACT_SWAP
-            self.stats.retunes += 1
-            self._clear_request(link)
-        elif link.request_id is not None and link.ack_index is None:
-            if index - link.request_index > self.ack_timeout * link.estimator.decimation:
-                self._retry(mode, index)
-        self._emit(mode, index, est)
-
-    def _request(self, mode: int, index: int) -> None:
-        link = self.links[mode]
-        wanted = link.estimator.pending_freq_hz
-        fw = round(wanted / TUNE_FREQ_STEP) * TUNE_FREQ_STEP
-        try:
-            link.estimator.retarget(fw)
-        except ValueError:
-            fw = wanted
-        link.request_id = self._next_request_id
-        self._next_request_id = self._next_request_id % 255 + 1
-        link.request_freq = fw
-        link.request_index = index
-        link.retries = 0
-        link.ack_index = None
-        self.stats.tune_requests += 1
-        self._send(self.encoder.tune_request(mode, fw, self.configs[mode].cycles, link.request_id))
-
-    def _retry(self, mode: int, index: int) -> None:
-        link = self.links[mode]
-        if link.retries >= self.max_retries:
-            link.estimator.cancel_retune()
-            self._clear_request(link)
-            self.stats.tunes_abandoned += 1
-            return
-        link.retries += 1
-        link.request_index = index
-        self.stats.tune_retries += 1
-        self._send(self.encoder.tune_request(mode, link.request_freq, self.configs[mode].cycles,
-                                             link.request_id))
-
-    def _on_ack(self, signals) -> None:
-        mode = signals.get("Mode")
-        if mode is None or mode >= len(self.links):
-            return
-        link = self.links[mode]
-        if link.request_id is None or signals.get("RequestId") != link.request_id or link.ack_index is not None:
-            return
-        if signals.get("AckStatus") != AckStatus.APPLIED:
-            link.estimator.cancel_retune()
-            self._clear_request(link)
-            self.stats.tunes_abandoned += 1
-            return
-        link.ack_index = int(signals["EffectiveIndex"])
-
-    @staticmethod
-    def _clear_request(link: ModeLink) -> None:
-        link.request_id = None
-        link.ack_index = None
-        link.retries = 0
-
-    # ------------------------------------------------------------------ results
-    def _emit(self, mode: int, index: int, est: tuple) -> None:
-        isfinite = math.isfinite
-        if not (isfinite(est[0]) and isfinite(est[1]) and isfinite(est[2]) and isfinite(est[3])
-                and isfinite(est[4])):
-            self.stats.nonfinite += 1
-            est = (*(v if math.isfinite(v) else 0.0 for v in est[:5]), est[5] | STATUS_BITS["nonfinite"])
-        link = self.links[mode]
-        publish = self.publish and link.estimates % self.publish_every == 0
-        self._record(mode, link, index, est)
-        if publish:
-            self._publish(mode, index, est)
-
-    def _record(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
-        """One estimate of ``mode`` into the mode's count, the rows, ``latest`` and the sink."""
-        link.estimates += 1
-        self._store(mode, link, index, est)
-
-    def _store(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
-        """One estimate into the rows, ``latest``, the sink and the node's count."""
-        t = (index + link.offset) / self.fs
-        self.stats.estimates += 1
-        if self._rows is not None:
-            self._rows.append((t, mode, *est))
-        self.latest[mode] = (t, est)
-        if self.sink is not None:
-            self.sink.write(t, mode, *est)
-
-    def _publish(self, mode: int, index: int, est: tuple) -> None:
-        f, z, sf, sz, fw, status = est
-        flags = 0 if status & NODE_INVALID_MASK else _VALID
-        if status & _RETUNING_BIT:
-            flags |= _RETUNING
-        for m in self.encoder.modal_result(mode, f, z, sf, sz, status=flags, index=index):
-            self._send(m)
+            for ch in self.channels:
+                if not ch.c.stale and ch.c.have_rx:
+                    self._mark_stale(ch, publish=False)
 
     def _send(self, msg: can.Message) -> None:
         try:
             self.bus.send(msg)
         except (can.CanError, OSError) as exc:
-            self.stats.send_failures += 1
+            self._stats.send_failures += 1
             self._reconnect(exc)
 
     def _reconnect(self, exc: Exception) -> None:
         """The bus failed: mark every mode stale and open it again, or raise BusLost."""
-        self.sync()
         if self.reopen is None:
             raise BusLost(f"bus failed: {exc}") from exc
-        self.stats.bus_failures += 1
-        for link in self.links:
-            link.carry |= STATUS_BITS["stale"]
+        self._stats.bus_failures += 1
+        for ch in self.channels:
+            ch.bus_failed()
         try:
             self.bus.shutdown()
         except Exception:  # the old bus is gone; nothing more to release
@@ -798,13 +527,27 @@ class GatewayNode:
         while True:
             try:
                 self.bus = self.reopen()
-                self.stats.reconnects += 1
+                self._stats.reconnects += 1
                 return
             except (can.CanError, OSError, ValueError) as again:
                 if time.monotonic() >= deadline:
                     raise BusLost(f"bus failed ({exc}) and did not come back within "
                                   f"{self.reconnect_timeout:g} s: {again}") from exc
                 time.sleep(0.2)
+
+    # ------------------------------------------------------------------ counters and rows
+    def e2e_totals(self) -> E2ECounters:
+        """The E2E counters of every received stream added up (the channels' and the rest)."""
+        total = self.decoder.totals()
+        for ch in self.channels:
+            total.add(E2ECounters(**ch.e2e()))
+        for c in (self._crc_fd, self._crc_ack):
+            total.add(E2ECounters(**{f.name: int(getattr(c.counters, f.name)) for f in fields(E2ECounters)}))
+        return total
+
+    def error_count(self) -> int:
+        """E2E errors plus frames of known IDs with a wrong length or a bad value."""
+        return self.e2e_totals().errors + self.decoder.error_count() - self.decoder.totals().errors
 
     def rows(self) -> np.ndarray:
         """All result rows so far (ROW_DTYPE)."""

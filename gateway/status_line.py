@@ -24,7 +24,7 @@ def status_line(node) -> str:
             mark += " stale"
         parts.append(f"m{mode} {f:.3f}±{3 * sf:.3f} Hz {100 * z:.2f}±{300 * sz:.2f} %{mark}")
     t = max((v[0] for v in node.latest.values()), default=0.0)
-    lost = node.decoder.totals().lost
+    lost = node.e2e_totals().lost
     return f"t = {t:.1f} s  frames {node.stats.frames}  lost {lost}  " + "  ".join(parts)
 
 

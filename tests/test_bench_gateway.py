@@ -30,7 +30,7 @@ def test_command_prints_rates_and_profile(capsys):
     for path in ("direct", "direct + CSV", "virtual", "virtual, pre-queued"):
         assert f"\n  {path} " in out
     assert "E2E lost 0, errors 0, frame errors 0" in out
-    assert "profile of the direct path" in out and "decode + E2E check" in out
+    assert "profile of the direct path" in out and "the C call (mgw_channel_filtered)" in out
     assert "virtual bus alone, pre-queued" in out and "the node on the bus runs at" in out
 
 

@@ -1,8 +1,8 @@
 """The C channel (csrc/mgw_channel.c) against the Python gateway node, frame for frame.
 
-gateway.node.GatewayNode is an independent implementation of the same per-mode logic (the
-Python general path, written first); the same received traffic goes into both, and they must
-give the same rows bit for bit, the same frames sent (bytes and order), the same E2E totals
+tests/reference_node.py is an independent implementation of the same per-mode logic (the
+Python node's, written first, on the cantools codec and the Python E2E checkers); the same
+received traffic goes into both, and they must give the same rows bit for bit, the same frames sent (bytes and order), the same E2E totals
 and the same counters. The traffic: what the gateway received in the fault-matrix loops
 (clean, losses, bursts with resync, duplicates, reordering, bit flips, tx loss, accelerator
 restart), a loop with retunes and their acknowledges, tune requests nobody answers (retries,
@@ -20,11 +20,11 @@ import pytest
 
 from firmware_sim import fault_matrix as fm
 from gateway.config import TrackerConfig
-from gateway.node import GatewayNode
 from gateway.protocol import Encoder
+from reference_node import ReferenceNode
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
-from gateway.channel import ChannelNode  # noqa: E402
+from gateway.node import GatewayNode  # noqa: E402
 
 CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
 
@@ -48,13 +48,12 @@ STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandon
 
 
 def replay_both(frames, configs, publish_every=1, stale_every=0, events=None):
-    """The same frames into a GatewayNode (oracle) and a ChannelNode; ``stale_every``: every
+    """The same frames into the reference (oracle) and the gateway node (C channels); ``stale_every``: every
     mode stale (as after a second of silence) before every stale_every-th frame; ``events``:
     {frame number: callable(node) for both}."""
     py_bus, c_bus = RecordingBus(), RecordingBus()
-    py = GatewayNode(py_bus, configs, idle_timeout=3.0, stale_after=1.0, publish_every=publish_every,
-                     configure=False)
-    ch = ChannelNode(c_bus, configs, publish_every=publish_every, stale_after=1.0)
+    py = ReferenceNode(py_bus, configs, stale_after=1.0, publish_every=publish_every)
+    ch = GatewayNode(c_bus, configs, publish_every=publish_every, stale_after=1.0, configure=False)
     for k, m in enumerate(frames):
         if stale_every and k % stale_every == stale_every - 1:
             later = max(link.last_rx or 0.0 for link in py.links) + 2.0
@@ -65,7 +64,6 @@ def replay_both(frames, configs, publish_every=1, stale_every=0, events=None):
             events[k](ch)
         py.handle(m)
         ch.handle(m)
-    py.sync()
     py_bus.shutdown()
     c_bus.shutdown()
     return py, py_bus.sent, ch, c_bus.sent
@@ -78,11 +76,12 @@ def assert_same(py, sent_py, ch, sent_ch):
         np.testing.assert_array_equal(rows_c[col], rows_py[col], err_msg=col)
     assert [(m.arbitration_id, bytes(m.data)) for m in sent_ch] == \
            [(m.arbitration_id, bytes(m.data)) for m in sent_py]
-    assert ch.e2e() == vars(py.decoder.totals())
-    stats = ch.stats()
+    assert ch.e2e_totals().as_dict() == py.decoder.totals().as_dict()
+    stats = ch.stats
     for name in STATS:
-        assert stats[name] == getattr(py.stats, name), name
-    assert ch.end_of_stream == py.stats.end_of_stream
+        assert getattr(stats, name) == getattr(py.stats, name), name
+    assert stats.end_of_stream == py.stats.end_of_stream
+    assert stats.controller == py.stats.controller
 
 
 CELLS = ["clean", "loss 20 %", "burst 50 (x3)", "burst 100 (resync)", "duplicates 5 %", "reorder w=3 5 %",
@@ -132,7 +131,7 @@ def _retune_traffic(seconds=60.0, drop_pending=0, fd=False):
     configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
     accel = Accelerator(fs, f0s)
     bus = RecordingBus()
-    node = GatewayNode(bus, configs, configure=False)
+    node = ReferenceNode(bus, configs)
     enc = Encoder()
     received, seen, pending = [], 0, 0
     for start in range(0, len(sim.signal), 130):
@@ -216,7 +215,6 @@ def test_channel_equals_python_node_after_a_bus_off():
     py, sent_py, ch, sent_ch = replay_both(traffic, configs)
     assert_same(py, sent_py, ch, sent_ch)
     assert py.stats.stale_events == len(configs)
-    assert ch.controller == py.stats.controller
 
 
 @pytest.mark.parametrize("real", ["double", "float"])
@@ -235,3 +233,20 @@ def test_channel_compiles_warnings_clean(tmp_path, cc, real):
     job = subprocess.run([cc, *flags, "-c", f"{CSRC}/mgw_channel.c", "-o", str(tmp_path / "ch.o")],
                          capture_output=True, text=True)
     assert job.returncode == 0, job.stderr
+
+
+def test_stale_is_due_only_after_stale_after_and_never_before_the_last_sample():
+    """The receive loop may check with a clock reading taken just before the last frame's."""
+    from gateway.channel import Channel
+
+    enc = Encoder()
+    ch = Channel(TrackerConfig(fs=1000.0, f0=10.0), 0, stale_after=1.0)
+    t0 = 5000.0
+    ch.filtered(bytes(enc.filtered_sample(0, 12, 0.5, 0, False).data), t0)
+    assert not ch.stale_due(t0 - 1e-4)  # a reading from before the frame: not late
+    assert not ch.stale_due(t0 + 1.0)
+    assert ch.stale_due(t0 + 1.001)
+    ch.mark_stale(True)
+    assert not ch.stale_due(t0 + 5.0)  # once per silence
+    frames = list(ch.frames())
+    assert [f.arbitration_id for f in frames] == [0x300, 0x301]  # the mark, republished

@@ -46,7 +46,7 @@ def test_status_line_gives_every_mode_with_its_bounds():
         _, (f, z, sf, sz, _, _) = node.latest[mode]
         assert f"m{mode} {f:.3f}±{3 * sf:.3f} Hz {100 * z:.2f}±{300 * sz:.2f} %" in line
     assert "stale" not in line
-    node.check_stale(max(link.last_rx for link in node.links) + 10.0)  # a silent accelerator
+    node.check_stale(node.clock() + 10.0)  # a silent accelerator
     assert status_line(node).count("* stale") == 2
 
 

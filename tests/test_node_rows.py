@@ -55,9 +55,9 @@ def frames():
     return make_frames(1000.0, [10.0, 20.0], 20.0, seed=3)
 
 
-def _feed(frames, keep_rows, fast=True, sink_type=ListSink):
+def _feed(frames, keep_rows, sink_type=ListSink):
     bus, sink = DropBus(), sink_type()
-    node = GatewayNode(bus, CONFIGS, sink=sink, keep_rows=keep_rows, fast=fast)
+    node = GatewayNode(bus, CONFIGS, sink=sink, keep_rows=keep_rows, configure=False)
     msgs, end = frames
     warm = 500
     for m in msgs[:warm]:
@@ -73,10 +73,9 @@ def _feed(frames, keep_rows, fast=True, sink_type=ListSink):
     return node, sink, grown / (len(msgs) - warm)
 
 
-@pytest.mark.parametrize("fast", [True, False], ids=["common path", "general path"])
-def test_rows_go_to_the_sink_and_nowhere_else(frames, fast):
-    kept, kept_sink, _ = _feed(frames, keep_rows=True, fast=fast)
-    lean, lean_sink, _ = _feed(frames, keep_rows=False, fast=fast)
+def test_rows_go_to_the_sink_and_nowhere_else(frames):
+    kept, kept_sink, _ = _feed(frames, keep_rows=True)
+    lean, lean_sink, _ = _feed(frames, keep_rows=False)
     rows = kept.rows()
     assert len(rows) == len(frames[0]) > 1000
     got = np.array(lean_sink.rows, dtype=ROW_DTYPE)
@@ -87,8 +86,8 @@ def test_rows_go_to_the_sink_and_nowhere_else(frames, fast):
     with pytest.raises(RuntimeError, match="keeps no rows"):
         lean.rows()
     # Memory: rows kept cost about 260 B an estimate; without them the node does not grow.
-    _, counted, per_frame_kept = _feed(frames, keep_rows=True, fast=fast, sink_type=CountSink)
-    _, counted_lean, per_frame_lean = _feed(frames, keep_rows=False, fast=fast, sink_type=CountSink)
+    _, counted, per_frame_kept = _feed(frames, keep_rows=True, sink_type=CountSink)
+    _, counted_lean, per_frame_lean = _feed(frames, keep_rows=False, sink_type=CountSink)
     assert counted.rows == counted_lean.rows == len(rows)
     assert per_frame_kept > 150
     assert per_frame_lean < 8

@@ -182,7 +182,7 @@ def run_direct(frames, end, configs, publish: bool, publish_every: int = 1, csv:
             dt = time.perf_counter() - t0
         finally:
             bus.shutdown()
-    e2e = node.decoder.totals()
+    e2e = node.e2e_totals()
     return PathResult("direct + CSV" if csv else "direct", len(frames), dt, node.stats.frames - 1,
                       node.stats.estimates, e2e.lost, e2e.errors, sum(node.decoder.frame_errors.values()),
                       bus.results)
@@ -308,15 +308,10 @@ def best(runs: list[PathResult]) -> PathResult:
 # ----------------------------------------------------------------------------- profile
 #: Where the direct path's time goes: (label, module path suffix, function name).
 BREAKDOWN = (
-    ("common path (GatewayNode._handle_common)", "gateway/node.py", "_handle_common"),
-    ("  of which the C call (mgw_link_filtered)", "~", "<built-in method gateway._mgw_kernel.mgw_link_filtered>"),
-    ("decode + E2E check (Decoder.decode)", "protocol/codec.py", "decode"),
-    ("  of which CRC (e2e profile compute_crc)", "protocol/e2e.py", "_p11_crc"),
-    ("  of which cantools Message.decode", "can/message.py", "decode"),
-    ("kernel (ModeEstimator.update)", "gateway/kernel.py", "update"),
-    ("publish: Encoder.modal_result (2 frames)", "protocol/codec.py", "modal_result"),
-    ("  of which cantools encode", "can/message.py", "encode"),
-    ("tune requests (Encoder.tune_request)", "protocol/codec.py", "tune_request"),
+    ("per frame (GatewayNode.handle)", "gateway/node.py", "handle"),
+    ("  of which the C call (mgw_channel_filtered)", "~", "<built-in method gateway._mgw_kernel.mgw_channel_filtered>"),
+    ("  of which rows and frames out (GatewayNode._collect)", "gateway/node.py", "_collect"),
+    ("frames that are no channel's (Decoder.decode)", "protocol/codec.py", "decode"),
 )
 
 

@@ -397,18 +397,6 @@ class Encoder:
         """CAN IDs of ModalResultA and ModalResultB."""
         return self._result_ids
 
-    def result_counters(self, mode: int) -> tuple[int, int]:
-        """The alive counters the next ModalResultA and ModalResultB of ``mode`` carry."""
-        counters = self._counters
-        return counters.get(("ModalResultA", mode), 0), counters.get(("ModalResultB", mode), 0)
-
-    def set_result_counters(self, mode: int, next_a: int, next_b: int) -> None:
-        """Take back the ModalResult counters of ``mode`` from a packer outside the Encoder
-        (``mgw_link_filtered``, which started from :meth:`result_counters`): they go on from
-        ``next_a`` and ``next_b``. The packer's caller adds its frames to ``frames_sent``."""
-        self._counters[("ModalResultA", mode)] = next_a
-        self._counters[("ModalResultB", mode)] = next_b
-
     def _wrap(self, name: str, signal: str, value: int) -> int:
         """``value`` modulo the range of the (unsigned, unscaled) DBC signal."""
         if value < 0:
@@ -507,8 +495,6 @@ class Decoder:
         self._db = load_database()
         self._specs = {(s.message.frame_id, s.message.is_extended_frame): s
                        for s in message_specs().values()}
-        self._filtered_specs = {s.mode: s for s in self._specs.values()
-                                if s.family == "FilteredSample" and s.mode is not None}
         # Decode hot path: one CRC memo per profile, shared by the CRC check in decode()
         # and the E2E checkers, so an intact frame has its CRC computed once, not twice.
         memos = {id(p): replace(p, compute_crc=_LastCrc(p.compute_crc)) for p in PROFILES.values()}
@@ -604,7 +590,7 @@ class Decoder:
 
     def _checker(self, spec: MessageSpec, mode: int | None) -> E2EChecker | CE2EChecker:
         """The checker of stream (message, mode). With the C codec, the FilteredSample
-        streams' checkers keep their state in C (CE2EChecker) for :meth:`filtered_stream`."""
+        streams' checkers keep their state in C (CE2EChecker)."""
         key = (spec.name, mode)
         checker = self._checkers.get(key)
         if checker is None:
@@ -615,24 +601,6 @@ class Decoder:
                            spec.max_delta_counter, timeout, self._clock)
             self._checkers[key] = checker
         return checker
-
-    def filtered_stream(self, mode: int) -> tuple[CE2EChecker, IndexUnwrapper] | None:
-        """(E2E checker, index unwrapper) of classic FilteredSample stream ``mode``, as
-        :meth:`decode` uses them, for a receiver that checks the stream's common frames in
-        C itself (``mgw_link_filtered``). None until :meth:`decode` has passed a frame of the
-        stream, and when its checker is not a C one (no C codec, or a timeout out of its range)."""
-        spec = self._filtered_specs.get(mode)
-        if spec is None:
-            return None
-        key = (spec.name, mode)
-        checker, unwrap = self._checkers.get(key), self._unwrappers.get(key)
-        if not isinstance(checker, CE2EChecker) or unwrap is None:
-            return None
-        return checker, unwrap
-
-    def has_filtered_stream(self, mode: int) -> bool:
-        """True if the DBC has a classic FilteredSample message for ``mode``."""
-        return mode in self._filtered_specs
 
     @property
     def clock(self) -> Callable[[], float]:

@@ -256,11 +256,10 @@ def c_ticks(seconds: float) -> int:
 class CE2EChecker(_CheckerSettings):
     """:class:`E2EChecker` with its state in a C ``mgw_e2e_checker`` (csrc/mgw_frames.c).
 
-    Same interface and results (tests/test_link_fastpath.py runs both side by side), except
+    Same interface and results (tests/test_node_protocol.py runs both side by side), except
     that times are rounded to whole microseconds (a poll within half a microsecond of a
     deadline may fall on the other side of it) and timeouts must be below 2147 s. The state
-    is ``cdata``, so C code on the receive path (``mgw_link_filtered``) can check frames into
-    the very same counters.
+    is ``cdata``.
     """
 
     def __init__(self, *args, **kwargs):

@@ -1,0 +1,379 @@
+"""Test oracle: the gateway's per-mode logic as the Python node had it before the C channel.
+
+An independent implementation (written first, in Python, on the protocol codec and the
+kernel's mode estimator) of what csrc/mgw_channel.c does: E2E through the cantools-based
+Decoder, index unwrapping, bridging of short gaps, resync, the retune handshake with retries,
+paired outputs during a transition, stale marks, publish_every and the status mapping.
+tests/test_channel.py feeds it and the C gateway the same traffic and requires the same rows,
+frames, counters. Per frame only: no bus loop, reconnect or start-up handshake (those are the
+runner's, tested on the real node).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from gateway.config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
+from gateway.kernel import ModeEstimator
+from gateway.protocol import AckStatus, Decoder, Encoder, ResultStatus
+from gateway.protocol.controller import controller_error
+from gateway.reference import ar2_from_modal
+from gateway.results import ROW_DTYPE
+
+TUNE_FREQ_STEP = 1e-4
+_VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
+_RETUNING_BIT = STATUS_BITS["retuning"]
+
+
+class BusLost(RuntimeError):
+    pass
+
+
+@dataclass
+class ModeLink:
+    """State of one mode."""
+
+    estimator: ModeEstimator
+    stash: tuple[int, float] | None = None  # active output waiting for its pending partner
+    request_id: int | None = None
+    request_freq: float = 0.0
+    request_index: int = 0  # index of the instant at which the request was (re)sent
+    retries: int = 0
+    ack_index: int | None = None  # E: first index with pending outputs
+    last_index: int | None = None  # index of the last instant fed to the kernel
+    offset: int = 0  # added to stream indices for the result times (after a backward resync)
+    history: tuple[float, float] | None = None  # the last two active outputs fed, newest first
+    last_rx: float | None = None  # monotonic time of the last filtered sample
+    stale: bool = False
+    carry: int = 0  # node status bits for the next estimate
+    early: tuple[int, float] | None = None  # a pending output that came before its active one
+    estimates: int = 0  # estimates of this mode so far (for publish_every)
+    mode: int = 0
+
+
+@dataclass
+class Stats:
+    frames: int = 0
+    estimates: int = 0
+    retunes: int = 0
+    tune_requests: int = 0
+    tune_retries: int = 0
+    tunes_abandoned: int = 0
+    transitions_lost: int = 0
+    samples_bridged: int = 0
+    gaps: int = 0
+    late_samples: int = 0
+    resyncs: int = 0
+    stale_events: int = 0
+    error_frames: int = 0
+    controller: dict = field(default_factory=dict)
+    rejected_frames: int = 0
+    nonfinite: int = 0
+    send_failures: int = 0
+    bus_failures: int = 0
+    end_of_stream: bool = False
+
+
+class ReferenceNode:
+    """The per-frame logic of one gateway; ``handle(msg)`` per received frame."""
+
+    def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], publish: bool = True,
+                 ack_timeout: int = 25, max_retries: int = 3, max_bridge: int = 64,
+                 stale_after: float = 1.0, publish_every: int = 1, error_frames: str | None = "socketcan"):
+        self.bus = bus
+        self.reopen = None
+        self.configs = configs
+        self.fs = configs[0].fs
+        self.sink = None
+        self.publish = publish
+        self.ack_timeout = ack_timeout
+        self.max_retries = max_retries
+        self.max_bridge = max_bridge
+        self.stale_after = stale_after
+        self.publish_every = publish_every
+        self.error_frames = error_frames
+        self.links = [ModeLink(ModeEstimator(c), mode=m) for m, c in enumerate(configs)]
+        self.encoder = Encoder(fast=False)  # cantools encoding: independent of the C frames
+        self.decoder = Decoder(fast=False)  # cantools decoding, Python E2E checkers
+        self.stats = Stats()
+        self._next_request_id = 1
+        self._rows: list[tuple] = []
+        self.latest: dict[int, tuple] = {}
+
+    def handle(self, msg: can.Message) -> None:
+        self.stats.frames += 1
+        if msg.is_error_frame:
+            self.stats.error_frames += 1
+            if self.error_frames == "socketcan":
+                self._on_controller_error(controller_error(msg))
+        frame = self.decoder.decode(msg)
+        if not frame.ok:
+            self.stats.rejected_frames += 1
+            return
+        if frame.name == "FilteredSample":
+            mode = frame.mode
+            if mode is None or mode >= len(self.links):
+                return
+            pending = bool(frame.signals.get("Pending", 0))
+            for index, value in frame.samples:
+                self._on_filtered(mode, index, value, pending)
+        elif frame.name == "TuneAck":
+            mode = frame.signals.get("Mode")
+            if frame.signals.get("RequestId") == 0:  # a start-up acknowledge: no retune's
+                return
+            if mode is not None and mode < len(self.links):
+                self._on_ack(frame.signals)
+        elif frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
+            self._finish_stashes()
+            self.stats.end_of_stream = True
+
+    # ------------------------------------------------------------------ per mode
+    def check_stale(self, now: float) -> None:
+        """Flag the modes without a filtered sample for ``stale_after`` s (once per silence)."""
+        for mode, link in enumerate(self.links):
+            if link.stale or link.last_rx is None or now - link.last_rx <= self.stale_after:
+                continue
+            self._mark_stale(mode, publish=self.publish)
+
+    def _mark_stale(self, mode: int, publish: bool) -> None:
+        """Flag ``mode``'s last estimate stale (and publish it so flagged) until fresh data."""
+        link = self.links[mode]
+        link.stale = True
+        self.stats.stale_events += 1
+        self.decoder.poll()
+        if mode in self.latest:
+            t, est = self.latest[mode]
+            est = (*est[:5], est[5] | STATUS_BITS["stale"])
+            self.latest[mode] = (t, est)
+            if publish:
+                self._publish(mode, link.last_index or 0, est)
+
+    def _on_controller_error(self, err) -> None:
+        """Count what the controller reported. Bus-off: the controller receives nothing more
+        until it restarts, so every mode's last estimate is stale at once (not published:
+        nothing can be sent); fresh samples after the restart clear it as after a silence."""
+        counts = self.stats.controller
+        for event in err.events():
+            counts[event] = counts.get(event, 0) + 1
+        if err.bus_off:
+            for mode, link in enumerate(self.links):
+                if not link.stale and link.last_rx is not None:
+                    self._mark_stale(mode, publish=False)
+
+    def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
+        link = self.links[mode]
+        link.last_rx = time.monotonic()
+        link.stale = False
+        if pending:
+            if link.stash is not None and link.stash[0] == index:
+                _, y = link.stash
+                link.stash = None
+                self._update(mode, index, y, value)
+            else:  # FD frames batch each filter separately: the active output may follow
+                link.early = (index, value)
+            return
+        newest = link.stash[0] if link.stash is not None else link.last_index
+        d = link.estimator.decimation
+        if newest is not None and newest - self.max_bridge * d <= index <= newest:
+            self.stats.late_samples += 1  # repeated, or overtaken by newer ones
+            return
+        if link.early is not None and link.early[0] < index:
+            link.early = None  # a pending output whose active partner is gone: it can never pair
+        if link.stash is not None:
+            # The pending partner of the stashed instant never came: abandon the transition.
+            stashed_index, y = link.stash
+            link.stash = None
+            link.estimator.cancel_retune()
+            self._clear_request(link)
+            self.stats.transitions_lost += 1
+            self._update(mode, stashed_index, y, None)
+        if link.last_index is not None and index != link.last_index + d:
+            self._bridge(mode, index)
+        if link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index:
+            if link.early is not None and link.early[0] == index:
+                _, y_pending = link.early
+                link.early = None
+                self._update(mode, index, value, y_pending)
+                return
+            link.stash = (index, value)
+            return
+        self._update(mode, index, value, None)
+
+    def _bridge(self, mode: int, index: int) -> None:
+        """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
+        link = self.links[mode]
+        d = link.estimator.decimation
+        step = index - link.last_index
+        missing = step // d - 1
+        if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
+            if link.request_id is not None and link.ack_index is not None:
+                link.estimator.cancel_retune()  # no pending outputs for the missing instants
+                self._clear_request(link)
+                self.stats.transitions_lost += 1
+            self.stats.gaps += 1
+            a1, a2 = self._ar2(mode)
+            for _ in range(missing):
+                y1, y2 = link.history
+                link.carry |= STATUS_BITS["bridged"]
+                self.stats.samples_bridged += 1
+                self._update(mode, link.last_index + d, a1 * y1 + a2 * y2, None)
+            return
+        # A jump no gap explains: start the mode afresh on the new stream.
+        self.stats.resyncs += 1
+        if step < 0:
+            link.offset += link.last_index + d - index
+        link.estimator = ModeEstimator(link.estimator.config)
+        self._clear_request(link)
+        link.stash = None
+        link.early = None
+        link.history = None
+        link.last_index = None
+        link.carry |= STATUS_BITS["resync"]
+
+    def _ar2(self, mode: int) -> tuple[float, float]:
+        """AR(2) coefficients (a1, a2) of the last estimate at the decimated rate."""
+        link = self.links[mode]
+        f = z = float("nan")
+        if mode in self.latest:
+            f, z = self.latest[mode][1][:2]
+        td = link.estimator.decimation / self.fs
+        if not (math.isfinite(f) and 0 < f < 0.5 / td and math.isfinite(z) and 0 <= z < 1):
+            f, z = link.estimator.wavelet_freq_hz, 0.02
+        return ar2_from_modal(f, z, td)
+
+    def _finish_stashes(self) -> None:
+        for mode, link in enumerate(self.links):
+            if link.stash is not None:
+                index, y = link.stash
+                link.stash = None
+                link.estimator.cancel_retune()
+                self._update(mode, index, y, None)
+
+    def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
+        link = self.links[mode]
+        action, est = link.estimator.update(y, y_pending)
+        link.last_index = index
+        link.history = (y, link.history[0] if link.history is not None else 0.0)
+        self._after_update(mode, index, action, est)
+
+    def _after_update(self, mode: int, index: int, action: int, est: tuple) -> None:
+        """What follows an estimator update: carried flags, the retune handshake, the result."""
+        link = self.links[mode]
+        if link.carry:
+            est = (*est[:5], est[5] | link.carry)
+            link.carry = 0
+        # The tune request goes out before this instant's result: an accelerator that paces
+        # itself on results then applies it at its very next instant, as the offline tracker.
+        if action == 1:  # MGW_ACT_START
+            self._request(mode, index)
+        elif action == 2:  # MGW_ACT_SWAP
+            self.stats.retunes += 1
+            self._clear_request(link)
+        elif link.request_id is not None and link.ack_index is None:
+            if index - link.request_index > self.ack_timeout * link.estimator.decimation:
+                self._retry(mode, index)
+        self._emit(mode, index, est)
+
+    def _request(self, mode: int, index: int) -> None:
+        link = self.links[mode]
+        wanted = link.estimator.pending_freq_hz
+        fw = round(wanted / TUNE_FREQ_STEP) * TUNE_FREQ_STEP
+        try:
+            link.estimator.retarget(fw)
+        except ValueError:
+            fw = wanted
+        link.request_id = self._next_request_id
+        self._next_request_id = self._next_request_id % 255 + 1
+        link.request_freq = fw
+        link.request_index = index
+        link.retries = 0
+        link.ack_index = None
+        self.stats.tune_requests += 1
+        self._send(self.encoder.tune_request(mode, fw, self.configs[mode].cycles, link.request_id))
+
+    def _retry(self, mode: int, index: int) -> None:
+        link = self.links[mode]
+        if link.retries >= self.max_retries:
+            link.estimator.cancel_retune()
+            self._clear_request(link)
+            self.stats.tunes_abandoned += 1
+            return
+        link.retries += 1
+        link.request_index = index
+        self.stats.tune_retries += 1
+        self._send(self.encoder.tune_request(mode, link.request_freq, self.configs[mode].cycles,
+                                             link.request_id))
+
+    def _on_ack(self, signals) -> None:
+        mode = signals.get("Mode")
+        if mode is None or mode >= len(self.links):
+            return
+        link = self.links[mode]
+        if link.request_id is None or signals.get("RequestId") != link.request_id or link.ack_index is not None:
+            return
+        if signals.get("AckStatus") != AckStatus.APPLIED:
+            link.estimator.cancel_retune()
+            self._clear_request(link)
+            self.stats.tunes_abandoned += 1
+            return
+        link.ack_index = int(signals["EffectiveIndex"])
+
+    @staticmethod
+    def _clear_request(link: ModeLink) -> None:
+        link.request_id = None
+        link.ack_index = None
+        link.retries = 0
+
+    # ------------------------------------------------------------------ results
+    def _emit(self, mode: int, index: int, est: tuple) -> None:
+        isfinite = math.isfinite
+        if not (isfinite(est[0]) and isfinite(est[1]) and isfinite(est[2]) and isfinite(est[3])
+                and isfinite(est[4])):
+            self.stats.nonfinite += 1
+            est = (*(v if math.isfinite(v) else 0.0 for v in est[:5]), est[5] | STATUS_BITS["nonfinite"])
+        link = self.links[mode]
+        publish = self.publish and link.estimates % self.publish_every == 0
+        self._record(mode, link, index, est)
+        if publish:
+            self._publish(mode, index, est)
+
+    def _record(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
+        """One estimate of ``mode`` into the mode's count, the rows, ``latest`` and the sink."""
+        link.estimates += 1
+        self._store(mode, link, index, est)
+
+    def _store(self, mode: int, link: ModeLink, index: int, est: tuple) -> None:
+        """One estimate into the rows, ``latest``, the sink and the node's count."""
+        t = (index + link.offset) / self.fs
+        self.stats.estimates += 1
+        if self._rows is not None:
+            self._rows.append((t, mode, *est))
+        self.latest[mode] = (t, est)
+        if self.sink is not None:
+            self.sink.write(t, mode, *est)
+
+    def _publish(self, mode: int, index: int, est: tuple) -> None:
+        f, z, sf, sz, fw, status = est
+        flags = 0 if status & NODE_INVALID_MASK else _VALID
+        if status & _RETUNING_BIT:
+            flags |= _RETUNING
+        for m in self.encoder.modal_result(mode, f, z, sf, sz, status=flags, index=index):
+            self._send(m)
+
+    def _send(self, msg: can.Message) -> None:
+        try:
+            self.bus.send(msg)
+        except (can.CanError, OSError) as exc:
+            self.stats.send_failures += 1
+            self._reconnect(exc)
+
+    def rows(self) -> np.ndarray:
+        """All result rows so far (ROW_DTYPE)."""
+        if self._rows is None:
+            raise RuntimeError("this node keeps no rows (keep_rows=False): they went to its sink")
+        return np.array(self._rows, dtype=ROW_DTYPE)
