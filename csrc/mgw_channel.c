@@ -485,6 +485,16 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
     return MGW_CHANNEL_OK;
 }
 
+int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est)
+{
+    if (ch == NULL || est == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    emit(ch, (int64_t)est->index, *est);
+    return MGW_CHANNEL_OK;
+}
+
 int mgw_channel_configure(mgw_channel *ch)
 {
     mgw_tune_request tr;

@@ -191,6 +191,13 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
 
+/**
+ * @brief An estimate made elsewhere (the filter and estimator in software: mgw_tracker, for
+ *        a DAQ's signal) through the channel's output: the non-finite check, publish_every,
+ *        the status mapping and the ModalResult frames, and its row (index = est->index).
+ */
+int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est);
+
 /** RequestId of the start-up configuration (retunes use 1..255; see docs/protocol.md). */
 #define MGW_CHANNEL_STARTUP_REQUEST_ID 0u
 

@@ -220,6 +220,7 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
 int mgw_channel_configure(mgw_channel *ch);
+int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est);
 int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
 int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark);
 int mgw_channel_bus_failed(mgw_channel *ch);

@@ -65,6 +65,7 @@ class Channel:
             raise UsageError(f"mode {mode}: the channel refused its configuration (code {rc})")
         self._fd = ffi.new("mgw_filtered_sample_fd *")
         self._ack = ffi.new("mgw_tune_ack *")
+        self._est = ffi.new("mgw_estimate *")
 
     # -------------------------------------------------------------- frames in
     def filtered(self, data: bytes, now: float) -> int:
@@ -75,6 +76,15 @@ class Channel:
 
     def ack(self, ack, counter: int, status: int, now: float) -> int:
         return lib.mgw_channel_ack(self.c, ack, counter, status, c_ticks(now))
+
+    def estimate(self, index: int, freq_hz: float, damping: float, freq_sigma_hz: float, damping_sigma: float,
+                 wavelet_freq_hz: float, status: int) -> int:
+        """An estimate made in software (a DAQ's signal through the C tracker) out through the
+        channel: its row, and its ModalResult frames when published."""
+        e = self._est
+        e.index, e.freq_hz, e.damping, e.freq_sigma_hz = index, freq_hz, damping, freq_sigma_hz
+        e.damping_sigma, e.wavelet_freq_hz, e.status = damping_sigma, wavelet_freq_hz, status
+        return lib.mgw_channel_estimate(self.c, e)
 
     def stale_due(self, now: float) -> bool:
         return bool(lib.mgw_channel_stale_due(self.c, c_ticks(now)))

@@ -12,8 +12,8 @@ log file). The pieces, in data-flow order:
   drops the frame as a duplicate. Frames that do not decode are counted, never raised.
   Samples are buffered and given to the kernel in blocks; the kernel works sample by
   sample, so the blocking does not change the results.
-* :class:`ResultPublisher`: each estimate as a ModalResultA/B pair (``protocol.Encoder``),
-  flagged as :class:`gateway.node.GatewayNode` flags them.
+* :class:`ResultPublisher`: each estimate out through its mode's C channel (the gateway
+  node's output path): ModalResultA/B frames flagged as the node flags them.
 * :func:`acquire` (live bus loop) and :func:`read_log` (log file messages).
 
 Multiplexed signals (a simple multiplexer, one level) are supported: a frame whose
@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from .config import INVALID_MASK, STATUS_BITS, TrackerConfig
+from .config import INVALID_MASK, TrackerConfig
 from .errors import UsageError
 from .kernel import Tracker
 from .results import ROW_DTYPE, merge, rows_from_estimates
@@ -393,45 +393,39 @@ class SignalTracker:
 
 # ----------------------------------------------------------------------------- publishing
 class ResultPublisher:
-    """Sends every result row as ModalResultA/B on ``bus`` (counts what could not be sent)."""
+    """Each estimate out through its mode's C channel (gateway.channel, the gateway node's own
+    output path: the non-finite check, the status mapping, the ModalResult A/B frames and
+    their counters) and onto ``bus``; counts what could not be sent."""
 
-    def __init__(self, bus: can.BusABC, fs: float):
-        from .protocol import Encoder, ResultStatus
+    def __init__(self, bus: can.BusABC, configs: list[TrackerConfig]):
+        from .channel import Channel
 
         self.bus = bus
-        self.fs = fs
-        self.encoder = Encoder()
-        self._status = ResultStatus
+        self.fs = configs[0].fs
+        self.channels = [Channel(c, m) for m, c in enumerate(configs)]
         self.frames = 0
         self.send_errors = 0
-        self.unencodable = 0
         self.last_error = ""
 
-    def publish(self, rows: np.ndarray) -> None:
-        valid, retuning = self._status.VALID, self._status.RETUNING
-        for r in rows:
-            status = int(r["status"])
-            flags = self._status(0)
-            if not status & INVALID_MASK:
-                flags |= valid
-            if status & STATUS_BITS["retuning"]:
-                flags |= retuning
-            index = int(round(float(r["time_s"]) * self.fs))
-            try:
-                frames = self.encoder.modal_result(int(r["mode"]), float(r["freq_hz"]), float(r["damping"]),
-                                                   float(r["freq_sigma_hz"]), float(r["damping_sigma"]),
-                                                   status=flags, index=index)
-            except ValueError as exc:  # a NaN estimate
-                self.unencodable += 1
-                self.last_error = _one_line(exc)
-                continue
-            for m in frames:
+    def publish(self, rows: np.ndarray) -> np.ndarray:
+        """Send the rows' ModalResult frames; the rows as the channels pass them on (a
+        non-finite field written as 0 and flagged ``nonfinite``, as the node does)."""
+        out = np.empty(len(rows), dtype=ROW_DTYPE)
+        fs = self.fs
+        for k, r in enumerate(rows):
+            ch = self.channels[int(r["mode"])]
+            ch.estimate(int(round(float(r["time_s"]) * fs)), float(r["freq_hz"]), float(r["damping"]),
+                        float(r["freq_sigma_hz"]), float(r["damping_sigma"]), float(r["wavelet_freq_hz"]),
+                        int(r["status"]))
+            (out[k],) = ch.rows()
+            for m in ch.frames():
                 try:
                     self.bus.send(m)
                     self.frames += 1
                 except can.CanError as exc:
                     self.send_errors += 1
                     self.last_error = _one_line(exc)
+        return out
 
 
 def check_publish_ids(source: SignalSource) -> None:
@@ -642,12 +636,12 @@ class RowSink:
         self.rows = 0
 
     def __call__(self, rows: np.ndarray) -> None:
+        if self.publisher is not None:
+            rows = self.publisher.publish(rows)
         self.sink.write_rows(rows)
         self.rows += len(rows)
         for mode in np.unique(rows["mode"]):
             self.last[int(mode)] = rows[rows["mode"] == mode][-1].copy()
-        if self.publisher is not None:
-            self.publisher.publish(rows)
 
 
 # ----------------------------------------------------------------------------- command line

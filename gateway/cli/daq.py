@@ -60,7 +60,7 @@ def run(args) -> int:
     try:
         if publish and args.publish_bus:
             out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
-        publisher = ResultPublisher(out_bus or bus, tracker.fs) if publish else None
+        publisher = ResultPublisher(out_bus or bus, tracker.configs) if publish else None
         report = sys.stderr if target.kind == "stdout" else sys.stdout
         print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes "
               + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True, file=report)
@@ -83,9 +83,8 @@ def run(args) -> int:
         print(line, file=report)
     if publisher is not None:
         line = f"published {publisher.frames} ModalResult frames"
-        if publisher.send_errors or publisher.unencodable:
-            line += (f"; {publisher.send_errors} send errors, {publisher.unencodable} estimates not encodable"
-                     f" (last: {publisher.last_error})")
+        if publisher.send_errors:
+            line += f"; {publisher.send_errors} send errors (last: {publisher.last_error})"
         print(line, file=report)
     print(f"wrote {rows.rows} rows to {target}", file=report)
     if result.reason == "bus_error":
