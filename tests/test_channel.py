@@ -250,3 +250,33 @@ def test_stale_is_due_only_after_stale_after_and_never_before_the_last_sample():
     assert not ch.stale_due(t0 + 5.0)  # once per silence
     frames = list(ch.frames())
     assert [f.arbitration_id for f in frames] == [0x300, 0x301]  # the mark, republished
+
+
+def test_an_estimate_made_in_software_goes_out_as_the_node_sends_it():
+    """daq's path (mgw_channel_estimate): the row, the status mapping and the ModalResult
+    frames, checked against the cantools encoder; a non-finite field is written as 0 and
+    flagged, and the estimate is published without VALID."""
+    from gateway.channel import Channel
+    from gateway.config import STATUS_BITS
+    from gateway.protocol import ResultStatus
+
+    ch = Channel(TrackerConfig(fs=1000.0, f0=10.0), 2)
+    oracle = Encoder(fast=False)
+    cases = [(1300, 10.01, 0.021, 0.004, 0.0011, 10.0, 0, ResultStatus.VALID),
+             (1313, 10.02, 0.020, 0.004, 0.0010, 10.0, STATUS_BITS["retuning"],
+              ResultStatus.VALID | ResultStatus.RETUNING),
+             (1326, 10.02, 0.020, 0.004, 0.0010, 10.0, STATUS_BITS["warmup"], 0),
+             (1339, float("nan"), 0.020, 0.004, 0.0010, 10.0, 0, 0)]
+    for index, f, z, sf, sz, fw, status, flags in cases:
+        assert ch.estimate(index, f, z, sf, sz, fw, status) == 0
+        (row,) = ch.rows()
+        assert row[0] == index / 1000.0 and row[1] == 2
+        if f != f:  # NaN
+            assert row[2] == 0.0 and row[7] == status | STATUS_BITS["nonfinite"]
+            f = 0.0
+        else:
+            assert row[2:] == (f, z, sf, sz, fw, status)
+        got = [(m.arbitration_id, bytes(m.data)) for m in ch.frames()]
+        want = [(m.arbitration_id, bytes(m.data)) for m in oracle.modal_result(2, f, z, sf, sz, status=flags,
+                                                                                index=index)]
+        assert got == want
