@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from .config import TrackerConfig
 from .errors import UsageError
+from .protocol.codec import message_specs
 from .protocol.e2e import c_ticks
 from .protocol.frame import Frame
 
@@ -19,7 +20,11 @@ try:
 except ImportError:  # pragma: no cover - only without the compiled kernel
     ffi = lib = None
 
-FILTERED_BASE, FILTERED_FD, TUNE_ACK = 0x200, 0x210, 0x081
+_SPECS = message_specs()  # CAN IDs and Data IDs from the DBC, never copied
+FILTERED_BASE = _SPECS["FilteredSample_M00"].message.frame_id  # + mode: FilteredSample_Mxx
+FILTERED_FD = _SPECS["FilteredSampleFD"].message.frame_id
+TUNE_ACK = _SPECS["TuneAck"].message.frame_id
+DATA_ID_FD, DATA_ID_ACK = _SPECS["FilteredSampleFD"].data_id, _SPECS["TuneAck"].data_id
 E2E_FIELDS = ("ok", "repeated", "ok_some_lost", "wrong_sequence", "wrong_crc", "no_new_data", "lost")
 STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
                "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",

@@ -7,7 +7,12 @@ from dataclasses import dataclass, replace
 
 from .errors import UsageError
 
-ESTIMATORS = {"riv": 0, "ls": 1}
+try:  # the constants come from the C headers, through the cffi build (never copied)
+    from ._mgw_kernel import lib as _c
+except ImportError as exc:  # pragma: no cover - only without the compiled kernel
+    raise ImportError("the C kernel extension is not built; install the package with `pip install .`") from exc
+
+ESTIMATORS = {"riv": _c.MGW_EST_RIV, "ls": _c.MGW_EST_LS}
 
 #: Decimated samples per period allowed (the kernel's MGW_SPP_MIN / MGW_SPP_MAX).
 SPP_MIN, SPP_MAX = 2.5, 32.0
@@ -82,39 +87,29 @@ class TrackerConfig:
         return replace(self, f0=f0)
 
 
-#: Names of the status bits (kernel MGW_ST_*), lowest bit first.
+#: Names of the status bits (csrc/mgw_config.h MGW_ST_*, csrc/mgw_channel.h), lowest bit first.
 STATUS_BITS = {
-    "warmup": 0x0001,
-    "no_excitation": 0x0002,
-    "real_poles": 0x0004,
-    "unstable": 0x0008,
-    "retuning": 0x0010,
-    "retuned": 0x0020,
-    "clamped": 0x0040,
-    "bad_input": 0x0080,
-    "held": 0x0100,
-    "cov_fallback": 0x0200,
-    # Set by the gateway node (gateway.node), never by the kernel:
-    "stale": 0x0400,  # no fresh filtered sample for the node's stale_after (wall time)
-    "bridged": 0x0800,  # the filtered sample of this instant was lost: predicted, not measured
-    "resync": 0x1000,  # the sample stream jumped (accelerator restarted, long loss): estimator reset
-    "nonfinite": 0x2000,  # a non-finite estimate field was replaced by 0
+    "warmup": _c.MGW_ST_WARMUP,
+    "no_excitation": _c.MGW_ST_NO_EXCITATION,
+    "real_poles": _c.MGW_ST_REAL_POLES,
+    "unstable": _c.MGW_ST_UNSTABLE,
+    "retuning": _c.MGW_ST_RETUNING,
+    "retuned": _c.MGW_ST_RETUNED,
+    "clamped": _c.MGW_ST_CLAMPED,
+    "bad_input": _c.MGW_ST_BAD_INPUT,
+    "held": _c.MGW_ST_HELD,
+    "cov_fallback": _c.MGW_ST_COV_FALLBACK,
+    # Set by the gateway channel (csrc/mgw_channel.c), never by the kernel:
+    "stale": _c.MGW_ST_STALE,  # no fresh filtered sample for stale_after (wall time)
+    "bridged": _c.MGW_ST_BRIDGED,  # the filtered sample of this instant was lost: predicted, not measured
+    "resync": _c.MGW_ST_RESYNC,  # the sample stream jumped (accelerator restarted, long loss): estimator reset
+    "nonfinite": _c.MGW_ST_NONFINITE,  # a non-finite estimate field was replaced by 0
 }
-INVALID_MASK = (
-    STATUS_BITS["warmup"]
-    | STATUS_BITS["no_excitation"]
-    | STATUS_BITS["real_poles"]
-    | STATUS_BITS["held"]
-    | STATUS_BITS["bad_input"]
-)
+#: Any of these bits: the estimate is not a fresh, usable one (MGW_ST_INVALID_MASK).
+INVALID_MASK = _c.MGW_ST_INVALID_MASK
 
-#: INVALID_MASK plus the gateway node's own "no fresh data" bits.
-NODE_INVALID_MASK = (
-    INVALID_MASK
-    | STATUS_BITS["stale"]
-    | STATUS_BITS["bridged"]
-    | STATUS_BITS["nonfinite"]
-)
+#: INVALID_MASK plus the channel's own "no fresh data" bits (MGW_ST_NODE_INVALID_MASK).
+NODE_INVALID_MASK = _c.MGW_ST_NODE_INVALID_MASK
 
 
 def describe_status(status: int) -> str:

@@ -20,18 +20,19 @@ try:
 except ImportError:  # pragma: no cover
     _single = None
 
-#: Messages of the kernel's MGW_ERR_* codes.
+#: Messages of the kernel's MGW_ERR_* codes (the codes from csrc/mgw_config.h via cffi).
 ERRORS = {
-    -1: "null pointer",
-    -2: "sampling rate must be positive and finite",
-    -3: "centre frequency must lie inside (0, fs/2)",
-    -4: "wavelet cycles must be positive and finite",
-    -5: "memory must be positive, finite and at least one estimator step",
-    -6: "tolerance must be in (0, 1)",
-    -7: "wavelet filter too long for the kernel's MGW_MAX_TAPS / MGW_MAX_HIST (raise the mode frequency, lower cycles)",
-    -8: "unknown estimator",
-    -9: "samples per period out of range",
-    -10: "minimum retune interval must be >= 0 and finite",
+    _double.lib.MGW_ERR_NULL: "null pointer",
+    _double.lib.MGW_ERR_FS: "sampling rate must be positive and finite",
+    _double.lib.MGW_ERR_FREQ: "centre frequency must lie inside (0, fs/2)",
+    _double.lib.MGW_ERR_CYCLES: "wavelet cycles must be positive and finite",
+    _double.lib.MGW_ERR_MEMORY: "memory must be positive, finite and at least one estimator step",
+    _double.lib.MGW_ERR_TOLERANCE: "tolerance must be in (0, 1)",
+    _double.lib.MGW_ERR_TAPS: "wavelet filter too long for the kernel's MGW_MAX_TAPS / MGW_MAX_HIST "
+                              "(raise the mode frequency, lower cycles)",
+    _double.lib.MGW_ERR_ESTIMATOR: "unknown estimator",
+    _double.lib.MGW_ERR_SPP: "samples per period out of range",
+    _double.lib.MGW_ERR_INTERVAL: "minimum retune interval must be >= 0 and finite",
 }
 
 

@@ -39,8 +39,10 @@ from dataclasses import dataclass
 import can
 
 from ..affinity import one_cpu
+from ..channel import FILTERED_BASE
 from ..config import TrackerConfig
 from ..errors import UsageError
+from ..protocol import Encoder
 from . import _checks
 
 #: Saturated classic CAN at 1 Mbit/s, 8-byte frames (frames/s).
@@ -52,7 +54,7 @@ PACE_SLACK = 0.001
 #: A paced run counts only if the sender achieved at least this fraction of its rate.
 PACE_MIN_FRACTION = 0.95
 #: CAN IDs of ModalResultA and ModalResultB (see the DBC).
-RESULT_IDS = (0x300, 0x301)
+RESULT_IDS = Encoder().modal_result_ids  # ModalResultA, ModalResultB (from the DBC)
 
 
 def register(sub) -> None:
@@ -105,8 +107,6 @@ def make_frames(fs: float, modes: list[float], seconds: float, seed: int = 1, bl
     """(FilteredSample frames, end-of-stream heartbeat) of a simulated rig."""
     from firmware_sim.accelerator import Accelerator
     from firmware_sim.plants import simulate
-
-    from ..protocol import Encoder
 
     sim = simulate("rig", fs=fs, duration=seconds, seed=seed)
     accel = Accelerator(fs, modes)
@@ -284,7 +284,7 @@ def run_bus_alone(frames, end, publish: bool, publish_every: int = 1) -> tuple[f
         end_id, seen, sent = end.arbitration_id, [0] * 16, 0
         t0 = time.perf_counter()
         while (m := node_bus.recv(timeout=1.0)) is not None and m.arbitration_id != end_id:
-            mode = m.arbitration_id - 0x200
+            mode = m.arbitration_id - FILTERED_BASE
             if publish and 0 <= mode < 16:
                 if seen[mode] % publish_every == 0:
                     node_bus.send(pair[0])
@@ -433,8 +433,8 @@ def copy_costs(n: int = 20000) -> tuple[float, float]:
     from ..protocol.frame import Frame
 
     payload = bytes(range(8))
-    plain = can.Message(arbitration_id=0x300, data=payload, is_extended_id=False)
-    frame = Frame.classic(0x300, payload)
+    plain = can.Message(arbitration_id=RESULT_IDS[0], data=payload, is_extended_id=False)
+    frame = Frame.classic(RESULT_IDS[0], payload)
     out = []
     for msg in (plain, frame):
         t0 = time.perf_counter()
