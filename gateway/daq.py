@@ -531,57 +531,78 @@ class AcquireResult:
     detail: str = ""
 
 
+class _Acquisition:
+    """The receive loop's handler (gateway.runner) for a DAQ's signal: frames into the
+    tracker; what the waiting frames brought through the kernel in one go."""
+
+    done = False
+
+    def __init__(self, bus, tracker: SignalTracker, on_rows, tick, on_reopen):
+        self._bus, self.tracker, self.on_rows, self._tick = bus, tracker, on_rows, tick
+        self._on_reopen = on_reopen
+        self.failure = ""
+
+    @property
+    def bus(self) -> can.BusABC:
+        return self._bus
+
+    @bus.setter
+    def bus(self, bus: can.BusABC) -> None:  # the runner reopened it
+        self._bus = bus
+        if self._on_reopen is not None:
+            self._on_reopen(bus)
+
+    def frame(self, msg: can.Message) -> bool:
+        return self.tracker.push(msg)  # activity: a frame that carried the signal
+
+    def drained(self) -> None:
+        if self.tracker.due:
+            rows = self.tracker.flush()
+            if len(rows):
+                self.on_rows(rows)
+
+    def tick(self, now: float) -> None:
+        if self._tick is not None:
+            self._tick()
+
+    def bus_failed(self, exc: Exception) -> None:
+        self.failure = _one_line(exc)
+
+
+#: gateway.runner's reasons, as acquire() reports them.
+_REASONS = {"stopped": "interrupted", "max_seconds": "max_seconds", "idle": "idle", "bus_lost": "bus_error",
+            "end_of_stream": "max_seconds"}
+
+
 def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarray], None],
             idle_timeout: float, max_seconds: float | None = None, poll: float = 0.1,
             burst: int = 512, clock: Callable[[], float] = time.monotonic,
             stop: Callable[[], bool] | None = None,
-            tick: Callable[[], None] | None = None) -> AcquireResult:
-    """Serve ``bus`` until ``max_seconds``, ``idle_timeout`` s without a sample, a stop request
-    (``stop()`` true: SIGINT/SIGTERM, see gateway.stopping), Ctrl-C or a bus error.
-    ``tick()``, if given, is called at every look at the bus (at least every ``poll`` s).
+            tick: Callable[[], None] | None = None, reopen: Callable[[], can.BusABC] | None = None,
+            reconnect_timeout: float = 10.0,
+            on_reopen: Callable[[can.BusABC], None] | None = None) -> AcquireResult:
+    """Serve ``bus`` through the live commands' one receive loop (gateway.runner) until
+    ``max_seconds``, ``idle_timeout`` s without a frame carrying the signal, a stop request
+    (``stop()`` true: SIGINT/SIGTERM, see gateway.stopping), Ctrl-C or a bus error that
+    ``reopen()`` (if given) cannot mend within ``reconnect_timeout`` s. ``tick()``, if given,
+    is called about every ``poll`` s; ``on_reopen(bus)`` with the bus once it was reopened.
 
     Frames are read in bursts of up to ``burst``; after each burst the new samples go
     through the kernel and their rows to ``on_rows``. Returns why it stopped; the samples
     received until then are processed.
     """
-    start = last = clock()
-    reason, detail = "max_seconds", ""
+    from .runner import serve
+
+    start = clock()
+    handler = _Acquisition(bus, tracker, on_rows, tick, on_reopen)
+    detail = ""
     try:
-        while True:
-            if stop is not None and stop():
-                reason = "interrupted"
-                break
-            if tick is not None:
-                tick()
-            now = clock()
-            if max_seconds is not None and now - start >= max_seconds:
-                reason = "max_seconds"
-                break
-            if now - last >= idle_timeout:
-                reason = "idle"
-                break
-            wait = min(poll, idle_timeout - (now - last))
-            if max_seconds is not None:
-                wait = min(wait, max_seconds - (now - start))
-            try:
-                msg = bus.recv(timeout=max(wait, 0.0))
-                got = False
-                n = 0
-                while msg is not None:
-                    got = tracker.push(msg) or got
-                    n += 1
-                    if n >= burst:
-                        break
-                    msg = bus.recv(timeout=0.0)
-            except can.CanError as exc:
-                reason, detail = "bus_error", _one_line(exc)
-                break
-            if got:
-                last = clock()
-                if tracker.due:
-                    rows = tracker.flush()
-                    if len(rows):
-                        on_rows(rows)
+        served = serve(handler, idle_timeout, max_seconds=max_seconds, stop=stop, reopen=reopen,
+                       reconnect_timeout=reconnect_timeout, tick_every=poll, poll=poll, burst=burst,
+                       clock=clock)
+        reason = _REASONS[served.reason]
+        if reason == "bus_error":
+            detail = handler.failure if reopen is None else served.detail
     except KeyboardInterrupt:
         reason = "interrupted"
     rows = tracker.flush()

@@ -72,13 +72,14 @@ from dataclasses import dataclass, field, fields
 import can
 import numpy as np
 
-from .channel import FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, ffi, lib
+from .channel import DATA_ID_ACK, DATA_ID_FD, FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, ffi, lib
 from .config import STATUS_BITS, TrackerConfig
 from .protocol import AckStatus, Decoder, Encoder
 from .protocol.controller import controller_error
 from .protocol.e2e import E2ECounters, c_ticks
 from .protocol.frame import Frame
 from .results import ROW_DTYPE
+from .runner import reopen_bus, serve
 
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
 TUNE_FREQ_STEP = 1e-4
@@ -213,8 +214,8 @@ class GatewayNode:
         self._counter = ffi.new("uint8_t *")
         # FD and TuneAck frames with a wrong CRC cannot be trusted to name their mode.
         self._crc_fd, self._crc_ack = ffi.new("mgw_e2e_checker *"), ffi.new("mgw_e2e_checker *")
-        lib.mgw_e2e_init(self._crc_fd, 0x5000 + FILTERED_FD, lib.MGW_E2E_P05, 1, 0)
-        lib.mgw_e2e_init(self._crc_ack, 0x5000 + TUNE_ACK, lib.MGW_E2E_P11, 1, 0)
+        lib.mgw_e2e_init(self._crc_fd, DATA_ID_FD, lib.MGW_E2E_P05, 1, 0)
+        lib.mgw_e2e_init(self._crc_ack, DATA_ID_ACK, lib.MGW_E2E_P11, 1, 0)
         self._stats = GatewayStats()
         self._rows: list[tuple] | None = [] if keep_rows else None
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
@@ -241,57 +242,58 @@ class GatewayNode:
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None, stop=None) -> GatewayStats:
-        """Serve the bus until the accelerator's end of stream (or the time limit).
+        """Serve the bus until the accelerator's end of stream (or the time limit), through the
+        one receive loop of the live commands (gateway.runner).
 
         ``progress(node)`` is called about once a second of wall time. ``stop``, if given,
-        is polled between frames (at least every 0.2 s): once true, the run ends as at the
-        end of stream, with ``stats.stopped`` set (see gateway.stopping).
+        is polled between bursts of frames: once true, the run ends as at the end of stream,
+        with ``stats.stopped`` set (see gateway.stopping). A silent bus raises BusSilent, a
+        bus that failed and could not be reopened BusLost.
         """
+        st = self._stats
         try:
-            self._serve(max_seconds, progress, stop)
+            if self.configure_at_start and not st.configured and self._startup is None:
+                self.configure(self.clock())
+            served = serve(self, self.idle_timeout, max_seconds=max_seconds, stop=stop,
+                           progress=(lambda: progress(self)) if progress is not None else None,
+                           reopen=self.reopen, reconnect_timeout=self.reconnect_timeout, clock=self.clock)
+            st.reconnects += served.reconnects
+            if served.reason == "stopped":
+                st.stopped = True
+            elif served.reason == "idle":
+                raise BusSilent(served.detail)
+            elif served.reason == "bus_lost":
+                raise BusLost(served.detail)
         finally:
-            self._stats.e2e = self.e2e_totals().as_dict()
-            self._stats.frame_errors = {k.value if hasattr(k, "value") else str(k): v
-                                        for k, v in self.decoder.frame_errors.items()}
+            st.e2e = self.e2e_totals().as_dict()
+            st.frame_errors = {k.value if hasattr(k, "value") else str(k): v
+                               for k, v in self.decoder.frame_errors.items()}
         return self.stats
 
-    def _serve(self, max_seconds: float | None, progress, stop) -> None:
-        clock = self.clock
-        start = last = shown = checked = clock()
-        st = self._stats
-        if self.configure_at_start and not st.configured and self._startup is None:
-            self.configure(start)
-        while not st.end_of_stream:
-            if stop is not None and stop():
-                st.stopped = True
-                break
-            now = clock()
-            if max_seconds is not None and now - start > max_seconds:
-                break
-            if progress is not None and now - shown >= 1.0:
-                progress(self)
-                shown = now
-            try:
-                msg = self.bus.recv(timeout=0.2)
-            except (can.CanError, OSError) as exc:
-                self._reconnect(exc)
-                last = clock()
-                continue
-            if msg is None:
-                now = clock()
-                self.check_stale(now)
-                if self._startup is not None:
-                    self._configure_tick(now)
-                if now - last > self.idle_timeout:
-                    raise BusSilent(f"no frame for {self.idle_timeout:g} s")
-                continue
-            last = clock()
-            self.handle(msg)
-            if last - checked > 0.2:
-                self.check_stale(last)
-                if self._startup is not None:
-                    self._configure_tick(last)
-                checked = last
+    # the receive loop's handler interface (gateway.runner)
+    @property
+    def done(self) -> bool:
+        return self._stats.end_of_stream
+
+    def frame(self, msg: can.Message) -> bool:
+        self.handle(msg)
+        return True  # any frame is activity
+
+    def tick(self, now: float) -> None:
+        self.check_stale(now)
+        if self._startup is not None:
+            self._configure_tick(now)
+
+    def bus_failed(self, exc: Exception) -> None:
+        """The bus raised: every mode's next estimate is flagged stale (it is reopened next)."""
+        if self.reopen is None:
+            return
+        self._stats.bus_failures += 1
+        for ch in self.channels:
+            ch.bus_failed()
+
+    def drained(self) -> None:
+        pass
 
     # ------------------------------------------------------------------ start-up configuration
     def configure(self, now: float | None = None) -> None:
@@ -513,27 +515,13 @@ class GatewayNode:
             self._reconnect(exc)
 
     def _reconnect(self, exc: Exception) -> None:
-        """The bus failed: mark every mode stale and open it again, or raise BusLost."""
-        if self.reopen is None:
-            raise BusLost(f"bus failed: {exc}") from exc
-        self._stats.bus_failures += 1
-        for ch in self.channels:
-            ch.bus_failed()
-        try:
-            self.bus.shutdown()
-        except Exception:  # the old bus is gone; nothing more to release
-            pass
-        deadline = time.monotonic() + self.reconnect_timeout
-        while True:
-            try:
-                self.bus = self.reopen()
-                self._stats.reconnects += 1
-                return
-            except (can.CanError, OSError, ValueError) as again:
-                if time.monotonic() >= deadline:
-                    raise BusLost(f"bus failed ({exc}) and did not come back within "
-                                  f"{self.reconnect_timeout:g} s: {again}") from exc
-                time.sleep(0.2)
+        """A send failed: mark every mode stale and open the bus again, or raise BusLost."""
+        self.bus_failed(exc)
+        bus, detail = reopen_bus(self.bus, exc, self.reopen, self.reconnect_timeout)
+        if bus is None:
+            raise BusLost(detail) from exc
+        self.bus = bus
+        self._stats.reconnects += 1
 
     # ------------------------------------------------------------------ counters and rows
     def e2e_totals(self) -> E2ECounters:

@@ -416,3 +416,69 @@ def test_live_flush_when_due_is_exact(db, daq):
             eager_at.append(k)
     assert lazy_at == eager_at and len(lazy_at) > 300
     np.testing.assert_array_equal(np.concatenate(lazy_rows), np.concatenate(eager_rows))
+
+
+def test_acquire_reopens_a_bus_that_failed_and_loses_no_sample_after_it(db, daq):
+    """daq shares the gateway's receive loop (gateway.runner): an adapter that fails is
+    reopened and the acquisition carries on; the rows are those of an unbroken run of what
+    arrived."""
+    from gateway.daq import SignalTracker, acquire, resolve_signal
+
+    frames, _ = daq
+    source = resolve_signal(db, "Accel", counter="Counter")
+    configs = [TrackerConfig(fs=FS, f0=f, memory=float(MEMORY)) for f in MODES]
+    channel = f"daq-reopen-{os.getpid()}-{time.monotonic_ns()}"
+    sender = can.Bus(interface="virtual", channel=channel)
+
+    class FailsOnce(can.BusABC):
+        def __init__(self, inner, after):
+            super().__init__(channel=channel)
+            self.inner, self.left = inner, after
+
+        def send(self, msg, timeout=None):
+            self.inner.send(msg, timeout)
+
+        def _recv_internal(self, timeout):
+            if self.left == 0:
+                self.left = -1
+                raise can.CanError("adapter unplugged")
+            m = self.inner.recv(timeout)
+            if m is not None and self.left > 0:
+                self.left -= 1
+            return m, False
+
+        def shutdown(self):
+            self.inner.shutdown()
+            super().shutdown()
+
+    first = FailsOnce(can.Bus(interface="virtual", channel=channel), after=1500)
+    reopened = []
+
+    def reopen():
+        reopened.append(can.Bus(interface="virtual", channel=channel))
+        return reopened[-1]
+
+    got, sent = [], []
+
+    def tick():  # once the bus is back, the DAQ sends the rest
+        if reopened and not sent:
+            sent.append(True)
+            for m in frames[1500:3000]:
+                sender.send(m)
+
+    tracker = SignalTracker(source, configs)
+    try:
+        for m in frames[:1500]:
+            sender.send(m)
+        result = acquire(first, tracker, got.append, idle_timeout=1.0, reopen=reopen, reconnect_timeout=5.0,
+                         max_seconds=20.0, tick=tick)
+    finally:
+        sender.shutdown()
+        for b in reopened:
+            b.shutdown()
+    assert result.reason == "idle" and len(reopened) == 1
+    assert tracker.stats.samples == 3000  # every frame sent after the reopen arrived too
+    want = SignalTracker(source, configs)
+    for m in frames[:3000]:
+        want.push(m)
+    np.testing.assert_array_equal(np.concatenate(got), want.flush())

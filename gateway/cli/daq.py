@@ -35,6 +35,9 @@ def register(sub) -> None:
                    help="stop when no frame carrying the signal came for S seconds (default 30)")
     p.add_argument("--max-seconds", type=float, metavar="S", help="stop after S seconds")
     p.add_argument("--bitrate", type=int, help="bitrate for interfaces that need one")
+    p.add_argument("--reconnect-timeout", type=float, default=10.0, metavar="SECONDS",
+                   help="when the bus fails (adapter unplugged), keep trying to reopen it this long "
+                        "(default 10 s; 0: stop at once)")
     p.set_defaults(func=run)
 
 
@@ -46,6 +49,7 @@ def run(args) -> int:
     _checks.positive(args.idle_timeout, "--idle-timeout")
     _checks.positive(args.max_seconds, "--max-seconds")
     _checks.positive(args.bitrate, "--bitrate")
+    _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     configs = tracker_configs(args, args.fs)
     target, rotation = live_target(args, inputs=[args.dbc])
     tracker = tracker_from_args(args, configs, strict_channel=False)
@@ -56,11 +60,18 @@ def run(args) -> int:
     if publish and not args.publish_bus:
         check_publish_ids(tracker.source)
     bus = open_bus(args.bus, bitrate=args.bitrate)
+    buses = [bus]  # the bus, and each one it was reopened as
     out_bus = None
     try:
         if publish and args.publish_bus:
             out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
         publisher = ResultPublisher(out_bus or bus, tracker.configs) if publish else None
+
+        def reopened(new_bus):
+            buses.append(new_bus)
+            if publisher is not None and out_bus is None:
+                publisher.bus = new_bus  # results go back on the bus they come from
+
         report = sys.stderr if target.kind == "stdout" else sys.stdout
         print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes "
               + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True, file=report)
@@ -68,14 +79,17 @@ def run(args) -> int:
             rows = RowSink(sink, publisher)
             with stop_on_signals() as stop:
                 result = acquire(bus, tracker, rows, idle_timeout=args.idle_timeout,
-                                 max_seconds=args.max_seconds, stop=stop.is_set, tick=sink.poll)
+                                 max_seconds=args.max_seconds, stop=stop.is_set, tick=sink.poll,
+                                 reopen=(lambda: open_bus(args.bus, bitrate=args.bitrate))
+                                 if args.reconnect_timeout > 0 else None,
+                                 reconnect_timeout=args.reconnect_timeout, on_reopen=reopened)
             if tracker.stats.samples == 0:
                 why = _why(args, tracker, result)
                 if result.reason != "idle":
                     why += f" before any frame carrying {tracker.source.name}"
                 raise UsageError(f"{why}; nothing written")
     finally:
-        bus.shutdown()
+        buses[-1].shutdown()
         if out_bus is not None:
             out_bus.shutdown()
     print(f"stopped: {_why(args, tracker, result)}; {written(sink)} ({result.seconds:.1f} s)", file=report)
