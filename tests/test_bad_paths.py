@@ -271,6 +271,8 @@ CASES = [
     (f"{D} --max-seconds 0 --out r.csv", 2, r"--max-seconds must be a positive", set()),
     (f"{D} --max-seconds nan --out r.csv", 2, r"--max-seconds must be a positive", set()),
     (f"{D} --bitrate -1 --out r.csv", 2, r"--bitrate must be a positive", set()),
+    (f"{D} --reconnect-timeout -1 --out r.csv", 2, r"--reconnect-timeout must be a finite number >= 0, got -1$",
+     set()),
     (f"{D} --out rig.dbc", 2, r"--out rig.dbc is the input rig.dbc", set()),
     (f"{D} --out sub", 2, r"is a directory", set()),
     (f"{D} --rotate 10 --out r.csv", 2, r"--rotate '10'", set()),

@@ -5,8 +5,10 @@ The signal is decoded with your own DBC (cantools) and filtered in software by t
 ModalResultA/B frames, back onto the bus (or --publish-bus, or nowhere with --no-publish).
 One frame of the signal's message is one sample; with --counter, lost frames become NaN
 samples, which the kernel flags (status bad_input). Stops after --max-seconds, after
---idle-timeout seconds without a frame carrying the signal, or on Ctrl-C; the results so far
-are written in every case. Exit 0 if samples were processed, 2 if none arrived.
+--idle-timeout seconds without a frame carrying the signal, on SIGINT (Ctrl-C) or SIGTERM,
+or when the bus fails and cannot be reopened within --reconnect-timeout; the results so far
+are written in every case. Exit 0 if samples were processed (2 after a lost bus), 2 if none
+arrived.
 """
 
 from __future__ import annotations
