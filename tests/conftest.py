@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import can
 import numpy as np
 import pytest
 import scipy.linalg
@@ -30,3 +31,17 @@ def stepped_response(fs: float = 1000.0, seg: int = 15000, freqs=(10.0, 12.5, 11
 @pytest.fixture(scope="session")
 def rig_signal():
     return mode_response(90000, 1000.0, 10.0, 0.02, seed=3)
+
+
+class RecordingBus(can.BusABC):
+    """A bus double: keeps every frame sent, delivers none."""
+
+    def __init__(self):
+        super().__init__(channel="recording")
+        self.sent: list[can.Message] = []
+
+    def send(self, msg, timeout=None):
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout):
+        return None, False

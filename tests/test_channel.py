@@ -21,6 +21,8 @@ import pytest
 from firmware_sim import fault_matrix as fm
 from gateway.config import TrackerConfig
 from gateway.protocol import Encoder
+
+from conftest import RecordingBus
 from reference_node import ReferenceNode
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
@@ -28,19 +30,6 @@ from gateway.node import GatewayNode  # noqa: E402
 
 CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
 
-
-class RecordingBus(can.BusABC):
-    """Keeps every frame sent; delivers none."""
-
-    def __init__(self):
-        super().__init__(channel="recording")
-        self.sent: list[can.Message] = []
-
-    def send(self, msg, timeout=None):
-        self.sent.append(msg)
-
-    def _recv_internal(self, timeout):
-        return None, False
 
 
 STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",

@@ -18,6 +18,7 @@ from gateway.cli.run import error_frames_of
 from gateway.config import STATUS_BITS
 from gateway.node import GatewayNode
 from gateway.protocol.controller import ControllerError, controller_error
+from conftest import RecordingBus
 
 STALE = STATUS_BITS["stale"]
 
@@ -40,17 +41,6 @@ def test_decode_classes_states_and_counters():
     assert len(every.classes) == 10 and len(every.states) == 7
     assert controller_error(can.Message(arbitration_id=0x040, data=bytes(8))) is None  # a data frame
 
-
-class RecordingBus(can.BusABC):
-    def __init__(self):
-        super().__init__(channel="recording")
-        self.sent = []
-
-    def send(self, msg, timeout=None):
-        self.sent.append(msg)
-
-    def _recv_internal(self, timeout):
-        return None, False
 
 
 @pytest.fixture(scope="module")

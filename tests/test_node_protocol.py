@@ -15,22 +15,10 @@ from gateway.config import TrackerConfig
 from gateway.node import GatewayNode
 from gateway.protocol import CE2EChecker, E2EChecker, PROFILE_05, PROFILE_11
 from gateway.protocol.frame import Frame
+from conftest import RecordingBus
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
 
-
-class RecordingBus(can.BusABC):
-    """Keeps every frame sent; delivers none."""
-
-    def __init__(self):
-        super().__init__(channel="recording")
-        self.sent: list[can.Message] = []
-
-    def send(self, msg, timeout=None):
-        self.sent.append(msg)
-
-    def _recv_internal(self, timeout):
-        return None, False
 
 
 # ----------------------------------------------------------------------------- E2E checker
