@@ -3,6 +3,8 @@
 #
 #   make -C firmware all        build the images (build/fw*.elf) and the host check programs
 #   make -C firmware run        run the images under QEMU, compare with the host, print sizes
+#   make -C firmware channel    the gateway channel (mgw_channel) on recorded frame sequences:
+#                               M4 vs host byte for byte, vs the double build and the Python node
 #   make -C firmware size       code size and RAM-per-mode table
 #   make -C firmware stack      stack frame of every kernel function
 #   make -C firmware sanitize   host check with ASan + UBSan, double and float
@@ -78,21 +80,40 @@ SMALL_OBJ := $(BUILD)/arm-small
 SMALL_ARM_OBJS := $(patsubst %,$(SMALL_OBJ)/%.o,$(KERNEL) $(DRIVER)) \
 	$(patsubst %,$(ARM_OBJ)/%.o,$(FW_ONLY) vectors_data)
 
+# The gateway channel image (run_channel.c): the kernel, the CAN side and the recorded frame
+# sequences (make_channel_vectors.py). fw_channel.elf uses newlib's libm (compared with the
+# double build within tolerances); fw_channel_refmath.elf and host_channel_refmath use the same
+# math functions (refmath.c) and must print the same bytes. host_channel_double is built with
+# the Python extension's flags (gateway/_build.py) and must equal the Python node bit for bit.
+CH_DRIVER := run_channel report
+CH_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) $(FRAMES) $(CH_DRIVER) startup semihost \
+	main_channel_fw channel_data)
+CH_HOST_SRCS := $(KERNEL_SRC) $(FRAMES_SRC) $(CH_DRIVER:%=%.c) host_channel.c $(BUILD)/channel_data.c
+CH_HOST_DEPS := $(CH_HOST_SRCS) $(wildcard $(CSRC)/*.h) $(wildcard *.h)
+EXT_FLAGS := -O3 -funroll-loops
+CH_OUTPUTS := $(BUILD)/fw_channel.out $(BUILD)/fw_channel_refmath.out \
+	$(BUILD)/channel_host_refmath.out $(BUILD)/channel_host_double.out
+
 # RAM per mode (size_table.py): the default limits and a firmware-sized filter.
 PROBES := $(BUILD)/probe/default.o $(BUILD)/probe/taps1024.o $(BUILD)/probe/taps1024_hist128.o
 
-.PHONY: all image run size stack sanitize lint callgrind clean
+.PHONY: all image run channel size stack sanitize lint callgrind clean
 .DELETE_ON_ERROR:
 
 all: image $(HOST_BINS)
 
-image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf
+image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf $(BUILD)/fw_channel.elf \
+	$(BUILD)/fw_channel_refmath.elf
 
 # --- test vectors ------------------------------------------------------------------------------
 
 $(BUILD)/vectors_data.c $(BUILD)/vectors.npz &: make_vectors.py
 	@mkdir -p $(BUILD)
 	$(PY) make_vectors.py --out $(BUILD)
+
+$(BUILD)/channel_data.c $(BUILD)/channel_vectors.npz &: make_channel_vectors.py make_vectors.py
+	@mkdir -p $(BUILD)
+	$(PY) make_channel_vectors.py --out $(BUILD)
 
 # --- firmware image ----------------------------------------------------------------------------
 
@@ -108,6 +129,16 @@ $(ARM_OBJ)/%.o: %.c
 $(ARM_OBJ)/vectors_data.o: $(BUILD)/vectors_data.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(ARM_OBJ)/channel_data.o: $(BUILD)/channel_data.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(BUILD)/fw_channel.elf: $(CH_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(CH_ARM_OBJS) -lm -o $@
+
+$(BUILD)/fw_channel_refmath.elf: $(CH_ARM_OBJS) $(ARM_OBJ)/refmath.o mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(CH_ARM_OBJS) $(ARM_OBJ)/refmath.o -lm -o $@
 
 $(BUILD)/fw.elf: $(ARM_OBJS) mps2_an386.ld
 	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_OBJS) -lm -o $@
@@ -133,11 +164,20 @@ $(BUILD)/%.out: $(BUILD)/%.elf
 
 RUN_OUTPUTS := $(BUILD)/fw.out $(BUILD)/fw_small.out $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
 
-run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz
+run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz channel
 	$(PY) compare.py --vectors $(BUILD)/vectors.npz firmware $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_small.out $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
 	@$(MAKE) --no-print-directory size
+
+# The channel: M4 (refmath) = host float (refmath) byte for byte; M4 (newlib) and the host
+# double build within tolerances; the host double build = the Python node bit for bit.
+channel: $(CH_OUTPUTS) $(BUILD)/channel_vectors.npz
+	$(PY) compare_channel.py --vectors $(BUILD)/channel_vectors.npz \
+		--identical $(BUILD)/fw_channel_refmath.out $(BUILD)/channel_host_refmath.out \
+		--python $(BUILD)/channel_host_double.out \
+		--tolerance $(BUILD)/fw_channel.out $(BUILD)/channel_host_double.out \
+		--tolerance $(BUILD)/fw_channel_refmath.out $(BUILD)/channel_host_double.out
 
 # --- sizes -------------------------------------------------------------------------------------
 
@@ -192,6 +232,16 @@ $(BUILD)/host/refmath.o: refmath.c
 
 $(REFMATH_HOST): $(HOST_DEPS) $(BUILD)/host/refmath.o
 	$(HOST_CC) $(HOST_CFLAGS) -O2 -DMGW_USE_FLOAT $(filter %.c %.o,$^) -lm -o $@
+
+$(BUILD)/host_channel_refmath: $(CH_HOST_DEPS) $(BUILD)/host/refmath.o
+	$(HOST_CC) $(HOST_CFLAGS) -O2 -DMGW_USE_FLOAT $(filter %.c %.o,$^) -lm -o $@
+
+$(BUILD)/host_channel_double: $(CH_HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(EXT_FLAGS) $(filter %.c,$^) -lm -o $@
+
+$(BUILD)/channel_host_%.out: $(BUILD)/host_channel_%
+	$< > $@.part
+	mv $@.part $@
 
 $(BUILD)/host_bench_double: $(HOST_DEPS)
 	$(HOST_CC) $(HOST_CFLAGS) $(BENCH_FLAGS) $(filter %.c,$^) -lm -o $@

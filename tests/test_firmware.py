@@ -1,8 +1,11 @@
-"""The kernel built freestanding for a Cortex-M4F reproduces the host results (issue 4).
+"""The kernel built freestanding for a Cortex-M4F reproduces the host results (issue 4), and
+so does the gateway channel (mgw_channel) on recorded frame sequences (issue 10).
 
 firmware/Makefile builds the test images with arm-none-eabi-gcc and newlib, QEMU runs them as
 an mps2-an386 board (Cortex-M4 with FPU), and firmware/compare.py compares the printed estimates
-with the Python package's float and double builds of csrc/. Skipped, with the reason, when the
+with the Python package's float and double builds of csrc/; firmware/compare_channel.py compares
+the channel image's rows and frames with the host float build (byte for byte), the host double
+build (tolerances) and the Python gateway node (bit for bit). Skipped, with the reason, when the
 cross toolchain or QEMU is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi
 qemu-system-arm).
 """
@@ -21,6 +24,7 @@ FIRMWARE = os.path.join(ROOT, "firmware")
 sys.path.insert(0, FIRMWARE)
 
 import compare  # noqa: E402  (firmware/compare.py)
+import compare_channel  # noqa: E402  (firmware/compare_channel.py)
 
 APT = "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 
@@ -42,13 +46,15 @@ MISSING = missing_tools()
 pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"needs {', '.join(MISSING)} ({APT})")
 
 OUTPUTS = ("fw.out", "fw_small.out", "fw_refmath.out", "host_refmath.out")
+CHANNEL_OUTPUTS = ("fw_channel.out", "fw_channel_refmath.out", "channel_host_refmath.out",
+                   "channel_host_double.out")
 
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory) -> str:
     """Build every image and run it under QEMU (a non-zero exit status fails the make)."""
     out = str(tmp_path_factory.mktemp("firmware"))
-    targets = [os.path.join(out, name) for name in OUTPUTS]
+    targets = [os.path.join(out, name) for name in (*OUTPUTS, *CHANNEL_OUTPUTS)]
     run = subprocess.run(["make", "-C", FIRMWARE, "-j2", f"BUILD={out}", f"PY={sys.executable}", *targets],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, f"firmware build or QEMU run failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
@@ -99,3 +105,57 @@ def test_bit_exact_with_the_same_libm(build):
     """With expf/cosf/logf/atan2f made identical (refmath.c), the M4 output is the x86 output."""
     same, detail = compare.identical(read(build, "fw_refmath.out"), read(build, "host_refmath.out"))
     assert same, detail
+
+
+# ----------------------------------------------------------------------------- the channel
+@pytest.fixture(scope="module")
+def channel_vectors(build):
+    return compare_channel.mcv.load(os.path.join(build, "channel_vectors.npz"))
+
+
+def channel_output(build, name, vectors, bits):
+    out = compare_channel.parse(read(build, name))
+    problems = compare_channel.check_run(out, [v[0] for v in vectors], name, bits)
+    assert not problems, "\n".join(problems)
+    return out
+
+
+def test_channel_vectors_cover_the_fault_matrix_and_retunes(build, channel_vectors):
+    from firmware_sim import fault_matrix as fm
+
+    names = [m["name"] for m, _, _ in channel_vectors]
+    assert {f"fault:{c.name}".replace(" ", "_") for c in fm.cells()} <= set(names)
+    assert {"retune", "retune-fd", "retune-lost-pending", "bus-off"} <= set(names)
+    out = channel_output(build, "fw_channel.out", channel_vectors, 32)
+    stats = {name: s.stats for name, s in out.seqs.items()}
+    assert sum(st["retunes"] for st in stats["retune"].values()) >= 1
+    assert sum(st["transitions_lost"] for st in stats["retune-lost-pending"].values()) >= 1
+    assert sum(st["stale_events"] for st in stats["bus-off"].values()) == 2
+    assert sum(st["stale_events"] for st in stats["fault:stale_3_s"].values()) >= 1
+    assert sum(st["resyncs"] for st in stats["fault:burst_100_(resync)"].values()) >= 1
+
+
+def test_channel_image_is_byte_identical_to_the_host_float_build(build, channel_vectors):
+    """Same math functions on both sides (refmath.c): every row, frame and counter the same."""
+    for name in ("fw_channel_refmath.out", "channel_host_refmath.out"):
+        channel_output(build, name, channel_vectors, 32)
+    same, detail = compare_channel.identical(read(build, "fw_channel_refmath.out"),
+                                             read(build, "channel_host_refmath.out"))
+    assert same, detail
+
+
+def test_channel_host_double_build_is_the_python_node_bit_for_bit(build, channel_vectors):
+    stale = compare.stale_extension()
+    assert stale is None, stale
+    out = channel_output(build, "channel_host_double.out", channel_vectors, 64)
+    failures = [f"{name}: {problem}" for name, _, problem in compare_channel.compare_python(out, channel_vectors)
+                if problem]
+    assert not failures, "\n".join(failures)
+
+
+@pytest.mark.parametrize("image", ["fw_channel.out", "fw_channel_refmath.out"])
+def test_channel_image_matches_the_double_build_within_tolerances(build, channel_vectors, image):
+    got = channel_output(build, image, channel_vectors, 32)
+    ref = channel_output(build, "channel_host_double.out", channel_vectors, 64)
+    failures = [f"{name}: {problem}" for name, _, problem in compare_channel.compare_tolerance(got, ref) if problem]
+    assert not failures, "\n".join(failures)
