@@ -269,3 +269,32 @@ def test_an_estimate_made_in_software_goes_out_as_the_node_sends_it():
         want = [(m.arbitration_id, bytes(m.data)) for m in oracle.modal_result(2, f, z, sf, sz, status=flags,
                                                                                 index=index)]
         assert got == want
+
+
+def test_a_gap_after_an_unstable_estimate_is_bridged_with_the_fallback_model():
+    """Bridging uses the last estimate's AR(2) model unless that estimate is unusable (here a
+    negative damping from a growing oscillation): then the filter centre and 2 % damping."""
+    import math
+
+    fs, f0 = 1000.0, 10.0
+    configs = [TrackerConfig(fs=fs, f0=f0, memory=2.0)]
+    d = configs[0].decimation
+    enc = Encoder(fast=False)
+    rng = np.random.default_rng(3)
+    frames = []
+    w = 2 * math.pi * f0 * d / fs
+    for n in range(700):
+        if 600 <= n < 606:
+            continue  # six instants lost: a gap the channel bridges
+        y = math.exp(0.004 * n) * math.sin(w * n) + 0.01 * rng.standard_normal()
+        frames.append(enc.filtered_sample(0, (d - 1 + n * d) % 65536, y, 0, False))
+    seen = {}
+
+    def look(node):  # just before the frame after the gap
+        if isinstance(node, ReferenceNode):
+            seen["damping"] = node.latest[0][1][1]
+
+    py, sent_py, ch, sent_ch = replay_both(frames, configs, events={600: look})
+    assert_same(py, sent_py, ch, sent_ch)
+    assert seen["damping"] < 0  # the last estimate before the gap: unusable for the model
+    assert py.stats.samples_bridged == 6
