@@ -128,6 +128,9 @@ int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles
 uint32_t mgw_wavelet_half_length(mgw_real fs, mgw_real fw, mgw_real cycles);
 mgw_real mgw_wavelet_bandwidth(mgw_real cycles);
 
+double mgw_config_spp_min(void);
+double mgw_config_spp_max(void);
+
 int mgw_tracker_init(mgw_tracker *t, const mgw_mode_config *cfg);
 size_t mgw_tracker_max_estimates(const mgw_tracker *t, size_t n);
 size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_estimate *out,
@@ -260,7 +263,10 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     """The kernel in ``real``; with ``frames`` (the frames module's FFI) also mgw_channel."""
     ffi = FFI()
     sources = list(SOURCES)
-    header = '#include "mgw_tracker.h"\n'
+    header = ('#include "mgw_tracker.h"\n'
+              # the float limits of mgw_config.h, which cffi cannot read as constants
+              "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
+              "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n")
     if frames is not None:
         ffi.include(frames)
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))

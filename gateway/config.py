@@ -15,7 +15,7 @@ except ImportError as exc:  # pragma: no cover - only without the compiled kerne
 ESTIMATORS = {"riv": _c.MGW_EST_RIV, "ls": _c.MGW_EST_LS}
 
 #: Decimated samples per period allowed (the kernel's MGW_SPP_MIN / MGW_SPP_MAX).
-SPP_MIN, SPP_MAX = 2.5, 32.0
+SPP_MIN, SPP_MAX = _c.mgw_config_spp_min(), _c.mgw_config_spp_max()
 
 
 def _plain(value) -> str:

@@ -81,8 +81,6 @@ from .protocol.frame import Frame
 from .results import ROW_DTYPE
 from .runner import reopen_bus, serve
 
-#: Resolution of TuneRequest.FreqHz (the DBC's factor).
-TUNE_FREQ_STEP = 1e-4
 #: RequestId of the start-up TuneRequests; the retune path uses 1 .. 255.
 STARTUP_REQUEST_ID = 0
 _MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a start-up request

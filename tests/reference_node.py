@@ -20,12 +20,12 @@ import numpy as np
 
 from gateway.config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from gateway.kernel import ModeEstimator
-from gateway.protocol import AckStatus, Decoder, Encoder, ResultStatus
+from gateway.protocol import AckStatus, Decoder, Encoder, ResultStatus, message_specs
 from gateway.protocol.controller import controller_error
 from gateway.reference import ar2_from_modal
 from gateway.results import ROW_DTYPE
 
-TUNE_FREQ_STEP = 1e-4
+TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("FreqHz").scale  # the DBC's factor
 _VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
 _RETUNING_BIT = STATUS_BITS["retuning"]
 

@@ -20,7 +20,10 @@ from firmware_sim import scenarios
 from firmware_sim.hil_loop import run_loop
 from gateway.config import TrackerConfig
 from gateway.kernel import ModeEstimator
-from gateway.node import TUNE_FREQ_STEP
+from gateway.protocol import message_specs
+
+#: Resolution of TuneRequest.FreqHz (the DBC's factor).
+TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("FreqHz").scale
 from gateway.protocol import Decoder
 from gateway.results import merge, read_results
 
