@@ -33,9 +33,9 @@ VALGRIND ?= valgrind
 KERNEL := mgw_wavelet mgw_ar2 mgw_modal mgw_mode mgw_tracker
 KERNEL_SRC := $(KERNEL:%=$(CSRC)/%.c)
 DRIVER := run_vectors report
-# The CAN side, for the size table and lint (the test image does not call it): the frame API,
-# its E2E half, the bit layout generated from the DBC (mgw_dbc.c, scripts/generate_frames_c.py)
-# and the gateway's common path. An image that uses it links with --gc-sections (as ARM_LDFLAGS
+# The CAN side (the kernel's test image does not call it; the channel image below does): the
+# frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
+# scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
 FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)

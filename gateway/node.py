@@ -60,8 +60,8 @@ repeats it every 0.2 s until the first filtered sample. An accelerator that reje
 or stays silent for ``configure_timeout`` s, raises :class:`ConfigureError`; one that streams
 without ever acknowledging (a source that does not implement the handshake) is tracked as it
 streams, and counted in ``stats.configure_unanswered``. ``configure=False`` skips it all
-(a node fed by frames that no accelerator sends, as in ``bench-gateway``). None of this is
-on the common path: the retries run on the loop's 0.2 s checks.
+(a node fed by frames that no accelerator sends, as in ``bench-gateway``). The requests are
+packed by the channels (``mgw_channel_configure``); the retries run on the loop's 0.2 s ticks.
 """
 
 from __future__ import annotations
