@@ -57,17 +57,16 @@ sys.path.insert(0, HERE)
 
 import compare  # noqa: E402  (the kernel comparison: tolerances, the stale-extension check)
 import make_channel_vectors as mcv  # noqa: E402
+from gateway.channel import E2E_FIELDS, STAT_FIELDS  # noqa: E402
 from gateway.config import NODE_INVALID_MASK  # noqa: E402
+from gateway.protocol import message_specs  # noqa: E402
 
-STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
-               "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",
-               "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures")
-E2E_FIELDS = ("ok", "repeated", "ok_some_lost", "wrong_sequence", "wrong_crc", "no_new_data", "lost")
 #: Counters that depend only on the received frames (not on the estimates).
 INPUT_STATS = ("frames", "rejected_frames", "samples_bridged", "gaps", "late_samples", "resyncs",
                "stale_events")
 REALS = ("freq_hz", "damping", "freq_sigma_hz", "damping_sigma", "wavelet_freq_hz")
-TUNE_REQUEST, MODAL_RESULT_B = 0x080, 0x301
+TUNE_REQUEST = message_specs()["TuneRequest"].message.frame_id
+MODAL_RESULT_B = message_specs()["ModalResultB"].message.frame_id
 UNSTABLE = 0x0008
 #: ModalResultB Status bits that follow from the status word (VALID, RETUNING); the CLAMPED
 #: bits follow from the values at the field limits (a damping just below zero is clamped in
@@ -224,8 +223,9 @@ def compare_python(out: Output, vectors) -> list[tuple[str, str]]:
         for m, ch in enumerate(node.channels):
             if s.stats.get(m) != ch.stats():
                 problems.append(f"mode {m}: counters {s.stats.get(m)} vs the node's {ch.stats()}")
-            if s.e2e.get(m) != ch.e2e():
-                problems.append(f"mode {m}: E2E {s.e2e.get(m)} vs the node's {ch.e2e()}")
+            node_e2e = vars(ch.e2e())
+            if s.e2e.get(m) != node_e2e:
+                problems.append(f"mode {m}: E2E {s.e2e.get(m)} vs the node's {node_e2e}")
         crc = (int(node._crc_fd.counters.wrong_crc), int(node._crc_ack.counters.wrong_crc))
         if s.node != crc:
             problems.append(f"node wrong-CRC counts {s.node} vs {crc}")

@@ -130,68 +130,34 @@ def fault_sequences():
 
 
 def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS):
-    """Accelerator emulator on rig-ramp with a live node's TuneRequests answered (as
-    tests/test_channel.py records it, with the gateway node as the live node)."""
-    from firmware_sim.accelerator import Accelerator, TuneRejected
+    """Accelerator emulator on rig-ramp with a live node's TuneRequests answered
+    (firmware_sim.answered_stream, as tests/test_channel.py records it), the gateway node as
+    the live node; each frame's tick: the end of its input block, plus one per frame."""
+    from firmware_sim.answered_stream import answered_stream
     from firmware_sim.plants import simulate
     from gateway.config import TrackerConfig
     from gateway.node import GatewayNode
-    from gateway.protocol import AckStatus, Encoder
-    from gateway.protocol.codec import load_database
 
-    db = load_database()
     fs = 1000.0
     sim = simulate("rig-ramp", fs=fs, duration=seconds, seed=2)
     f0s = [10.0, 25.0]
     configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
-    accel = Accelerator(fs, f0s)
     bus = recording_bus()
     now = [0.0]
     node = GatewayNode(bus, configs, configure=False, clock=lambda: now[0], **NODE)
-    enc = Encoder()
-    timed, seen, pending = [], 0, 0
-    for start in range(0, len(sim.signal), RETUNE_BLOCK):
-        block = sim.signal[start:start + RETUNE_BLOCK]
-        tick = int(round((start + len(block)) / fs * TICKS))
-        outs = accel.push(block)
-        msgs = []
-        if fd:
-            for mode in range(len(f0s)):
-                for pend in (False, True):
-                    part = [e for e in outs if e.mode == mode and bool(e.pending) == pend]
-                    for k in range(0, len(part), 13):
-                        chunk = part[k:k + 13]
-                        msgs.append(enc.filtered_samples_fd(mode, chunk[0].index, [e.value for e in chunk],
-                                                            chunk[0].tune_id, accel.decimation(mode),
-                                                            pending=pend))
-        else:
-            for e in outs:
-                if e.pending:
-                    pending += 1
-                    if pending == drop_pending:
-                        continue
-                msgs.append(enc.filtered_sample(e.mode, e.index % 65536, e.value, e.tune_id, e.pending))
-        for msg in msgs:
-            timed.append((tick, msg))
-            now[0] = tick / TICKS
-            node.handle(msg)
-            tick += 1
-        for m in bus.sent[seen:]:
-            if m.arbitration_id == 0x080:  # TuneRequest
-                sig = db.decode_message(m.arbitration_id, bytes(m.data))
-                mode, rid = int(sig["Mode"]), int(sig["RequestId"])
-                try:
-                    eff, status = accel.tune(mode, float(sig["FreqHz"]), float(sig["Cycles"]), rid), \
-                        AckStatus.APPLIED
-                except TuneRejected:
-                    eff, status = accel.next_instant(mode), AckStatus.REJECTED_BUSY
-                ack = enc.tune_ack(mode, rid, eff, status)
-                timed.append((tick, ack))
-                now[0] = tick / TICKS
-                node.handle(ack)
-                tick += 1
-        seen = len(bus.sent)
-    timed.append((tick, enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True)))
+    timed = []
+    place = {"at": None, "next": 0}
+
+    def on_frame(at, msg):
+        if at != place["at"]:
+            place["at"], place["next"] = at, int(round(at / fs * TICKS))
+        tick = place["next"]
+        place["next"] += 1
+        timed.append((tick, msg))
+        now[0] = tick / TICKS
+
+    answered_stream(node, fs, f0s, sim.signal, RETUNE_BLOCK, fd=fd, drop_pending=drop_pending,
+                    on_frame=on_frame)
     name = "retune" + ("-fd" if fd else "") + ("-lost-pending" if drop_pending else "")
     bus.shutdown()
     return name, configs, timed, node.stats

@@ -9,10 +9,12 @@ send out. It keeps no state of its own: everything is in the C struct.
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 from .config import TrackerConfig
 from .errors import UsageError
 from .protocol.codec import message_specs
-from .protocol.e2e import c_ticks
+from .protocol.e2e import E2ECounters, c_ticks
 from .protocol.frame import Frame
 
 try:
@@ -25,7 +27,8 @@ FILTERED_BASE = _SPECS["FilteredSample_M00"].message.frame_id  # + mode: Filtere
 FILTERED_FD = _SPECS["FilteredSampleFD"].message.frame_id
 TUNE_ACK = _SPECS["TuneAck"].message.frame_id
 DATA_ID_FD, DATA_ID_ACK = _SPECS["FilteredSampleFD"].data_id, _SPECS["TuneAck"].data_id
-E2E_FIELDS = ("ok", "repeated", "ok_some_lost", "wrong_sequence", "wrong_crc", "no_new_data", "lost")
+E2E_FIELDS = tuple(f.name for f in fields(E2ECounters))  # = mgw_e2e_counters
+#: The fields of mgw_channel_stats, in order (the firmware driver prints them so).
 STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
                "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",
                "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures")
@@ -123,10 +126,17 @@ class Channel:
             yield Frame.classic(f.can_id, ffi.buffer(f.data, f.len))
 
     def stats(self) -> dict:
+        """The channel's counters (mgw_channel_stats) by name."""
         s = self.c.stats
         return {name: int(getattr(s, name)) for name in STAT_FIELDS}
 
-    def e2e(self) -> dict:
+    def e2e(self) -> E2ECounters:
+        """The E2E counters of the channel's streams added up."""
         total = ffi.new("mgw_e2e_counters *")
         lib.mgw_channel_e2e_totals(self.c, total)
-        return {name: int(getattr(total, name)) for name in E2E_FIELDS}
+        return e2e_counters(total)
+
+
+def e2e_counters(c) -> E2ECounters:
+    """An ``mgw_e2e_counters`` (or a struct holding them) as :class:`E2ECounters`."""
+    return E2ECounters(**{name: int(getattr(c, name)) for name in E2E_FIELDS})

@@ -67,12 +67,13 @@ packed by the channels (``mgw_channel_configure``); the retries run on the loop'
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import can
 import numpy as np
 
-from .channel import DATA_ID_ACK, DATA_ID_FD, FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, ffi, lib
+from .channel import (DATA_ID_ACK, DATA_ID_FD, FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, e2e_counters, ffi,
+                      lib)
 from .config import STATUS_BITS, TrackerConfig
 from .protocol import AckStatus, Decoder, Encoder
 from .protocol.controller import controller_error
@@ -215,6 +216,7 @@ class GatewayNode:
         lib.mgw_e2e_init(self._crc_fd, DATA_ID_FD, lib.MGW_E2E_P05, 1, 0)
         lib.mgw_e2e_init(self._crc_ack, DATA_ID_ACK, lib.MGW_E2E_P11, 1, 0)
         self._stats = GatewayStats()
+        self._node_rejected = 0  # frames no channel took that were not new intact data
         self._rows: list[tuple] | None = [] if keep_rows else None
         self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
         self._filtered = lib.mgw_channel_filtered
@@ -235,8 +237,6 @@ class GatewayNode:
             setattr(st, name, int(value))
         st.rejected_frames = self._node_rejected + int(rejected)
         return st
-
-    _node_rejected = 0
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None, stop=None) -> GatewayStats:
@@ -526,9 +526,9 @@ class GatewayNode:
         """The E2E counters of every received stream added up (the channels' and the rest)."""
         total = self.decoder.totals()
         for ch in self.channels:
-            total.add(E2ECounters(**ch.e2e()))
+            total.add(ch.e2e())
         for c in (self._crc_fd, self._crc_ack):
-            total.add(E2ECounters(**{f.name: int(getattr(c.counters, f.name)) for f in fields(E2ECounters)}))
+            total.add(e2e_counters(c.counters))
         return total
 
     def error_count(self) -> int:

@@ -107,59 +107,17 @@ def test_channel_equals_python_node_with_thinned_results_and_stale_marks(name, f
 
 def _retune_traffic(seconds=60.0, drop_pending=0, fd=False):
     """What a gateway receives from the accelerator emulator tracking a stiffness ramp, with
-    its tune requests answered (recorded once from a Python node, then replayed)."""
-    from firmware_sim.accelerator import Accelerator, TuneRejected
+    its tune requests answered (recorded once from the reference node, then replayed)."""
+    from firmware_sim.answered_stream import answered_stream
     from firmware_sim.plants import simulate
-    from gateway.protocol import AckStatus
-    from gateway.protocol.codec import load_database
 
-    db = load_database()
     fs = 1000.0
     sim = simulate("rig-ramp", fs=fs, duration=seconds, seed=2)
     f0s = [10.0, 25.0]
     configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
-    accel = Accelerator(fs, f0s)
-    bus = RecordingBus()
-    node = ReferenceNode(bus, configs)
-    enc = Encoder()
-    received, seen, pending = [], 0, 0
-    for start in range(0, len(sim.signal), 130):
-        outs = accel.push(sim.signal[start:start + 130])
-        msgs = []
-        if fd:
-            for mode in range(len(f0s)):
-                for pend in (False, True):
-                    part = [e for e in outs if e.mode == mode and bool(e.pending) == pend]
-                    if part:
-                        for k in range(0, len(part), 13):
-                            chunk = part[k:k + 13]
-                            msgs.append(enc.filtered_samples_fd(mode, chunk[0].index, [e.value for e in chunk],
-                                                                chunk[0].tune_id, accel.decimation(mode),
-                                                                pending=pend))
-        else:
-            for e in outs:
-                if e.pending:
-                    pending += 1
-                    if pending == drop_pending:
-                        continue
-                msgs.append(enc.filtered_sample(e.mode, e.index % 65536, e.value, e.tune_id, e.pending))
-        for msg in msgs:
-            received.append(msg)
-            node.handle(msg)
-        for m in bus.sent[seen:]:
-            if m.arbitration_id == 0x080:  # TuneRequest
-                sig = db.decode_message(m.arbitration_id, bytes(m.data))
-                mode, rid = int(sig["Mode"]), int(sig["RequestId"])
-                try:
-                    eff, status = accel.tune(mode, float(sig["FreqHz"]), float(sig["Cycles"]), rid), \
-                        AckStatus.APPLIED
-                except TuneRejected:
-                    eff, status = accel.next_instant(mode), AckStatus.REJECTED_BUSY
-                ack = enc.tune_ack(mode, rid, eff, status)
-                received.append(ack)
-                node.handle(ack)
-        seen = len(bus.sent)
-    received.append(enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True))
+    node = ReferenceNode(RecordingBus(), configs)
+    received = answered_stream(node, fs, f0s, sim.signal, 130, fd=fd, drop_pending=drop_pending)
+    node.bus.shutdown()
     return configs, received, node
 
 

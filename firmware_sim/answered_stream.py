@@ -1,0 +1,75 @@
+"""What a gateway receives from the accelerator emulator when its tune requests are answered.
+
+The accelerator filters a signal block by block and sends its outputs (FilteredSample, or
+FilteredSampleFD batches of up to 13 outputs per mode and filter); a live node takes them, and
+every TuneRequest it sends (read from its recording bus) is answered with a TuneAck, as a real
+accelerator would. The frames the node received, in order, are the recording: replayed into
+another implementation (tests/test_channel.py) or into the firmware image
+(firmware/make_channel_vectors.py).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from gateway.protocol import AckStatus, Encoder
+from gateway.protocol.codec import load_database
+
+from .accelerator import Accelerator, TuneRejected
+
+FD_OUTPUTS = 13  # FilteredSampleFD samples per frame
+
+
+def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: bool = False,
+                    drop_pending: int = 0, on_frame: Callable | None = None) -> list:
+    """The frames ``node`` (``handle(msg)``, ``bus.sent``) received, ending with the
+    accelerator's end-of-stream heartbeat (not handed to the node). ``drop_pending``: the
+    n-th pending output (1-based, classic frames) is lost on the way. ``on_frame(at, msg)``
+    is called before each frame is handled, ``at`` the number of input samples filtered by
+    then."""
+    db = load_database()
+    tune_request = db.get_message_by_name("TuneRequest").frame_id
+    accel = Accelerator(fs, f0s)
+    enc = Encoder()
+    received, seen, pending = [], 0, 0
+
+    def deliver(at: int, msg, handle: bool = True) -> None:
+        received.append(msg)
+        if on_frame is not None:
+            on_frame(at, msg)
+        if handle:
+            node.handle(msg)
+
+    for start in range(0, len(signal), block):
+        chunk = signal[start:start + block]
+        at = start + len(chunk)
+        outs = accel.push(chunk)
+        if fd:
+            for mode in range(len(f0s)):
+                for pend in (False, True):
+                    part = [e for e in outs if e.mode == mode and bool(e.pending) == pend]
+                    for k in range(0, len(part), FD_OUTPUTS):
+                        batch = part[k:k + FD_OUTPUTS]
+                        deliver(at, enc.filtered_samples_fd(mode, batch[0].index, [e.value for e in batch],
+                                                            batch[0].tune_id, accel.decimation(mode),
+                                                            pending=pend))
+        else:
+            for e in outs:
+                if e.pending:
+                    pending += 1
+                    if pending == drop_pending:
+                        continue
+                deliver(at, enc.filtered_sample(e.mode, e.index % 65536, e.value, e.tune_id, e.pending))
+        for m in node.bus.sent[seen:]:
+            if m.arbitration_id == tune_request:
+                sig = db.decode_message(m.arbitration_id, bytes(m.data))
+                mode, rid = int(sig["Mode"]), int(sig["RequestId"])
+                try:
+                    eff, status = accel.tune(mode, float(sig["FreqHz"]), float(sig["Cycles"]), rid), \
+                        AckStatus.APPLIED
+                except TuneRejected:
+                    eff, status = accel.next_instant(mode), AckStatus.REJECTED_BUSY
+                deliver(at, enc.tune_ack(mode, rid, eff, status))
+        seen = len(node.bus.sent)
+    deliver(len(signal), enc.status("ACCEL", enc.frames_sent, 0, end_of_stream=True), handle=False)
+    return received
