@@ -45,6 +45,7 @@ static void send_frame(mgw_channel *ch, uint16_t can_id, const uint8_t data[8])
     mgw_channel_frame *f = &ch->out.frames[ch->out.n_frames++];
     f->can_id = can_id;
     f->len = 8u;
+    f->mode = ch->cfg.mode;
     memcpy(f->data, data, 8u);
     ch->stats.frames_sent++;
 }
@@ -121,6 +122,7 @@ static void emit(mgw_channel *ch, int64_t index, mgw_estimate e)
     row->index = index;
     row->time_index = index + ch->offset;
     row->est = e;
+    row->mode = ch->cfg.mode;
     ch->latest = e;
     ch->latest_time_index = row->time_index;
     ch->have_latest = 1u;

@@ -16,7 +16,7 @@
  *     mgw_channel ch; mgw_channel_config cfg;
  *     mgw_channel_config_default(&cfg, &mode_cfg, mode);
  *     mgw_channel_init(&ch, &cfg, rows, n_rows, frames, n_frames);   // buffers: see below
- *     per received frame of the mode (the dispatcher routes by ID, see mgw_channel_route):
+ *     per received frame of the mode (mgw_gateway.h routes them and calls all of these):
  *         mgw_channel_filtered(&ch, data, len, now)       FilteredSample_Mxx (classic)
  *         mgw_channel_filtered_fd(&ch, &fd, counter, now) FilteredSampleFD of this mode
  *         mgw_channel_ack(&ch, &ack, counter, now)        TuneAck of this mode
@@ -92,14 +92,19 @@ typedef struct {
     int64_t index;      /**< unwrapped sample index of the instant (IndexTag: its low 8 bits) */
     int64_t time_index; /**< index + the stream's offset: the row's time is time_index / fs */
     mgw_estimate est;   /**< estimate; status carries the MGW_ST_* channel bits */
+    uint8_t mode;       /**< the channel's mode */
 } mgw_channel_row;
 
 /** One classic frame to send. */
 typedef struct {
     uint16_t can_id;
     uint8_t len;
+    uint8_t mode;       /**< the mode whose channel made it (MGW_FRAME_NO_MODE: the node's) */
     uint8_t data[8];
 } mgw_channel_frame;
+
+/** mgw_channel_frame.mode of a frame that is no mode's (Heartbeat_GATEWAY). */
+#define MGW_FRAME_NO_MODE 0xFFu
 
 /** Counters of one channel (read them; the channel writes them). */
 typedef struct {

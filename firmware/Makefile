@@ -37,7 +37,7 @@ DRIVER := run_vectors report
 # frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
 FW_ONLY := startup semihost main_fw
 
@@ -206,7 +206,8 @@ size: $(BUILD)/fw.elf $(PROBES) $(KERNEL_OBJS) $(KERNEL_OS_OBJS) $(FRAMES_OBJS) 
 	@$(PY) size_table.py --size $(ARM_SIZE) --nm $(ARM_NM) --ld $(ARM_LD) --image $(BUILD)/fw.elf \
 		--vectors-object $(ARM_OBJ)/vectors_data.o $(foreach p,$(PROBES),--probe $(p)) \
 		--label=$(ARM_OPT) --kernel $(KERNEL_OBJS) --kernel-os $(KERNEL_OS_OBJS) \
-		--frames $(FRAMES_OBJS) --frames-os $(FRAMES_OS_OBJS) --generated mgw_dbc.o
+		--frames $(FRAMES_OBJS) --frames-os $(FRAMES_OS_OBJS) --generated mgw_dbc.o \
+		--node-api mgw_gateway.o mgw_channel.o
 
 # Stack frame of every kernel function (GCC -fstack-usage, image flags), largest last.
 stack:

@@ -226,7 +226,7 @@ def compare_python(out: Output, vectors) -> list[tuple[str, str]]:
             node_e2e = vars(ch.e2e())
             if s.e2e.get(m) != node_e2e:
                 problems.append(f"mode {m}: E2E {s.e2e.get(m)} vs the node's {node_e2e}")
-        crc = (int(node._crc_fd.counters.wrong_crc), int(node._crc_ack.counters.wrong_crc))
+        crc = (int(node.gw.crc_fd.counters.wrong_crc), int(node.gw.crc_ack.counters.wrong_crc))
         if s.node != crc:
             problems.append(f"node wrong-CRC counts {s.node} vs {crc}")
         results.append((meta["name"], f"{len(ref)} rows, {len(sent)} frames", "; ".join(problems)))

@@ -18,14 +18,13 @@ Events (``fw_ch_event.kind``), as the Python node (gateway/node.py) applies them
 ``CHECK``   the receive loop's stale check (``GatewayNode.check_stale``) at that tick: before a
             frame that arrives more than 0.2 s after the last check, and every 0.2 s of a
             longer silence (the loop's receive timeout);
-``FINISH``  a Heartbeat_ACCEL with EndOfStream that the node's Decoder accepted: every
-            channel's ``mgw_channel_finish``;
-``BUSOFF``  a controller error frame reporting bus-off: every mode that has had samples and
-            is not stale yet is marked stale without publishing.
+``FINISH``  a Heartbeat_ACCEL with EndOfStream that the node's Decoder accepted:
+            ``mgw_gateway_finish``;
+``BUSOFF``  a controller error frame reporting bus-off: ``mgw_gateway_bus_off``.
 
 The frames no channel sees (heartbeats, error frames, other IDs) are not in the C data; FINISH
 and BUSOFF are found by replaying the sequence into a ``GatewayNode`` here and watching which
-channels it calls.
+node-wide calls it makes.
 
 Sequences:
 
@@ -189,8 +188,8 @@ def node_inputs(timed):
 
 def replay(configs, inputs, watch=None):
     """The Python gateway node fed ``inputs`` (configure=False, the tick clock, a recording
-    bus). ``watch(k, calls)``: after input k, the channel calls the node made in handle()
-    (finish, mark_stale), for the C events. Returns (node, frames sent)."""
+    bus). ``watch(k, calls)``: after input k, the node-wide calls it made in handle() (finish,
+    bus_off), for the C events. Returns (node, frames sent)."""
     from gateway.node import GatewayNode
 
     bus = recording_bus()
@@ -198,12 +197,11 @@ def replay(configs, inputs, watch=None):
     node = GatewayNode(bus, configs, configure=False, clock=lambda: now[0], **NODE)
     calls = []
     if watch is not None:
-        for ch in node.channels:
-            for meth in ("finish", "mark_stale"):
-                def wrapped(*args, _f=getattr(ch, meth), _m=meth, _mode=ch.mode):
-                    calls.append((_m, _mode, args))
-                    return _f(*args)
-                setattr(ch, meth, wrapped)
+        for meth in ("finish", "bus_off"):
+            def wrapped(*args, _f=getattr(node, meth), _m=meth):
+                calls.append(_m)
+                return _f(*args)
+            setattr(node, meth, wrapped)
     for k, (kind, tick, msg) in enumerate(inputs):
         now[0] = tick / TICKS
         calls.clear()
@@ -233,12 +231,11 @@ def c_events(configs, inputs):
         kind, _, msg = inputs[k]
         if kind != FRAME or msg is None or routed_to_channel(msg, len(configs)):
             return
-        names = {c[0] for c in calls}
-        if "finish" in names:
+        if "finish" in calls:
             node_events[k] = FINISH
-        elif "mark_stale" in names:
-            if not msg.is_error_frame or any(c[2] != (False,) for c in calls if c[0] == "mark_stale"):
-                raise RuntimeError("a stale mark outside a check or a bus-off")
+        elif "bus_off" in calls:
+            if not msg.is_error_frame:
+                raise RuntimeError("a bus-off outside an error frame")
             node_events[k] = BUSOFF
 
     replay(configs, inputs, watch)

@@ -1,22 +1,18 @@
 /**
  * @file run_channel.c
- * @brief The channel driver: each recorded frame sequence into one mgw_channel per mode, as
- *        the Python gateway node (gateway/node.py) runs them, every output reported.
+ * @brief The gateway driver: each recorded frame sequence into the C gateway node
+ *        (mgw_gateway, one mgw_channel per mode), as the Python node (gateway/node.py) feeds
+ *        it, every output reported.
  *
  * Per sequence, a node of n_modes channels configured as GatewayNode configures them
- * (mgw_channel_config_default, publish every estimate, ack_timeout 25, max_retries 3,
- * max_bridge 64, stale after 1 s, one RequestId counter shared by the channels), then its
- * events in order (channel_vectors.h):
+ * (mgw_gateway_config_default without the start-up handshake; mgw_channel_config_default,
+ * publish every estimate, ack_timeout 25, max_retries 3, max_bridge 64, stale after 1 s),
+ * then its events in order (channel_vectors.h):
  *
- *   FRAME   FilteredSample_Mxx (0x200 + mode, mode < n_modes): mgw_channel_filtered;
- *           FilteredSampleFD (0x210, 64 bytes) and TuneAck (0x081, 8 bytes): unpacked, a wrong
- *           CRC counted at node level, otherwise to the channel of the mode in the payload
- *           (none: the frame is not the channels'), as GatewayNode._routed;
- *   CHECK   for each mode in turn: if mgw_channel_stale_due, mgw_channel_mark_stale(publish),
- *           then every channel's mgw_channel_poll (GatewayNode.check_stale, _mark_stale);
- *   FINISH  mgw_channel_finish of every channel, in mode order;
- *   BUSOFF  every mode that has had samples and is not stale: mgw_channel_mark_stale(0) and
- *           the polls (GatewayNode._on_controller_error).
+ *   FRAME   a frame of a routed ID: mgw_gateway_receive;
+ *   CHECK   the receive loop's periodic check: mgw_gateway_tick;
+ *   FINISH  the end of stream: mgw_gateway_finish;
+ *   BUSOFF  a controller bus-off: mgw_gateway_bus_off.
  * After every call the rows and frames it produced are printed, in order.
  *
  * Output lines (fields separated by one space; reals are hex bit patterns, see report.h):
@@ -41,7 +37,7 @@
 #include "run_channel.h"
 
 #include "channel_vectors.h"
-#include "mgw_channel.h"
+#include "mgw_gateway.h"
 #include "report.h"
 
 #include <string.h>
@@ -50,30 +46,16 @@
 #define FW_CH_MAX_MODES 2u /* the most modes a recorded sequence has */
 #endif
 #define FW_CH_MAX_BRIDGE 64u /* the Python node's max_bridge: same results */
-#define FW_CH_ROWS MGW_CHANNEL_ROWS_PER_CALL(FW_CH_MAX_BRIDGE)
-#define FW_CH_FRAMES MGW_CHANNEL_FRAMES_PER_CALL(FW_CH_MAX_BRIDGE)
-#define FW_CH_ID_FILTERED 0x200u
-#define FW_CH_ID_FD 0x210u
-#define FW_CH_ID_ACK 0x081u
+#define FW_CH_ROWS MGW_GATEWAY_ROWS_PER_CALL(FW_CH_MAX_BRIDGE, FW_CH_MAX_MODES)
+#define FW_CH_FRAMES MGW_GATEWAY_FRAMES_PER_CALL(FW_CH_MAX_BRIDGE, FW_CH_MAX_MODES)
 #define FW_CH_TICKS 1000000u /* per second */
 
-/* The node: static objects, as firmware would hold them. The channels' calls are sequential,
-   so one pair of output buffers serves all of them. */
+/* The node: static objects, as firmware would hold them. */
+static mgw_gateway node;
 static mgw_channel channels[FW_CH_MAX_MODES];
 static mgw_channel_row rows[FW_CH_ROWS];
 static mgw_channel_frame frames[FW_CH_FRAMES];
-
-typedef struct {
-    uint32_t n;                      /* channels */
-    uint8_t request_ids;             /* the RequestId counter of all channels */
-    mgw_e2e_checker crc_fd, crc_ack; /* FD and TuneAck frames with a wrong CRC (no mode) */
-    mgw_filtered_sample_fd fd;       /* unpack buffers, kept between frames as the node's */
-    mgw_tune_ack ack;
-    uint8_t counter;
-    uint32_t rows_out, frames_out;
-} fw_node;
-
-static fw_node node;
+static uint32_t rows_out, frames_out;
 
 static void rpt_u64(rpt_line *l, uint64_t v)
 {
@@ -131,16 +113,16 @@ static uint32_t seq_checksum(const fw_ch_seq *s)
     return h;
 }
 
-/* The rows and frames of the channel's last call (GatewayNode._collect). */
-static void collect(fw_emit_fn emit, uint32_t mode)
+/* The rows and frames of the node's last call (GatewayNode._after). */
+static void collect(fw_emit_fn emit)
 {
-    const mgw_channel_out *out = &channels[mode].out;
+    const mgw_gateway_out *out = &node.out;
     uint32_t k, b;
     rpt_line l;
     for (k = 0u; k < out->n_rows; ++k) {
         const mgw_channel_row *r = &out->rows[k];
         rpt_begin(&l, "R");
-        rpt_u32(&l, mode);
+        rpt_u32(&l, r->mode);
         rpt_hex(&l, (uint64_t)r->index, 16u);
         rpt_hex(&l, (uint64_t)r->time_index, 16u);
         rpt_real(&l, r->est.freq_hz);
@@ -161,102 +143,35 @@ static void collect(fw_emit_fn emit, uint32_t mode)
         }
         word[2u * b] = '\0';
         rpt_begin(&l, "F");
-        rpt_u32(&l, mode);
+        rpt_u32(&l, f->mode);
         rpt_hex(&l, f->can_id, 3u);
         rpt_u32(&l, f->len);
         rpt_str(&l, word);
         emit(rpt_end(&l));
     }
-    node.rows_out += out->n_rows;
-    node.frames_out += out->n_frames;
-}
-
-static void poll_all(uint32_t now)
-{
-    uint32_t m;
-    for (m = 0u; m < node.n; ++m) {
-        mgw_channel_poll(&channels[m], now);
-    }
-}
-
-static void mark_stale(fw_emit_fn emit, uint32_t mode, int publish, uint32_t now)
-{
-    (void)mgw_channel_mark_stale(&channels[mode], publish);
-    collect(emit, mode);
-    poll_all(now);
-}
-
-/* GatewayNode.handle / _routed for a frame of a routed ID. */
-static void on_frame(fw_emit_fn emit, const fw_ch_event *e)
-{
-    const uint8_t *data = &fw_ch_bytes[e->data];
-    uint32_t id = e->can_id;
-    int st;
-    if (id >= FW_CH_ID_FILTERED && id < FW_CH_ID_FILTERED + node.n) {
-        uint32_t mode = id - FW_CH_ID_FILTERED;
-        (void)mgw_channel_filtered(&channels[mode], data, e->len, e->tick);
-        collect(emit, mode);
-    } else if (id == FW_CH_ID_FD) {
-        if (e->len != 64u) {
-            return; /* the node's Decoder counts it */
-        }
-        st = mgw_unpack_filtered_sample_fd(data, 64u, &node.fd, &node.counter);
-        if (st == MGW_FRAME_WRONG_CRC) {
-            (void)mgw_e2e_record_wrong_crc(&node.crc_fd);
-            return;
-        }
-        if (node.fd.mode >= node.n) {
-            return;
-        }
-        (void)mgw_channel_filtered_fd(&channels[node.fd.mode], &node.fd, node.counter, st, e->tick);
-        collect(emit, node.fd.mode);
-    } else if (id == FW_CH_ID_ACK) {
-        if (e->len != 8u) {
-            return;
-        }
-        st = mgw_unpack_tune_ack(data, 8u, &node.ack, &node.counter);
-        if (st == MGW_FRAME_WRONG_CRC) {
-            (void)mgw_e2e_record_wrong_crc(&node.crc_ack);
-            return;
-        }
-        if (node.ack.mode >= node.n) {
-            return;
-        }
-        (void)mgw_channel_ack(&channels[node.ack.mode], &node.ack, node.counter, st, e->tick);
-        collect(emit, node.ack.mode);
-    }
+    rows_out += out->n_rows;
+    frames_out += out->n_frames;
 }
 
 static void on_event(fw_emit_fn emit, const fw_ch_event *e)
 {
-    uint32_t m;
     switch (e->kind) {
     case FW_CH_FRAME:
-        on_frame(emit, e);
+        (void)mgw_gateway_receive(&node, e->can_id, &fw_ch_bytes[e->data], e->len, e->tick);
         break;
     case FW_CH_CHECK:
-        for (m = 0u; m < node.n; ++m) {
-            if (mgw_channel_stale_due(&channels[m], e->tick)) {
-                mark_stale(emit, m, 1, e->tick);
-            }
-        }
+        (void)mgw_gateway_tick(&node, e->tick);
         break;
     case FW_CH_FINISH:
-        for (m = 0u; m < node.n; ++m) {
-            (void)mgw_channel_finish(&channels[m]);
-            collect(emit, m);
-        }
+        (void)mgw_gateway_finish(&node);
         break;
     case FW_CH_BUSOFF:
-        for (m = 0u; m < node.n; ++m) {
-            if (!channels[m].stale && channels[m].have_rx) {
-                mark_stale(emit, m, 0, e->tick);
-            }
-        }
+        (void)mgw_gateway_bus_off(&node, e->tick);
         break;
     default:
-        break;
+        return;
     }
+    collect(emit);
 }
 
 static void emit_counters(fw_emit_fn emit, uint32_t mode)
@@ -297,9 +212,11 @@ static void emit_counters(fw_emit_fn emit, uint32_t mode)
     emit(rpt_end(&l));
 }
 
-/* One sequence; returns 0 when every channel started and every event was applied. */
+/* One sequence; returns 0 when the node started and every event was applied. */
 static int run_seq(fw_emit_fn emit, const fw_ch_seq *s)
 {
+    mgw_channel_config cfgs[FW_CH_MAX_MODES];
+    mgw_gateway_config gcfg;
     uint32_t m, i;
     rpt_line l;
     int rc;
@@ -314,19 +231,10 @@ static int run_seq(fw_emit_fn emit, const fw_ch_seq *s)
         emit_error(emit, s->name, "modes", 0);
         return 1;
     }
-    memset(&node, 0, sizeof node);
-    node.n = s->n_modes;
-    node.request_ids = 1u;
-    if (mgw_e2e_init(&node.crc_fd, (uint16_t)(0x5000u + FW_CH_ID_FD), MGW_E2E_P05, 1u, 0u) != MGW_FRAME_OK ||
-        mgw_e2e_init(&node.crc_ack, (uint16_t)(0x5000u + FW_CH_ID_ACK), MGW_E2E_P11, 1u, 0u) != MGW_FRAME_OK) {
-        emit_error(emit, s->name, "e2e-init", 0);
-        return 1;
-    }
-    for (m = 0u; m < node.n; ++m) {
+    for (m = 0u; m < s->n_modes; ++m) {
         /* gateway/channel.py: the mode settings, the defaults, the node's edits */
         const fw_ch_mode *c = &s->modes[m];
         mgw_mode_config mode_cfg;
-        mgw_channel_config cfg;
         memset(&mode_cfg, 0, sizeof mode_cfg);
         mode_cfg.fs = s->fs;
         mode_cfg.f0 = c->f0;
@@ -337,24 +245,27 @@ static int run_seq(fw_emit_fn emit, const fw_ch_seq *s)
         mode_cfg.samples_per_period = c->samples_per_period;
         mode_cfg.estimator = c->estimator;
         mode_cfg.adapt = c->adapt;
-        mgw_channel_config_default(&cfg, &mode_cfg, (uint8_t)m);
-        cfg.publish = 1u;
-        cfg.publish_every = 1u;
-        cfg.ack_timeout = 25u;
-        cfg.max_retries = 3u;
-        cfg.max_bridge = FW_CH_MAX_BRIDGE;
-        cfg.stale_after = 1u * FW_CH_TICKS;
-        cfg.request_ids = &node.request_ids;
-        rc = mgw_channel_init(&channels[m], &cfg, rows, FW_CH_ROWS, frames, FW_CH_FRAMES);
-        if (rc != MGW_CHANNEL_OK) {
-            emit_error(emit, s->name, "init", rc);
-            return 1;
-        }
+        mgw_channel_config_default(&cfgs[m], &mode_cfg, (uint8_t)m);
+        cfgs[m].publish = 1u;
+        cfgs[m].publish_every = 1u;
+        cfgs[m].ack_timeout = 25u;
+        cfgs[m].max_retries = 3u;
+        cfgs[m].max_bridge = FW_CH_MAX_BRIDGE;
+        cfgs[m].stale_after = 1u * FW_CH_TICKS;
     }
+    mgw_gateway_config_default(&gcfg, s->n_modes);
+    gcfg.configure = 0u; /* the recorded streams need no start-up handshake */
+    rc = mgw_gateway_init(&node, &gcfg, channels, cfgs, rows, FW_CH_ROWS, frames, FW_CH_FRAMES);
+    if (rc != MGW_CHANNEL_OK) {
+        emit_error(emit, s->name, "init", rc);
+        return 1;
+    }
+    rows_out = 0u;
+    frames_out = 0u;
     for (i = 0u; i < s->n_events; ++i) {
         on_event(emit, &s->events[i]);
     }
-    for (m = 0u; m < node.n; ++m) {
+    for (m = 0u; m < node.cfg.n_modes; ++m) {
         emit_counters(emit, m);
     }
     rpt_begin(&l, "NODE");
@@ -363,8 +274,8 @@ static int run_seq(fw_emit_fn emit, const fw_ch_seq *s)
     emit(rpt_end(&l));
     rpt_begin(&l, "END");
     rpt_str(&l, s->name);
-    rpt_u32(&l, node.rows_out);
-    rpt_u32(&l, node.frames_out);
+    rpt_u32(&l, rows_out);
+    rpt_u32(&l, frames_out);
     emit(rpt_end(&l));
     return 0;
 }

@@ -50,12 +50,15 @@ def symbol_sizes(tool: str, path: str) -> dict[str, int]:
     return sizes
 
 
-def gc_linked_text(ld: str, nm: str, size: str, objects: list[str], generated: list[str]) -> int:
+def gc_linked_text(ld: str, nm: str, size: str, objects: list[str], generated: list[str],
+                   only: list[str] | None = None) -> int:
     """.text of ``objects`` after ``ld -r --gc-sections`` rooted at the global functions of the
-    objects not named in ``generated`` (what an image calling all of their API keeps)."""
+    objects not named in ``generated`` (what an image calling all of their API keeps), or,
+    with ``only``, of the objects named there."""
     roots = set()
     for path in objects:
-        if os.path.basename(path) in generated:
+        name = os.path.basename(path)
+        if name in generated or (only is not None and name not in only):
             continue
         out = subprocess.run([nm, "-g", "--defined-only", path], check=True, capture_output=True,
                              text=True).stdout
@@ -91,6 +94,9 @@ def main(argv=None) -> int:
     parser.add_argument("--frames-os", nargs="*", default=[], help="the same objects built -Os")
     parser.add_argument("--generated", nargs="*", default=["mgw_dbc.o"],
                         help="objects whose functions are kept only when called")
+    parser.add_argument("--node-api", nargs="*", default=[],
+                        help="objects whose functions, with the kernel's, are what a gateway node "
+                             "image calls (mgw_gateway.o mgw_channel.o)")
     args = parser.parse_args(argv)
 
     main_sizes = berkeley_sizes(args.size, args.kernel)
@@ -119,8 +125,19 @@ def main(argv=None) -> int:
         if frames_os and args.kernel_os:
             line += f" {gc_linked_text(args.ld, args.nm, args.size, args.kernel_os + args.frames_os, args.generated):>10}"
         print(line)
+        if args.node_api:
+            only = [os.path.basename(p) for p in args.kernel] + args.node_api
+            line = f"  {'gateway node image, gc':<26}"
+            line += f"{gc_linked_text(args.ld, args.nm, args.size, args.kernel + args.frames, args.generated, only):>9}"
+            line += f" {'':>6} {'':>6}"
+            if frames_os and args.kernel_os:
+                line += f" {gc_linked_text(args.ld, args.nm, args.size, args.kernel_os + args.frames_os, args.generated, only):>10}"
+            print(line)
         print("  gc: linked with --gc-sections, rooted at every function of the hand-written")
         print("  objects; of the generated mgw_dbc.o only what mgw_frames.o calls remains")
+        if args.node_api:
+            print("  gateway node image: rooted at the kernel's and " + ", ".join(args.node_api) + "'s")
+            print("  functions only (a gateway fed by the FPGA filter: no DAQ or accelerator frames)")
 
     image = berkeley_sizes(args.size, [args.image])[os.path.basename(args.image)]
     print(f"  {'test image':<24} {image[0]:>10} {image[1]:>6} {image[2]:>6}")

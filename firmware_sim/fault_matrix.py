@@ -167,6 +167,10 @@ def expected_e2e(deliveries, ids=None) -> dict:
 
 
 # ----------------------------------------------------------------------------- the loop
+#: The gateway's idle timeout in a cell: the longest pause (3 s) and 2 s to spare.
+IDLE_TIMEOUT = 5.0
+
+
 def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out):
     block = min(c.decimation for c in configs)
     segments = [(0, len(signal))]
@@ -248,8 +252,9 @@ def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
     thread = threading.Thread(target=_accelerator_thread, daemon=True,
                               args=(bus_accel, fs, configs, sim.signal, cell, start_sample, stop, out))
     # configure_retry: the accelerator answers at once; a resend (a loaded machine) would
-    # move the windows by a frame
-    node = GatewayNode(bus, configs, idle_timeout=3.0, stale_after=1.0, configure_retry=1.0)
+    # move the windows by a frame. idle_timeout: well above the longest pause of a cell (3 s),
+    # so that a gateway that has caught up with the stream does not end it during the pause.
+    node = GatewayNode(bus, configs, idle_timeout=IDLE_TIMEOUT, stale_after=1.0, configure_retry=1.0)
     error = ""
     started = time.monotonic()
     thread.start()

@@ -186,10 +186,12 @@ typedef struct {
     int64_t index;
     int64_t time_index;
     mgw_estimate est;
+    uint8_t mode;
 } mgw_channel_row;
 typedef struct {
     uint16_t can_id;
     uint8_t len;
+    uint8_t mode;
     uint8_t data[8];
 } mgw_channel_frame;
 typedef struct {
@@ -229,6 +231,7 @@ typedef struct {
     mgw_channel_out out;
     mgw_channel_stats stats;
     mgw_estimate latest;
+    int64_t latest_time_index;
     uint8_t stale;
     uint8_t have_latest;
     uint8_t have_rx;
@@ -252,6 +255,65 @@ int mgw_channel_bus_failed(mgw_channel *ch);
 int mgw_channel_finish(mgw_channel *ch);
 void mgw_channel_poll(mgw_channel *ch, uint32_t now);
 void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total);
+#define MGW_GATEWAY_NOT_ROUTED ...
+#define MGW_GATEWAY_ERR_REQUEST ...
+#define MGW_GATEWAY_ERR_REJECTED ...
+#define MGW_GATEWAY_ERR_SILENT ...
+#define MGW_GATEWAY_ERR_NO_STREAM ...
+typedef struct {
+    uint32_t n_modes;
+    uint8_t configure;
+    uint32_t configure_retry;
+    uint32_t configure_retry_max;
+    uint32_t configure_timeout;
+    uint32_t heartbeat_repeat;
+} mgw_gateway_config;
+typedef struct {
+    uint32_t rejected_frames;
+    uint32_t heartbeats;
+    uint32_t configure_requests;
+    uint32_t configure_retries;
+    uint32_t configure_unanswered;
+    uint8_t configured;
+} mgw_gateway_stats;
+typedef struct {
+    mgw_channel_row *rows;
+    mgw_channel_frame *frames;
+    uint32_t rows_cap;
+    uint32_t frames_cap;
+    uint32_t n_rows;
+    uint32_t n_frames;
+    uint32_t n_marked;
+} mgw_gateway_out;
+typedef struct {
+    mgw_gateway_config cfg;
+    mgw_channel *channels;
+    mgw_gateway_out out;
+    mgw_gateway_stats stats;
+    mgw_e2e_checker crc_fd;
+    mgw_e2e_checker crc_ack;
+    uint32_t host_errors;
+    uint32_t sends;
+    uint32_t unacked;
+    int fail_mode;
+    uint8_t fail_status;
+    uint8_t starting;
+    ...;
+} mgw_gateway;
+uint32_t mgw_gateway_rows_per_call(uint32_t max_bridge, uint32_t n);
+uint32_t mgw_gateway_frames_per_call(uint32_t max_bridge, uint32_t n);
+void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
+int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
+                     const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
+                     mgw_channel_frame *frames, uint32_t frames_cap);
+int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
+int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
+int mgw_gateway_tick(mgw_gateway *gw, uint32_t now);
+int mgw_gateway_bus_off(mgw_gateway *gw, uint32_t now);
+int mgw_gateway_bus_failed(mgw_gateway *gw);
+int mgw_gateway_finish(mgw_gateway *gw);
+void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total);
+uint32_t mgw_gateway_error_count(const mgw_gateway *gw);
 int mgw_unpack_filtered_sample_fd(const uint8_t in[64], uint8_t len, mgw_filtered_sample_fd *msg,
                                   uint8_t *counter);
 int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uint8_t *counter);
@@ -272,10 +334,14 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))
     if frames is not None:
         ffi.cdef(CHANNEL_CDEF)
-        sources += [*FRAMES_SOURCES, "mgw_channel.c"]
-        header += ('#include "mgw_channel.h"\n'
+        sources += [*FRAMES_SOURCES, "mgw_channel.c", "mgw_gateway.c"]
+        header += ('#include "mgw_gateway.h"\n'
                    "static uint32_t mgw_channel_rows_per_call(uint32_t b) { return MGW_CHANNEL_ROWS_PER_CALL(b); }\n"
-                   "static uint32_t mgw_channel_frames_per_call(uint32_t b) { return MGW_CHANNEL_FRAMES_PER_CALL(b); }\n")
+                   "static uint32_t mgw_channel_frames_per_call(uint32_t b) { return MGW_CHANNEL_FRAMES_PER_CALL(b); }\n"
+                   "static uint32_t mgw_gateway_rows_per_call(uint32_t b, uint32_t n) "
+                   "{ return MGW_GATEWAY_ROWS_PER_CALL(b, n); }\n"
+                   "static uint32_t mgw_gateway_frames_per_call(uint32_t b, uint32_t n) "
+                   "{ return MGW_GATEWAY_FRAMES_PER_CALL(b, n); }\n")
     ffi.set_source(
         module,
         header,

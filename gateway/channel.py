@@ -42,25 +42,37 @@ def _fill_mode_config(c, config: TrackerConfig) -> None:
     c.adapt = 1 if config.adapt else 0
 
 
+def channel_config(config: TrackerConfig, mode: int, publish: bool = True, publish_every: int = 1,
+                   ack_timeout: int = 25, max_retries: int = 3, max_bridge: int = 64,
+                   stale_after: float = 1.0, cfg=None):
+    """An ``mgw_channel_config`` (into ``cfg`` if given): the C defaults with these settings."""
+    if lib is None:  # pragma: no cover
+        raise RuntimeError("the C kernel is not built")
+    cfg = ffi.new("mgw_channel_config *") if cfg is None else cfg
+    mode_cfg = ffi.new("mgw_mode_config *")
+    _fill_mode_config(mode_cfg, config)
+    lib.mgw_channel_config_default(cfg, mode_cfg, mode)
+    cfg.publish = 1 if publish else 0
+    cfg.publish_every = publish_every
+    cfg.ack_timeout = ack_timeout
+    cfg.max_retries = max_retries
+    cfg.max_bridge = max_bridge
+    cfg.stale_after = round(stale_after * 1e6)
+    return cfg
+
+
 class Channel:
-    """One ``mgw_channel`` (see csrc/mgw_channel.h); times in seconds of the caller's clock."""
+    """One ``mgw_channel`` (see csrc/mgw_channel.h); times in seconds of the caller's clock.
+
+    Standalone (``Channel(config, mode, ...)``) it owns its output buffers; the channels of a
+    :class:`gateway.node.GatewayNode` are views (:meth:`of`) of the C node's channels."""
 
     def __init__(self, config: TrackerConfig, mode: int, publish: bool = True, publish_every: int = 1,
                  ack_timeout: int = 25, max_retries: int = 3, max_bridge: int = 64,
-                 stale_after: float = 1.0, request_ids=None):
-        if lib is None:  # pragma: no cover
-            raise RuntimeError("the C kernel is not built")
-        cfg = ffi.new("mgw_channel_config *")
-        mode_cfg = ffi.new("mgw_mode_config *")
-        _fill_mode_config(mode_cfg, config)
-        lib.mgw_channel_config_default(cfg, mode_cfg, mode)
-        cfg.publish = 1 if publish else 0
-        cfg.publish_every = publish_every
-        cfg.ack_timeout = ack_timeout
-        cfg.max_retries = max_retries
-        cfg.max_bridge = max_bridge
-        cfg.stale_after = round(stale_after * 1e6)
-        self._request_ids = request_ids if request_ids is not None else ffi.new("uint8_t *", 1)
+                 stale_after: float = 1.0):
+        cfg = channel_config(config, mode, publish, publish_every, ack_timeout, max_retries, max_bridge,
+                             stale_after)
+        self._request_ids = ffi.new("uint8_t *", 1)
         cfg.request_ids = self._request_ids
         self.config, self.mode = config, mode
         self.fs = config.fs
@@ -74,6 +86,14 @@ class Channel:
         self._fd = ffi.new("mgw_filtered_sample_fd *")
         self._ack = ffi.new("mgw_tune_ack *")
         self._est = ffi.new("mgw_estimate *")
+
+    @classmethod
+    def of(cls, c, config: TrackerConfig, mode: int, owner) -> "Channel":
+        """A view of the C channel ``c`` that ``owner`` (the node's C memory) keeps alive."""
+        self = cls.__new__(cls)
+        self.c, self.config, self.mode, self.fs, self._owner = c, config, mode, config.fs, owner
+        self._est = ffi.new("mgw_estimate *")
+        return self
 
     # -------------------------------------------------------------- frames in
     def filtered(self, data: bytes, now: float) -> int:

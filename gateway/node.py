@@ -1,14 +1,16 @@
-"""The gateway node: frames from the bus -> one C channel per mode -> results.
+"""The gateway node: frames from the bus -> the C gateway node -> results.
 
-Data flow, one way: bus -> the mode's ``mgw_channel`` (csrc/mgw_channel.c, bound in
-gateway.channel; one C call per frame) -> result rows -> sinks (CSV, ModalResult frames on
-the bus). The only thing sent back upstream is what a channel decides: a TuneRequest when its
-mode has drifted from its filter. The node keeps no per-mode state: it routes frames by CAN
-ID (FilteredSample_Mxx by its ID, FilteredSampleFD and TuneAck by the mode they carry), sends
-what the channels return, and does what only a host does: the receive loop, idle and stale
-timing, reconnecting a bus, the start-up handshake's timers, controller error frames. Frames
-that are no channel's (heartbeats, a DAQ's raw samples, unknown IDs) go through the protocol
-Decoder, for the end of stream and the counters.
+Data flow, one way: bus -> ``mgw_gateway`` (csrc/mgw_gateway.c: one C call per frame, which
+routes it to the ``mgw_channel`` of its mode, csrc/mgw_channel.c, bound in gateway.channel)
+-> result rows -> sinks (CSV, ModalResult frames on the bus). The only thing sent back
+upstream is what a channel decides: a TuneRequest when its mode has drifted from its filter.
+Python keeps no per-mode state: the C node routes frames (FilteredSample_Mxx by its ID,
+FilteredSampleFD and TuneAck by the mode they carry, after their CRC), runs the start-up
+handshake and Heartbeat_GATEWAY, and marks stale modes on the loop's ticks. What is left
+here is what only a host does: the receive loop, reconnecting a bus, decoding controller
+error frames, sinks. Frames that are no channel's (heartbeats, a DAQ's raw samples, unknown
+IDs) go through the protocol Decoder, for the end of stream and the counters. The same C
+node runs in the Cortex-M4 image (firmware/run_channel.c).
 
 What each channel does (all of it in C; tests/test_channel.py holds it, frame for frame,
 to tests/reference_node.py, the Python implementation this replaced):
@@ -47,21 +49,22 @@ Faults on the bus (see tests/test_faults.py), per mode, on the active filter's s
 
 On clean input (indices advancing by D, no pause) none of this changes a result bit.
 
-Start-up configuration (docs/protocol.md, "Start-up configuration"). ``run`` first sends,
-for every mode, a TuneRequest with RequestId 0 (retunes use 1 .. 255), the mode's f0 rounded
-to the request's 1e-4 Hz step as a retune rounds it, and its cycles; the kernel keeps its
-exact f0, so an accelerator already running that filter changes nothing and the results are
-those of ``track``. The handshake completes inside the receive loop, so frames that arrive
-meanwhile (an accelerator that streams on its own configuration) are served as usual: a
-request without its TuneAck is sent again after ``configure_retry`` s (the interval doubling
-up to 2 s) until ``configure_timeout`` s have passed. Once every mode is acknowledged the node
-sends Heartbeat_GATEWAY, which starts an accelerator that waits for its configuration, and
-repeats it every 0.2 s until the first filtered sample. An accelerator that rejects a mode,
-or stays silent for ``configure_timeout`` s, raises :class:`ConfigureError`; one that streams
-without ever acknowledging (a source that does not implement the handshake) is tracked as it
-streams, and counted in ``stats.configure_unanswered``. ``configure=False`` skips it all
-(a node fed by frames that no accelerator sends, as in ``bench-gateway``). The requests are
-packed by the channels (``mgw_channel_configure``); the retries run on the loop's 0.2 s ticks.
+Start-up configuration (docs/protocol.md, "Start-up configuration"), in the C node. ``run``
+first sends, for every mode, a TuneRequest with RequestId 0 (retunes use 1 .. 255), the mode's
+f0 rounded to the request's 1e-4 Hz step as a retune rounds it, and its cycles; the kernel
+keeps its exact f0, so an accelerator already running that filter changes nothing and the
+results are those of ``track``. The handshake completes inside the receive loop, so frames
+that arrive meanwhile (an accelerator that streams on its own configuration) are served as
+usual: a request without its TuneAck is sent again after ``configure_retry`` s (the interval
+doubling up to 2 s) until ``configure_timeout`` s (at most 2000 s, the C clock's range) have
+passed. Once every mode is acknowledged the node sends Heartbeat_GATEWAY, which starts an
+accelerator that waits for its configuration, and repeats it every 0.2 s until the first
+filtered sample. An accelerator that rejects a mode, or stays silent for
+``configure_timeout`` s, raises :class:`ConfigureError`; one that streams without ever
+acknowledging (a source that does not implement the handshake) is tracked as it streams,
+and counted in ``stats.configure_unanswered``. ``configure=False`` skips it all (a node fed
+by frames that no accelerator sends, as in ``bench-gateway``). tests/test_gateway_node.py
+holds the timers to a hand-written schedule.
 """
 
 from __future__ import annotations
@@ -72,10 +75,9 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from .channel import (DATA_ID_ACK, DATA_ID_FD, FILTERED_BASE, FILTERED_FD, TUNE_ACK, Channel, e2e_counters, ffi,
-                      lib)
-from .config import STATUS_BITS, TrackerConfig
-from .protocol import AckStatus, Decoder, Encoder
+from .channel import Channel, channel_config, e2e_counters, ffi, lib
+from .config import TrackerConfig
+from .protocol import AckStatus, Decoder
 from .protocol.controller import controller_error
 from .protocol.e2e import E2ECounters, c_ticks
 from .protocol.frame import Frame
@@ -86,10 +88,12 @@ from .runner import reopen_bus, serve
 STARTUP_REQUEST_ID = 0
 _MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a start-up request
 _HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample has come
-_STALE = STATUS_BITS["stale"]
+_MAX_C_INTERVAL = 2000.0  # s: the C node's timers compare readings less than 2^31 us apart
 #: GatewayStats fields that are the channels' counters added up.
 _CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
                  "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite")
+#: GatewayStats fields that are the C node's own counters.
+_NODE_FIELDS = ("configure_requests", "configure_retries", "configure_unanswered")
 
 
 @dataclass
@@ -137,21 +141,8 @@ class ConfigureError(BusSilent):
     A BusSilent, so that callers that handle a silent bus handle it too."""
 
 
-@dataclass
-class _Startup:
-    """The start-up handshake in progress (see the module doc)."""
-
-    deadline: float
-    next_send: float
-    interval: float
-    acked: set = field(default_factory=set)
-    sends: int = 1  # times each unacknowledged request has been sent
-    heartbeat_sent: bool = False
-    streaming: bool = False  # a filtered sample has come
-
-
 class GatewayNode:
-    """One C channel per mode behind a bus (see the module doc)."""
+    """The C gateway node (csrc/mgw_gateway.c): one channel per mode behind a bus (module doc)."""
 
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], sink=None, publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, idle_timeout: float = 10.0,
@@ -175,7 +166,8 @@ class GatewayNode:
         ``"socketcan"`` (linux/can/error.h, what python-can's socketcan backend delivers; see
         ``protocol.controller``) or None (count error frames, decode nothing).
 
-        ``clock``: seconds, for the frames' times (E2E supervision, stale marks)."""
+        ``clock``: seconds, for the frames' times (E2E supervision, stale marks, the start-up
+        handshake's timers)."""
         if error_frames not in ("socketcan", None):
             raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
@@ -200,31 +192,43 @@ class GatewayNode:
             raise ValueError(f"configure_retry and configure_timeout must be positive, got "
                              f"{configure_retry!r}, {configure_timeout!r}")
         self.configure_retry = configure_retry
-        self._startup: _Startup | None = None
-        self._request_ids = ffi.new("uint8_t *", 1)  # one RequestId sequence for all modes
-        self.channels = [Channel(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
-                                 max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
-                                 request_ids=self._request_ids)
-                         for m, c in enumerate(configs)]
-        self._by_id = {FILTERED_BASE + m: ch for m, ch in enumerate(self.channels)}
-        self.encoder = Encoder()  # the node's own frames (Heartbeat_GATEWAY)
+        n = len(configs)
+        gcfg = ffi.new("mgw_gateway_config *")
+        lib.mgw_gateway_config_default(gcfg, n)
+        gcfg.configure = 1 if configure else 0
+        retry = min(configure_retry, _MAX_C_INTERVAL)
+        gcfg.configure_retry = max(1, round(retry * 1e6))
+        gcfg.configure_retry_max = max(gcfg.configure_retry, round(_MAX_CONFIGURE_INTERVAL * 1e6))
+        gcfg.configure_timeout = max(1, round(min(self.configure_timeout, _MAX_C_INTERVAL) * 1e6))
+        gcfg.heartbeat_repeat = round(_HEARTBEAT_REPEAT * 1e6)
+        ccfgs = ffi.new("mgw_channel_config[]", n)
+        for m, c in enumerate(configs):
+            channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
+                           max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
+                           cfg=ccfgs + m)
+        n_rows = lib.mgw_gateway_rows_per_call(max_bridge, n)
+        n_frames = lib.mgw_gateway_frames_per_call(max_bridge, n)
+        self._c_channels = ffi.new("mgw_channel[]", n)
+        self._rows_buf = ffi.new("mgw_channel_row[]", n_rows)
+        self._frames_buf = ffi.new("mgw_channel_frame[]", n_frames)
+        self.gw = ffi.new("mgw_gateway *")
+        rc = lib.mgw_gateway_init(self.gw, gcfg, self._c_channels, ccfgs, self._rows_buf, n_rows,
+                                  self._frames_buf, n_frames)
+        if rc != lib.MGW_CHANNEL_OK:
+            raise ValueError(f"the gateway node refused its configuration (code {rc}): "
+                             f"{n} modes, max_bridge {max_bridge}")
+        self.channels = [Channel.of(self._c_channels + m, c, m, self) for m, c in enumerate(configs)]
         self.decoder = Decoder(clock=clock)  # the frames that are no channel's
-        self._fd, self._ack = ffi.new("mgw_filtered_sample_fd *"), ffi.new("mgw_tune_ack *")
-        self._counter = ffi.new("uint8_t *")
-        # FD and TuneAck frames with a wrong CRC cannot be trusted to name their mode.
-        self._crc_fd, self._crc_ack = ffi.new("mgw_e2e_checker *"), ffi.new("mgw_e2e_checker *")
-        lib.mgw_e2e_init(self._crc_fd, DATA_ID_FD, lib.MGW_E2E_P05, 1, 0)
-        lib.mgw_e2e_init(self._crc_ack, DATA_ID_ACK, lib.MGW_E2E_P11, 1, 0)
         self._stats = GatewayStats()
-        self._node_rejected = 0  # frames no channel took that were not new intact data
+        self._node_rejected = 0  # frames the decoder did not pass as new intact data
+        self._started = False  # the start-up handshake was begun (configure())
         self._rows: list[tuple] | None = [] if keep_rows else None
-        self.latest: dict[int, tuple] = {}  # mode -> (time_s, estimate tuple)
-        self._filtered = lib.mgw_channel_filtered
+        self._receive = lib.mgw_gateway_receive
         self._buffer = ffi.buffer
 
     @property
     def stats(self) -> GatewayStats:
-        """The node's counters with the channels' added up (read them; the node writes them)."""
+        """The node's counters with the C node's and the channels' (read them)."""
         st = self._stats
         sums = dict.fromkeys(_CHANNEL_SUMS, 0)
         rejected = 0
@@ -235,8 +239,26 @@ class GatewayNode:
             rejected += s.rejected_frames
         for name, value in sums.items():
             setattr(st, name, int(value))
-        st.rejected_frames = self._node_rejected + int(rejected)
+        g = self.gw.stats
+        for name in _NODE_FIELDS:
+            setattr(st, name, int(getattr(g, name)))
+        st.configured = bool(g.configured)
+        st.rejected_frames = self._node_rejected + int(rejected) + int(g.rejected_frames)
         return st
+
+    @property
+    def latest(self) -> dict[int, tuple]:
+        """mode -> (time_s, (f, zeta, f_sigma, zeta_sigma, f_wavelet, status)) of each mode's
+        last estimate, as its channel holds it (a stale mark included)."""
+        out = {}
+        for ch in self.channels:
+            c = ch.c
+            if c.have_latest:
+                e = c.latest
+                out[ch.mode] = (c.latest_time_index / self.fs,
+                                (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz,
+                                 e.status))
+        return out
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_seconds: float | None = None, progress=None, stop=None) -> GatewayStats:
@@ -250,7 +272,7 @@ class GatewayNode:
         """
         st = self._stats
         try:
-            if self.configure_at_start and not st.configured and self._startup is None:
+            if self.configure_at_start and not self._started:
                 self.configure(self.clock())
             served = serve(self, self.idle_timeout, max_seconds=max_seconds, stop=stop,
                            progress=(lambda: progress(self)) if progress is not None else None,
@@ -278,17 +300,18 @@ class GatewayNode:
         return True  # any frame is activity
 
     def tick(self, now: float) -> None:
-        self.check_stale(now)
-        if self._startup is not None:
-            self._configure_tick(now)
+        """The loop's 0.2 s check: stale marks and the start-up handshake's timers (in C)."""
+        gw = self.gw
+        if gw.starting:
+            gw.host_errors = self.decoder.error_count() & 0xFFFFFFFF
+        self._after(lib.mgw_gateway_tick(gw, c_ticks(now)), now)
 
     def bus_failed(self, exc: Exception) -> None:
         """The bus raised: every mode's next estimate is flagged stale (it is reopened next)."""
         if self.reopen is None:
             return
         self._stats.bus_failures += 1
-        for ch in self.channels:
-            ch.bus_failed()
+        lib.mgw_gateway_bus_failed(self.gw)
 
     def drained(self) -> None:
         pass
@@ -300,101 +323,50 @@ class GatewayNode:
         :meth:`run` calls it (``configure=True``) and completes it as frames arrive; called
         by hand, it only sends the requests, and ``run(...)`` then waits for the answers.
         """
-        now = time.monotonic() if now is None else now
-        self._startup = _Startup(deadline=now + self.configure_timeout,
-                                 next_send=now + self.configure_retry, interval=self.configure_retry)
-        for mode in range(len(self.channels)):
-            self._send_startup_request(mode)
+        now = self.clock() if now is None else now
+        self._started = True
+        self.gw.cfg.configure = 1
+        self._after(lib.mgw_gateway_start(self.gw, c_ticks(now)), now)
 
-    def _send_startup_request(self, mode: int) -> None:
-        """The mode's start-up TuneRequest, packed by its channel (the mode's TuneRequest
-        stream has one alive counter, the channel's): f0 on the request's grid, its cycles."""
-        ch = self.channels[mode]
-        if lib.mgw_channel_configure(ch.c) != lib.MGW_CHANNEL_OK:
-            cfg = self.configs[mode]
-            raise ConfigureError(f"mode {mode}: {cfg.f0:g} Hz, {cfg.cycles:g} cycles do not fit a TuneRequest")
-        self._stats.configure_requests += 1
-        self._collect(ch)
-
-    def _send_gateway_heartbeat(self) -> None:
-        sent = self.encoder.frames_sent + sum(ch.c.stats.frames_sent for ch in self.channels)
-        self._send(self.encoder.status("GATEWAY", sent, min(self.error_count(), 65535)))
-
-    def _configure_tick(self, now: float) -> None:
-        """The handshake's timers (on the loop's 0.2 s checks): resends, heartbeat, the bound."""
-        s = self._startup
-        if not s.heartbeat_sent:
-            missing = [m for m in range(len(self.channels)) if m not in s.acked]
-            if now >= s.deadline:
-                if s.streaming:  # streams on its own configuration, never answers: track it as is
-                    self._stats.configure_unanswered = len(missing)
-                    self._startup = None
-                    return
-                raise ConfigureError(
-                    f"the accelerator did not acknowledge the start-up TuneRequest of mode"
-                    f"{'s' if len(missing) > 1 else ''} {', '.join(map(str, missing))} within "
-                    f"{self.configure_timeout:g} s ({s.sends} sends each) and sent no filtered sample")
-            if now >= s.next_send:
-                for mode in missing:
-                    self._stats.configure_retries += 1
-                    self._send_startup_request(mode)
-                s.sends += 1
-                s.interval = min(2.0 * s.interval, _MAX_CONFIGURE_INTERVAL)
-                s.next_send = now + s.interval
-            return
-        if now >= s.deadline:
-            raise ConfigureError(f"the accelerator acknowledged every mode's start-up TuneRequest "
-                                 f"but sent no filtered sample within {self.configure_timeout:g} s")
-        if now >= s.next_send:  # the heartbeat may have been lost
-            self._send_gateway_heartbeat()
-            s.next_send = now + _HEARTBEAT_REPEAT
-
-    def _on_startup_ack(self, signals) -> None:
-        s = self._startup
-        mode = signals["Mode"]
-        if s.heartbeat_sent or mode in s.acked:
-            return
-        status = signals.get("AckStatus")
-        if status == AckStatus.REJECTED_BUSY:
-            return  # in a transition: the next resend asks again
-        if status != AckStatus.APPLIED:
-            cfg = self.configs[mode]
-            name = getattr(status, "name", str(status))
-            raise ConfigureError(f"the accelerator rejected the start-up configuration of mode {mode} "
-                                 f"({cfg.f0:g} Hz, {cfg.cycles:g} cycles): {name} (it has fewer modes, "
-                                 f"or cannot build that filter)")
-        s.acked.add(mode)
-        if len(s.acked) == len(self.channels):
-            self._send_gateway_heartbeat()  # configuration complete: the accelerator may stream
-            s.heartbeat_sent = True
-            s.next_send = time.monotonic() + _HEARTBEAT_REPEAT
-            s.deadline = time.monotonic() + self.configure_timeout
-            self._configured()
-
-    def _configured(self) -> None:
-        s = self._startup
-        if s.heartbeat_sent and s.streaming:
-            self._stats.configured = True
-            self._startup = None
+    def _failure(self, rc: int) -> "ConfigureError":
+        """The start-up failure the C node reported, said for the user."""
+        gw = self.gw
+        if rc == lib.MGW_GATEWAY_ERR_REQUEST:
+            cfg = self.configs[gw.fail_mode]
+            return ConfigureError(f"mode {gw.fail_mode}: {cfg.f0:g} Hz, {cfg.cycles:g} cycles do not fit a "
+                                  f"TuneRequest")
+        if rc == lib.MGW_GATEWAY_ERR_REJECTED:
+            cfg = self.configs[gw.fail_mode]
+            status = gw.fail_status
+            name = AckStatus(status).name if status in AckStatus._value2member_map_ else str(status)
+            return ConfigureError(f"the accelerator rejected the start-up configuration of mode {gw.fail_mode} "
+                                  f"({cfg.f0:g} Hz, {cfg.cycles:g} cycles): {name} (it has fewer modes, "
+                                  f"or cannot build that filter)")
+        if rc == lib.MGW_GATEWAY_ERR_SILENT:
+            missing = [m for m in range(len(self.channels)) if (gw.unacked >> m) & 1]
+            return ConfigureError(
+                f"the accelerator did not acknowledge the start-up TuneRequest of mode"
+                f"{'s' if len(missing) > 1 else ''} {', '.join(map(str, missing))} within "
+                f"{self.configure_timeout:g} s ({gw.sends} sends each) and sent no filtered sample")
+        if rc == lib.MGW_GATEWAY_ERR_NO_STREAM:
+            return ConfigureError(f"the accelerator acknowledged every mode's start-up TuneRequest "
+                                  f"but sent no filtered sample within {self.configure_timeout:g} s")
+        return ConfigureError(f"the gateway node failed (code {rc})")
 
     # ------------------------------------------------------------------ frames
     def handle(self, msg: can.Message) -> None:
-        """Route one received frame to its channel (one C call) and send what it returns."""
+        """One received frame: to the C node (one call), what it returns sent and stored;
+        the frames that are no channel's to the Decoder."""
         self._stats.frames += 1
         if not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame):
-            mid = msg.arbitration_id
-            ch = self._by_id.get(mid)
-            if ch is not None:  # FilteredSample_Mxx: the common case
-                data = bytes(msg.data or b"")
-                rc = self._filtered(ch.c, data, len(data), c_ticks(self.clock()))
-                if self._startup is not None and rc == lib.MGW_CHANNEL_OK:
-                    self._startup.streaming = True
-                    self._configured()
-                self._collect(ch)
+            data = bytes(msg.data or b"")
+            gw = self.gw
+            if gw.starting:
+                gw.host_errors = self.decoder.error_count() & 0xFFFFFFFF
+            rc = self._receive(gw, msg.arbitration_id, data, len(data), c_ticks(self.clock()))
+            if rc != lib.MGW_GATEWAY_NOT_ROUTED:
+                self._after(rc, None)
                 return
-            if mid == FILTERED_FD or mid == TUNE_ACK:
-                if self._routed(msg, mid):
-                    return
         if msg.is_error_frame:
             self._stats.error_frames += 1
             if self.error_frames == "socketcan":
@@ -404,94 +376,46 @@ class GatewayNode:
             self._node_rejected += 1
             return
         if frame.message == "Heartbeat_ACCEL" and frame.signals.get("EndOfStream"):
-            for ch in self.channels:
-                ch.finish()
-                self._collect(ch)
-            self._stats.end_of_stream = True
+            self.finish()
 
-    def _routed(self, msg: can.Message, mid: int) -> bool:
-        """An FD or TuneAck frame to the channel of the mode it carries; False: not routable
-        (wrong length, a mode without a channel), for the Decoder to count."""
-        data = bytes(msg.data or b"")
-        now = self.clock()
-        n = len(self.channels)
-        if mid == FILTERED_FD:
-            if len(data) != 64:
-                return False
-            st = lib.mgw_unpack_filtered_sample_fd(data, 64, self._fd, self._counter)
-            if st == lib.MGW_FRAME_WRONG_CRC:
-                lib.mgw_e2e_record_wrong_crc(self._crc_fd)
-                self._node_rejected += 1
-                return True
-            if self._fd.mode >= n:
-                return False
-            ch = self.channels[self._fd.mode]
-            rc = ch.filtered_fd(self._fd, self._counter[0], st, now)
-            if self._startup is not None and rc == lib.MGW_CHANNEL_OK:
-                self._startup.streaming = True
-                self._configured()
-            self._collect(ch)
-            return True
-        if len(data) != 8:
-            return False
-        st = lib.mgw_unpack_tune_ack(data, 8, self._ack, self._counter)
-        if st == lib.MGW_FRAME_WRONG_CRC:
-            lib.mgw_e2e_record_wrong_crc(self._crc_ack)
-            self._node_rejected += 1
-            return True
-        if self._ack.mode >= n:
-            return False
-        ch = self.channels[self._ack.mode]
-        rc = ch.ack(self._ack, self._counter[0], st, now)
-        self._collect(ch)
-        if rc == lib.MGW_CHANNEL_OK and self._ack.request_id == STARTUP_REQUEST_ID and self._startup is not None:
-            self._on_startup_ack({"Mode": int(self._ack.mode), "AckStatus": AckStatus(self._ack.ack_status)
-                                  if self._ack.ack_status <= 2 else int(self._ack.ack_status)})
-        return True
+    def finish(self) -> None:
+        """The accelerator's end of stream: every channel finishes (a waiting output is fed)."""
+        self._after(lib.mgw_gateway_finish(self.gw), None)
+        self._stats.end_of_stream = True
 
-    def _collect(self, ch: Channel) -> None:
-        """The rows and frames of the channel's last call: to the rows, ``latest``, the sink, the bus."""
-        out = ch.c.out
+    def _after(self, rc: int, now: float | None) -> None:
+        """The rows and frames of the C node's last call: to the rows, the sink, the bus; the
+        decoder's supervision polled after a stale mark; a start-up failure raised."""
+        out = self.gw.out
         n = out.n_rows
         if n:
-            rows, fs, mode, sink, keep = out.rows, self.fs, ch.mode, self.sink, self._rows
-            latest = self.latest
+            rows, fs, sink, keep = out.rows, self.fs, self.sink, self._rows
             for k in range(n):
                 r = rows[k]
                 e = r.est
                 t = r.time_index / fs
-                est = (e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma, e.wavelet_freq_hz, e.status)
                 if keep is not None:
-                    keep.append((t, mode, *est))
-                latest[mode] = (t, est)
+                    keep.append((t, r.mode, e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma,
+                                 e.wavelet_freq_hz, e.status))
                 if sink is not None:
-                    sink.write(t, mode, *est)
+                    sink.write(t, r.mode, e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma,
+                               e.wavelet_freq_hz, e.status)
         n = out.n_frames
         if n:
             frames, buffer = out.frames, self._buffer
             for k in range(n):
                 f = frames[k]
                 self._send(Frame.classic(f.can_id, buffer(f.data, f.len)))
+        if out.n_marked:
+            self.decoder.poll(self.clock() if now is None else now)
+        if rc < 0:
+            raise self._failure(rc)
 
     # ------------------------------------------------------------------ per mode
     def check_stale(self, now: float) -> None:
-        """Flag the modes without a filtered sample for ``stale_after`` s (once per silence)."""
-        for ch in self.channels:
-            if ch.stale_due(now):
-                self._mark_stale(ch, publish=self.publish)
-
-    def _mark_stale(self, ch: Channel, publish: bool) -> None:
-        """Flag the mode's last estimate stale (and publish it so flagged) until fresh data;
-        the E2E supervision of every stream is polled."""
-        ch.mark_stale(publish)
-        if ch.mode in self.latest:
-            t, est = self.latest[ch.mode]
-            self.latest[ch.mode] = (t, (*est[:5], est[5] | _STALE))
-        self._collect(ch)
-        now = self.clock()
-        for other in self.channels:
-            other.poll(now)
-        self.decoder.poll(now)
+        """Flag the modes without a filtered sample for ``stale_after`` s (once per silence);
+        the start-up timers run too (this is the loop's tick)."""
+        self.tick(now)
 
     def _on_controller_error(self, err) -> None:
         """Count what the controller reported. Bus-off: the controller receives nothing more
@@ -501,9 +425,12 @@ class GatewayNode:
         for event in err.events():
             counts[event] = counts.get(event, 0) + 1
         if err.bus_off:
-            for ch in self.channels:
-                if not ch.c.stale and ch.c.have_rx:
-                    self._mark_stale(ch, publish=False)
+            self.bus_off()
+
+    def bus_off(self) -> None:
+        """The controller is bus-off: every mode with samples, not yet stale, is marked stale."""
+        now = self.clock()
+        self._after(lib.mgw_gateway_bus_off(self.gw, c_ticks(now)), now)
 
     def _send(self, msg: can.Message) -> None:
         try:
@@ -523,12 +450,11 @@ class GatewayNode:
 
     # ------------------------------------------------------------------ counters and rows
     def e2e_totals(self) -> E2ECounters:
-        """The E2E counters of every received stream added up (the channels' and the rest)."""
+        """The E2E counters of every received stream added up (the C node's and the rest)."""
         total = self.decoder.totals()
-        for ch in self.channels:
-            total.add(ch.e2e())
-        for c in (self._crc_fd, self._crc_ack):
-            total.add(e2e_counters(c.counters))
+        c = ffi.new("mgw_e2e_counters *")
+        lib.mgw_gateway_e2e_totals(self.gw, c)
+        total.add(e2e_counters(c))
         return total
 
     def error_count(self) -> int:

@@ -84,8 +84,10 @@ class ReferenceNode:
 
     def __init__(self, bus: can.BusABC, configs: list[TrackerConfig], publish: bool = True,
                  ack_timeout: int = 25, max_retries: int = 3, max_bridge: int = 64,
-                 stale_after: float = 1.0, publish_every: int = 1, error_frames: str | None = "socketcan"):
+                 stale_after: float = 1.0, publish_every: int = 1, error_frames: str | None = "socketcan",
+                 clock=time.monotonic):
         self.bus = bus
+        self.clock = clock
         self.reopen = None
         self.configs = configs
         self.fs = configs[0].fs
@@ -99,7 +101,7 @@ class ReferenceNode:
         self.error_frames = error_frames
         self.links = [ModeLink(ModeEstimator(c), mode=m) for m, c in enumerate(configs)]
         self.encoder = Encoder(fast=False)  # cantools encoding: independent of the C frames
-        self.decoder = Decoder(fast=False)  # cantools decoding, Python E2E checkers
+        self.decoder = Decoder(fast=False, clock=clock)  # cantools decoding, Python E2E checkers
         self.stats = Stats()
         self._next_request_id = 1
         self._rows: list[tuple] = []
@@ -167,7 +169,7 @@ class ReferenceNode:
 
     def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
         link = self.links[mode]
-        link.last_rx = time.monotonic()
+        link.last_rx = self.clock()
         link.stale = False
         if pending:
             if link.stash is not None and link.stash[0] == index:

@@ -39,15 +39,19 @@ STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandon
 def replay_both(frames, configs, publish_every=1, stale_every=0, events=None):
     """The same frames into the reference (oracle) and the gateway node (C channels); ``stale_every``: every
     mode stale (as after a second of silence) before every stale_every-th frame; ``events``:
-    {frame number: callable(node) for both}."""
+    {frame number: callable(node) for both}. One clock for both: 1 ms a frame, 2 s at a stale
+    check."""
     py_bus, c_bus = RecordingBus(), RecordingBus()
-    py = ReferenceNode(py_bus, configs, stale_after=1.0, publish_every=publish_every)
-    ch = GatewayNode(c_bus, configs, publish_every=publish_every, stale_after=1.0, configure=False)
+    now = [0.0]
+    py = ReferenceNode(py_bus, configs, stale_after=1.0, publish_every=publish_every, clock=lambda: now[0])
+    ch = GatewayNode(c_bus, configs, publish_every=publish_every, stale_after=1.0, configure=False,
+                     clock=lambda: now[0])
     for k, m in enumerate(frames):
+        now[0] += 1e-3
         if stale_every and k % stale_every == stale_every - 1:
-            later = max(link.last_rx or 0.0 for link in py.links) + 2.0
-            py.check_stale(later)
-            ch.check_stale(ch.clock() + 2.0)
+            now[0] += 2.0
+            py.check_stale(now[0])
+            ch.check_stale(now[0])
         if events and k in events:
             events[k](py)
             events[k](ch)

@@ -1,0 +1,433 @@
+/**
+ * @file mgw_gateway.c
+ * @brief The gateway node (see mgw_gateway.h): routing to the channels, the start-up
+ *        handshake, Heartbeat_GATEWAY, stale ticks.
+ */
+#include "mgw_gateway.h"
+
+#include <string.h>
+
+#define TICKS_PER_SECOND 1000000u
+
+/* ----------------------------------------------------------------------------- helpers */
+
+/** Whether @p now is at or after @p when (clock readings less than 2^31 ticks apart). */
+static int reached(uint32_t now, uint32_t when)
+{
+    return (uint32_t)(now - when) < 0x80000000u;
+}
+
+static void begin_call(mgw_gateway *gw)
+{
+    gw->out.n_rows = 0u;
+    gw->out.n_frames = 0u;
+    gw->out.n_marked = 0u;
+}
+
+/** Point the channel's output at the free tail of the node's buffers (before its call). */
+static mgw_channel *use(mgw_gateway *gw, uint32_t mode)
+{
+    mgw_channel *ch = &gw->channels[mode];
+    ch->out.rows = gw->out.rows + gw->out.n_rows;
+    ch->out.frames = gw->out.frames + gw->out.n_frames;
+    ch->out.rows_cap = gw->out.rows_cap - gw->out.n_rows;
+    ch->out.frames_cap = gw->out.frames_cap - gw->out.n_frames;
+    return ch;
+}
+
+/** Take what the channel's call produced into the node's output (after its call). */
+static void took(mgw_gateway *gw, const mgw_channel *ch)
+{
+    gw->out.n_rows += ch->out.n_rows;
+    gw->out.n_frames += ch->out.n_frames;
+}
+
+static uint32_t all_modes(const mgw_gateway *gw)
+{
+    return gw->cfg.n_modes >= 32u ? 0xFFFFFFFFu : (1u << gw->cfg.n_modes) - 1u;
+}
+
+static void send_heartbeat(mgw_gateway *gw)
+{
+    mgw_heartbeat hb;
+    uint32_t m, sent = gw->stats.heartbeats;
+    mgw_channel_frame *f;
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        sent += gw->channels[m].stats.frames_sent;
+    }
+    hb.frames_sent = sent;
+    hb.e2e_errors = mgw_gateway_error_count(gw);
+    hb.node = (uint8_t)MGW_NODE_GATEWAY;
+    hb.end_of_stream = 0u;
+    f = &gw->out.frames[gw->out.n_frames];
+    if (mgw_pack_heartbeat(&hb, gw->counter_hb, f->data) < 0) {
+        return; /* not reached: every field fits */
+    }
+    f->can_id = (uint16_t)MGW_ID_HEARTBEAT(MGW_NODE_GATEWAY);
+    f->len = 8u;
+    f->mode = (uint8_t)MGW_FRAME_NO_MODE;
+    gw->out.n_frames++;
+    gw->counter_hb = (uint8_t)((gw->counter_hb + 1u) % MGW_P11_COUNTER_MODULUS);
+    gw->stats.heartbeats++;
+}
+
+/** The start-up handshake is complete once every mode answered and the stream started. */
+static void maybe_configured(mgw_gateway *gw)
+{
+    if (gw->starting && gw->heartbeat_sent && gw->streaming) {
+        gw->stats.configured = 1u;
+        gw->starting = 0u;
+    }
+}
+
+static int send_startup_request(mgw_gateway *gw, uint32_t mode)
+{
+    mgw_channel *ch = use(gw, mode);
+    if (mgw_channel_configure(ch) != MGW_CHANNEL_OK) {
+        gw->fail_mode = (int)mode;
+        return MGW_GATEWAY_ERR_REQUEST;
+    }
+    took(gw, ch);
+    gw->stats.configure_requests++;
+    return MGW_CHANNEL_OK;
+}
+
+/** A TuneAck that a channel accepted as new intact data, during the start-up handshake. */
+static int on_startup_ack(mgw_gateway *gw, const mgw_tune_ack *ack, uint32_t now)
+{
+    uint32_t bit = 1u << ack->mode;
+    if (ack->request_id != MGW_CHANNEL_STARTUP_REQUEST_ID || gw->heartbeat_sent || (gw->acked & bit) != 0u) {
+        return MGW_CHANNEL_OK;
+    }
+    if (ack->ack_status == MGW_ACK_REJECTED_BUSY) {
+        return MGW_CHANNEL_OK; /* in a transition: the next resend asks again */
+    }
+    if (ack->ack_status != MGW_ACK_APPLIED) {
+        gw->fail_mode = (int)ack->mode;
+        gw->fail_status = ack->ack_status;
+        gw->starting = 0u;
+        return MGW_GATEWAY_ERR_REJECTED;
+    }
+    gw->acked |= bit;
+    if (gw->acked == all_modes(gw)) {
+        send_heartbeat(gw); /* configuration complete: the accelerator may stream */
+        gw->heartbeat_sent = 1u;
+        gw->next_send = now + gw->cfg.heartbeat_repeat;
+        gw->deadline = now + gw->cfg.configure_timeout;
+        maybe_configured(gw);
+    }
+    return MGW_CHANNEL_OK;
+}
+
+static void mark_stale(mgw_gateway *gw, uint32_t mode, int publish, uint32_t now)
+{
+    mgw_channel *ch = use(gw, mode);
+    uint32_t m;
+    (void)mgw_channel_mark_stale(ch, publish);
+    took(gw, ch);
+    gw->out.n_marked++;
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        mgw_channel_poll(&gw->channels[m], now);
+    }
+}
+
+/* ----------------------------------------------------------------------------- API */
+
+void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes)
+{
+    if (cfg == NULL) {
+        return;
+    }
+    memset(cfg, 0, sizeof *cfg);
+    cfg->n_modes = n_modes;
+    cfg->configure = 1u;
+    cfg->configure_retry = TICKS_PER_SECOND / 5u;
+    cfg->configure_retry_max = 2u * TICKS_PER_SECOND;
+    cfg->configure_timeout = 10u * TICKS_PER_SECOND;
+    cfg->heartbeat_repeat = TICKS_PER_SECOND / 5u;
+}
+
+int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
+                     const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
+                     mgw_channel_frame *frames, uint32_t frames_cap)
+{
+    uint32_t m, bridge = 0u;
+    int rc;
+    if (gw == NULL || cfg == NULL || channels == NULL || channel_cfgs == NULL || rows == NULL || frames == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    if (cfg->n_modes < 1u || cfg->n_modes > MGW_NUM_MODES || cfg->configure_retry == 0u ||
+        cfg->configure_retry_max < cfg->configure_retry || cfg->configure_timeout == 0u ||
+        cfg->heartbeat_repeat == 0u) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    for (m = 0u; m < cfg->n_modes; ++m) {
+        if (channel_cfgs[m].mode != m) {
+            return MGW_CHANNEL_ERR_CONFIG;
+        }
+        if (channel_cfgs[m].max_bridge > bridge) {
+            bridge = channel_cfgs[m].max_bridge;
+        }
+    }
+    if (bridge > MGW_CHANNEL_MAX_BRIDGE) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    if (rows_cap < MGW_GATEWAY_ROWS_PER_CALL(bridge, cfg->n_modes) ||
+        frames_cap < MGW_GATEWAY_FRAMES_PER_CALL(bridge, cfg->n_modes)) {
+        return MGW_CHANNEL_ERR_BUFFER;
+    }
+    memset(gw, 0, sizeof *gw);
+    gw->cfg = *cfg;
+    gw->channels = channels;
+    gw->request_ids = 1u;
+    gw->fail_mode = -1;
+    for (m = 0u; m < cfg->n_modes; ++m) {
+        mgw_channel_config c = channel_cfgs[m];
+        c.request_ids = &gw->request_ids;
+        rc = mgw_channel_init(&channels[m], &c, rows, rows_cap, frames, frames_cap);
+        if (rc != MGW_CHANNEL_OK) {
+            return rc;
+        }
+    }
+    if (mgw_e2e_init_msg(&gw->crc_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&gw->crc_ack, MGW_MSG_TUNE_ACK, 0u, 0u) != MGW_FRAME_OK) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    gw->out.rows = rows;
+    gw->out.frames = frames;
+    gw->out.rows_cap = rows_cap;
+    gw->out.frames_cap = frames_cap;
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
+{
+    uint32_t m;
+    int rc;
+    if (gw == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    if (!gw->cfg.configure) {
+        return MGW_CHANNEL_OK;
+    }
+    gw->starting = 1u;
+    gw->heartbeat_sent = 0u;
+    gw->streaming = 0u;
+    gw->acked = 0u;
+    gw->sends = 1u;
+    gw->interval = gw->cfg.configure_retry;
+    gw->next_send = now + gw->interval;
+    gw->deadline = now + gw->cfg.configure_timeout;
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        rc = send_startup_request(gw, m);
+        if (rc != MGW_CHANNEL_OK) {
+            gw->starting = 0u;
+            return rc;
+        }
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now)
+{
+    mgw_channel *ch;
+    int st, rc;
+    if (gw == NULL || (data == NULL && len > 0u)) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    if (can_id >= MGW_ID_FILTERED_SAMPLE(0u) && can_id < MGW_ID_FILTERED_SAMPLE(gw->cfg.n_modes)) {
+        ch = use(gw, can_id - MGW_ID_FILTERED_SAMPLE(0u));
+        rc = mgw_channel_filtered(ch, data, len, now);
+        took(gw, ch);
+        if (rc == MGW_CHANNEL_OK && gw->starting) {
+            gw->streaming = 1u;
+            maybe_configured(gw);
+        }
+        return MGW_CHANNEL_OK;
+    }
+    if (can_id == MGW_ID_FILTERED_SAMPLE_FD) {
+        if (len != 64u) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        st = mgw_unpack_filtered_sample_fd(data, 64u, &gw->fd, &gw->counter);
+        if (st == MGW_FRAME_WRONG_CRC) {
+            (void)mgw_e2e_record_wrong_crc(&gw->crc_fd);
+            gw->stats.rejected_frames++;
+            return MGW_CHANNEL_OK;
+        }
+        if (gw->fd.mode >= gw->cfg.n_modes) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        ch = use(gw, gw->fd.mode);
+        rc = mgw_channel_filtered_fd(ch, &gw->fd, gw->counter, st, now);
+        took(gw, ch);
+        if (rc == MGW_CHANNEL_OK && gw->starting) {
+            gw->streaming = 1u;
+            maybe_configured(gw);
+        }
+        return MGW_CHANNEL_OK;
+    }
+    if (can_id == MGW_ID_TUNE_ACK) {
+        if (len != 8u) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        st = mgw_unpack_tune_ack(data, 8u, &gw->ack, &gw->counter);
+        if (st == MGW_FRAME_WRONG_CRC) {
+            (void)mgw_e2e_record_wrong_crc(&gw->crc_ack);
+            gw->stats.rejected_frames++;
+            return MGW_CHANNEL_OK;
+        }
+        if (gw->ack.mode >= gw->cfg.n_modes) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        ch = use(gw, gw->ack.mode);
+        rc = mgw_channel_ack(ch, &gw->ack, gw->counter, st, now);
+        took(gw, ch);
+        if (rc == MGW_CHANNEL_OK && gw->starting) {
+            return on_startup_ack(gw, &gw->ack, now);
+        }
+        return MGW_CHANNEL_OK;
+    }
+    return MGW_GATEWAY_NOT_ROUTED;
+}
+
+int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
+{
+    uint32_t m, missing;
+    int rc;
+    if (gw == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        if (mgw_channel_stale_due(&gw->channels[m], now)) {
+            mark_stale(gw, m, 1, now);
+        }
+    }
+    if (!gw->starting) {
+        return MGW_CHANNEL_OK;
+    }
+    if (gw->heartbeat_sent) {
+        if (reached(now, gw->deadline)) {
+            gw->starting = 0u;
+            return MGW_GATEWAY_ERR_NO_STREAM;
+        }
+        if (reached(now, gw->next_send)) { /* the heartbeat may have been lost */
+            send_heartbeat(gw);
+            gw->next_send = now + gw->cfg.heartbeat_repeat;
+        }
+        return MGW_CHANNEL_OK;
+    }
+    missing = all_modes(gw) & ~gw->acked;
+    if (reached(now, gw->deadline)) {
+        gw->starting = 0u;
+        if (gw->streaming) { /* streams on its own configuration, never answers: track it as is */
+            for (m = 0u; m < gw->cfg.n_modes; ++m) {
+                gw->stats.configure_unanswered += (missing >> m) & 1u;
+            }
+            return MGW_CHANNEL_OK;
+        }
+        gw->unacked = missing;
+        return MGW_GATEWAY_ERR_SILENT;
+    }
+    if (reached(now, gw->next_send)) {
+        for (m = 0u; m < gw->cfg.n_modes; ++m) {
+            if ((missing >> m) & 1u) {
+                gw->stats.configure_retries++;
+                rc = send_startup_request(gw, m);
+                if (rc != MGW_CHANNEL_OK) {
+                    gw->starting = 0u;
+                    return rc;
+                }
+            }
+        }
+        gw->sends++;
+        gw->interval = 2u * gw->interval < gw->cfg.configure_retry_max ? 2u * gw->interval
+                                                                       : gw->cfg.configure_retry_max;
+        gw->next_send = now + gw->interval;
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_gateway_bus_off(mgw_gateway *gw, uint32_t now)
+{
+    uint32_t m;
+    if (gw == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        if (!gw->channels[m].stale && gw->channels[m].have_rx) {
+            mark_stale(gw, m, 0, now);
+        }
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_gateway_bus_failed(mgw_gateway *gw)
+{
+    uint32_t m;
+    if (gw == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        (void)mgw_channel_bus_failed(&gw->channels[m]);
+    }
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_gateway_finish(mgw_gateway *gw)
+{
+    uint32_t m;
+    mgw_channel *ch;
+    if (gw == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(gw);
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        ch = use(gw, m);
+        (void)mgw_channel_finish(ch);
+        took(gw, ch);
+    }
+    return MGW_CHANNEL_OK;
+}
+
+static void add_counters(mgw_e2e_counters *t, const mgw_e2e_counters *c)
+{
+    t->ok += c->ok;
+    t->repeated += c->repeated;
+    t->ok_some_lost += c->ok_some_lost;
+    t->wrong_sequence += c->wrong_sequence;
+    t->wrong_crc += c->wrong_crc;
+    t->no_new_data += c->no_new_data;
+    t->lost += c->lost;
+}
+
+void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
+{
+    mgw_e2e_counters c;
+    uint32_t m;
+    if (gw == NULL || total == NULL) {
+        return;
+    }
+    memset(total, 0, sizeof *total);
+    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+        mgw_channel_e2e_totals(&gw->channels[m], &c);
+        add_counters(total, &c);
+    }
+    add_counters(total, &gw->crc_fd.counters);
+    add_counters(total, &gw->crc_ack.counters);
+}
+
+uint32_t mgw_gateway_error_count(const mgw_gateway *gw)
+{
+    mgw_e2e_counters t;
+    if (gw == NULL) {
+        return 0u;
+    }
+    mgw_gateway_e2e_totals(gw, &t);
+    return t.repeated + t.wrong_sequence + t.wrong_crc + t.no_new_data + gw->host_errors;
+}

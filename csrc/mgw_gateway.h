@@ -1,0 +1,168 @@
+/**
+ * @file mgw_gateway.h
+ * @brief The gateway node: one mgw_channel per mode behind one bus, frames in, frames and
+ *        estimate rows out.
+ *
+ * What runs on the paper's soft processor next to the FPGA filter bank, for all its modes: it
+ * routes each received frame to the channel of its mode (FilteredSample_Mxx by its CAN ID,
+ * FilteredSampleFD and TuneAck by the mode in the payload, after their CRC), counts the FD and
+ * TuneAck frames whose CRC is wrong (their mode cannot be trusted), runs the start-up
+ * handshake (every mode's TuneRequest with RequestId 0, resent while unacknowledged, then
+ * Heartbeat_GATEWAY, repeated until the first filtered sample) and, on the caller's ticks, the
+ * stale marks and the E2E supervision. Time comes in as an argument (ticks, microseconds in
+ * the Python runner); no clock, heap or stdio.
+ *
+ * Lifecycle (the caller owns every buffer):
+ *
+ *     mgw_gateway gw; mgw_gateway_config gcfg; mgw_channel ch[N]; mgw_channel_config cc[N];
+ *     mgw_gateway_config_default(&gcfg, N);           // and mgw_channel_config_default per mode
+ *     mgw_gateway_init(&gw, &gcfg, ch, cc, rows, n_rows, frames, n_frames);
+ *     mgw_gateway_start(&gw, now);                    // the start-up handshake (if gcfg.configure)
+ *     per received standard-ID data frame: mgw_gateway_receive(&gw, id, data, len, now)
+ *         (MGW_GATEWAY_NOT_ROUTED: not the channels'; the host decodes it, if it wants)
+ *     about every 0.2 s:     mgw_gateway_tick(&gw, now)
+ *     controller bus-off:    mgw_gateway_bus_off(&gw, now)
+ *     bus failed, reopened:  mgw_gateway_bus_failed(&gw)
+ *     end of stream:         mgw_gateway_finish(&gw)
+ *     after each call:       gw.out.n_rows rows (each with its mode) to store, gw.out.n_frames
+ *                            frames to send; gw.out.n_marked modes were marked stale.
+ *
+ * A negative return of start, receive or tick is the start-up handshake failing (see the
+ * MGW_GATEWAY_ERR_* codes); the caller reports it (gw.fail_mode, gw.fail_status, gw.unacked).
+ *
+ * C99, no heap, no stdio, no global state.
+ */
+#ifndef MGW_GATEWAY_H
+#define MGW_GATEWAY_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "mgw_channel.h"
+
+/** Rows one gateway call can make with @p n modes (one channel's call, or one row per mode). */
+#define MGW_GATEWAY_ROWS_PER_CALL(max_bridge, n) (MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + (uint32_t)(n))
+/** Frames one gateway call can make: one channel's call, or three per mode, and a heartbeat. */
+#define MGW_GATEWAY_FRAMES_PER_CALL(max_bridge, n) \
+    (MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) + 3u * (uint32_t)(n) + 1u)
+
+/** @name Return codes (beyond MGW_CHANNEL_OK, _ERR_NULL, _ERR_CONFIG, _ERR_BUFFER) */
+/**@{*/
+#define MGW_GATEWAY_NOT_ROUTED 2      /**< no channel's frame: an ID, length or mode not served */
+#define MGW_GATEWAY_ERR_REQUEST -4    /**< mode fail_mode's f0 or cycles do not fit a TuneRequest */
+#define MGW_GATEWAY_ERR_REJECTED -5   /**< the accelerator rejected mode fail_mode (fail_status) */
+#define MGW_GATEWAY_ERR_SILENT -6     /**< no TuneAck for the modes in unacked, and no filtered
+                                           sample, within configure_timeout */
+#define MGW_GATEWAY_ERR_NO_STREAM -7  /**< every mode acknowledged, but no filtered sample within
+                                           configure_timeout after the heartbeat */
+/**@}*/
+
+/** Settings of the node (ticks of the caller's clock). */
+typedef struct {
+    uint32_t n_modes;             /**< 1 .. MGW_NUM_MODES channels */
+    uint8_t configure;            /**< nonzero: mgw_gateway_start runs the start-up handshake */
+    uint32_t configure_retry;     /**< first wait before an unacknowledged request is resent */
+    uint32_t configure_retry_max; /**< the wait doubles up to this */
+    uint32_t configure_timeout;   /**< bound on each phase of the handshake */
+    uint32_t heartbeat_repeat;    /**< Heartbeat_GATEWAY again while no filtered sample has come */
+} mgw_gateway_config;
+
+/** Counters of the node itself (the channels count theirs). */
+typedef struct {
+    uint32_t rejected_frames;     /**< FD and TuneAck frames with a wrong CRC (no mode to give) */
+    uint32_t heartbeats;          /**< Heartbeat_GATEWAY frames sent */
+    uint32_t configure_requests;  /**< start-up TuneRequests sent (first sends and resends) */
+    uint32_t configure_retries;   /**< of which resends */
+    uint32_t configure_unanswered;/**< modes never acknowledged by an accelerator that streamed */
+    uint8_t configured;           /**< every mode acknowledged and the stream started */
+} mgw_gateway_stats;
+
+/** What one call produced (points into the caller's buffers). */
+typedef struct {
+    mgw_channel_row *rows;
+    mgw_channel_frame *frames;
+    uint32_t rows_cap, frames_cap;
+    uint32_t n_rows, n_frames;
+    uint32_t n_marked;            /**< modes marked stale by this call */
+} mgw_gateway_out;
+
+/** State of the node (caller-owned; fields read-only for the caller, except host_errors). */
+typedef struct {
+    mgw_gateway_config cfg;
+    mgw_channel *channels;        /**< cfg.n_modes channels, mode m at [m] */
+    mgw_gateway_out out;
+    mgw_gateway_stats stats;
+    mgw_e2e_checker crc_fd, crc_ack; /**< wrong-CRC counts of FD and TuneAck frames */
+    mgw_filtered_sample_fd fd;    /**< unpack buffers (kept between frames) */
+    mgw_tune_ack ack;
+    uint32_t host_errors;         /**< errors the host counted in frames it decoded itself (other
+                                       IDs): added to the heartbeat's E2EErrors */
+    uint32_t deadline, next_send, interval;
+    uint32_t sends;               /**< times each unacknowledged start-up request was sent */
+    uint32_t acked;               /**< bit m: mode m acknowledged its start-up request */
+    uint32_t unacked;             /**< bit m: mode m unacknowledged (MGW_GATEWAY_ERR_SILENT) */
+    int fail_mode;                /**< the mode of ERR_REQUEST / ERR_REJECTED */
+    uint8_t fail_status;          /**< its AckStatus (ERR_REJECTED) */
+    uint8_t request_ids;          /**< the RequestId counter of all channels (1..255) */
+    uint8_t starting;             /**< the start-up handshake is in progress */
+    uint8_t heartbeat_sent;       /**< ... and in its second phase: waiting for the stream */
+    uint8_t streaming;            /**< a filtered sample has come during it */
+    uint8_t counter_hb;           /**< Heartbeat_GATEWAY alive counter */
+    uint8_t counter;
+} mgw_gateway;
+
+/** @brief Default node settings for @p n_modes modes, in microsecond ticks: configure, first
+ *         resend after 0.2 s doubling up to 2 s, 10 s bounds, heartbeat repeated every 0.2 s. */
+void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
+
+/**
+ * @brief Start the node and its channels.
+ * @param gw state (caller-owned)
+ * @param cfg node settings (copied)
+ * @param channels cfg->n_modes channel states (caller-owned, initialised here)
+ * @param channel_cfgs their settings: channel_cfgs[m].mode must be m; request_ids is replaced
+ *        by the node's shared counter
+ * @param rows, rows_cap, frames, frames_cap output buffers shared by all channels, at least
+ *        MGW_GATEWAY_ROWS_PER_CALL / MGW_GATEWAY_FRAMES_PER_CALL(largest max_bridge, n_modes)
+ * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (n_modes, a channel's settings, a zero time
+ *         setting), MGW_CHANNEL_ERR_BUFFER, MGW_CHANNEL_ERR_NULL
+ */
+int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
+                     const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
+                     mgw_channel_frame *frames, uint32_t frames_cap);
+
+/** @brief Send every mode's start-up TuneRequest (nothing if cfg.configure is 0).
+ *  @return MGW_CHANNEL_OK or MGW_GATEWAY_ERR_REQUEST */
+int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
+
+/**
+ * @brief One received standard-ID data frame (classic or FD; the caller drops extended,
+ *        remote and error frames, and decodes controller errors itself).
+ * @return MGW_CHANNEL_OK (a channel took it, as data or as a rejected frame),
+ *         MGW_GATEWAY_NOT_ROUTED, or a start-up failure (MGW_GATEWAY_ERR_REJECTED)
+ */
+int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
+
+/** @brief The periodic check: stale marks (published), the E2E polls after a mark, the
+ *         start-up handshake's resends, heartbeats and bounds.
+ *  @return MGW_CHANNEL_OK or a start-up failure (MGW_GATEWAY_ERR_SILENT, _ERR_NO_STREAM) */
+int mgw_gateway_tick(mgw_gateway *gw, uint32_t now);
+
+/** @brief The controller is bus-off: every mode that has had samples and is not stale is
+ *         marked stale at once, unpublished (nothing can be sent). */
+int mgw_gateway_bus_off(mgw_gateway *gw, uint32_t now);
+
+/** @brief The bus failed and was reopened: every mode's next estimate is flagged stale. */
+int mgw_gateway_bus_failed(mgw_gateway *gw);
+
+/** @brief End of stream: every channel's mgw_channel_finish, in mode order. */
+int mgw_gateway_finish(mgw_gateway *gw);
+
+/** @brief The E2E counters of every stream the node checks (channels and wrong-CRC counts). */
+void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total);
+
+/** @brief E2E errors (repeated, wrong sequence, wrong CRC, no new data) of the node's streams
+ *         plus host_errors: the heartbeat's E2EErrors before saturation. */
+uint32_t mgw_gateway_error_count(const mgw_gateway *gw);
+
+#endif /* MGW_GATEWAY_H */
