@@ -39,6 +39,8 @@ DRIVER := run_vectors report
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
 FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
+# The flutter monitor's C (no image calls it yet): warning-clean on both compilers (lint).
+MONITOR_SRC := $(CSRC)/mgw_flutter.c
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.
@@ -271,7 +273,7 @@ LINT_OPTS := -O0 -O2 -O3 -Os
 # (cantools' code, regenerated, never edited: tests/test_frames_generated.py).
 lint:
 	@mkdir -p $(BUILD)/lint
-	@set -e; for src in $(KERNEL_SRC) $(FRAMES_SRC); do for opt in $(LINT_OPTS); do \
+	@set -e; for src in $(KERNEL_SRC) $(FRAMES_SRC) $(MONITOR_SRC); do for opt in $(LINT_OPTS); do \
 		obj=$(BUILD)/lint/$$(basename $$src .c)$$opt; \
 		$(HOST_CC) $(WARN) $$opt -c $$src -o $$obj.host.o; \
 		$(HOST_CC) $(WARN) $$opt -DMGW_USE_FLOAT -c $$src -o $$obj.hostf.o; \

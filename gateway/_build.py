@@ -14,7 +14,7 @@ from cffi import FFI
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
-SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c"]
+SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
 FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
@@ -135,6 +135,19 @@ int mgw_tracker_init(mgw_tracker *t, const mgw_mode_config *cfg);
 size_t mgw_tracker_max_estimates(const mgw_tracker *t, size_t n);
 size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_estimate *out,
                            size_t cap, size_t *consumed);
+#define MGW_FLUTTER_OK ...
+#define MGW_FLUTTER_UNDEFINED ...
+#define MGW_FLUTTER_ERR_NULL ...
+#define MGW_FLUTTER_ERR_INPUT ...
+typedef struct {
+    mgw_real freq_hz;
+    mgw_real damping;
+    mgw_real var_f;
+    mgw_real cov_fz;
+    mgw_real var_z;
+} mgw_flutter_mode;
+int mgw_flutter_margin(const mgw_flutter_mode *a, const mgw_flutter_mode *b, mgw_real *margin,
+                       mgw_real *sigma);
 """
 
 
@@ -326,6 +339,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi = FFI()
     sources = list(SOURCES)
     header = ('#include "mgw_tracker.h"\n'
+              '#include "mgw_flutter.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
               "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n")
