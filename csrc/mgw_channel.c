@@ -123,12 +123,15 @@ static void emit(mgw_channel *ch, int64_t index, mgw_estimate e)
     row->time_index = index + ch->offset;
     row->est = e;
     row->mode = ch->cfg.mode;
+    row->n_frames = 0u;
     ch->latest = e;
     ch->latest_time_index = row->time_index;
     ch->have_latest = 1u;
     ch->stats.estimates++;
     if (due) {
+        uint32_t before = ch->out.n_frames;
         publish(ch, index, &e);
+        row->n_frames = (uint8_t)(ch->out.n_frames - before);
     }
 }
 
@@ -494,6 +497,36 @@ int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est)
     }
     begin_call(ch);
     emit(ch, (int64_t)est->index, *est);
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x, size_t n,
+                        size_t *consumed)
+{
+    size_t done = 0u, used, made;
+    mgw_estimate e;
+    if (consumed != NULL) {
+        *consumed = 0u;
+    }
+    if (ch == NULL || tracker == NULL || (x == NULL && n > 0u)) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    /* one estimate at a time: each takes a row and at most two frames */
+    while (done < n && ch->out.n_rows < ch->out.rows_cap && ch->out.n_frames + 2u <= ch->out.frames_cap) {
+        used = 0u;
+        made = mgw_tracker_process(tracker, x + done, n - done, &e, 1u, &used);
+        done += used;
+        if (made == 1u) {
+            emit(ch, (int64_t)e.index, e);
+        }
+        if (used == 0u) {
+            break; /* not reached: a tracker with room for one estimate takes a sample */
+        }
+    }
+    if (consumed != NULL) {
+        *consumed = done;
+    }
     return MGW_CHANNEL_OK;
 }
 

@@ -20,6 +20,7 @@
  *         mgw_channel_filtered(&ch, data, len, now)       FilteredSample_Mxx (classic)
  *         mgw_channel_filtered_fd(&ch, &fd, counter, now) FilteredSampleFD of this mode
  *         mgw_channel_ack(&ch, &ack, counter, now)        TuneAck of this mode
+ *     or raw samples filtered in software (a DAQ's signal): mgw_channel_samples(&ch, &tracker, x, n, &used)
  *     before streaming:   mgw_channel_configure(&ch) (the start-up TuneRequest; resend until acked)
  *     about every 0.2 s:  mgw_channel_stale_due(&ch, now) -> mgw_channel_mark_stale(&ch, 1)
  *     controller bus-off: mgw_channel_mark_stale(&ch, 0) (if it has had samples)
@@ -42,6 +43,7 @@
 #include "mgw_config.h"
 #include "mgw_frames.h"
 #include "mgw_mode.h"
+#include "mgw_tracker.h"
 
 /** @name Status bits the channel sets (beyond the kernel's MGW_ST_*) */
 /**@{*/
@@ -93,6 +95,8 @@ typedef struct {
     int64_t time_index; /**< index + the stream's offset: the row's time is time_index / fs */
     mgw_estimate est;   /**< estimate; status carries the MGW_ST_* channel bits */
     uint8_t mode;       /**< the channel's mode */
+    uint8_t n_frames;   /**< frames its estimate sent (ModalResult A and B when published): the
+                             last n_frames of the call's frames when the row was made */
 } mgw_channel_row;
 
 /** One classic frame to send. */
@@ -202,6 +206,20 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
  *        the status mapping and the ModalResult frames, and its row (index = est->index).
  */
 int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est);
+
+/**
+ * @brief Raw samples filtered in software instead of by the accelerator: @p tracker
+ *        (caller-owned, initialised with this channel's mode_cfg) runs on x[0..n), and each
+ *        of its estimates goes out through the channel as mgw_channel_estimate sends one
+ *        (the non-finite check, publish_every, the status mapping, the ModalResult frames,
+ *        its row). The tracker retunes its own filters: the channel's estimator and retune
+ *        handshake are not used on this path. Stops before an estimate that would not fit
+ *        in the output buffers; call again with the rest after reading the output.
+ * @param consumed samples taken (out): n, or fewer when the output is full
+ * @return MGW_CHANNEL_OK or MGW_CHANNEL_ERR_NULL
+ */
+int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x, size_t n,
+                        size_t *consumed);
 
 /** RequestId of the start-up configuration (retunes use 1..255; see docs/protocol.md). */
 #define MGW_CHANNEL_STARTUP_REQUEST_ID 0u

@@ -232,6 +232,9 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
 int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now)
 {
     mgw_channel *ch;
+    mgw_filtered_sample_fd fd;
+    mgw_tune_ack ack;
+    uint8_t counter = 0u;
     int st, rc;
     if (gw == NULL || (data == NULL && len > 0u)) {
         return MGW_CHANNEL_ERR_NULL;
@@ -251,17 +254,17 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
         if (len != 64u) {
             return MGW_GATEWAY_NOT_ROUTED;
         }
-        st = mgw_unpack_filtered_sample_fd(data, 64u, &gw->fd, &gw->counter);
+        st = mgw_unpack_filtered_sample_fd(data, 64u, &fd, &counter);
         if (st == MGW_FRAME_WRONG_CRC) {
             (void)mgw_e2e_record_wrong_crc(&gw->crc_fd);
             gw->stats.rejected_frames++;
             return MGW_CHANNEL_OK;
         }
-        if (gw->fd.mode >= gw->cfg.n_modes) {
+        if (fd.mode >= gw->cfg.n_modes) {
             return MGW_GATEWAY_NOT_ROUTED;
         }
-        ch = use(gw, gw->fd.mode);
-        rc = mgw_channel_filtered_fd(ch, &gw->fd, gw->counter, st, now);
+        ch = use(gw, fd.mode);
+        rc = mgw_channel_filtered_fd(ch, &fd, counter, st, now);
         took(gw, ch);
         if (rc == MGW_CHANNEL_OK && gw->starting) {
             gw->streaming = 1u;
@@ -273,20 +276,20 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
         if (len != 8u) {
             return MGW_GATEWAY_NOT_ROUTED;
         }
-        st = mgw_unpack_tune_ack(data, 8u, &gw->ack, &gw->counter);
+        st = mgw_unpack_tune_ack(data, 8u, &ack, &counter);
         if (st == MGW_FRAME_WRONG_CRC) {
             (void)mgw_e2e_record_wrong_crc(&gw->crc_ack);
             gw->stats.rejected_frames++;
             return MGW_CHANNEL_OK;
         }
-        if (gw->ack.mode >= gw->cfg.n_modes) {
+        if (ack.mode >= gw->cfg.n_modes) {
             return MGW_GATEWAY_NOT_ROUTED;
         }
-        ch = use(gw, gw->ack.mode);
-        rc = mgw_channel_ack(ch, &gw->ack, gw->counter, st, now);
+        ch = use(gw, ack.mode);
+        rc = mgw_channel_ack(ch, &ack, counter, st, now);
         took(gw, ch);
         if (rc == MGW_CHANNEL_OK && gw->starting) {
-            return on_startup_ack(gw, &gw->ack, now);
+            return on_startup_ack(gw, &ack, now);
         }
         return MGW_CHANNEL_OK;
     }

@@ -93,8 +93,6 @@ typedef struct {
     mgw_gateway_out out;
     mgw_gateway_stats stats;
     mgw_e2e_checker crc_fd, crc_ack; /**< wrong-CRC counts of FD and TuneAck frames */
-    mgw_filtered_sample_fd fd;    /**< unpack buffers (kept between frames) */
-    mgw_tune_ack ack;
     uint32_t host_errors;         /**< errors the host counted in frames it decoded itself (other
                                        IDs): added to the heartbeat's E2EErrors */
     uint32_t deadline, next_send, interval;
@@ -108,7 +106,6 @@ typedef struct {
     uint8_t heartbeat_sent;       /**< ... and in its second phase: waiting for the stream */
     uint8_t streaming;            /**< a filtered sample has come during it */
     uint8_t counter_hb;           /**< Heartbeat_GATEWAY alive counter */
-    uint8_t counter;
 } mgw_gateway;
 
 /** @brief Default node settings for @p n_modes modes, in microsecond ticks: configure, first
@@ -139,7 +136,8 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
  * @brief One received standard-ID data frame (classic or FD; the caller drops extended,
  *        remote and error frames, and decodes controller errors itself).
  * @return MGW_CHANNEL_OK (a channel took it, as data or as a rejected frame),
- *         MGW_GATEWAY_NOT_ROUTED, or a start-up failure (MGW_GATEWAY_ERR_REJECTED)
+ *         MGW_GATEWAY_NOT_ROUTED (no byte of the node or its channels changed), or a start-up
+ *         failure (MGW_GATEWAY_ERR_REJECTED)
  */
 int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
 

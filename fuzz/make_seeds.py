@@ -91,8 +91,113 @@ def channel_seeds():
         write("channel", f"seed{seed}", out)
 
 
+def gateway_seeds():
+    # fuzz_gateway: n_modes/configure/max_bridge/estimator/cycles byte, f0 byte, then 12-byte
+    # records (kind and flags, mode and RequestId choice, float32 value, counter, index jump,
+    # time step in ms, count/length, step/status): the start-up handshake then a classic
+    # stream of three modes, the same with FD frames, a rejected configuration followed by a
+    # stream with corrupt frames, unserved modes and random frames, an accelerator that never
+    # answers, one that answers but never streams, no configuration at all, and a mode whose
+    # cycles no TuneRequest can carry.
+    import random
+
+    FS, FD, ACK, RANDOM, TICK, BUS_OFF, BUS_FAILED, FINISH = range(8)
+    CRC, LEN, NEXT_CTR, NEXT_IDX, PENDING = 0x08, 0x10, 0x20, 0x40, 0x80
+    UNSERVED, RID_IN_FLIGHT, RID_RANDOM = 0x10, 0x20, 0x60
+
+    def rec(kind, flags=0, b1=0, value=0.0, b6=0, b7=0, dt=10, b10=0, b11=0):
+        raw = value if isinstance(value, bytes) else struct.pack("<f", value)
+        return bytes([kind | flags, b1]) + raw + bytes([b6, b7]) + struct.pack("<H", dt) + bytes([b10, b11])
+
+    def head(n, configure, bridge_sel, f0, ls=False, bad_cycles=False):
+        return bytes([(n - 1) | (4 if configure else 0) | bridge_sel << 3 | (0x40 if ls else 0)
+                      | (0x80 if bad_cycles else 0), f0 - 1])
+
+    def decim(f):
+        return max(1, math.floor(1000.0 / (8.0 * f) + 0.5))
+
+    def acks(n, status=0):
+        return b"".join(rec(ACK, NEXT_CTR, b1=m, dt=5, b11=status) for m in range(n))
+
+    def stream(n, f0, rounds, rng, fd=False, noise=0.1, tick_every=20, drift=1.0, pairs=False):
+        # drift: the signal's frequency over the filter's (a retune); pairs: each classic
+        # sample followed by the pending filter's at the same index (a transition)
+        out, k, phase = b"", 0, [0.0] * n
+        for i in range(rounds):
+            for m in range(n):
+                f = f0 * (1 + m / 3)
+                d = decim(f)
+                f *= drift
+                if fd:
+                    vals = 13
+                    v = math.sin(phase[m]) + noise * rng.gauss(0, 1)
+                    phase[m] += 2 * math.pi * f * d * vals / 1000.0
+                    out += rec(FD, NEXT_CTR | NEXT_IDX, b1=m, value=v, dt=4, b10=12, b11=1)
+                else:
+                    v = math.sin(phase[m]) + noise * rng.gauss(0, 1)
+                    phase[m] += 2 * math.pi * f * d / 1000.0
+                    out += rec(FS, NEXT_CTR | NEXT_IDX, b1=m, value=v, dt=4)
+                    if pairs:
+                        out += rec(FS, NEXT_CTR | PENDING, b1=m, value=v, dt=0)
+                k += 1
+                if k % tick_every == 0:
+                    out += rec(TICK, dt=0)
+        return out
+
+    rng = random.Random(0)
+    out = head(3, True, 6, 10) + acks(3) + stream(3, 10.0, 150, rng)
+    out += rec(ACK, NEXT_CTR, b1=RID_IN_FLIGHT | 1) + stream(3, 10.0, 40, rng)
+    out += rec(BUS_OFF) + rec(TICK, dt=2000) + rec(BUS_FAILED) + stream(3, 10.0, 15, rng)
+    write("gateway", "handshake-classic", out + rec(FINISH))
+
+    rng = random.Random(1)
+    out = head(2, True, 5, 20) + acks(2) + stream(2, 20.0, 120, rng, fd=True, tick_every=8)
+    out += rec(ACK, NEXT_CTR, b1=RID_IN_FLIGHT) + stream(2, 20.0, 60, rng, fd=True, tick_every=8)
+    write("gateway", "handshake-fd", out + rec(TICK, dt=1500) + rec(FINISH))
+
+    # a retune: at 1 Hz (decimation 125) the estimator's 20 s memory fills in 160 samples
+    rng = random.Random(7)
+    out = head(2, True, 6, 1) + acks(2) + stream(2, 1.0, 230, rng, drift=1.15)
+    out += b"".join(rec(ACK, NEXT_CTR, b1=RID_IN_FLIGHT | m) for m in range(2))
+    out += stream(2, 1.0, 40, rng, drift=1.15, pairs=True)
+    write("gateway", "retune", out + rec(TICK) + rec(FINISH))
+
+    rng = random.Random(2)
+    out = head(4, True, 6, 15) + rec(ACK, NEXT_CTR, b1=0, b11=2)  # busy: asked again
+    out += rec(TICK, dt=250) * 3 + rec(ACK, NEXT_CTR, b1=0, b11=1)  # rejected
+    body = stream(4, 15.0, 130, rng)
+    recs = [body[i:i + 12] for i in range(0, len(body), 12)]
+    for i in range(10, len(recs), 25):
+        recs[i] = bytes([recs[i][0] | CRC]) + recs[i][1:6] + bytes([i % 8, 3]) + recs[i][8:11] + bytes([i % 8])
+        recs.insert(i + 1, rec(FS, 0, b1=UNSERVED | (i & 15), value=0.5))
+        recs.insert(i + 2, rec(RANDOM, 0, value=bytes([i % 8, 0x80, i & 0xFF, 7]), b6=i % 15, b10=8 if i % 2 else 64))
+        recs.insert(i + 3, rec(FS, NEXT_CTR, b1=i % 4, value=0.25, b7=9))  # a gap
+    out += b"".join(recs) + rec(ACK, CRC | NEXT_CTR, b1=1, b6=3) + rec(FD, CRC, b1=2, b6=17, b10=4)
+    out += rec(ACK, NEXT_CTR, b1=UNSERVED | 3) + rec(FD, LEN, b1=0, b10=20)
+    write("gateway", "rejected-then-stream", out + rec(TICK, dt=3000) + rec(FINISH))
+
+    out = head(1, True, 3, 30) + rec(TICK, dt=200) * 55  # never answered: ERR_SILENT
+    write("gateway", "silent", out + stream(1, 30.0, 50, random.Random(3)) + rec(FINISH))
+
+    out = head(2, True, 2, 50) + acks(2) + rec(TICK, dt=200) * 55  # ERR_NO_STREAM
+    write("gateway", "no-stream", out + stream(2, 50.0, 40, random.Random(4)) + rec(FINISH))
+
+    rng = random.Random(5)
+    body = stream(1, 8.0, 400, rng, tick_every=30)
+    recs = [body[i:i + 12] for i in range(0, len(body), 12)]
+    for i in range(40, len(recs), 60):
+        jump = 16 if i % 120 == 40 else 40  # 7 instants bridged, or a resync
+        recs[i] = bytes([recs[i][0] & ~NEXT_IDX & 0xFF]) + recs[i][1:7] + bytes([jump]) + recs[i][8:]
+    out = head(1, False, 7, 8, ls=True) + b"".join(recs) + rec(TICK, dt=1200)
+    write("gateway", "no-configure", out + rec(BUS_FAILED) + stream(1, 8.0, 30, rng) + rec(FINISH))
+
+    out = head(2, True, 4, 40, bad_cycles=True) + acks(2) + stream(2, 40.0, 60, random.Random(6))
+    write("gateway", "bad-cycles", out + rec(TICK, dt=11000) + rec(FINISH))
+
+
 if __name__ == "__main__":
     kernel_seeds()
     frame_seeds()
     signal_seeds()
     channel_seeds()
+    gateway_seeds()

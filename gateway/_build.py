@@ -200,6 +200,7 @@ typedef struct {
     int64_t time_index;
     mgw_estimate est;
     uint8_t mode;
+    uint8_t n_frames;
 } mgw_channel_row;
 typedef struct {
     uint16_t can_id;
@@ -262,6 +263,8 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
                     uint32_t now);
 int mgw_channel_configure(mgw_channel *ch);
 int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est);
+int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x, size_t n,
+                        size_t *consumed);
 int mgw_channel_stale_due(const mgw_channel *ch, uint32_t now);
 int mgw_channel_mark_stale(mgw_channel *ch, int publish_mark);
 int mgw_channel_bus_failed(mgw_channel *ch);

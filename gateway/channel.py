@@ -11,11 +11,14 @@ from __future__ import annotations
 
 from dataclasses import fields
 
+import numpy as np
+
 from .config import TrackerConfig
 from .errors import UsageError
 from .protocol.codec import message_specs
 from .protocol.e2e import E2ECounters, c_ticks
 from .protocol.frame import Frame
+from .results import ROW_DTYPE
 
 try:
     from ._mgw_kernel import ffi, lib
@@ -32,6 +35,33 @@ E2E_FIELDS = tuple(f.name for f in fields(E2ECounters))  # = mgw_e2e_counters
 STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
                "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",
                "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures")
+
+
+def _row_dtype():
+    """numpy's view of an ``mgw_channel_row`` (offsets from cffi: no layout copied by hand)."""
+    off = ffi.offsetof
+    est = off("mgw_channel_row", "est")
+    real = np.float64 if ffi.sizeof("mgw_real") == 8 else np.float32
+    names = ["time_index", "mode", "freq_hz", "damping", "freq_sigma_hz", "damping_sigma", "wavelet_freq_hz",
+             "status"]
+    offsets = [off("mgw_channel_row", "time_index"), off("mgw_channel_row", "mode")]
+    offsets += [est + off("mgw_estimate", n) for n in names[2:]]
+    formats = [np.int64, np.uint8] + [real] * 5 + [np.uint32]
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": ffi.sizeof("mgw_channel_row")})
+
+
+_ROW_VIEW = _row_dtype() if ffi is not None else None
+
+
+def out_rows(rows, n: int, fs: float) -> np.ndarray:
+    """The first ``n`` rows of an ``mgw_channel_row`` buffer as ROW_DTYPE rows."""
+    raw = np.frombuffer(ffi.buffer(rows, n * _ROW_VIEW.itemsize), dtype=_ROW_VIEW)
+    out = np.empty(n, dtype=ROW_DTYPE)
+    out["time_s"] = raw["time_index"] / fs
+    for name in ROW_DTYPE.names[1:]:
+        out[name] = raw[name]
+    return out
 
 
 def _fill_mode_config(c, config: TrackerConfig) -> None:
@@ -113,6 +143,31 @@ class Channel:
         e.index, e.freq_hz, e.damping, e.freq_sigma_hz = index, freq_hz, damping, freq_sigma_hz
         e.damping_sigma, e.wavelet_freq_hz, e.status = damping_sigma, wavelet_freq_hz, status
         return lib.mgw_channel_estimate(self.c, e)
+
+    def samples(self, tracker, x: np.ndarray) -> tuple[np.ndarray, list]:
+        """Raw samples through ``tracker`` (a gateway.kernel.Tracker of this mode's
+        configuration: the filter in software) and out through the channel: (ROW_DTYPE
+        rows, for each row the list of frames its estimate sent)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        ptr = ffi.cast("mgw_real *", x.ctypes.data)
+        used = ffi.new("size_t *")
+        parts, frames, done, n = [], [], 0, len(x)
+        while True:
+            lib.mgw_channel_samples(self.c, tracker._state, ptr + done, n - done, used)
+            done += int(used[0])
+            out = self.c.out
+            if out.n_rows:
+                parts.append(out_rows(out.rows, out.n_rows, self.fs))
+                sent = list(self.frames())
+                k = 0
+                for i in range(out.n_rows):
+                    m = out.rows[i].n_frames
+                    frames.append(sent[k:k + m])
+                    k += m
+            if done >= n:
+                break
+        rows = np.concatenate(parts) if parts else np.zeros(0, dtype=ROW_DTYPE)
+        return rows, frames
 
     def stale_due(self, now: float) -> bool:
         return bool(lib.mgw_channel_stale_due(self.c, c_ticks(now)))

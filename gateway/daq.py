@@ -5,15 +5,17 @@ log file). The pieces, in data-flow order:
 
 * :func:`load_dbc` and :func:`resolve_signal`: the user's database (any format cantools
   reads) and the one signal to track, with its message and an optional counter signal.
-* :class:`SignalTracker`: python-can messages in, result rows (``results.ROW_DTYPE``) out.
-  One frame of the message is one sample (frames of other messages are skipped). With a
+* :class:`SignalTracker`: python-can messages in, result rows (``results.ROW_DTYPE``) out,
+  through one C channel per mode fed the raw samples (``mgw_channel_samples``: the filter in
+  software, then the gateway node's own output path, the same C code as behind an
+  accelerator). One frame of the message is one sample (frames of other messages are skipped). With a
   counter signal, a jump of the counter by k > 1 inserts k - 1 NaN samples (the kernel
   replaces them by zeros and flags the next estimate ``bad_input``), and a repeated counter
   drops the frame as a duplicate. Frames that do not decode are counted, never raised.
   Samples are buffered and given to the kernel in blocks; the kernel works sample by
   sample, so the blocking does not change the results.
-* :class:`ResultPublisher`: each estimate out through its mode's C channel (the gateway
-  node's output path): ModalResultA/B frames flagged as the node flags them.
+* :class:`ResultPublisher`: sends the ModalResultA/B frames the channels packed for the rows
+  (flagged as the gateway node flags them) and counts what could not be sent.
 * :func:`acquire` (live bus loop) and :func:`read_log` (log file messages).
 
 Multiplexed signals (a simple multiplexer, one level) are supported: a frame whose
@@ -38,7 +40,7 @@ import numpy as np
 from .config import INVALID_MASK, TrackerConfig
 from .errors import UsageError
 from .kernel import Tracker
-from .results import ROW_DTYPE, merge, rows_from_estimates
+from .results import ROW_DTYPE, merge_order
 
 #: Samples buffered before they go through the kernel (replay); a live bus flushes sooner.
 BLOCK = 4096
@@ -227,7 +229,10 @@ class TrackStats:
 
 
 class SignalTracker:
-    """python-can messages -> one C-kernel tracker per mode -> result rows.
+    """python-can messages -> per mode, the C tracker (the filter in software) feeding the
+    mode's C channel (gateway.channel: the gateway node's own output path, the non-finite
+    check, the status mapping and, with ``publish``, the ModalResult A/B frames) -> result
+    rows, and the frames to send (:meth:`take_frames`).
 
     ``channel``: only frames whose ``msg.channel`` (as text) equals it are used. Without
     it, the first channel the message is seen on is used; a frame of the message on
@@ -236,13 +241,19 @@ class SignalTracker:
     """
 
     def __init__(self, source: SignalSource, configs: list[TrackerConfig], block: int = BLOCK,
-                 channel: str | None = None, strict_channel: bool = True):
+                 channel: str | None = None, strict_channel: bool = True, publish: bool = False):
+        from .channel import Channel
+
         if not configs:
             raise UsageError("at least one --mode is needed")
+        if len(configs) > MAX_PUBLISHED_MODES:
+            raise UsageError(f"at most {MAX_PUBLISHED_MODES} modes (the DBC's Mode signal), got {len(configs)}")
         self.source = source
         self.configs = configs
         self.fs = configs[0].fs
         self.trackers = [Tracker(c) for c in configs]
+        self.channels = [Channel(c, m, publish=publish) for m, c in enumerate(configs)]
+        self._frames: list = []
         self.block = block
         self.channel = channel
         self.strict_channel = strict_channel
@@ -377,9 +388,23 @@ class SignalTracker:
         self._buf = []
         self._given += len(x)
         self._next_due = min((self._given // d + 1) * d for d in self._decimations)
-        rows = merge([rows_from_estimates(t.process(x), k, self.fs) for k, t in enumerate(self.trackers)])
+        per_mode, per_row = [], []
+        for tracker, ch in zip(self.trackers, self.channels):
+            rows, frames = ch.samples(tracker, x)
+            per_mode.append(rows)
+            per_row.extend(frames)
+        rows = np.concatenate(per_mode)
+        order = merge_order(rows)
+        for k in order:
+            self._frames.extend(per_row[k])
+        rows = rows[order]
         self.stats.rows += len(rows)
         return rows
+
+    def take_frames(self) -> list:
+        """The ModalResult frames of the rows flushed so far (publishing), in order; once."""
+        frames, self._frames = self._frames, []
+        return frames
 
     def feed(self, messages: Iterable[can.Message]) -> Iterator[np.ndarray]:
         """Rows of ``messages``, a block at a time (as fast as possible), then the rest."""
@@ -393,39 +418,26 @@ class SignalTracker:
 
 # ----------------------------------------------------------------------------- publishing
 class ResultPublisher:
-    """Each estimate out through its mode's C channel (gateway.channel, the gateway node's own
-    output path: the non-finite check, the status mapping, the ModalResult A/B frames and
-    their counters) and onto ``bus``; counts what could not be sent."""
+    """Sends the ModalResult frames that the tracker's channels made for the rows it flushed
+    (SignalTracker(publish=True)) onto ``bus``; counts what could not be sent."""
 
-    def __init__(self, bus: can.BusABC, configs: list[TrackerConfig]):
-        from .channel import Channel
-
+    def __init__(self, bus: can.BusABC, tracker: SignalTracker):
         self.bus = bus
-        self.fs = configs[0].fs
-        self.channels = [Channel(c, m) for m, c in enumerate(configs)]
+        self.tracker = tracker
         self.frames = 0
         self.send_errors = 0
         self.last_error = ""
 
     def publish(self, rows: np.ndarray) -> np.ndarray:
-        """Send the rows' ModalResult frames; the rows as the channels pass them on (a
-        non-finite field written as 0 and flagged ``nonfinite``, as the node does)."""
-        out = np.empty(len(rows), dtype=ROW_DTYPE)
-        fs = self.fs
-        for k, r in enumerate(rows):
-            ch = self.channels[int(r["mode"])]
-            ch.estimate(int(round(float(r["time_s"]) * fs)), float(r["freq_hz"]), float(r["damping"]),
-                        float(r["freq_sigma_hz"]), float(r["damping_sigma"]), float(r["wavelet_freq_hz"]),
-                        int(r["status"]))
-            (out[k],) = ch.rows()
-            for m in ch.frames():
-                try:
-                    self.bus.send(m)
-                    self.frames += 1
-                except can.CanError as exc:
-                    self.send_errors += 1
-                    self.last_error = _one_line(exc)
-        return out
+        """Send the frames of the rows flushed so far; the rows unchanged."""
+        for m in self.tracker.take_frames():
+            try:
+                self.bus.send(m)
+                self.frames += 1
+            except can.CanError as exc:
+                self.send_errors += 1
+                self.last_error = _one_line(exc)
+        return rows
 
 
 def check_publish_ids(source: SignalSource) -> None:
@@ -683,9 +695,10 @@ def check_rate(args) -> None:
         raise UsageError(f"--fs must be a positive finite rate, got {args.fs:g}")
 
 
-def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool) -> SignalTracker:
+def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool,
+                      publish: bool = False) -> SignalTracker:
     """The SignalTracker that the source options and the estimator configurations describe."""
     db = load_dbc(args.dbc)
     source = resolve_signal(db, args.signal, args.message, args.counter,
                             dbc_name=os.path.basename(args.dbc))
-    return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel)
+    return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel, publish=publish)

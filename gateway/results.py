@@ -35,12 +35,17 @@ def rows_from_estimates(estimates: np.ndarray, mode: int, fs: float) -> np.ndarr
     return rows
 
 
+def merge_order(rows: np.ndarray) -> np.ndarray:
+    """The permutation that puts rows in time order, then mode order (stable)."""
+    return np.lexsort((rows["mode"], rows["time_s"]))
+
+
 def merge(per_mode: list[np.ndarray]) -> np.ndarray:
     """All modes' rows in time order, then mode order."""
     if not per_mode:
         return np.zeros(0, dtype=ROW_DTYPE)
     rows = np.concatenate(per_mode)
-    return rows[np.lexsort((rows["mode"], rows["time_s"]))]
+    return rows[merge_order(rows)]
 
 
 def read_results(path: str) -> np.ndarray:

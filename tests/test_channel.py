@@ -260,3 +260,42 @@ def test_a_gap_after_an_unstable_estimate_is_bridged_with_the_fallback_model():
     assert_same(py, sent_py, ch, sent_ch)
     assert seen["damping"] < 0  # the last estimate before the gap: unusable for the model
     assert py.stats.samples_bridged == 6
+
+
+def test_raw_samples_go_through_the_software_filter_and_out_as_the_node_sends_them():
+    """daq's path (mgw_channel_samples): the tracker's estimates, bit for bit as the tracker
+    alone gives them, whatever the block (one call, or many when the output fills), and each
+    published as the cantools encoder packs it."""
+    from firmware_sim.plants import simulate
+    from gateway.channel import Channel
+    from gateway.config import NODE_INVALID_MASK, STATUS_BITS
+    from gateway.kernel import Tracker
+    from gateway.protocol import ResultStatus
+    from gateway.results import rows_from_estimates
+
+    sim = simulate("rig-ramp", fs=1000.0, duration=40.0, seed=3)
+    cfg = TrackerConfig(fs=1000.0, f0=10.0, memory=4.0)
+    want = rows_from_estimates(Tracker(cfg).process(sim.signal), 1, cfg.fs)
+    assert len(want) > 3 * 859  # more than one call's output at the default max_bridge
+    assert np.any(want["status"] & STATUS_BITS["retuned"])  # the tracker retuned itself
+    for block in (len(sim.signal), 997, 13):
+        ch, tracker = Channel(cfg, 1), Tracker(cfg)
+        parts, frames = [], []
+        for k in range(0, len(sim.signal), block):
+            rows, sent = ch.samples(tracker, sim.signal[k:k + block])
+            parts.append(rows)
+            frames += sent
+        got = np.concatenate(parts)
+        assert len(got) == len(want) == len(frames)
+        for col in want.dtype.names:
+            np.testing.assert_array_equal(got[col], want[col], err_msg=f"{col}, block {block}")
+    oracle = Encoder(fast=False)
+    for r, sent in zip(want, frames):  # every row: the alive counters advance in step
+        st = int(r["status"])
+        flags = (0 if st & NODE_INVALID_MASK else ResultStatus.VALID) | \
+                (ResultStatus.RETUNING if st & STATUS_BITS["retuning"] else 0)
+        index = int(round(r["time_s"] * cfg.fs))
+        expect = oracle.modal_result(1, r["freq_hz"], r["damping"], r["freq_sigma_hz"], r["damping_sigma"],
+                                     status=flags, index=index)
+        assert [(m.arbitration_id, bytes(m.data)) for m in sent] == \
+               [(m.arbitration_id, bytes(m.data)) for m in expect]

@@ -54,11 +54,8 @@ def run(args) -> int:
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     configs = tracker_configs(args, args.fs)
     target, rotation = live_target(args, inputs=[args.dbc])
-    tracker = tracker_from_args(args, configs, strict_channel=False)
     publish = not args.no_publish
-    if publish and len(tracker.configs) > 16:
-        raise UsageError(f"ModalResult frames carry modes 0..15; {len(tracker.configs)} modes given "
-                         f"(use --no-publish)")
+    tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish)
     if publish and not args.publish_bus:
         check_publish_ids(tracker.source)
     bus = open_bus(args.bus, bitrate=args.bitrate)
@@ -67,7 +64,7 @@ def run(args) -> int:
     try:
         if publish and args.publish_bus:
             out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
-        publisher = ResultPublisher(out_bus or bus, tracker.configs) if publish else None
+        publisher = ResultPublisher(out_bus or bus, tracker) if publish else None
 
         def reopened(new_bus):
             buses.append(new_bus)
