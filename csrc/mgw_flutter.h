@@ -60,4 +60,44 @@ typedef struct {
 int mgw_flutter_margin(const mgw_flutter_mode *a, const mgw_flutter_mode *b, mgw_real *margin,
                        mgw_real *sigma);
 
+/** One test point of an extrapolation: x (dynamic pressure or airspeed), the measured y
+ *  (margin or damping) and its standard deviation. */
+typedef struct {
+    mgw_real x;
+    mgw_real y;
+    mgw_real sigma; /**< > 0 */
+} mgw_flutter_point;
+
+/** A prediction: where the fitted y(x) reaches 0 beyond the last test point, with the
+ *  interval where the fit's 95 % band first reaches 0 (lo: its lower edge; hi: its upper). */
+typedef struct {
+    mgw_real root;   /**< x where the fitted y first reaches 0 beyond the last point */
+    mgw_real lo, hi; /**< 95 % interval of root; hi = +inf when the upper band never reaches 0 */
+    mgw_real c[3];   /**< y(x) = c0 + c1 u + c2 u^2 with u = (x - x_last) / x_span */
+    mgw_real x_last, x_span;
+    mgw_real chi2;   /**< weighted residual sum of squares; the covariance is scaled by
+                          chi2 / (n - 3) when that exceeds 1 */
+} mgw_flutter_prediction;
+
+/** Test points an extrapolation accepts at most. */
+#define MGW_FLUTTER_MAX_POINTS 256u
+/** The two-sided 95 % normal quantile of the interval. */
+#define MGW_FLUTTER_Z95 MGW_C(1.959963984540054)
+
+/**
+ * @brief Extrapolate y(x) to 0: a weighted (1 / sigma^2) least-squares quadratic through the
+ *        test points, its first zero beyond the largest x, and the 95 % interval of that zero
+ *        from the fit's band, y(x) -+ z95 s(x) (s from the parameter covariance). The
+ *        Zimmerman-Weissenburger method fits the margin against dynamic pressure; the classical
+ *        one fits a mode's damping against airspeed.
+ * @param pts test points (any order; distinct x, at least 3 of them)
+ * @param n number of points, 3 .. MGW_FLUTTER_MAX_POINTS
+ * @param out the prediction (out; lo, root, hi NaN unless MGW_FLUTTER_OK)
+ * @return MGW_FLUTTER_OK; MGW_FLUTTER_UNDEFINED when the fit does not reach 0 beyond the last
+ *         point (no prediction), or the points are degenerate (fewer than 3 distinct x);
+ *         MGW_FLUTTER_ERR_INPUT for n out of range or a non-finite value or sigma <= 0;
+ *         MGW_FLUTTER_ERR_NULL
+ */
+int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutter_prediction *out);
+
 #endif /* MGW_FLUTTER_H */

@@ -148,6 +148,22 @@ typedef struct {
 } mgw_flutter_mode;
 int mgw_flutter_margin(const mgw_flutter_mode *a, const mgw_flutter_mode *b, mgw_real *margin,
                        mgw_real *sigma);
+#define MGW_FLUTTER_MAX_POINTS ...
+typedef struct {
+    mgw_real x;
+    mgw_real y;
+    mgw_real sigma;
+} mgw_flutter_point;
+typedef struct {
+    mgw_real root;
+    mgw_real lo;
+    mgw_real hi;
+    mgw_real c[3];
+    mgw_real x_last;
+    mgw_real x_span;
+    mgw_real chi2;
+} mgw_flutter_prediction;
+int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutter_prediction *out);
 """
 
 

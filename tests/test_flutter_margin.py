@@ -152,3 +152,106 @@ def test_a_negative_variance_is_refused_by_the_c_function():
     assert lib.mgw_flutter_margin(a, b, out, sig) == lib.MGW_FLUTTER_ERR_INPUT
     assert math.isnan(out[0]) and math.isnan(sig[0])
     assert lib.mgw_flutter_margin(ffi.NULL, b, out, sig) == lib.MGW_FLUTTER_ERR_NULL
+
+
+# ----------------------------------------------------------------------------- extrapolation
+from gateway.flutter import extrapolate, speed_from_pressure  # noqa: E402
+
+
+def oracle_fit(x, y, sigma):
+    """numpy's weighted polyfit (degree 2, in x), its unscaled covariance scaled by the
+    reduced chi-square when that exceeds 1 (the rule mgw_flutter.h states)."""
+    coef, cov = np.polyfit(x, y, 2, w=1 / sigma, cov="unscaled")
+    chi2 = float(np.sum(((y - np.polyval(coef, x)) / sigma) ** 2))
+    if len(x) > 3 and chi2 / (len(x) - 3) > 1:
+        cov = cov * chi2 / (len(x) - 3)
+    return coef, cov, chi2
+
+
+def first_crossing(fn, x0, x1, n=400001):
+    grid = np.linspace(x0, x1, n)
+    v = fn(grid)
+    below = np.flatnonzero(v <= 0)
+    return grid[below[0]] if below.size else math.inf
+
+
+def test_the_extrapolation_is_the_weighted_quadratic_fit_and_its_95_percent_band():
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(60):
+        x = np.sort(rng.uniform(5e3, 2e4, rng.integers(3, 12)))
+        x[0], x[-1] = 5e3, 2e4
+        root_true = rng.uniform(2.2e4, 4e4)
+        sigma = rng.uniform(0.5, 2.0, len(x)) * 2e3
+        y = 1e5 * (1 - (x / root_true) ** 2) + rng.normal(0, 1, len(x)) * sigma
+        p = extrapolate(x, y, sigma)
+        coef, cov, chi2 = oracle_fit(x, y, sigma)
+        roots = np.roots(coef)
+        beyond = sorted(r.real for r in roots if abs(r.imag) < 1e-9 * abs(r) and r.real > x[-1])
+        if p is None:
+            # no zero within the search range (8 spans beyond the last point)
+            assert not beyond or beyond[0] > x[-1] + 8 * (x[-1] - x[0]) or np.polyval(coef, x[-1]) <= 0
+            continue
+        assert p.chi2 == pytest.approx(chi2, rel=1e-6, abs=1e-9)
+        if np.polyval(coef, x[-1]) > 0:
+            assert p.root == pytest.approx(beyond[0], rel=1e-9)
+        span = x[-1] - x[0]
+
+        def band(side):
+            def fn(q):
+                g = np.stack([q ** 2, q, np.ones_like(q)])
+                s = np.sqrt(np.einsum("ik,ij,jk->k", g, cov, g))
+                return np.polyval(coef, q) + side * 1.959963984540054 * s
+            return fn
+
+        step = 8 * span / 400000
+        assert p.lo == pytest.approx(first_crossing(band(-1), x[-1], x[-1] + 8 * span), abs=2 * step)
+        hi = first_crossing(band(+1), x[-1], x[-1] + 8 * span)
+        assert (p.hi == hi == math.inf) or p.hi == pytest.approx(hi, abs=2 * step)
+        assert p.lo <= p.root <= p.hi
+        checked += 1
+    assert checked > 40
+
+
+def test_an_exact_quadratic_gives_its_zero_and_a_fit_that_never_reaches_zero_gives_none():
+    q = np.array([1e4, 1.2e4, 1.4e4, 1.6e4])
+    p = extrapolate(q, 3e5 * (1 - (q / 2e4) ** 2), np.full(4, 1e3))
+    assert p.root == pytest.approx(2e4, rel=1e-12)
+    assert extrapolate(q, 1e5 + 0 * q, np.full(4, 1e3)) is None  # flat: no flutter ahead
+    assert extrapolate(q, 1e5 + q, np.full(4, 1e3)) is None  # rising margin
+    assert extrapolate([1.0, 1.0, 2.0], [3.0, 2.0, 1.0], [1, 1, 1]) is None  # two distinct x only
+
+
+@pytest.mark.parametrize("x, y, s", [([1, 2, 3], [3, 2, np.nan], [1, 1, 1]), ([1, 2, 3], [3, 2, 1], [1, 0, 1]),
+                                     ([1, 2, np.inf], [3, 2, 1], [1, 1, 1])])
+def test_bad_test_points_are_refused(x, y, s):
+    with pytest.raises(UsageError):
+        extrapolate(x, y, s)
+    with pytest.raises(UsageError, match="3 to"):
+        extrapolate([1, 2], [1, 0], [1, 1])
+
+
+def test_speed_from_dynamic_pressure():
+    assert speed_from_pressure(0.5 * 1.225 * 180.0 ** 2, 1.225) == pytest.approx(180.0)
+    assert speed_from_pressure(math.inf, 1.225) == math.inf
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("cc", ["gcc", "clang", "arm-none-eabi-gcc"])
+def test_the_flutter_c_compiles_warnings_clean(tmp_path, cc, real):
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (the firmware toolchain is in .ci/run's apt step)")
+    csrc = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion", "-Wpedantic",
+             "-Werror", "-O2", f"-I{csrc}"]
+    if cc.startswith("arm"):
+        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
+    if real == "float":
+        flags.append("-DMGW_USE_FLOAT")
+    job = subprocess.run([cc, *flags, "-c", f"{csrc}/mgw_flutter.c", "-o", str(tmp_path / "fl.o")],
+                         capture_output=True, text=True)
+    assert job.returncode == 0, job.stderr

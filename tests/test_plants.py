@@ -13,7 +13,7 @@ from firmware_sim.plants import SCENARIOS, Simulation, _lti, chain, simulate, wi
 from gateway.cli import main
 from gateway.errors import UsageError
 
-SHORT = {"rig": 5.0, "rig-ramp": 5.0, "rig-step": 5.0, "flutter": 20.0, "chain": 5.0}
+SHORT = {"rig": 5.0, "rig-ramp": 5.0, "rig-step": 5.0, "flutter": 20.0, "flutter-steps": 21.0, "chain": 5.0}
 
 
 def peak_frequency(signal, fs, lo, hi, nperseg):
@@ -51,7 +51,7 @@ def test_deterministic_by_seed(name):
 
 def test_defaults():
     expected = {"rig": (1000.0, 120.0), "rig-ramp": (1000.0, 120.0), "rig-step": (1000.0, 80.0),
-                "chain": (1000.0, 120.0), "flutter": (200.0, 300.0)}
+                "chain": (1000.0, 120.0), "flutter": (200.0, 300.0), "flutter-steps": (200.0, 280.0)}
     for name, (fs, duration) in expected.items():
         params = inspect.signature(SCENARIOS[name]).parameters
         assert params["fs"].default == fs and params["duration"].default == duration
@@ -60,7 +60,7 @@ def test_defaults():
 
 
 def test_bad_arguments():
-    with pytest.raises(UsageError, match="rig, rig-ramp, rig-step, flutter, chain"):
+    with pytest.raises(UsageError, match="rig, rig-ramp, rig-step, flutter, flutter-steps, chain"):
         simulate("nope")
     with pytest.raises(UsageError, match="bogus"):
         simulate("rig", bogus=1)
@@ -256,6 +256,25 @@ def test_flutter_scenario():
     t = sim.time()
     growth = sim.signal[t >= 290].std() / sim.signal[t < 10].std()
     assert 1.5 < growth < 20
+
+
+def test_flutter_steps_holds_each_test_point_then_ramps_into_flutter():
+    sim = simulate("flutter-steps", seed=2)
+    v, t = sim.extra["airspeed_m_s"], sim.time()
+    dwell = sim.meta["dwell_s"]
+    assert dwell == pytest.approx(40.0) and sim.meta["test_points_m_s"] == wing.TEST_POINTS_M_S
+    for k, point in enumerate(wing.TEST_POINTS_M_S):
+        held = (t >= k * dwell) & (t < (k + 1) * dwell)
+        assert np.all(v[held] == point)
+    ramp = t >= 6 * dwell
+    assert np.all(np.diff(v[ramp]) >= 0) and v[-1] == pytest.approx(wing.STEPS_V_END_M_S, abs=0.01)
+    # the same wing as the ramp scenario: the same flutter point, and the truth follows V
+    assert sim.meta["flutter_speed_m_s"] == simulate("flutter", duration=20.0).meta["flutter_speed_m_s"]
+    below = v < sim.meta["flutter_speed_m_s"] - 0.01
+    assert np.all(sim.truth_damping[below, sim.meta["flutter_mode"]] > 0)
+    assert np.any(sim.truth_damping[~below, sim.meta["flutter_mode"]] < 0)
+    with pytest.raises(UsageError, match="at least one test point"):
+        simulate("flutter-steps", test_points=())
 
 
 def test_flutter_spectrum_at_constant_airspeed():

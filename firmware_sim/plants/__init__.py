@@ -10,6 +10,7 @@ Scenarios:
 ``rig-ramp``  the rig with stiffness ramped so the frequency goes 10 -> 15 Hz
 ``rig-step``  the rig with a stiffness step, 10 -> 12 Hz at t = 40 s
 ``flutter``   Wright & Cooper binary flap-pitch wing, airspeed ramped through flutter (:mod:`.wing`)
+``flutter-steps`` the same wing flown as a flight test: constant-airspeed test points, then into flutter
 ``chain``     5-mass spring chain with a close mode pair (:mod:`.chain`)
 """
 
@@ -109,6 +110,7 @@ SCENARIOS: dict[str, Callable[..., Simulation]] = {
     "rig-ramp": rig.rig_ramp,
     "rig-step": rig.rig_step,
     "flutter": wing.flutter,
+    "flutter-steps": wing.flutter_steps,
     "chain": chain.chain,
 }
 

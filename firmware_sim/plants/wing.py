@@ -145,31 +145,29 @@ def flutter_point(**model):
     return float(speed), float(freq), int(mode)
 
 
-def flutter(fs=200.0, duration=300.0, seed=0, noise=0.05, output="displacement",
-            v_start=170.0, v_end=185.0, gust_psd=0.01, sensor_chord=1.0,
-            structural_damping=0.0, pitch_stiffness_factor=1 / 6) -> Simulation:
-    """Airspeed ramp ``v_start`` -> ``v_end`` (m/s) over ``duration``, turbulence-excited."""
-    n = check_common(fs=fs, duration=duration, seed=seed, noise=noise, output=output,
-                     psd=gust_psd)
-    if not (v_start >= 0 and v_end >= 0):
-        raise UsageError(f"flutter: airspeeds must be non-negative, got {v_start!r}..{v_end!r}")
+def _check_wing(name, v_values, sensor_chord, structural_damping, pitch_stiffness_factor):
+    if not all(v >= 0 for v in v_values):
+        raise UsageError(f"{name}: airspeeds must be non-negative, got {v_values!r}")
     if not 0 <= sensor_chord <= 1:
-        raise UsageError(f"flutter: sensor_chord must be in [0, 1], got {sensor_chord!r}")
+        raise UsageError(f"{name}: sensor_chord must be in [0, 1], got {sensor_chord!r}")
     if not 0 <= structural_damping < 1:
         raise UsageError(
-            f"flutter: structural_damping must be in [0, 1), got {structural_damping!r}")
+            f"{name}: structural_damping must be in [0, 1), got {structural_damping!r}")
     if not pitch_stiffness_factor > 0:
         raise UsageError(
-            f"flutter: pitch_stiffness_factor must be positive, got {pitch_stiffness_factor!r}")
+            f"{name}: pitch_stiffness_factor must be positive, got {pitch_stiffness_factor!r}")
+
+
+def _fly(name, fs, airspeed, seed, noise, output, gust_psd, sensor_chord, structural_damping,
+         pitch_stiffness_factor, meta_extra=None) -> Simulation:
+    """The wing flown along the per-sample ``airspeed`` (m/s), turbulence-excited."""
     model = {"pitch_stiffness_factor": pitch_stiffness_factor,
              "structural_damping": structural_damping}
-    t = np.arange(n) / fs
-    levels, which = _lti.quantise(v_start + (v_end - v_start) * t / duration,
-                                  AIRSPEED_DECIMALS)
+    levels, which = _lti.quantise(airspeed, AIRSPEED_DECIMALS)
     try:
         freq, damping = _lti.modal_parameters(_tracked(levels, **model))
     except ValueError as exc:
-        raise UsageError(f"flutter: {exc}") from None
+        raise UsageError(f"{name}: {exc}") from None
     A, B = system(levels, **model)
     sensor = np.array([SEMI_SPAN_M, (sensor_chord - FLEXURAL_AXIS) * CHORD_M])
     rng = np.random.default_rng(seed)
@@ -183,6 +181,7 @@ def flutter(fs=200.0, duration=300.0, seed=0, noise=0.05, output="displacement",
         "flutter_mode": mode,
         "mode_names": ("flap", "pitch"),
         "wind_off_freq_hz": tuple(float(f) for f in wind_off),
+        "air_density_kg_m3": AIR_DENSITY_KG_M3,
         "structural_damping": structural_damping,
         "pitch_stiffness_factor": pitch_stiffness_factor,
         "gust_psd_m2_s2_hz": gust_psd,
@@ -190,6 +189,46 @@ def flutter(fs=200.0, duration=300.0, seed=0, noise=0.05, output="displacement",
         "noise": noise,
         "output": output,
         "seed": seed,
+        **(meta_extra or {}),
     }
-    return finish("flutter", fs, signal, freq[which], damping[which],
+    return finish(name, fs, signal, freq[which], damping[which],
                   {"airspeed_m_s": levels[which]}, meta)
+
+
+def flutter(fs=200.0, duration=300.0, seed=0, noise=0.05, output="displacement",
+            v_start=170.0, v_end=185.0, gust_psd=0.01, sensor_chord=1.0,
+            structural_damping=0.0, pitch_stiffness_factor=1 / 6) -> Simulation:
+    """Airspeed ramp ``v_start`` -> ``v_end`` (m/s) over ``duration``, turbulence-excited."""
+    n = check_common(fs=fs, duration=duration, seed=seed, noise=noise, output=output,
+                     psd=gust_psd)
+    _check_wing("flutter", (v_start, v_end), sensor_chord, structural_damping, pitch_stiffness_factor)
+    t = np.arange(n) / fs
+    return _fly("flutter", fs, v_start + (v_end - v_start) * t / duration, seed, noise, output,
+                gust_psd, sensor_chord, structural_damping, pitch_stiffness_factor)
+
+
+#: The test points of ``flutter-steps`` (m/s), each held for a dwell, then a ramp to V_END.
+TEST_POINTS_M_S = (140.0, 150.0, 160.0, 170.0, 175.0, 178.0)
+STEPS_V_END_M_S = 186.0
+
+
+def flutter_steps(fs=200.0, duration=280.0, seed=0, noise=0.05, output="displacement",
+                  test_points=TEST_POINTS_M_S, v_end=STEPS_V_END_M_S, gust_psd=0.01,
+                  sensor_chord=1.0, structural_damping=0.0, pitch_stiffness_factor=1 / 6) -> Simulation:
+    """A flight-test sequence: each of ``test_points`` (m/s) held for an equal dwell, then a
+    ramp from the last one to ``v_end`` in the time of one dwell (into flutter for the
+    default wing). ``meta`` adds ``test_points_m_s`` and ``dwell_s``."""
+    n = check_common(fs=fs, duration=duration, seed=seed, noise=noise, output=output,
+                     psd=gust_psd)
+    points = tuple(float(v) for v in test_points)
+    if not points:
+        raise UsageError("flutter-steps: at least one test point is needed")
+    _check_wing("flutter-steps", (*points, v_end), sensor_chord, structural_damping, pitch_stiffness_factor)
+    dwell = duration / (len(points) + 1)
+    t = np.arange(n) / fs
+    k = np.minimum((t // dwell).astype(int), len(points))
+    airspeed = np.where(k < len(points), np.asarray(points)[np.minimum(k, len(points) - 1)],
+                        points[-1] + (v_end - points[-1]) * (t - len(points) * dwell) / dwell)
+    return _fly("flutter-steps", fs, airspeed, seed, noise, output, gust_psd, sensor_chord,
+                structural_damping, pitch_stiffness_factor,
+                {"test_points_m_s": points, "dwell_s": dwell})
