@@ -18,6 +18,9 @@ SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_track
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
 FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
+#: Extra compiler flags from the environment, after the builders' own (``MGW_EXTRA_CFLAGS=-O1``
+#: builds faster for ``make mutation``; without -ffast-math the results are the same bits).
+EXTRA_CFLAGS = os.environ.get("MGW_EXTRA_CFLAGS", "").split()
 
 CDEF = """
 typedef REAL mgw_real;
@@ -381,7 +384,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
         sources=[os.path.join(CSRC, name) for name in sources],
         include_dirs=[CSRC],
         define_macros=macros,
-        extra_compile_args=["-std=c99", "-O3", "-funroll-loops", "-fno-math-errno"],
+        extra_compile_args=["-std=c99", "-O3", "-funroll-loops", "-fno-math-errno", *EXTRA_CFLAGS],
         libraries=["m"],
     )
     return ffi
@@ -437,7 +440,7 @@ def make_frames_builder() -> FFI:
         '#include "mgw_frames.h"\n',
         sources=[os.path.join(CSRC, name) for name in FRAMES_SOURCES],
         include_dirs=[CSRC],
-        extra_compile_args=["-std=c99", "-O2", "-fno-math-errno"],
+        extra_compile_args=["-std=c99", "-O2", "-fno-math-errno", *EXTRA_CFLAGS],
         libraries=["m"],
     )
     return ffi

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from gateway.cli import main
@@ -49,7 +51,13 @@ def test_paced_sender_reports_drops_not_failure(capsys):
     rc = main(["bench-gateway", "--seconds", "2", "--repeats", "1", "--no-virtual", "--profile", "off",
                "--rate", "200000", "--rx-queue", "1", "--timeout", "30"])
     assert rc == 0
-    assert "paced 200000/s" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "paced 200000/s" in x)
+    found = re.search(r"estimates (\d+)/(\d+), handled (\d+), dropped by the sender (\d+)", line)
+    assert found, line
+    estimates, total, handled, dropped = map(int, found.groups())
+    assert dropped > 0 and handled + dropped == total  # every frame is handled or counted as dropped
+    assert estimates <= handled < total
 
 
 def test_publish_every_thins_the_published_results_only():

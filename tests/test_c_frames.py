@@ -313,15 +313,25 @@ def test_crc_check_values_and_published_vectors(c):
         assert c.lib.mgw_e2e_p05_crc(bytes(data), 8, 0x1234).to_bytes(2, "little") == crc
 
 
-def test_crcs_match_python_on_random_frames(c):
+def test_crcs_match_independent_implementations_on_random_frames(c):
+    """Against crccheck (CRC-8/SAE-J1850) and cantools' AUTOSAR Profile 5 CRC, never the
+    profiles' ``crc`` (which runs this same C code when it is built). Random frames of up to
+    64 bytes index every entry of the C nibble tables (checked below)."""
+    from cantools.autosar.end_to_end import compute_profile5_crc
+    from crccheck.crc import Crc8SaeJ1850
+
     rng = random.Random(11)
+    nibbles = set()
     for _ in range(500):
         data = rng.randbytes(rng.choice([2, 3, 4, 8, 8, 9, 63, 64, 64]))
         data_id = rng.randrange(0x10000)
-        assert c.lib.mgw_crc8_sae_j1850(data, len(data)) == crc8_sae_j1850(data)
-        assert c.lib.mgw_e2e_p11_crc(data, len(data), data_id) == PROFILE_11.crc(data, data_id)
+        assert c.lib.mgw_crc8_sae_j1850(data, len(data)) == Crc8SaeJ1850.calc(data)
+        p11 = Crc8SaeJ1850.calc(bytes((data_id & 0xFF, data_id >> 8)) + data[1:], initvalue=0x00) ^ 0xFF
+        assert c.lib.mgw_e2e_p11_crc(data, len(data), data_id) == p11
         if len(data) >= 4:
-            assert c.lib.mgw_e2e_p05_crc(data, len(data), data_id) == PROFILE_05.crc(data, data_id)
+            assert c.lib.mgw_e2e_p05_crc(data, len(data), data_id) == compute_profile5_crc(data, data_id)
+            nibbles.update(b >> 4 for b in data)
+    assert nibbles == set(range(16))
 
 
 # --- message descriptions --------------------------------------------------------------------

@@ -299,3 +299,46 @@ def test_raw_samples_go_through_the_software_filter_and_out_as_the_node_sends_th
                                      status=flags, index=index)
         assert [(m.arbitration_id, bytes(m.data)) for m in sent] == \
                [(m.arbitration_id, bytes(m.data)) for m in expect]
+
+
+@pytest.mark.parametrize("every", [1, 3, 7])
+def test_publish_every_sends_estimates_0_n_2n(every):
+    """publish_every N: ModalResult A and B for the 1st, (N+1)th, (2N+1)th ... estimate, every
+    row kept (csrc/mgw_channel.h)."""
+    from firmware_sim.plants import simulate
+    from gateway.channel import Channel
+    from gateway.kernel import Tracker
+
+    sim = simulate("rig", fs=1000.0, duration=8.0, seed=5)
+    cfg = TrackerConfig(fs=1000.0, f0=10.0, memory=2.0)
+    rows, frames = Channel(cfg, 0, publish_every=every).samples(Tracker(cfg), sim.signal)
+    assert len(rows) > 5 * every
+    assert [len(f) for f in frames] == [2 if k % every == 0 else 0 for k in range(len(rows))]
+    assert [m.arbitration_id for f in frames for m in f] == [0x300, 0x301] * len(range(0, len(rows), every))
+
+
+def test_a_stream_across_the_16_bit_index_wrap_stays_continuous():
+    """FilteredSample's SampleIndex wraps at 2^16 (65.5 s at 1 kHz): the channel unwraps it,
+    no resync, the rows' times go on past 65.536 s, as the reference node does."""
+    import math
+
+    fs, f0 = 1000.0, 10.0
+    configs = [TrackerConfig(fs=fs, f0=f0, memory=2.0)]
+    d = configs[0].decimation
+    enc = Encoder(fast=False)
+    rng = np.random.default_rng(9)
+    r = math.exp(-0.02 * 2 * math.pi * f0 * d / fs)
+    a1, a2 = 2 * r * math.cos(2 * math.pi * f0 * d / fs), -r * r
+    y1 = y2 = 0.0
+    frames = []
+    n = int(80.0 * fs / d)
+    for k in range(n):
+        y = a1 * y1 + a2 * y2 + rng.standard_normal()
+        y1, y2 = y, y1
+        frames.append(enc.filtered_sample(0, (d - 1 + k * d) % 65536, y, 0, False))
+    py, sent_py, ch, sent_ch = replay_both(frames, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    rows = ch.rows()
+    assert ch.stats.resyncs == 0 and ch.stats.late_samples == 0
+    assert len(rows) == n and rows["time_s"][-1] == pytest.approx((d - 1 + (n - 1) * d) / fs)
+    assert np.all(np.diff(rows["time_s"]) > 0)

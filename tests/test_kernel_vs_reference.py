@@ -105,6 +105,12 @@ def test_float_build_close_to_double():
     ok = (a["status"] & 0x1FF) == 0
     assert ok.sum() > len(a) // 2
     np.testing.assert_array_equal(a["index"], b["index"])
-    # Single precision: frequency to ~1e-4 relative, damping to a few 1e-4 absolute.
-    assert np.max(np.abs(a["freq_hz"][ok] - b["freq_hz"][ok]) / a["freq_hz"][ok]) < 1e-3
-    assert np.max(np.abs(a["damping"][ok] - b["damping"][ok])) < 2e-3
+    # Every field, at the firmware comparison's tolerances (firmware/compare.py: the M4 float
+    # build against the host double build differs by 1.4e-6 in frequency, 3.0e-6 in damping,
+    # 3.6e-4 in the sigmas). Here today: 2.9e-6, 1.3e-6, 6.5e-5 / 3.9e-5; same status words.
+    np.testing.assert_array_equal(a["status"], b["status"])
+    assert np.max(np.abs(a["freq_hz"][ok] / b["freq_hz"][ok] - 1)) < 1e-5
+    assert np.max(np.abs(a["damping"][ok] - b["damping"][ok])) < 1e-5
+    assert np.max(np.abs(a["freq_sigma_hz"][ok] / b["freq_sigma_hz"][ok] - 1)) < 1e-3
+    assert np.max(np.abs(a["damping_sigma"][ok] / b["damping_sigma"][ok] - 1)) < 1e-3
+    np.testing.assert_allclose(b["wavelet_freq_hz"], a["wavelet_freq_hz"], rtol=1e-6)

@@ -30,7 +30,13 @@ def test_riv_unbiased_where_ls_is_not():
 
 
 def test_bounds_are_calibrated():
-    """(estimate - truth) / sigma has unit spread, so 3-sigma bounds cover about 99 %."""
+    """(estimate - truth) / sigma has unit spread, so 3-sigma bounds cover about 99 %.
+
+    The limits follow from the data: the estimates of one run are correlated over about one
+    memory (20 s), so the three 260 s runs hold some 40 independent values, and the spread of
+    their normalised errors is known to about +-11 % (one sigma); 0.8 .. 1.25 is about two
+    sigma. A bound wrong by a factor sqrt(2) either way falls outside (0.69 or 1.38), or below
+    98 % coverage (3 / sqrt(2) sigma covers 96.6 %). Today: 0.98 / 0.96, 99.5 / 99.8 %."""
     zf, zz = [], []
     for seed in range(3):
         x = mode_response(300000, 1000.0, 10.0, 0.02, seed=20 + seed)
@@ -39,8 +45,8 @@ def test_bounds_are_calibrated():
         zf.append((e["freq_hz"] - 10.0) / e["freq_sigma_hz"])
         zz.append((e["damping"] - 0.02) / e["damping_sigma"])
     zf, zz = np.concatenate(zf), np.concatenate(zz)
-    assert 0.6 < np.std(zf) < 1.5 and 0.6 < np.std(zz) < 1.5
-    assert np.mean(np.abs(zf) <= 3) > 0.95 and np.mean(np.abs(zz) <= 3) > 0.95
+    assert 0.8 < np.std(zf) < 1.25 and 0.8 < np.std(zz) < 1.25, (np.std(zf), np.std(zz))
+    assert np.mean(np.abs(zf) <= 3) >= 0.98 and np.mean(np.abs(zz) <= 3) >= 0.98
 
 
 def run(x, **kw):
@@ -144,3 +150,27 @@ def test_mode_estimator_alone_matches_tracker():
     got = np.array(got)
     np.testing.assert_allclose(got[:, 0], ref["freq_hz"], rtol=1e-9)
     np.testing.assert_allclose(got[:, 1], ref["damping"], rtol=1e-7, atol=1e-12)
+
+
+def test_riv_is_consistent_when_the_equation_error_is_ma_q():
+    """What the instruments are for: an AR(2) at the decimated rate whose equation error is a
+    moving average of order q (the filter's correlation length, the estimator's ma_order),
+    here with a strong lag-q term: e(t) + 0.9 e(t - q). Instruments beyond lag q are
+    uncorrelated with it, so RIV recovers the true pole (10 Hz, 2 %); instruments one sample
+    earlier would see the lag-q term and give about 0.8 % and 9.74 Hz."""
+    cfg = TrackerConfig(fs=1000.0, f0=10.0, memory=20.0, adapt=False)
+    est = ModeEstimator(cfg)
+    d, q = est.decimation, est.ma_order(10.0)
+    td, wn, zeta = d / 1000.0, 2 * np.pi * 10.0, 0.02
+    r = np.exp(-zeta * wn * td)
+    a1, a2 = 2 * r * np.cos(wn * np.sqrt(1 - zeta ** 2) * td), -r * r
+    n = 40000
+    e = np.random.default_rng(1).standard_normal(n + q)
+    y = np.zeros(n)
+    for t in range(2, n):
+        y[t] = a1 * y[t - 1] + a2 * y[t - 2] + e[t + q] + 0.9 * e[t]
+    out = np.array([est.update(float(v))[1] for v in y])[n // 4:]
+    ok = (out[:, 5].astype(int) & INVALID_MASK) == 0
+    assert ok.sum() > n // 2
+    assert abs(out[ok, 1].mean() - zeta) < 0.002
+    assert abs(out[ok, 0].mean() - 10.0) < 0.02

@@ -1,0 +1,220 @@
+#!/usr/bin/env python3
+"""Planted bugs, one at a time: does the test suite catch each of them?
+
+    python scripts/mutation.py            every mutation (make mutation)
+    python scripts/mutation.py NAME ...   some of them
+    python scripts/mutation.py --list     their names and what they plant
+
+Each mutation is a list of edits (file, exact text that must occur exactly once, its
+replacement): the realistic slips of the kind a review planted (a CRC table entry, two bit
+fields swapped, a covariance scale, a sigma off by sqrt(2), a Jacobian step, an instrument
+delay, the channel's and the node's logic, the CLI's output policy). For each one the tracked
+files of the repository are copied to a scratch directory, the edits applied, the C
+extensions rebuilt there (``MGW_EXTRA_CFLAGS=-O1``: quicker, and without -ffast-math the same
+bits) when a C file changed, and the named tests run against the scratch copy. The table gives
+each mutation and the test that caught it, or SURVIVED; the script exits 1 if any survived, or
+if an edit's text is no longer found (a mutation must follow the code: it names text, not line
+numbers, and fails loudly when that text changes).
+
+To add one: append a ``Mutation(name, what, edits, tests)`` to MUTATIONS; ``edits`` are
+``(path, old, new)`` with ``old`` occurring exactly once in ``path``, ``tests`` the pytest
+arguments (files, ``-k`` expressions) that should catch it. A mutation of an algorithm that
+the numpy reference mirrors should edit both, so that only a test against an independent
+oracle (the truth, cantools, crccheck) can catch it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir))
+
+
+@dataclass(frozen=True)
+class Mutation:
+    name: str
+    what: str
+    edits: tuple  # ((path, old, new), ...)
+    tests: tuple  # pytest arguments
+
+
+M = Mutation
+MUTATIONS = [
+    # --- the six of the review that planted them -------------------------------------------
+    M("crc16-table-entry", "one entry of the Profile 5 CRC-16 nibble table mistyped",
+      (("csrc/mgw_e2e.c", "0x70E7u", "0x70E6u"),),
+      ("tests/test_c_frames.py", "-k", "crc")),
+    M("result-b-fields-swapped", "ModalResultB Damping and DampingSigma swapped in the C pack",
+      (("csrc/mgw_frames.c", "    b.damping = msg->damping;\n    b.damping_sigma = msg->damping_sigma;",
+        "    b.damping = msg->damping_sigma;\n    b.damping_sigma = msg->damping;"),),
+      ("tests/test_c_frames.py",)),
+    M("covariance-scale-doubled", "the covariance scale W2/W1 doubled, in C and in the reference",
+      (("csrc/mgw_ar2.c", "mgw_real scale = e->w2 / e->w1;", "mgw_real scale = MGW_C(2.0) * e->w2 / e->w1;"),
+       ("gateway/reference.py", "scale = self.w2 / self.w1", "scale = 2.0 * self.w2 / self.w1")),
+      ("tests/test_tracker_behaviour.py", "-k", "calibrated")),
+    M("sigma-times-sqrt2", "both sigmas multiplied by sqrt(2), in C and in the reference",
+      (("csrc/mgw_modal.c", "out->freq_sigma_hz = MGW_SQRT(vf > MGW_C(0.0) ? vf : MGW_C(0.0));",
+        "out->freq_sigma_hz = MGW_SQRT(MGW_C(2.0) * (vf > MGW_C(0.0) ? vf : MGW_C(0.0)));"),
+       ("csrc/mgw_modal.c", "out->damping_sigma = MGW_SQRT(vz > MGW_C(0.0) ? vz : MGW_C(0.0));",
+        "out->damping_sigma = MGW_SQRT(MGW_C(2.0) * (vz > MGW_C(0.0) ? vz : MGW_C(0.0)));"),
+       ("gateway/reference.py", "return (f0, z0, math.sqrt(max(vf, 0.0)), math.sqrt(max(vz, 0.0))), status",
+        "return (f0, z0, math.sqrt(2.0 * max(vf, 0.0)), math.sqrt(2.0 * max(vz, 0.0))), status")),
+      ("tests/test_tracker_behaviour.py", "-k", "calibrated")),
+    M("float-jacobian-step-10x", "the float build's Jacobian step 10 times too large",
+      (("csrc/mgw_config.h", "#define MGW_JACOBIAN_STEP ((mgw_real)5e-3)", "#define MGW_JACOBIAN_STEP ((mgw_real)5e-2)"),),
+      ("tests/test_kernel_vs_reference.py", "-k", "float_build")),
+    M("instruments-one-early", "the RIV instruments one decimated sample early, in C and in the reference",
+      (("csrc/mgw_ar2.c", "z[0] = mgw_ar2_past(e, e->q + 1u);\n        z[1] = mgw_ar2_past(e, e->q + 2u);",
+        "z[0] = mgw_ar2_past(e, e->q);\n        z[1] = mgw_ar2_past(e, e->q + 1u);"),
+       ("gateway/reference.py", "(self.past(self.q + 1), self.past(self.q + 2))",
+        "(self.past(self.q), self.past(self.q + 1))")),
+      ("tests/test_tracker_behaviour.py", "-x")),
+    # --- the kernel --------------------------------------------------------------------------
+    M("damping-sign", "the damping ratio's sign flipped in the C poles",
+      (("csrc/mgw_modal.c", "*damping = -sigma / wn;", "*damping = sigma / wn;"),),
+      ("tests/test_kernel_vs_reference.py", "-x")),
+    M("bad-input-not-zeroed", "a non-finite sample replaced by 1 instead of 0",
+      (("csrc/mgw_tracker.c", "        if (!isfinite(v)) {\n            v = MGW_C(0.0);",
+        "        if (!isfinite(v)) {\n            v = MGW_C(1.0);"),),
+      ("tests/test_kernel_vs_reference.py", "tests/test_bad_samples.py", "-x")),
+    # --- E2E and frames ----------------------------------------------------------------------
+    M("e2e-max-delta-off-by-one", "the receive checker's allowed counter jump one short",
+      (("csrc/mgw_e2e.c", "} else if (delta <= chk->max_delta) {", "} else if (delta < chk->max_delta) {"),),
+      ("tests/test_c_frames.py", "tests/test_node_protocol.py", "-x")),
+    # --- the channel and the node ------------------------------------------------------------
+    M("publish-every-phase", "publish_every publishes estimates 1, N+1, ... instead of 0, N, ...",
+      (("csrc/mgw_channel.c", "ch->estimates % ch->cfg.publish_every == 0u", "ch->estimates % ch->cfg.publish_every == 1u"),),
+      ("tests/test_channel.py", "-x", "-k", "not fault_matrix and not thinned")),
+    M("bridge-model-sign", "the bridging model's second AR coefficient with the wrong sign",
+      (("csrc/mgw_channel.c", "*a2 = -rad * rad;", "*a2 = rad * rad;"),),
+      ("tests/test_channel.py", "-x", "-k", "not fault_matrix and not thinned")),
+    M("stale-at-the-boundary", "a mode marked stale already at exactly stale_after",
+      (("csrc/mgw_channel.c", "elapsed < 0x80000000u && elapsed > ch->cfg.stale_after",
+        "elapsed < 0x80000000u && elapsed >= ch->cfg.stale_after"),),
+      ("tests/test_channel.py", "-x", "-k", "not fault_matrix and not thinned")),
+    M("unwrap-classic-as-32-bit", "the classic 16-bit SampleIndex unwrapped as if it were 32 bits",
+      (("csrc/mgw_channel.c", "#define CLASSIC_INDEX_BITS 16u", "#define CLASSIC_INDEX_BITS 32u"),),
+      ("tests/test_channel.py", "-x", "-k", "not fault_matrix and not thinned")),
+    M("unwrap-backward-as-forward", "a repeated or late index unwrapped forwards (a jump of almost 2^16)",
+      (("csrc/mgw_channel.c", "return (int64_t)((uint64_t)previous + delta - modulus);",
+        "return (int64_t)((uint64_t)previous + delta);"),),
+      ("tests/test_channel.py", "-x")),
+    M("startup-no-backoff", "the start-up resend interval does not double",
+      (("csrc/mgw_gateway.c", "gw->interval = 2u * gw->interval < gw->cfg.configure_retry_max ? 2u * gw->interval",
+        "gw->interval = gw->interval < gw->cfg.configure_retry_max ? gw->interval"),),
+      ("tests/test_gateway_node.py", "-x")),
+    M("heartbeat-frames-sent", "Heartbeat_GATEWAY counts only the channels' frames",
+      (("csrc/mgw_gateway.c", "uint32_t m, sent = gw->stats.heartbeats;", "uint32_t m, sent = 0u;"),),
+      ("tests/test_gateway_node.py", "-x")),
+    M("busy-ack-rejects", "a busy start-up TuneAck taken as a rejection",
+      (("csrc/mgw_gateway.c", "    if (ack->ack_status == MGW_ACK_REJECTED_BUSY) {\n        return MGW_CHANNEL_OK;",
+        "    if (ack->ack_status == 99u) {\n        return MGW_CHANNEL_OK;"),),
+      ("tests/test_gateway_node.py", "-x")),
+    # --- the flutter monitor -----------------------------------------------------------------
+    M("margin-factor", "the flutter margin divided by (beta1 + beta2) instead of its square",
+      (("csrc/mgw_flutter.c", "c = p1.beta * p2.beta / (s * s);", "c = p1.beta * p2.beta / s;"),),
+      ("tests/test_flutter_margin.py", "-x")),
+    M("interval-90-percent", "the extrapolation's interval at 90 % instead of 95 %",
+      (("csrc/mgw_flutter.h", "#define MGW_FLUTTER_Z95 MGW_C(1.959963984540054)", "#define MGW_FLUTTER_Z95 MGW_C(1.644853626951472)"),),
+      ("tests/test_flutter_margin.py", "-x")),
+    M("warning-fraction", "the warning given within 50 % of the predicted speed",
+      (("gateway/flutter.py", "WARNING_FRACTION, ADVISORY_FRACTION = 0.05, 0.10", "WARNING_FRACTION, ADVISORY_FRACTION = 0.5, 0.6"),),
+      ("tests/test_flutter_cli.py", "-x")),
+    # --- the DAQ path and the output policy ----------------------------------------------------
+    M("counter-gap-one-too-many", "a DAQ counter gap of k inserts k NaN samples instead of k - 1",
+      (("gateway/daq.py", "self._buf.extend([math.nan] * (delta - 1))", "self._buf.extend([math.nan] * delta)"),),
+      ("tests/test_daq_replay.py", "-x")),
+    M("output-hard-link", "an output that is a hard link of an input not recognised",
+      (("gateway/output.py", "        return os.path.samefile(a, b)\n", "        return os.path.realpath(a) == os.path.realpath(b)\n"),),
+      ("tests/test_bad_paths.py", "-x")),
+    M("output-mode-bits", "a rewritten output loses its permission bits",
+      (("gateway/output.py", "            os.fchmod(fd, target.mode)\n", "            pass\n"),),
+      ("tests/test_bad_paths.py", "tests/test_sinks.py", "-x")),
+]
+
+
+def tracked_files() -> list[str]:
+    out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, check=True, capture_output=True).stdout
+    return [p for p in out.decode().split("\0") if p]
+
+
+def apply(scratch: str, mutation: Mutation) -> str | None:
+    """Apply the edits in ``scratch``; an error text if an edit's text is not there once."""
+    for path, old, new in mutation.edits:
+        full = os.path.join(scratch, path)
+        with open(full, encoding="utf-8") as fh:
+            text = fh.read()
+        n = text.count(old)
+        if n != 1:
+            return f"{path}: the text to replace occurs {n} times (the code changed: update the mutation)"
+        with open(full, "w", encoding="utf-8") as fh:
+            fh.write(text.replace(old, new))
+    return None
+
+
+def run_one(mutation: Mutation, python: str, files: list[str]) -> tuple[str, str, float]:
+    """(result, detail, seconds): result CAUGHT, SURVIVED, STALE or BUILD-FAILED."""
+    start = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="mgw-mutation-") as scratch:
+        for rel in files:
+            dst = os.path.join(scratch, rel)
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            shutil.copy2(os.path.join(ROOT, rel), dst)
+        problem = apply(scratch, mutation)
+        if problem:
+            return "STALE", problem, time.monotonic() - start
+        env = dict(os.environ, PYTHONPATH=scratch, MGW_EXTRA_CFLAGS="-O1")
+        build = subprocess.run([python, "setup.py", "build_ext", "--inplace"], cwd=scratch, env=env,
+                               capture_output=True, text=True)
+        if build.returncode != 0:
+            return "BUILD-FAILED", build.stderr.strip().splitlines()[-1:], time.monotonic() - start
+        where = subprocess.run([python, "-c", "import gateway; print(gateway.__file__)"], cwd=scratch, env=env,
+                               capture_output=True, text=True).stdout.strip()
+        if not where.startswith(scratch):
+            return "BUILD-FAILED", f"the scratch copy is not the one imported ({where})", time.monotonic() - start
+        test = subprocess.run([python, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not vcan",
+                               *mutation.tests], cwd=scratch, env=env, capture_output=True, text=True)
+        seconds = time.monotonic() - start
+        if test.returncode == 0:
+            return "SURVIVED", "all selected tests passed", seconds
+        if test.returncode in (1,):
+            failed = [line.split(" ")[1] for line in test.stdout.splitlines() if line.startswith("FAILED ")]
+            return "CAUGHT", (failed[0] if failed else "a test failed"), seconds
+        return "SURVIVED", f"pytest exit {test.returncode} (not a test failure)", seconds
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", help="mutations to run (default: all)")
+    parser.add_argument("--list", action="store_true", help="list the mutations")
+    parser.add_argument("--python", default=sys.executable, help="a Python with the project's dependencies")
+    args = parser.parse_args(argv)
+    if args.list:
+        for m in MUTATIONS:
+            print(f"{m.name:<28} {m.what}")
+        return 0
+    chosen = [m for m in MUTATIONS if not args.names or m.name in args.names]
+    unknown = set(args.names) - {m.name for m in MUTATIONS}
+    if unknown:
+        print(f"unknown mutation(s): {', '.join(sorted(unknown))}", file=sys.stderr)
+        return 2
+    files = tracked_files()
+    bad = 0
+    print(f"{'mutation':<28} {'result':<13} {'seconds':>7}  caught by / detail")
+    for m in chosen:
+        result, detail, seconds = run_one(m, args.python, files)
+        bad += result != "CAUGHT"
+        print(f"{m.name:<28} {result:<13} {seconds:7.1f}  {detail}", flush=True)
+    print(f"{len(chosen) - bad} of {len(chosen)} caught")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
