@@ -45,3 +45,26 @@ class RecordingBus(can.BusABC):
 
     def _recv_internal(self, timeout):
         return None, False
+
+
+def assert_result_frames_carry_row(a, b, row) -> None:
+    """ModalResultA and B (signals decoded by cantools) carry ``row``: every scaled field within
+    half its DBC scale step of the row's value (clamped to the signal's range), IndexTag, and
+    the Status flags from the row's status (VALID unless a node-invalid bit, RETUNING)."""
+    from gateway.config import NODE_INVALID_MASK, STATUS_BITS
+    from gateway.protocol.codec import message_specs
+
+    specs = message_specs()
+    for frame, message, signal, column in ((a, "ModalResultA", "FreqHz", "freq_hz"),
+                                           (a, "ModalResultA", "FreqSigma", "freq_sigma_hz"),
+                                           (b, "ModalResultB", "Damping", "damping"),
+                                           (b, "ModalResultB", "DampingSigma", "damping_sigma")):
+        sig = specs[message].message.get_signal_by_name(signal)
+        want = min(max(float(row[column]), sig.minimum), sig.maximum)
+        got = frame.signals[signal]
+        assert abs(got - want) <= sig.scale / 2 + 1e-9 * abs(want), (signal, got, want)
+    assert a.signals["Mode"] == b.signals["Mode"] == int(row["mode"])
+    assert a.signals["IndexTag"] == b.signals["IndexTag"]
+    st = int(row["status"])
+    assert bool(b.signals["Status"] & 1) == (not st & NODE_INVALID_MASK)
+    assert bool(b.signals["Status"] & 2) == bool(st & STATUS_BITS["retuning"])

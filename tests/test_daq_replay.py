@@ -24,6 +24,8 @@ from gateway.kernel import Tracker
 from gateway.results import merge, read_results, rows_from_estimates
 from gateway.sinks import CsvSink
 
+from conftest import assert_result_frames_carry_row
+
 DBC = os.path.join(os.path.dirname(__file__), "data", "daq_rig.dbc")
 FS = 1000.0
 MODES = (10.0, 25.0)
@@ -270,7 +272,7 @@ def test_daq_on_virtual_bus_matches_and_publishes(tmp_path, db, daq, capsys):
     assert out.read_text() == expected_csv(values[:n], tmp_path / "expected.csv")
 
     rows = read_results(str(out))
-    dec = Decoder()
+    dec = Decoder(fast=False)  # cantools and the Python E2E checkers: not the C that packed them
     results = [dec.decode(m, now=0.0) for m in received if m.arbitration_id in (0x300, 0x301)]
     part_a = [f for f in results if f.name == "ModalResultA"]
     part_b = [f for f in results if f.name == "ModalResultB"]
@@ -280,8 +282,7 @@ def test_daq_on_virtual_bus_matches_and_publishes(tmp_path, db, daq, capsys):
     for row, a, b in zip(rows, part_a, part_b):
         assert a.mode == b.mode == row["mode"]
         assert a.signals["IndexTag"] == b.signals["IndexTag"] == round(row["time_s"] * FS) % 256
-        assert abs(a.signals["FreqHz"] - min(max(row["freq_hz"], 0.0), 1677.7215)) <= 0.51e-4
-        assert bool(b.signals["Status"] & 1) == (not row["status"] & INVALID_MASK)
+        assert_result_frames_carry_row(a, b, row)
 
 
 def test_daq_ctrl_c_commits_what_was_processed(tmp_path, db, daq, capsys):

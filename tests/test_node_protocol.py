@@ -15,7 +15,7 @@ from gateway.config import TrackerConfig
 from gateway.node import GatewayNode
 from gateway.protocol import CE2EChecker, E2EChecker, PROFILE_05, PROFILE_11
 from gateway.protocol.frame import Frame
-from conftest import RecordingBus
+from conftest import RecordingBus, assert_result_frames_carry_row
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
 
@@ -71,16 +71,17 @@ def test_publish_every_sends_every_nth_estimate_with_continuous_counters():
         node.handle(m)
     rows = node.rows()
     results = [m for m in bus.sent if m.arbitration_id in (0x300, 0x301)]
-    decoder = Decoder()
+    decoder = Decoder(fast=False)  # cantools and the Python E2E checkers: not the C that packed them
     decoded = [decoder.decode(m) for m in results]
     assert all(f.ok for f in decoded) and decoder.totals().lost == 0  # counters run on
     for mode in (0, 1):
         mine = rows[rows["mode"] == mode]
         want = mine[::5]
         got_a = [f for f in decoded if f.message == "ModalResultA" and f.signals["Mode"] == mode]
-        assert len(got_a) == len(want) > 0
-        np.testing.assert_allclose([f.signals["FreqHz"] for f in got_a], np.clip(want["freq_hz"], 0, 1677.7215),
-                                   atol=0.6e-4)
+        got_b = [f for f in decoded if f.message == "ModalResultB" and f.signals["Mode"] == mode]
+        assert len(got_a) == len(got_b) == len(want) > 0
+        for a, b, row in zip(got_a, got_b, want):
+            assert_result_frames_carry_row(a, b, row)
         tags = [f.signals["IndexTag"] for f in got_a]
         assert tags == [int(round(t * 1000.0)) % 256 for t in want["time_s"]]
     with pytest.raises(ValueError, match="publish_every"):
