@@ -702,3 +702,34 @@ def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool,
     source = resolve_signal(db, args.signal, args.message, args.counter,
                             dbc_name=os.path.basename(args.dbc))
     return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel, publish=publish)
+
+
+def replay_log(path: str, tracker: SignalTracker, on_rows: Callable[[np.ndarray], None],
+               channel: str | None = None, counter: str | None = None) -> None:
+    """``modal-gateway replay``'s work on one log: every block of result rows to ``on_rows``,
+    then the checks that make a log unusable an error (UsageError): no frame of the message
+    (on ``channel``), none that decoded, fewer samples than the modes need (``counter``: the
+    --counter signal's name, for the hint)."""
+    from .pipeline import min_samples
+
+    for block in tracker.feed(read_log(path)):
+        on_rows(block)
+    st = tracker.stats
+    if st.message_frames == 0:
+        where = ""
+        if channel is not None:
+            seen = ", ".join(sorted(str(c) for c in st.channels)) or "none"
+            where = f" on channel {channel} (channels it is on: {seen})"
+        raise UsageError(f"no frame of {tracker.source.message.name} (0x{tracker.source.key[0]:X}){where} "
+                         f"among the {st.frames} frames of {path}")
+    if st.samples == 0 and st.bad_frames:
+        raise UsageError(f"none of the {st.message_frames} frames of {tracker.source.message.name} in "
+                         f"{path} decoded: " + ", ".join(f"{k} {v}" for k, v in sorted(st.errors.items())))
+    need = max(min_samples(c) for c in tracker.configs)
+    if st.samples < need:
+        hint = ""
+        if st.duplicates:
+            hint = (f"; {st.duplicates} frames were dropped as repeats of --counter {counter}: "
+                    f"does it count the frames?")
+        raise UsageError(f"signal too short: {st.samples} samples in {path}, need at least {need} "
+                         f"for these modes at fs={tracker.fs:g} Hz{hint}")

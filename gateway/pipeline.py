@@ -65,3 +65,22 @@ def track(
         ModeResult(c, np.concatenate(p) if p else np.zeros(0, dtype=ESTIMATE_DTYPE), t.retunes)
         for c, t, p in zip(configs, trackers, parts)
     ]
+
+
+def track_input(path: str, configs: list[TrackerConfig], engine: str = "c",
+                progress: Callable[[int, int], None] | None = None) -> tuple[np.ndarray, list[ModeResult], int]:
+    """``modal-gateway track``'s work on one input (CSV, .npy, - for stdin): its result rows
+    (time order, then mode), the per-mode results and the number of samples. UsageError for
+    an input too short."""
+    from .results import merge, rows_from_estimates
+    from .signal_io import read_signal
+
+    fs = configs[0].fs
+    signal = read_signal(path)
+    need = max(min_samples(c) for c in configs)
+    if signal.size < need:
+        raise UsageError(f"signal too short: {signal.size} samples, need at least {need} for these modes "
+                         f"at fs={fs:g} Hz")
+    results = track(signal, configs, engine=engine, progress=progress)
+    rows = merge([rows_from_estimates(r.estimates, k, fs) for k, r in enumerate(results)])
+    return rows, results, int(signal.size)

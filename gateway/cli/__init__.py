@@ -13,7 +13,7 @@ import sys
 from ..errors import UsageError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ["demo", "emulate", "run", "track", "simulate", "flutter", "bench", "daq", "replay", "bench_gateway"]
+COMMANDS = ["demo", "emulate", "run", "track", "simulate", "flutter", "batch", "bench", "daq", "replay", "bench_gateway"]
 
 
 def build_parser() -> argparse.ArgumentParser:

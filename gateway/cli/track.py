@@ -10,9 +10,7 @@ import numpy as np
 from .. import output
 from ..config import INVALID_MASK, TrackerConfig, why_no_valid_estimate
 from ..errors import NO_VALID_ESTIMATE, UsageError
-from ..pipeline import ENGINES, min_samples, track
-from ..results import merge, rows_from_estimates
-from ..signal_io import read_signal
+from ..pipeline import ENGINES, track_input
 from ..sinks import CsvSink
 from . import _checks
 
@@ -131,14 +129,7 @@ def run(args) -> int:
 
         truth = read_truth(args.truth)
     configs = tracker_configs(args, args.fs)
-    signal = read_signal(args.input)
-    need = max(min_samples(c) for c in configs)
-    if signal.size < need:
-        raise UsageError(
-            f"signal too short: {signal.size} samples, need at least {need} for these modes at fs={args.fs:g} Hz"
-        )
-    results = track(signal, configs, engine=args.engine, progress=_Progress())
-    rows = merge([rows_from_estimates(r.estimates, k, args.fs) for k, r in enumerate(results)])
+    rows, results, _ = track_input(args.input, configs, engine=args.engine, progress=_Progress())
     sink = CsvSink(out)
     staged_plot = None
     try:
