@@ -49,6 +49,7 @@ class Task:
     configs: tuple  # TrackerConfig per mode
     engine: str = "c"
     source: Source | None = None
+    channels: tuple = ()  # columns of a multi-column signal (track's --channel)
 
 
 @dataclass
@@ -72,21 +73,26 @@ def _one_line(exc: BaseException) -> str:
     return (text[0] if text else type(exc).__name__)[:300]
 
 
-def _summarise(out: Outcome, rows: np.ndarray, n_modes: int) -> Outcome:
+def _summarise(out: Outcome, rows: np.ndarray, n_modes: int, channel: np.ndarray | None = None,
+               n_channels: int = 1) -> Outcome:
+    """Per channel and mode (channel-major): the last valid (f, zeta) and the row counts."""
     out.rows = int(len(rows))
-    for m in range(n_modes):
-        mine = rows[rows["mode"] == m]
-        ok = (mine["status"] & INVALID_MASK) == 0
-        out.valid.append(int(ok.sum()))
-        out.invalid.append(int((~ok).sum()))
-        out.last.append((float(mine["freq_hz"][ok][-1]), float(mine["damping"][ok][-1])) if ok.any() else None)
+    for c in range(n_channels):
+        for m in range(n_modes):
+            sel = rows["mode"] == m
+            if channel is not None:
+                sel &= channel == c
+            mine = rows[sel]
+            ok = (mine["status"] & INVALID_MASK) == 0
+            out.valid.append(int(ok.sum()))
+            out.invalid.append(int((~ok).sum()))
+            out.last.append((float(mine["freq_hz"][ok][-1]), float(mine["damping"][ok][-1])) if ok.any() else None)
     return out
 
 
 def run_task(task: Task) -> Outcome:
     """Track one input into its results file (see the module doc); never raises."""
     from . import output
-    from .results import read_results
     from .sinks import CsvSink
 
     start = time.monotonic()
@@ -95,47 +101,58 @@ def run_task(task: Task) -> Outcome:
     if os.path.exists(task.output):  # complete: files appear under their final name only
         out.result = "skipped"
         try:
-            return _summarise(out, read_results(task.output), n_modes)
+            rows, channel = _read_with_channels(task.output, task.channels)
+            return _summarise(out, rows, n_modes, channel, max(len(task.channels), 1))
         except (OSError, ValueError) as exc:
             out.result, out.error = "failed", f"existing results unreadable: {_one_line(exc)}"
             return out
     try:
         configs = list(task.configs)
         target = output.resolve(task.output, "--out-dir", inputs=[task.input])
-        sink = CsvSink(target)
-        try:
-            if task.source is None:
-                from .pipeline import track_input
+        if task.source is None:
+            from .pipeline import track_input
 
-                rows, _, out.samples = track_input(task.input, configs, engine=task.engine)
-                sink.write_rows(rows)
-            else:
-                from .daq import SignalTracker, load_dbc, replay_log, resolve_signal
+            done = track_input(task.input, configs, engine=task.engine, channels=list(task.channels) or None)
+            rows, out.samples = done.rows, done.samples
+            with CsvSink(target, channels=done.channels) as sink:
+                sink.write_rows(rows, done.channel)
+            _summarise(out, rows, n_modes, done.channel, max(len(task.channels), 1))
+        else:
+            from .daq import SignalTracker, load_dbc, replay_log, resolve_signal
 
-                src = task.source
-                db = load_dbc(src.dbc)
-                signal = resolve_signal(db, src.signal, src.message, src.counter, dbc_name=os.path.basename(src.dbc))
-                tracker = SignalTracker(signal, configs, channel=src.channel, strict_channel=True)
-                parts = []
-
+            src = task.source
+            db = load_dbc(src.dbc)
+            signal = resolve_signal(db, src.signal, src.message, src.counter, dbc_name=os.path.basename(src.dbc))
+            tracker = SignalTracker(signal, configs, channel=src.channel, strict_channel=True)
+            parts = []
+            with CsvSink(target) as sink:
                 def keep(block):
                     parts.append(block)
                     sink.write_rows(block)
 
                 replay_log(task.input, tracker, keep, channel=src.channel, counter=src.counter)
-                rows = np.concatenate(parts) if parts else np.zeros(0, dtype=ROW_DTYPE)
-                out.samples = tracker.stats.samples
-        except BaseException:
-            sink.abort()
-            raise
-        sink.commit()
-        _summarise(out, rows, n_modes)
+            rows = np.concatenate(parts) if parts else np.zeros(0, dtype=ROW_DTYPE)
+            out.samples = tracker.stats.samples
+            _summarise(out, rows, n_modes)
     except (UsageError, OSError, ValueError, RuntimeError) as exc:
         out.result, out.error = "failed", _one_line(exc)
     except Exception as exc:  # a bug, reported per file: the other files go on
         out.result, out.error = "failed", f"{type(exc).__name__}: {_one_line(exc)}"
     out.seconds = time.monotonic() - start
     return out
+
+
+def _read_with_channels(path: str, channels: tuple) -> tuple:
+    """(rows, each row's channel index or None) of an existing results file."""
+    from .results import read_results
+
+    rows = read_results(path)
+    if len(channels) <= 1:
+        return rows, None
+    with open(path, encoding="utf-8") as fh:
+        names = [line.rstrip("\n").rsplit(",", 1)[1] for line in fh.readlines()[1:]]
+    index = {n: k for k, n in enumerate(channels)}
+    return rows, np.array([index[n] for n in names], dtype=np.int64)
 
 
 def settings_record(configs: list[TrackerConfig], engine: str, source: Source | None) -> dict:
@@ -163,14 +180,16 @@ def check_settings(directory: str, record: dict) -> None:
         fh.write("\n")
 
 
-def summary_header(n_modes: int) -> list[str]:
+def summary_header(n_modes: int, n_channels: int = 1) -> list[str]:
     head = ["input", "results", "result", "rows", "samples", "seconds", "error"]
-    for m in range(n_modes):
-        head += [f"freq_hz_{m}", f"damping_{m}", f"valid_rows_{m}", f"invalid_rows_{m}"]
+    for c in range(n_channels):
+        for m in range(n_modes):
+            key = f"{m}" if n_channels == 1 else f"{c}_{m}"  # channel c (--channel order), mode m
+            head += [f"freq_hz_{key}", f"damping_{key}", f"valid_rows_{key}", f"invalid_rows_{key}"]
     return head
 
 
-def summary_fields(o: Outcome, n_modes: int) -> list[str]:
+def summary_fields(o: Outcome, n_modes: int, n_channels: int = 1) -> list[str]:
     def text(v):
         return '"' + v.replace('"', '""') + '"' if ("," in v or '"' in v) else v
 
@@ -178,8 +197,8 @@ def summary_fields(o: Outcome, n_modes: int) -> list[str]:
 
     real = CsvSink.FORMATS[2]  # the digits of the results files, so that a skipped input reads the same
     fields = [text(o.input), text(o.output), o.result, str(o.rows), str(o.samples), f"{o.seconds:.3f}", text(o.error)]
-    for m in range(n_modes):
-        last = o.last[m] if m < len(o.last) else None
+    for k in range(n_modes * n_channels):
+        last = o.last[k] if k < len(o.last) else None
         fields += ["" if last is None else real % last[0], "" if last is None else real % last[1],
-                   str(o.valid[m]) if m < len(o.valid) else "", str(o.invalid[m]) if m < len(o.invalid) else ""]
+                   str(o.valid[k]) if k < len(o.valid) else "", str(o.invalid[k]) if k < len(o.invalid) else ""]
     return fields

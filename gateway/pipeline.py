@@ -67,20 +67,45 @@ def track(
     ]
 
 
+@dataclass
+class TrackedInput:
+    """``track``'s work on one input: rows of every channel (time order, then channel, then
+    mode), per channel its modes' results, and the samples per channel. ``channels`` and
+    ``channel`` (each row's index into them) only when more than one channel is tracked."""
+
+    rows: np.ndarray
+    results: list  # per channel: list[ModeResult]
+    samples: int
+    channels: list[str] | None = None
+    channel: np.ndarray | None = None
+
+
 def track_input(path: str, configs: list[TrackerConfig], engine: str = "c",
-                progress: Callable[[int, int], None] | None = None) -> tuple[np.ndarray, list[ModeResult], int]:
-    """``modal-gateway track``'s work on one input (CSV, .npy, - for stdin): its result rows
-    (time order, then mode), the per-mode results and the number of samples. UsageError for
-    an input too short."""
+                progress: Callable[[int, int], None] | None = None,
+                channels: list[str] | None = None) -> TrackedInput:
+    """``modal-gateway track``'s work on one input (CSV, .npy, - for stdin): one signal, or
+    each of ``channels`` of a multi-column one tracked independently with the same modes.
+    UsageError for an input too short."""
     from .results import merge, rows_from_estimates
-    from .signal_io import read_signal
+    from .signal_io import read_signal, read_signals
 
     fs = configs[0].fs
-    signal = read_signal(path)
+    signals = [(None, read_signal(path))] if not channels else read_signals(path, channels)
     need = max(min_samples(c) for c in configs)
-    if signal.size < need:
-        raise UsageError(f"signal too short: {signal.size} samples, need at least {need} for these modes "
-                         f"at fs={fs:g} Hz")
-    results = track(signal, configs, engine=engine, progress=progress)
-    rows = merge([rows_from_estimates(r.estimates, k, fs) for k, r in enumerate(results)])
-    return rows, results, int(signal.size)
+    per_channel, parts, index = [], [], []
+    for k, (name, signal) in enumerate(signals):
+        if signal.size < need:
+            what = "" if name is None else f" in channel {name}"
+            raise UsageError(f"signal too short{what}: {signal.size} samples, need at least {need} for these "
+                             f"modes at fs={fs:g} Hz")
+        results = track(signal, configs, engine=engine, progress=progress)
+        rows = merge([rows_from_estimates(r.estimates, m, fs) for m, r in enumerate(results)])
+        per_channel.append(results)
+        parts.append(rows)
+        index.append(np.full(len(rows), k, dtype=np.int64))
+    samples = int(signals[0][1].size)
+    if len(signals) == 1:  # one channel: today's rows, no channel column
+        return TrackedInput(parts[0], per_channel, samples)
+    rows, chan = np.concatenate(parts), np.concatenate(index)
+    order = np.lexsort((rows["mode"], chan, rows["time_s"]))
+    return TrackedInput(rows[order], per_channel, samples, [n for n, _ in signals], chan[order])

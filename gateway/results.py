@@ -54,9 +54,9 @@ def read_results(path: str) -> np.ndarray:
         header = fh.readline().strip().split(",")
     if tuple(header[: len(RESULT_COLUMNS)]) != RESULT_COLUMNS:
         raise ValueError(f"{path}: not a results file (header {header[:7]})")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    known = [i for i, name in enumerate(header) if name in ROW_DTYPE.names]  # e.g. not "channel"
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, usecols=known)
     rows = np.zeros(len(data), dtype=ROW_DTYPE)
-    for i, name in enumerate(header):
-        if name in ROW_DTYPE.names:
-            rows[name] = data[:, i]
+    for j, i in enumerate(known):
+        rows[header[i]] = data[:, j]
     return rows

@@ -30,14 +30,20 @@ class CsvSink:
     #: Rows formatted by :meth:`write` are handed to the file this many at a time.
     BATCH = 512
 
-    def __init__(self, target, live: bool = False, rotation: output.Rotation | None = None):
+    def __init__(self, target, live: bool = False, rotation: output.Rotation | None = None,
+                 channels: list[str] | None = None):
+        """``channels``: the rows carry a ``channel`` column after the others (their names;
+        :meth:`write_rows` gets each row's index into them): only when several channels of one
+        input are tracked, so that a single channel's file keeps today's header."""
         if not isinstance(target, output.Target):
             target = output.resolve(target)
         self.target = target
         self.path = target.path
         self.live = live
+        self.channels = list(channels) if channels else None
+        header = HEADER if self.channels is None else HEADER[:-1] + ",channel\n"
         if live:
-            self._stream = output.StreamingFile(target, HEADER, rotation=rotation)
+            self._stream = output.StreamingFile(target, header, rotation=rotation)
             self._file = None
             self._write = self._stream.write
         else:
@@ -45,7 +51,7 @@ class CsvSink:
                 raise ValueError("rotation is for live sinks")
             self._stream = None
             self._file = output.AtomicFile(target)
-            self._file.fh.write(HEADER)
+            self._file.fh.write(header)
             self._write = self._file.fh.write
         self.rows = 0
         self._pending: list[str] = []  # rows from write() not yet handed to the file
@@ -55,14 +61,21 @@ class CsvSink:
         """The files written (live: every part so far; offline: the target)."""
         return self._stream.paths if self._stream is not None else [str(self.target)]
 
-    def write_rows(self, rows: np.ndarray) -> None:
-        """Append ROW_DTYPE rows."""
+    def write_rows(self, rows: np.ndarray, channel: np.ndarray | None = None) -> None:
+        """Append ROW_DTYPE rows (with ``channels``: ``channel``, each row's channel index)."""
+        if (channel is None) != (self.channels is None):
+            raise ValueError("channel indices go with a sink made with channels, and only then")
         if len(rows):
             self._flush()
             cols = [rows[name] for name in RESULT_COLUMNS + EXTRA_COLUMNS]
             text = io.StringIO()
             np.savetxt(text, np.column_stack(cols), fmt=self.FORMATS, delimiter=",")
-            self._write(text.getvalue())
+            if channel is None:
+                self._write(text.getvalue())
+            else:
+                names = self.channels
+                self._write("".join(f"{line},{names[c]}\n" for line, c in
+                                    zip(text.getvalue().splitlines(), channel)))
             self.rows += len(rows)
 
     def write(self, time_s, mode, freq_hz, damping, freq_sigma_hz, damping_sigma, wavelet_freq_hz, status):

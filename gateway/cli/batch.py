@@ -42,7 +42,9 @@ def register(sub) -> None:
     p.add_argument("--signal", metavar="NAME", help="signal to track in the logs")
     p.add_argument("--message", metavar="NAME", help="message of the signal (needed if several have it)")
     p.add_argument("--counter", metavar="NAME", help="counter signal of the same message")
-    p.add_argument("--channel", metavar="CH", help="use only frames of this channel")
+    p.add_argument("--channel", action="append", metavar="CH",
+                   help="signals: a column (header name or 0-based index) of multi-column inputs, repeat "
+                        "for several (as track); logs: use only frames of this CAN channel")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="where the results and summary.csv go")
     p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: every core)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on this Dask distributed scheduler instead")
@@ -135,8 +137,11 @@ def run(args) -> int:
     if (args.dbc is None) != (args.signal is None):
         raise UsageError("--dbc and --signal go together (the inputs are then CAN logs)")
     configs = tracker_configs(args, args.fs)
+    if args.dbc is not None and args.channel and len(args.channel) > 1:
+        raise UsageError("--channel: one CAN channel for logs")
     source = None if args.dbc is None else Source(os.path.abspath(args.dbc), args.signal, args.message,
-                                                   args.counter, args.channel)
+                                                   args.counter, args.channel[0] if args.channel else None)
+    channels = tuple(args.channel or ()) if source is None else ()
     if source is not None:
         from ..daq import load_dbc, resolve_signal
 
@@ -159,8 +164,10 @@ def run(args) -> int:
     for name in names:
         for stale in glob.glob(os.path.join(glob.escape(directory), f".{glob.escape(name)}.*.part")):
             os.remove(stale)
-    check_settings(directory, settings_record(configs, args.engine, source))
-    tasks = [Task(path, os.path.join(directory, results_name(path)), tuple(configs), args.engine, source)
+    record = settings_record(configs, args.engine, source)
+    record["channels"] = list(channels)
+    check_settings(directory, record)
+    tasks = [Task(path, os.path.join(directory, results_name(path)), tuple(configs), args.engine, source, channels)
              for path in inputs]
     progress = _Progress(len(tasks))
     outcomes = {}
@@ -173,11 +180,11 @@ def run(args) -> int:
         _run_dask(tasks, args.scheduler, done)
     else:
         _run_local(tasks, args.workers or os.cpu_count() or 1, done)
-    n = len(configs)
+    n, n_channels = len(configs), max(len(channels), 1)
     with output.AtomicFile(summary_target) as fh:
-        fh.write(",".join(summary_header(n)) + "\n")
+        fh.write(",".join(summary_header(n, n_channels)) + "\n")
         for t in tasks:
-            fh.write(",".join(summary_fields(outcomes[t.input], n)) + "\n")
+            fh.write(",".join(summary_fields(outcomes[t.input], n, n_channels)) + "\n")
     counts = {k: sum(1 for o in outcomes.values() if o.result == k) for k in ("done", "skipped", "failed")}
     print(f"{len(tasks)} inputs: {counts['done']} done, {counts['skipped']} skipped (already complete), "
           f"{counts['failed']} failed; summary in {os.path.join(directory, SUMMARY_FILE)}")

@@ -67,6 +67,10 @@ def register(sub) -> None:
     p.add_argument("input", metavar="INPUT", help="one-column CSV (optional header), .npy, or - for stdin")
     p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
     add_tracker_options(p)
+    p.add_argument("--channel", action="append", metavar="NAME|INDEX",
+                   help="a column of a multi-column input (its header name or 0-based index); repeat "
+                        "for several, each tracked with the same modes (the results then get a "
+                        "channel column)")
     p.add_argument("--engine", choices=ENGINES, default="c", help="c kernel (default) or numpy reference")
     p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV (- for standard output)")
     p.add_argument("--plot", metavar="OUT.png", help="also draw frequency and damping with 3-sigma bands")
@@ -129,11 +133,14 @@ def run(args) -> int:
 
         truth = read_truth(args.truth)
     configs = tracker_configs(args, args.fs)
-    rows, results, _ = track_input(args.input, configs, engine=args.engine, progress=_Progress())
-    sink = CsvSink(out)
+    if plot is not None and args.channel and len(args.channel) > 1:
+        raise UsageError("--plot draws one channel: give one --channel, or leave out --plot")
+    done = track_input(args.input, configs, engine=args.engine, progress=_Progress(), channels=args.channel)
+    rows = done.rows
+    sink = CsvSink(out, channels=done.channels)
     staged_plot = None
     try:
-        sink.write_rows(rows)
+        sink.write_rows(rows, done.channel)
         if plot is not None:
             from ..plot import render_plot
 
@@ -148,8 +155,11 @@ def run(args) -> int:
         staged_plot.commit()
     # With the results on standard output, the summary goes to stderr.
     report = sys.stderr if out.kind == "stdout" else sys.stdout
-    lines, all_valid = summary_lines(results, args.fs)
-    for line in lines:
-        print(line, file=report)
+    all_valid = True
+    for k, results in enumerate(done.results):
+        lines, valid = summary_lines(results, args.fs)
+        all_valid = all_valid and valid
+        for line in lines:
+            print(line if done.channels is None else f"channel {done.channels[k]}: {line}", file=report)
     print(f"wrote {len(rows)} rows to {out}", file=report)
     return 0 if all_valid else NO_VALID_ESTIMATE
