@@ -5,7 +5,9 @@ mode, best of several repeats, and each ratio to the C kernel. padasip's RLS cov
 estimator step (fed the filter output and its regressors); it is shown twice: run on every
 input sample, as a generic pipeline would, and credited with the kernel's decimation (one
 update per D inputs). ``scipy.signal.lfilter`` filters every input sample with the same taps
-(no decimation, no estimator).
+(no decimation, no estimator); ``scipy.signal.upfirdn(taps, x, down=D)`` evaluates the same
+filter only at the decimated instants, as the kernel's filter does: the fair peer of the
+kernel's filtering (the kernel adds the estimator, the bounds and the adaptation).
 """
 
 from __future__ import annotations
@@ -87,6 +89,8 @@ def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[st
 
     rows.append(("scipy.signal.lfilter", n_c / _best(lambda: scipy.signal.lfilter(taps, [1.0], x), repeats),
                  f"same {len(taps)} taps, every sample"))
+    rows.append(("scipy.signal.upfirdn", n_c / _best(lambda: scipy.signal.upfirdn(taps, x, down=d), repeats),
+                 f"same {len(taps)} taps, evaluated at every {d}th sample only (the filter alone)"))
     return rows
 
 
