@@ -615,25 +615,14 @@ void mgw_channel_poll(mgw_channel *ch, uint32_t now)
     (void)mgw_e2e_poll(&ch->chk_ack, now);
 }
 
-static void add_counters(mgw_e2e_counters *t, const mgw_e2e_counters *c)
-{
-    t->ok += c->ok;
-    t->repeated += c->repeated;
-    t->ok_some_lost += c->ok_some_lost;
-    t->wrong_sequence += c->wrong_sequence;
-    t->wrong_crc += c->wrong_crc;
-    t->no_new_data += c->no_new_data;
-    t->lost += c->lost;
-}
-
 void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total)
 {
     if (ch == NULL || total == NULL) {
         return;
     }
     memset(total, 0, sizeof *total);
-    add_counters(total, &ch->chk.counters);
-    add_counters(total, &ch->chk_crc.counters);
-    add_counters(total, &ch->chk_fd.counters);
-    add_counters(total, &ch->chk_ack.counters);
+    mgw_e2e_counters_add(total, &ch->chk.counters);
+    mgw_e2e_counters_add(total, &ch->chk_crc.counters);
+    mgw_e2e_counters_add(total, &ch->chk_fd.counters);
+    mgw_e2e_counters_add(total, &ch->chk_ack.counters);
 }

@@ -226,6 +226,20 @@ int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now)
     return MGW_E2E_NO_NEW_DATA;
 }
 
+void mgw_e2e_counters_add(mgw_e2e_counters *total, const mgw_e2e_counters *c)
+{
+    if (total == NULL || c == NULL) {
+        return;
+    }
+    total->ok += c->ok;
+    total->repeated += c->repeated;
+    total->ok_some_lost += c->ok_some_lost;
+    total->wrong_sequence += c->wrong_sequence;
+    total->wrong_crc += c->wrong_crc;
+    total->no_new_data += c->no_new_data;
+    total->lost += c->lost;
+}
+
 uint32_t mgw_e2e_errors(const mgw_e2e_counters *counters)
 {
     uint32_t parts[4];

@@ -125,6 +125,8 @@ int mgw_e2e_record_wrong_crc(mgw_e2e_checker *chk);
 int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now);
 /** @brief E2E errors: repeated + wrong sequence + wrong CRC + no new data (saturating). */
 uint32_t mgw_e2e_errors(const mgw_e2e_counters *counters);
+/** @brief Add @p c's counts to @p total (each wraps modulo 2^32). */
+void mgw_e2e_counters_add(mgw_e2e_counters *total, const mgw_e2e_counters *c);
 /**@}*/
 
 #endif /* MGW_E2E_H */

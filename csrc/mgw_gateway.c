@@ -398,17 +398,6 @@ int mgw_gateway_finish(mgw_gateway *gw)
     return MGW_CHANNEL_OK;
 }
 
-static void add_counters(mgw_e2e_counters *t, const mgw_e2e_counters *c)
-{
-    t->ok += c->ok;
-    t->repeated += c->repeated;
-    t->ok_some_lost += c->ok_some_lost;
-    t->wrong_sequence += c->wrong_sequence;
-    t->wrong_crc += c->wrong_crc;
-    t->no_new_data += c->no_new_data;
-    t->lost += c->lost;
-}
-
 void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
 {
     mgw_e2e_counters c;
@@ -419,10 +408,10 @@ void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
     memset(total, 0, sizeof *total);
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
         mgw_channel_e2e_totals(&gw->channels[m], &c);
-        add_counters(total, &c);
+        mgw_e2e_counters_add(total, &c);
     }
-    add_counters(total, &gw->crc_fd.counters);
-    add_counters(total, &gw->crc_ack.counters);
+    mgw_e2e_counters_add(total, &gw->crc_fd.counters);
+    mgw_e2e_counters_add(total, &gw->crc_ack.counters);
 }
 
 uint32_t mgw_gateway_error_count(const mgw_gateway *gw)
@@ -432,5 +421,5 @@ uint32_t mgw_gateway_error_count(const mgw_gateway *gw)
         return 0u;
     }
     mgw_gateway_e2e_totals(gw, &t);
-    return t.repeated + t.wrong_sequence + t.wrong_crc + t.no_new_data + gw->host_errors;
+    return mgw_e2e_errors(&t) + gw->host_errors;
 }

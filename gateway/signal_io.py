@@ -59,22 +59,33 @@ def read_signal(path: str) -> np.ndarray:
                              f"as a real array")
         data = data.astype(np.float64)
     else:
-        try:
-            with open(path, "r", encoding="utf-8") as fh:
-                text = fh.read()
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UsageError(f"cannot read {path}: {exc}") from None
-        name = os.path.basename(path)
+        text, name = _read_text(path)
         data, lines = _parse_csv(text, name)
+    _check_samples(data, path, name, lines)
+    return data
+
+
+def _read_text(path: str) -> tuple[str, str]:
+    """(the text of a file or of stdin for '-', the name messages give it)."""
+    if path == "-":
+        return sys.stdin.read(), "<stdin>"
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            return fh.read(), os.path.basename(path)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"cannot read {path}: {exc}") from None
+
+
+def _check_samples(data: np.ndarray, path: str, label: str, lines, what: str = "") -> None:
+    """No samples, or a non-finite one: UsageError naming the (1-based) sample and its line."""
     if data.size == 0:
         raise UsageError(f"{path}: no samples")
     bad = np.flatnonzero(~np.isfinite(data))
     if bad.size:
         first = int(bad[0])
-        where = f"{name}:{lines[first]}: " if lines is not None else f"{path}: "
+        where = f"{label}:{lines[first]}: " if lines is not None else f"{path}: "
         more = f"; {bad.size} non-finite samples in all" if bad.size > 1 else ""
-        raise UsageError(f"{where}sample {first + 1} is not finite ({float(data[first])!r}){more}")
-    return data
+        raise UsageError(f"{where}{what}sample {first + 1} is not finite ({float(data[first])!r}){more}")
 
 
 
@@ -120,15 +131,7 @@ def _select(path: str, channels, names_only: bool = False):
         columns = lambda k: (data[:, k].astype(np.float64), None)  # noqa: E731
         label = path
     else:
-        if path == "-":
-            text, label = sys.stdin.read(), "<stdin>"
-        else:
-            try:
-                with open(path, "r", encoding="utf-8") as fh:
-                    text = fh.read()
-            except (OSError, UnicodeDecodeError) as exc:
-                raise UsageError(f"cannot read {path}: {exc}") from None
-            label = os.path.basename(path)
+        text, label = _read_text(path)
         header, rows, linenos = _columns(text, label)
         width = len(header) if header is not None else (len(rows[0]) if rows else 1)
         names = header if header is not None else [str(k) for k in range(width)]
@@ -154,13 +157,7 @@ def _select(path: str, channels, names_only: bool = False):
         else:
             raise UsageError(f"--channel {want}: {path} has the channels {', '.join(names[:20])}")
         values, linenos = columns(k)
-        if values.size == 0:
-            raise UsageError(f"{path}: no samples")
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            first = int(bad[0])
-            where = f"{label}:{linenos[first]}: " if linenos is not None else f"{path}: "
-            raise UsageError(f"{where}channel {names[k]}: sample {first + 1} is not finite ({float(values[first])!r})")
+        _check_samples(values, path, label, linenos, what=f"channel {names[k]}: ")
         out.append((names[k], values))
     return out
 

@@ -68,3 +68,28 @@ def assert_result_frames_carry_row(a, b, row) -> None:
     st = int(row["status"])
     assert bool(b.signals["Status"] & 1) == (not st & NODE_INVALID_MASK)
     assert bool(b.signals["Status"] & 2) == bool(st & STATUS_BITS["retuning"])
+
+
+#: The warnings csrc/ must be clean under (firmware/Makefile's WARN, with -Wpedantic).
+C_WARNINGS = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion", "-Wpedantic",
+              "-Werror", "-O2"]
+
+
+def assert_compiles_warnings_clean(tmp_path, cc: str, real: str, source: str) -> None:
+    """Compile csrc/``source`` with ``cc`` (the M4 flags for arm-none-eabi-gcc) in double or
+    float: no warning. Skips, saying why, when the compiler is not installed."""
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which(cc) is None:
+        pytest.skip(f"{cc} is not installed (the firmware toolchain is in .ci/run's apt step)")
+    csrc = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
+    flags = [*C_WARNINGS, f"-I{csrc}"]
+    if cc.startswith("arm"):
+        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
+    if real == "float":
+        flags.append("-DMGW_USE_FLOAT")
+    job = subprocess.run([cc, *flags, "-c", os.path.join(csrc, source), "-o", str(tmp_path / "out.o")],
+                         capture_output=True, text=True)
+    assert job.returncode == 0, job.stderr

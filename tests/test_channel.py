@@ -11,9 +11,6 @@ abandoned retunes), FD frames, stale marks, a bus-off, a lost pending output.
 
 from __future__ import annotations
 
-import os
-import subprocess
-
 import can
 import numpy as np
 import pytest
@@ -22,15 +19,11 @@ from firmware_sim import fault_matrix as fm
 from gateway.config import TrackerConfig
 from gateway.protocol import Encoder
 
-from conftest import RecordingBus
+from conftest import RecordingBus, assert_compiles_warnings_clean
 from reference_node import ReferenceNode
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
 from gateway.node import GatewayNode  # noqa: E402
-
-CSRC = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
-
-
 
 STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
          "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames")
@@ -168,22 +161,11 @@ def test_channel_equals_python_node_after_a_bus_off():
     assert py.stats.stale_events == len(configs)
 
 
+@pytest.mark.parametrize("source", ["mgw_channel.c", "mgw_gateway.c"])
 @pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("cc", ["gcc", "clang", "arm-none-eabi-gcc"])
-def test_channel_compiles_warnings_clean(tmp_path, cc, real):
-    import shutil
-
-    if shutil.which(cc) is None:
-        pytest.skip(f"{cc} is not installed (the firmware toolchain is in .ci/run's apt step)")
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion", "-Wpedantic",
-             "-Werror", "-O2", f"-I{CSRC}"]
-    if cc.startswith("arm"):
-        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
-    if real == "float":
-        flags.append("-DMGW_USE_FLOAT")
-    job = subprocess.run([cc, *flags, "-c", f"{CSRC}/mgw_channel.c", "-o", str(tmp_path / "ch.o")],
-                         capture_output=True, text=True)
-    assert job.returncode == 0, job.stderr
+def test_channel_and_node_compile_warnings_clean(tmp_path, cc, real, source):
+    assert_compiles_warnings_clean(tmp_path, cc, real, source)
 
 
 def test_stale_is_due_only_after_stale_after_and_never_before_the_last_sample():

@@ -10,7 +10,6 @@ the open part of the flutter issue.
 from __future__ import annotations
 
 import csv
-import math
 
 import numpy as np
 import pytest

@@ -239,19 +239,6 @@ def test_speed_from_dynamic_pressure():
 @pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("cc", ["gcc", "clang", "arm-none-eabi-gcc"])
 def test_the_flutter_c_compiles_warnings_clean(tmp_path, cc, real):
-    import os
-    import shutil
-    import subprocess
+    from conftest import assert_compiles_warnings_clean
 
-    if shutil.which(cc) is None:
-        pytest.skip(f"{cc} is not installed (the firmware toolchain is in .ci/run's apt step)")
-    csrc = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "csrc")
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Wconversion", "-Wshadow", "-Wdouble-promotion", "-Wpedantic",
-             "-Werror", "-O2", f"-I{csrc}"]
-    if cc.startswith("arm"):
-        flags += ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-ffreestanding"]
-    if real == "float":
-        flags.append("-DMGW_USE_FLOAT")
-    job = subprocess.run([cc, *flags, "-c", f"{csrc}/mgw_flutter.c", "-o", str(tmp_path / "fl.o")],
-                         capture_output=True, text=True)
-    assert job.returncode == 0, job.stderr
+    assert_compiles_warnings_clean(tmp_path, cc, real, "mgw_flutter.c")
