@@ -81,8 +81,8 @@ def results_name(path: str) -> str:
 class _Progress:
     """Files and samples done, redrawn on a terminal about once a second (silent otherwise)."""
 
-    def __init__(self, total: int, stream=sys.stderr):
-        self.total, self.stream = total, stream
+    def __init__(self, total: int, stream=None):
+        self.total, self.stream = total, stream if stream is not None else sys.stderr
         self.files = self.samples = 0
         self.shown = 0.0
         self.start = time.monotonic()
