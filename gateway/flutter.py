@@ -72,6 +72,15 @@ class Prediction:
     lo: float
     hi: float
     chi2: float
+    coef: tuple = ()  # y = c0 + c1 u + c2 u^2, u = (x - x_last) / x_span
+    x_last: float = 0.0
+    x_span: float = 1.0
+
+    def fitted(self, x):
+        """The fitted y at ``x``."""
+        u = (np.asarray(x, dtype=float) - self.x_last) / self.x_span
+        c0, c1, c2 = self.coef
+        return c0 + u * (c1 + u * c2)
 
 
 def extrapolate(x, y, sigma) -> Prediction | None:
@@ -92,7 +101,8 @@ def extrapolate(x, y, sigma) -> Prediction | None:
         return None
     if rc != lib.MGW_FLUTTER_OK:
         raise UsageError("test points must be finite with positive sigmas")
-    return Prediction(float(out.root), float(out.lo), float(out.hi), float(out.chi2))
+    return Prediction(float(out.root), float(out.lo), float(out.hi), float(out.chi2),
+                      tuple(float(c) for c in out.c), float(out.x_last), float(out.x_span))
 
 
 def speed_from_pressure(q: float, density: float) -> float:

@@ -108,3 +108,75 @@ def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110, format=fmt)
     plt.close(fig)
+
+
+def render_flutter_plot(points, updates, target: output.Target, density: float, title: str = "") -> output.AtomicFile:
+    """The flutter engineer's plot, staged for ``target`` (uncommitted, as render_plot):
+    against airspeed, the pair's frequencies and damping at each test point (3-sigma bars),
+    and the margin with the last margin fit extrapolated to zero, the predicted flutter speed
+    and its 95 % interval, and the damping method's prediction beside it."""
+    name = target.spec.rsplit("/", 1)[-1]
+    fmt = name.rsplit(".", 1)[-1].lower() if "." in name else "png"
+    staged = output.AtomicFile(target, binary=True)
+    try:
+        _draw_flutter(points, updates, staged.fh, density, title, fmt)
+    except BaseException:
+        staged.abort()
+        raise
+    return staged
+
+
+def _draw_flutter(points, updates, path, density, title, fmt) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .flutter import extrapolate, margin, speed_from_pressure
+
+    v = np.array([p.airspeed_m_s for p in points])
+    fig, (ax_f, ax_z, ax_m) = plt.subplots(3, 1, figsize=(7.5, 9.0), sharex=True)
+    for j, color in enumerate(("tab:blue", "tab:orange")):
+        f = np.array([p.modes[j].freq_hz for p in points])
+        sf = np.array([p.modes[j].freq_sigma_hz for p in points])
+        z = np.array([p.modes[j].damping for p in points]) * 100
+        sz = np.array([p.modes[j].damping_sigma for p in points]) * 100
+        ax_f.errorbar(v, f, yerr=SIGMAS * sf, fmt="o-", color=color, capsize=3, label=f"pair mode {j}")
+        ax_z.errorbar(v, z, yerr=SIGMAS * sz, fmt="o-", color=color, capsize=3, label=f"pair mode {j}")
+    margins = [margin(*p.modes) for p in points]
+    ok = [k for k, m in enumerate(margins) if m is not None and m.sigma > 0]
+    if ok:
+        ax_m.errorbar(v[ok], [margins[k].value for k in ok], yerr=[SIGMAS * margins[k].sigma for k in ok],
+                      fmt="o", color="tab:red", capsize=3, label="flutter margin (3 sigma)")
+    if len(ok) >= 3:
+        q = np.array([points[k].pressure(density) for k in ok])
+        pred = extrapolate(q, [margins[k].value for k in ok], [margins[k].sigma for k in ok])
+        if pred is not None:
+            vq = np.linspace(v.min(), speed_from_pressure(pred.root, density), 200)
+            ax_m.plot(vq, pred.fitted(0.5 * density * vq ** 2), color="tab:red", lw=1.0, ls="--",
+                      label="quadratic in q, extrapolated")
+    last = {u.method: u for u in updates}
+    for method, color in (("zw", "tab:red"), ("damping", "tab:green")):
+        u = last.get(method)
+        if u is None or u.speed is None:
+            continue
+        for ax in (ax_f, ax_z, ax_m):
+            ax.axvline(u.speed, color=color, lw=1.0, ls="-" if method == "zw" else ":")
+        hi = u.speed_hi if np.isfinite(u.speed_hi) else max(u.speed, v.max()) * 1.05
+        ax_m.axvspan(u.speed_lo, hi, color=color, alpha=0.12,
+                     label=f"{method}: {u.speed:.1f} m/s (95 %: {u.speed_lo:.1f} .. "
+                           f"{'inf' if not np.isfinite(u.speed_hi) else format(u.speed_hi, '.1f')})")
+    ax_m.axhline(0.0, color="0.5", lw=0.6)
+    ax_z.axhline(0.0, color="0.5", lw=0.6)
+    ax_f.set_ylabel("natural frequency [Hz]")
+    ax_z.set_ylabel("damping ratio [%]")
+    ax_m.set_ylabel("flutter margin [(rad/s)^4]")
+    ax_m.set_xlabel("airspeed [m/s]")
+    for ax in (ax_f, ax_z, ax_m):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10, wrap=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format=fmt)
+    plt.close(fig)

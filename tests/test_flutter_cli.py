@@ -161,3 +161,18 @@ def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, wing_steps, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+def test_the_plot_is_drawn_before_anything_is_written(tmp_path, wing_steps, capsys):
+    results, air = write_truth_run(wing_steps, tmp_path)
+    out, png = tmp_path / "flutter.csv", tmp_path / "flutter.png"
+    assert main(["flutter", str(results), "--airspeed", str(air), "--out", str(out), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.exists()
+    same = tmp_path / "same.png"
+    for bad, message, target in ((str(tmp_path / "f.txt"), "give an image file name", tmp_path / "other.csv"),
+                                 (str(same), "same file as --out", same)):
+        capsys.readouterr()
+        assert main(["flutter", str(results), "--airspeed", str(air), "--out", str(target), "--plot", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+        assert not target.exists()

@@ -46,6 +46,8 @@ def register(sub) -> None:
     p.add_argument("--dwell", type=float, default=20.0, metavar="S",
                    help="shortest dwell at constant airspeed that makes a test point (default 20 s)")
     p.add_argument("--out", required=True, metavar="FLUTTER.csv", help="the monitor's rows (- for stdout)")
+    p.add_argument("--plot", metavar="FLUTTER.png", help="also draw frequency, damping and the margin against "
+                                                         "airspeed, with the extrapolation")
     p.set_defaults(func=run)
 
 
@@ -66,6 +68,13 @@ def run(args) -> int:
     _checks.positive(args.dwell, "--dwell")
     pair = _pair(args.pair)
     out = output.resolve(args.out, "--out", inputs=[args.results, args.airspeed])
+    plot = None
+    if args.plot is not None:
+        from ..plot import plot_target
+
+        plot = plot_target(args.plot, "--plot", inputs=[args.results, args.airspeed])
+        if plot.path == out.path:
+            raise UsageError(f"--plot {args.plot} is the same file as --out")
     try:
         rows = read_results(args.results)
     except OSError as exc:
@@ -80,6 +89,12 @@ def run(args) -> int:
                          + "): at least 3 are needed to extrapolate")
     methods = METHODS if args.method == "both" else (args.method,)
     updates = monitor(points, methods, args.density)
+    staged_plot = None
+    if plot is not None:  # drawn before anything is committed
+        from ..plot import render_flutter_plot
+
+        staged_plot = render_flutter_plot(points, updates, plot, args.density,
+                                          title=f"{args.results}: modes {pair[0]} and {pair[1]}")
     staged = output.AtomicFile(out)
     try:
         staged.fh.write(",".join(FLUTTER_COLUMNS) + "\n")
@@ -87,8 +102,12 @@ def run(args) -> int:
             staged.fh.write(",".join(u.csv_fields()) + "\n")
     except BaseException:
         staged.abort()
+        if staged_plot is not None:
+            staged_plot.abort()
         raise
     staged.commit()
+    if staged_plot is not None:
+        staged_plot.commit()
     report = sys.stderr if out.kind == "stdout" else sys.stdout
     print(f"{len(points)} test points" + (f" ({skipped} dwells skipped: no valid estimate of both modes)"
                                           if skipped else ""), file=report)
