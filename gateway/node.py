@@ -393,13 +393,12 @@ class GatewayNode:
             for k in range(n):
                 r = rows[k]
                 e = r.est
-                t = r.time_index / fs
+                row = (r.time_index / fs, r.mode, e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma,
+                       e.wavelet_freq_hz, e.status)  # each field read from C once
                 if keep is not None:
-                    keep.append((t, r.mode, e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma,
-                                 e.wavelet_freq_hz, e.status))
+                    keep.append(row)
                 if sink is not None:
-                    sink.write(t, r.mode, e.freq_hz, e.damping, e.freq_sigma_hz, e.damping_sigma,
-                               e.wavelet_freq_hz, e.status)
+                    sink.write(*row)
         n = out.n_frames
         if n:
             frames, buffer = out.frames, self._buffer

@@ -38,11 +38,17 @@ def render_plot(rows: np.ndarray, target: output.Target, truth: Truth | None = N
                 modes_f0: list[float] | None = None) -> output.AtomicFile:
     """Draw into a staged file for ``target`` (format from its suffix) and return it
     uncommitted: the caller commits it with the other outputs, or aborts it."""
+    return _staged(target, lambda fh, fmt: _draw(rows, fh, truth, title, modes_f0, fmt))
+
+
+def _staged(target: output.Target, draw) -> output.AtomicFile:
+    """``draw(file, format)`` into a staged file for ``target`` (format from its suffix),
+    returned uncommitted; aborted if drawing fails."""
     name = target.spec.rsplit("/", 1)[-1]
     fmt = name.rsplit(".", 1)[-1].lower() if "." in name else "png"
     staged = output.AtomicFile(target, binary=True)
     try:
-        _draw(rows, staged.fh, truth, title, modes_f0, fmt)
+        draw(staged.fh, fmt)
     except BaseException:
         staged.abort()
         raise
@@ -115,15 +121,7 @@ def render_flutter_plot(points, updates, target: output.Target, density: float, 
     against airspeed, the pair's frequencies and damping at each test point (3-sigma bars),
     and the margin with the last margin fit extrapolated to zero, the predicted flutter speed
     and its 95 % interval, and the damping method's prediction beside it."""
-    name = target.spec.rsplit("/", 1)[-1]
-    fmt = name.rsplit(".", 1)[-1].lower() if "." in name else "png"
-    staged = output.AtomicFile(target, binary=True)
-    try:
-        _draw_flutter(points, updates, staged.fh, density, title, fmt)
-    except BaseException:
-        staged.abort()
-        raise
-    return staged
+    return _staged(target, lambda fh, fmt: _draw_flutter(points, updates, fh, density, title, fmt))
 
 
 def _draw_flutter(points, updates, path, density, title, fmt) -> None:

@@ -30,6 +30,7 @@ from .. import output
 from ..errors import UsageError
 from ..flutter import DEFAULT_DENSITY, FLUTTER_COLUMNS, METHODS, monitor, read_airspeed, test_points
 from . import _checks
+from .track import check_outputs
 
 
 def register(sub) -> None:
@@ -67,14 +68,7 @@ def run(args) -> int:
     _checks.positive(args.density, "--density")
     _checks.positive(args.dwell, "--dwell")
     pair = _pair(args.pair)
-    out = output.resolve(args.out, "--out", inputs=[args.results, args.airspeed])
-    plot = None
-    if args.plot is not None:
-        from ..plot import plot_target
-
-        plot = plot_target(args.plot, "--plot", inputs=[args.results, args.airspeed])
-        if plot.path == out.path:
-            raise UsageError(f"--plot {args.plot} is the same file as --out")
+    out, plot = check_outputs(args, [args.results, args.airspeed])
     try:
         rows = read_results(args.results)
     except OSError as exc:
