@@ -22,8 +22,6 @@ typedef float mgw_real;
 #define MGW_FABS fabsf
 #define MGW_CEIL ceilf
 #define MGW_FLOOR floorf
-/** Relative step of the central-difference Jacobian (about cbrt(machine epsilon)). */
-#define MGW_JACOBIAN_STEP ((mgw_real)5e-3)
 /** |det R| below this fraction of ||R||_F^2 means "no usable excitation". */
 #define MGW_SINGULAR_EPS ((mgw_real)1e-5)
 /** Signal power below which the estimator state is flushed (keeps floats out of denormals). */
@@ -40,7 +38,6 @@ typedef double mgw_real;
 #define MGW_FABS fabs
 #define MGW_CEIL ceil
 #define MGW_FLOOR floor
-#define MGW_JACOBIAN_STEP ((mgw_real)6e-6)
 #define MGW_SINGULAR_EPS ((mgw_real)1e-10)
 #define MGW_TINY ((mgw_real)1e-200)
 #define MGW_HUGE ((mgw_real)1e60)

@@ -1,94 +1,85 @@
 /**
  * @file mgw_modal.c
- * @brief AR(2) poles to modal parameters; central-difference Jacobian.
+ * @brief AR(2) poles to modal parameters; their Jacobian in closed form.
  */
 #include "mgw_modal.h"
 
-/* Poles of z^2 - th1 z - th2 given ln(-th2) (computed by the caller, so that a step in th1
-   reuses it); REAL_POLES when they are not a complex pair inside the plane's cut. */
-static uint32_t poles(mgw_real th1, mgw_real th2, mgw_real log_a2, mgw_real td, mgw_real *freq_hz,
-                      mgw_real *damping)
+/* The pole s = sigma + i omega_d of z^2 - th1 z - th2 and |s|; REAL_POLES when the poles are
+   not a complex pair inside the plane's cut. */
+typedef struct {
+    mgw_real sigma, wd, wn, r; /* r = sqrt(-(th1^2 + 4 th2)) = 2 |Im p| */
+} pole;
+
+static uint32_t pole_of(mgw_real th1, mgw_real th2, mgw_real td, pole *p)
 {
     mgw_real disc = th1 * th1 + MGW_C(4.0) * th2;
-    mgw_real sigma, wd, wn;
-    if (!(disc < MGW_C(0.0))) {
+    if (!(-th2 > MGW_C(0.0)) || !(disc < MGW_C(0.0))) {
         return MGW_ST_REAL_POLES;
     }
-    sigma = log_a2 / (MGW_C(2.0) * td);
-    wd = MGW_ATAN2(MGW_SQRT(-disc), th1) / td;
-    wn = MGW_SQRT(sigma * sigma + wd * wd);
-    *freq_hz = wn / (MGW_C(2.0) * MGW_PI);
-    *damping = -sigma / wn;
-    return (sigma > MGW_C(0.0)) ? MGW_ST_UNSTABLE : 0u;
+    p->r = MGW_SQRT(-disc);
+    p->sigma = MGW_LOG(-th2) / (MGW_C(2.0) * td);
+    p->wd = MGW_ATAN2(p->r, th1) / td;
+    p->wn = MGW_SQRT(p->sigma * p->sigma + p->wd * p->wd);
+    return (p->sigma > MGW_C(0.0)) ? MGW_ST_UNSTABLE : 0u;
 }
 
 uint32_t mgw_modal_from_theta(const mgw_real theta[2], mgw_real td, mgw_real *freq_hz,
                               mgw_real *damping)
 {
-    if (!(-theta[1] > MGW_C(0.0))) {
-        return MGW_ST_REAL_POLES;
+    pole p;
+    uint32_t status = pole_of(theta[0], theta[1], td, &p);
+    if (!(status & MGW_ST_REAL_POLES)) {
+        *freq_hz = p.wn / (MGW_C(2.0) * MGW_PI);
+        *damping = -p.sigma / p.wn;
     }
-    return poles(theta[0], theta[1], MGW_LOG(-theta[1]), td, freq_hz, damping);
+    return status;
 }
 
 uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_real td,
                             mgw_modal *out)
 {
-    /* fp..zm are written by poles() before every use; initialised only because GCC -O3
-       cannot see that through the `|` of two calls (-Wmaybe-uninitialized). */
-    mgw_real f0, z0, fp = MGW_C(0.0), zp = MGW_C(0.0), fm = MGW_C(0.0), zm = MGW_C(0.0);
-    mgw_real j[2][2], h, t2, a, b, c, d, log_a2;
-    uint32_t status;
+    const mgw_real th1 = theta[0], th2 = theta[1];
+    mgw_real ds2, dwd1, dwd2, dwn1, dwn2, wn2, j00, j01, j10, j11, a, b, c, d, vf, vz;
+    pole p;
+    uint32_t status = pole_of(th1, th2, td, &p);
 
-    if (!(-theta[1] > MGW_C(0.0))) {
-        return MGW_ST_REAL_POLES;
-    }
-    log_a2 = MGW_LOG(-theta[1]);
-    status = poles(theta[0], theta[1], log_a2, td, &f0, &z0);
     if (status & MGW_ST_REAL_POLES) {
         return status;
     }
-    /* d/d th1: ln(-th2) is unchanged */
-    h = MGW_JACOBIAN_STEP * (MGW_FABS(theta[0]) > MGW_C(1e-3) ? MGW_FABS(theta[0]) : MGW_C(1e-3));
-    if ((poles(theta[0] + h, theta[1], log_a2, td, &fp, &zp) |
-         poles(theta[0] - h, theta[1], log_a2, td, &fm, &zm)) &
-        MGW_ST_REAL_POLES) {
-        return MGW_ST_REAL_POLES;
-    }
-    j[0][0] = (fp - fm) / (MGW_C(2.0) * h);
-    j[1][0] = (zp - zm) / (MGW_C(2.0) * h);
-    /* d/d th2 */
-    h = MGW_JACOBIAN_STEP * (MGW_FABS(theta[1]) > MGW_C(1e-3) ? MGW_FABS(theta[1]) : MGW_C(1e-3));
-    t2 = theta[1] + h;
-    if (!(-t2 > MGW_C(0.0)) || (poles(theta[0], t2, MGW_LOG(-t2), td, &fp, &zp) & MGW_ST_REAL_POLES)) {
-        return MGW_ST_REAL_POLES;
-    }
-    t2 = theta[1] - h;
-    if (poles(theta[0], t2, MGW_LOG(-t2), td, &fm, &zm) & MGW_ST_REAL_POLES) {
-        return MGW_ST_REAL_POLES;
-    }
-    j[0][1] = (fp - fm) / (MGW_C(2.0) * h);
-    j[1][1] = (zp - zm) / (MGW_C(2.0) * h);
+    /* sigma = ln(-th2) / (2 Td): d/dth1 = 0, d/dth2 = 1 / (2 Td th2).
+       omega_d = atan2(r, th1) / Td with r^2 + th1^2 = -4 th2:
+       d/dth1 = -1 / (r Td), d/dth2 = th1 / (2 r th2 Td).
+       omega_n = |s|: d omega_n = (sigma d sigma + omega_d d omega_d) / omega_n;
+       f = omega_n / 2 pi; zeta = -sigma / omega_n: d zeta = (sigma d omega_n - omega_n d sigma) / omega_n^2. */
+    ds2 = MGW_C(1.0) / (MGW_C(2.0) * td * th2);
+    dwd1 = MGW_C(-1.0) / (p.r * td);
+    dwd2 = th1 / (MGW_C(2.0) * p.r * th2 * td);
+    dwn1 = p.wd * dwd1 / p.wn;
+    dwn2 = (p.sigma * ds2 + p.wd * dwd2) / p.wn;
+    wn2 = p.wn * p.wn;
+    j00 = dwn1 / (MGW_C(2.0) * MGW_PI);
+    j01 = dwn2 / (MGW_C(2.0) * MGW_PI);
+    j10 = p.sigma * dwn1 / wn2;
+    j11 = (p.sigma * dwn2 - p.wn * ds2) / wn2;
     /* J P J^T, P symmetric */
-    a = j[0][0] * cov[0] + j[0][1] * cov[1];
-    b = j[0][0] * cov[1] + j[0][1] * cov[2];
-    c = j[1][0] * cov[0] + j[1][1] * cov[1];
-    d = j[1][0] * cov[1] + j[1][1] * cov[2];
-    {
-        mgw_real vf = a * j[0][0] + b * j[0][1];
-        mgw_real vz = c * j[1][0] + d * j[1][1];
-        /* An overflowed variance (float build, extreme damping on a very short memory) is
-           reported as MGW_HUGE, not inf or NaN. */
-        if (!isfinite(vf)) {
-            vf = MGW_HUGE;
-        }
-        if (!isfinite(vz)) {
-            vz = MGW_HUGE;
-        }
-        out->freq_hz = f0;
-        out->damping = z0;
-        out->freq_sigma_hz = MGW_SQRT(vf > MGW_C(0.0) ? vf : MGW_C(0.0));
-        out->damping_sigma = MGW_SQRT(vz > MGW_C(0.0) ? vz : MGW_C(0.0));
+    a = j00 * cov[0] + j01 * cov[1];
+    b = j00 * cov[1] + j01 * cov[2];
+    c = j10 * cov[0] + j11 * cov[1];
+    d = j10 * cov[1] + j11 * cov[2];
+    vf = a * j00 + b * j01;
+    vz = c * j10 + d * j11;
+    /* An overflowed variance (float build, extreme damping on a very short memory, or poles
+       next to the real axis, where d omega_d / d theta grows as 1 / r) is reported as
+       MGW_HUGE, not inf or NaN. */
+    if (!isfinite(vf)) {
+        vf = MGW_HUGE;
     }
+    if (!isfinite(vz)) {
+        vz = MGW_HUGE;
+    }
+    out->freq_hz = p.wn / (MGW_C(2.0) * MGW_PI);
+    out->damping = -p.sigma / p.wn;
+    out->freq_sigma_hz = MGW_SQRT(vf > MGW_C(0.0) ? vf : MGW_C(0.0));
+    out->damping_sigma = MGW_SQRT(vz > MGW_C(0.0) ? vz : MGW_C(0.0));
     return status;
 }

@@ -35,24 +35,25 @@ size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_esti
                            size_t cap, size_t *consumed)
 {
     const uint32_t d = t->mode.decim;
-    size_t i, k = 0u;
+    size_t i = 0u, k = 0u;
 
-    for (i = 0u; i < n; ++i) {
-        mgw_real v = x[i];
+    while (i < n) {
+        const uint32_t need = d - t->phase; /* inputs up to the next decimated instant */
+        const uint32_t take = (n - i < need) ? (uint32_t)(n - i) : need;
         mgw_real y, yp = MGW_C(0.0);
         int action;
 
-        if (t->phase + 1u == d && k == cap) {
-            break; /* the estimate of this sample would not fit */
+        if (take == need && k == cap) {
+            break; /* the estimate of this instant would not fit */
         }
-        if (!isfinite(v)) {
-            v = MGW_C(0.0);
+        if (mgw_ring_append(&t->ring, x + i, take) != 0u) {
             mgw_mode_flag(&t->mode, MGW_ST_BAD_INPUT);
         }
-        mgw_ring_push(&t->ring, v);
-        ++t->index;
-        if (++t->phase < d) {
-            continue;
+        i += take;
+        t->index += take;
+        t->phase += take;
+        if (t->phase < d) {
+            break; /* the block ended between two instants */
         }
         t->phase = 0u;
         y = mgw_wavelet_apply(&t->filt[t->active], &t->ring);

@@ -60,6 +60,9 @@ int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles
     for (i = 0u; i < 2u * half + 1u; ++i) {
         w->taps[i] /= gain;
     }
+    for (; i % MGW_FIR_LANES != 0u; ++i) {
+        w->taps[i] = MGW_C(0.0);
+    }
     w->len = 2u * half + 1u;
     w->half = half;
     w->fw = fw;
@@ -74,20 +77,20 @@ void mgw_ring_reset(mgw_ring *r)
 
 mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
 {
-    /* The newest len samples end just before pos in the upper copy: one contiguous window. */
+    /* The newest len samples end just before pos in the upper copy: one contiguous window.
+       The group of lanes that holds the last tap runs past the newest sample, into older
+       samples or the ring's zero tail: finite values against zero taps, which add +-0 and
+       leave every partial sum as it was (a partial sum is never -0). */
     const mgw_real *x = r->buf + r->pos + MGW_MAX_TAPS - w->len;
-    const mgw_real *h = w->taps;
-    mgw_real acc[8] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0),
-                       MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
-    uint32_t n = w->len, j = 0u, t;
+    const mgw_real *h = w->taps, *const h_end = w->taps + w->len;
+    mgw_real acc[MGW_FIR_LANES] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0),
+                                   MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
+    size_t t;
 
-    for (; j + 8u <= n; j += 8u) {
-        for (t = 0u; t < 8u; ++t) {
-            acc[t] += h[j + t] * x[j + t];
+    for (; h < h_end; h += MGW_FIR_LANES, x += MGW_FIR_LANES) {
+        for (t = 0u; t < MGW_FIR_LANES; ++t) {
+            acc[t] += h[t] * x[t];
         }
-    }
-    for (t = 0u; j < n; ++j, ++t) {
-        acc[t] += h[j] * x[j];
     }
     return ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
 }

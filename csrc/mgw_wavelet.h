@@ -14,17 +14,24 @@
 
 #include "mgw_config.h"
 
+/** Partial sums of the FIR: tap j goes into sum j mod MGW_FIR_LANES (the numpy reference sums
+    in the same order, so both give the same bits). */
+#define MGW_FIR_LANES 8u
+
 /** Taps of one wavelet filter. */
 typedef struct {
-    mgw_real taps[MGW_MAX_TAPS]; /**< real part of psi(k/s), unit gain at fw */
+    /** real part of psi(k/s), unit gain at fw; zero from len up to the next multiple of
+        MGW_FIR_LANES, so that the FIR runs in whole groups of lanes */
+    mgw_real taps[MGW_MAX_TAPS + MGW_FIR_LANES];
     uint32_t len;                /**< 2 * half + 1 */
     uint32_t half;               /**< K: filter delay in samples */
     mgw_real fw;                 /**< centre frequency, Hz */
 } mgw_wavelet;
 
-/** History of input samples shared by the filters of one mode (stored twice: windows are contiguous). */
+/** History of input samples shared by the filters of one mode (stored twice: windows are
+    contiguous; the last MGW_FIR_LANES entries stay zero, read only against zero taps). */
 typedef struct {
-    mgw_real buf[2u * MGW_MAX_TAPS];
+    mgw_real buf[2u * MGW_MAX_TAPS + MGW_FIR_LANES];
     uint32_t pos; /**< where the next sample goes, in [0, MGW_MAX_TAPS) */
 } mgw_ring;
 
@@ -57,15 +64,28 @@ int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles
 void mgw_ring_reset(mgw_ring *r);
 
 /**
- * @brief Append one input sample.
+ * @brief Append a block of input samples; a non-finite sample goes in as zero.
  * @param r input history
- * @param x the sample
+ * @param x the samples
+ * @param n number of samples
+ * @return how many of them were not finite
  */
-static inline void mgw_ring_push(mgw_ring *r, mgw_real x)
+static inline uint32_t mgw_ring_append(mgw_ring *r, const mgw_real *x, uint32_t n)
 {
-    r->buf[r->pos] = x;
-    r->buf[r->pos + MGW_MAX_TAPS] = x;
-    r->pos = (r->pos + 1u == MGW_MAX_TAPS) ? 0u : r->pos + 1u;
+    uint32_t bad = 0u, pos = r->pos, i;
+
+    for (i = 0u; i < n; ++i) {
+        mgw_real v = x[i];
+        if (!isfinite(v)) {
+            v = MGW_C(0.0);
+            ++bad;
+        }
+        r->buf[pos] = v;
+        r->buf[pos + MGW_MAX_TAPS] = v;
+        pos = (pos + 1u == MGW_MAX_TAPS) ? 0u : pos + 1u;
+    }
+    r->pos = pos;
+    return bad;
 }
 
 /**

@@ -10,6 +10,7 @@
 #   make -C firmware sanitize   host check with ASan + UBSan, double and float
 #   make -C firmware lint       csrc/ warning-clean on host gcc and arm-none-eabi-gcc, cppcheck
 #   make -C firmware callgrind  host instructions per input sample (x86, not M4 cycles)
+#   make -C firmware icount     Cortex-M4 instructions per input sample, counted by QEMU
 #   make -C firmware clean
 #
 # Tools (Debian): gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm cppcheck valgrind.
@@ -263,6 +264,27 @@ sanitize: $(BUILD)/host_double.out $(BUILD)/host_float.out $(BUILD)/vectors.npz
 callgrind: $(BUILD)/host_bench_double $(BUILD)/host_bench_float $(BUILD)/vectors.npz
 	$(PY) callgrind_report.py --valgrind $(VALGRIND) --vectors $(BUILD)/vectors.npz \
 		--out $(BUILD) $(BUILD)/host_bench_double $(BUILD)/host_bench_float
+
+# --- Cortex-M4 instruction counts (QEMU TCG plugin) -------------------------------------------
+
+# fw_icount.elf (main_icount.c) calls mgw_tracker_process once per sample and once per block;
+# icount_plugin.c, a plugin for the same qemu-system-arm, counts every instruction of each call
+# (icount_report.py runs both and prints the table). The plugin needs no QEMU header or library.
+ICOUNT_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) report startup semihost main_icount \
+	vectors_data)
+ICOUNT_PLUGIN := $(BUILD)/icount_plugin.so
+
+$(BUILD)/fw_icount.elf: $(ICOUNT_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(ICOUNT_ARM_OBJS) -lm -o $@
+
+$(ICOUNT_PLUGIN): icount_plugin.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(WARN) -O2 -shared -fPIC $< -o $@
+
+.PHONY: icount
+icount: $(BUILD)/fw_icount.elf $(ICOUNT_PLUGIN)
+	$(PY) icount_report.py --qemu $(QEMU) --nm $(ARM_NM) --plugin $(ICOUNT_PLUGIN) \
+		--timeout $(QEMU_TIMEOUT) --out $(BUILD) $(BUILD)/fw_icount.elf
 
 # --- csrc/ portability checks ------------------------------------------------------------------
 

@@ -127,7 +127,24 @@ int mgw_mode_retarget(mgw_mode *m, mgw_real fw);
 void mgw_mode_cancel_retune(mgw_mode *m);
 void mgw_mode_flag(mgw_mode *m, uint32_t bits);
 
+typedef struct {
+    mgw_real freq_hz;
+    mgw_real damping;
+    mgw_real freq_sigma_hz;
+    mgw_real damping_sigma;
+} mgw_modal;
+uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_real td,
+                            mgw_modal *out);
+
 int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles);
+typedef struct {
+    mgw_real buf[...];
+    uint32_t pos;
+    ...;
+} mgw_ring;
+void mgw_ring_reset(mgw_ring *r);
+uint32_t mgw_ring_append(mgw_ring *r, const mgw_real *x, uint32_t n);
+mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r);
 uint32_t mgw_wavelet_half_length(mgw_real fs, mgw_real fw, mgw_real cycles);
 mgw_real mgw_wavelet_bandwidth(mgw_real cycles);
 

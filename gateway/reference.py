@@ -32,7 +32,6 @@ MAX_TAPS = 4096  # the kernel's MGW_MAX_TAPS
 MAX_HIST = 256  # the kernel's MGW_MAX_HIST
 SUPPORT = 3.0
 WARMUP_FRACTION = 0.25
-JACOBIAN_STEP = 6e-6
 SINGULAR_EPS = 1e-10
 TINY = 1e-200
 SILENCE_RATIO = 1e-4
@@ -231,36 +230,48 @@ def ar2_from_modal(f: float, zeta: float, td: float) -> tuple[float, float]:
     return 2.0 * rad * math.cos(w * math.sqrt(1.0 - zeta * zeta) * td), -rad * rad
 
 
+def _pole(theta, td: float):
+    """(sigma, omega_d, omega_n, r) of the poles of z^2 - th1 z - th2, r = sqrt(-(th1^2 + 4 th2));
+    None for real poles (the kernel's ``pole_of``)."""
+    disc = theta[0] * theta[0] + 4.0 * theta[1]
+    if not (-theta[1] > 0.0 and disc < 0.0):
+        return None
+    r = math.sqrt(-disc)
+    sigma = math.log(-theta[1]) / (2.0 * td)
+    wd = math.atan2(r, theta[0]) / td
+    return sigma, wd, math.sqrt(sigma * sigma + wd * wd), r
+
+
 def modal_from_theta(theta, td: float):
     """(f, zeta, status) of the poles of z^2 - th1 z - th2; None values for real poles."""
-    disc = theta[0] * theta[0] + 4.0 * theta[1]
-    if not (disc < 0.0 and -theta[1] > 0.0):
+    p = _pole(theta, td)
+    if p is None:
         return None, None, ST["real_poles"]
-    sigma = math.log(-theta[1]) / (2.0 * td)
-    wd = math.atan2(math.sqrt(-disc), theta[0]) / td
-    wn = math.sqrt(sigma * sigma + wd * wd)
+    sigma, _, wn, _ = p
     return wn / (2.0 * math.pi), -sigma / wn, (ST["unstable"] if sigma > 0 else 0)
 
 
 def modal_estimate(theta, cov, td: float):
-    """(f, zeta, sigma_f, sigma_zeta, status); sigmas from J P J^T, J by central differences."""
-    f0, z0, status = modal_from_theta(theta, td)
-    if status & ST["real_poles"]:
-        return None, status
-    jac = [[0.0, 0.0], [0.0, 0.0]]
-    for i in range(2):
-        h = JACOBIAN_STEP * max(abs(theta[i]), 1e-3)
-        tp, tm = list(theta), list(theta)
-        tp[i] = theta[i] + h
-        tm[i] = theta[i] - h
-        fp, zp, sp = modal_from_theta(tp, td)
-        fm, zm, sm = modal_from_theta(tm, td)
-        if (sp | sm) & ST["real_poles"]:
-            return None, ST["real_poles"]
-        jac[0][i] = (fp - fm) / (2.0 * h)
-        jac[1][i] = (zp - zm) / (2.0 * h)
+    """(f, zeta, sigma_f, sigma_zeta, status); sigmas from J P J^T, J the exact derivatives.
+
+    Written out in the kernel's order of operations (``mgw_modal_estimate``).
+    """
+    p = _pole(theta, td)
+    if p is None:
+        return None, ST["real_poles"]
+    sigma, wd, wn, r = p
+    th1, th2 = theta
+    ds2 = 1.0 / (2.0 * td * th2)
+    dwd1 = -1.0 / (r * td)
+    dwd2 = th1 / (2.0 * r * th2 * td)
+    dwn1 = wd * dwd1 / wn
+    dwn2 = (sigma * ds2 + wd * dwd2) / wn
+    wn2 = wn * wn
+    j00 = dwn1 / (2.0 * math.pi)
+    j01 = dwn2 / (2.0 * math.pi)
+    j10 = sigma * dwn1 / wn2
+    j11 = (sigma * dwn2 - wn * ds2) / wn2
     # J P J^T, P = cov symmetric (11, 12, 22)
-    (j00, j01), (j10, j11) = jac
     a = j00 * cov[0] + j01 * cov[1]
     b = j00 * cov[1] + j01 * cov[2]
     c = j10 * cov[0] + j11 * cov[1]
@@ -269,7 +280,8 @@ def modal_estimate(theta, cov, td: float):
     # As the C kernel: an overflowed variance is MGW_HUGE, not inf or NaN.
     vf = vf if math.isfinite(vf) else HUGE
     vz = vz if math.isfinite(vz) else HUGE
-    return (f0, z0, math.sqrt(max(vf, 0.0)), math.sqrt(max(vz, 0.0))), status
+    status = ST["unstable"] if sigma > 0 else 0
+    return (wn / (2.0 * math.pi), -sigma / wn, math.sqrt(max(vf, 0.0)), math.sqrt(max(vz, 0.0))), status
 
 
 # ----------------------------------------------------------------------------- one mode

@@ -57,3 +57,60 @@ def test_unit_gain_at_centre(fw):
     # Far from the centre the response is small (a band-pass filter).
     far = abs(np.sum(taps * np.exp(-2j * np.pi * 3 * fw * k / fs)))
     assert far < 5e-3  # truncated at 3 sigma: sidelobes near -55 dB
+
+
+# Filter lengths with every odd residue modulo the kernel's eight partial sums, so that the last
+# group of lanes is full, or holds one, three, five or seven taps against the zero padding.
+_LENGTHS = {}
+for _fw in np.linspace(9.0, 11.0, 41):
+    _LENGTHS.setdefault((2 * wavelet_half_length(1000.0, float(_fw), 3.0) + 1) % 8, float(_fw))
+
+
+@pytest.mark.parametrize("residue", sorted(_LENGTHS))
+def test_fir_against_an_exactly_rounded_dot_product(residue):
+    """mgw_wavelet_apply on every ring position class (start, wrap, end, where the last group of
+    lanes reads past the newest sample) against math.fsum of the products (correctly rounded),
+    and bit for bit against the numpy reference's summation order."""
+    import math
+
+    from gateway import _mgw_kernel
+    from gateway.reference import MAX_TAPS, fir_output
+
+    ffi, lib = _mgw_kernel.ffi, _mgw_kernel.lib
+    fw = _LENGTHS[residue]
+    w = ffi.new("mgw_wavelet *")
+    assert lib.mgw_wavelet_design(w, 1000.0, fw, 3.0) == lib.MGW_OK
+    taps = np.frombuffer(ffi.buffer(w.taps), dtype=np.float64)[: w.len].copy()
+    assert np.array_equal(taps, wavelet_taps(1000.0, fw, 3.0))
+    assert not np.frombuffer(ffi.buffer(w.taps), dtype=np.float64)[w.len : -(-w.len // 8) * 8].any()
+    rng = np.random.default_rng(residue)
+    ring = ffi.new("mgw_ring *")
+    lib.mgw_ring_reset(ring)
+    history = np.zeros(MAX_TAPS)
+    checked = set()
+    for block in [3, MAX_TAPS - 3 - 2, 1, 1, 2, 700, MAX_TAPS, 5, 1000]:
+        x = rng.normal(size=block) * 10.0 ** rng.uniform(-3, 3)
+        assert lib.mgw_ring_append(ring, ffi.cast("const mgw_real *", ffi.from_buffer(x)), block) == 0
+        history = np.concatenate([history, x])[-MAX_TAPS:]
+        checked.add(int(ring.pos))
+        got = lib.mgw_wavelet_apply(w, ring)
+        window = history[-len(taps):]
+        exact = math.fsum(float(a) * float(b) for a, b in zip(taps, window))  # the sum correctly rounded
+        scale = math.fsum(abs(float(a) * float(b)) for a, b in zip(taps, window))
+        assert abs(got - exact) <= 1e-13 * scale
+        assert got == fir_output(taps, history)  # same order of summation: same bits
+    assert {0, MAX_TAPS - 1, MAX_TAPS - 2} <= checked  # start of the ring, next to its end
+
+
+def test_ring_append_counts_and_zeroes_non_finite_samples():
+    from gateway import _mgw_kernel
+
+    ffi, lib = _mgw_kernel.ffi, _mgw_kernel.lib
+    ring = ffi.new("mgw_ring *")
+    lib.mgw_ring_reset(ring)
+    x = np.array([1.0, np.nan, 2.0, np.inf, -np.inf, 3.0])
+    assert lib.mgw_ring_append(ring, ffi.cast("const mgw_real *", ffi.from_buffer(x)), len(x)) == 3
+    w = ffi.new("mgw_wavelet *")
+    assert lib.mgw_wavelet_design(w, 1000.0, 400.0, 0.5) == lib.MGW_OK  # a short filter
+    newest = np.frombuffer(ffi.buffer(ring.buf), dtype=np.float64)[ring.pos - 6 : ring.pos]
+    assert list(newest) == [1.0, 0.0, 2.0, 0.0, 0.0, 3.0]
