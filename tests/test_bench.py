@@ -16,7 +16,7 @@ from gateway.kernel import Tracker
 def test_bench_prints_every_peer_with_a_rate(capsys):
     assert main(["bench", "--seconds", "5", "--repeats", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    engines = ("C kernel (full tracker)", "numpy reference", "padasip FilterRLS", "padasip FilterRLS, decimated",
+    engines = ("C kernel (full tracker)", "C kernel, 3 modes x 4 ch", "numpy reference", "padasip FilterRLS", "padasip FilterRLS, decimated",
                "scipy.signal.lfilter", "scipy.signal.upfirdn")
     for name in engines:
         row = next(x for x in lines if x.startswith(name + " ") or x.startswith(name + "  "))
@@ -32,3 +32,9 @@ def test_upfirdn_is_the_kernel_filter_at_the_decimated_instants():
     x = np.random.default_rng(1).standard_normal(5000)
     np.testing.assert_allclose(scipy.signal.upfirdn(taps, x, down=d)[: len(x) // d],
                                scipy.signal.lfilter(taps, [1.0], x)[::d][: len(x) // d], rtol=1e-12, atol=1e-12)
+
+
+def test_bench_refuses_a_malformed_modes_channels(capsys):
+    assert main(["bench", "--seconds", "5", "--modes-channels", "3by4"]) == 2
+    assert "expected MxC" in capsys.readouterr().err
+    assert main(["bench", "--seconds", "5", "--modes-channels", "0x4"]) == 2

@@ -8,6 +8,10 @@ update per D inputs). ``scipy.signal.lfilter`` filters every input sample with t
 (no decimation, no estimator); ``scipy.signal.upfirdn(taps, x, down=D)`` evaluates the same
 filter only at the decimated instants, as the kernel's filter does: the fair peer of the
 kernel's filtering (the kernel adds the estimator, the bounds and the adaptation).
+
+The "modes x channels" row runs ``track``'s pipeline (one tracker per mode and channel, in
+chunks) over M modes of the same settings on C copies of the signal and reports input samples
+per second per mode and channel: how the cost scales from one tracker to M x C on one core.
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ def register(sub) -> None:
     p.add_argument("--seconds", type=float, default=2000.0,
                    help="length of the C kernel's input in seconds of signal (default 2000)")
     p.add_argument("--repeats", type=int, default=5, help="repeats; the best is kept (default 5)")
+    p.add_argument("--modes-channels", default="3x4", metavar="MxC",
+                   help="modes and channels of the scaling row (default 3x4)")
     p.set_defaults(func=run)
 
 
@@ -51,7 +57,8 @@ def _best(fn, repeats: int) -> float:
     return best
 
 
-def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[str, float, str]]:
+def measure(fs: float, f0: float, seconds: float, repeats: int,
+            modes_channels: tuple[int, int] = (3, 4)) -> list[tuple[str, float, str]]:
     """(engine, input samples/s, what it covers) for each engine."""
     import padasip
     import scipy.signal
@@ -65,6 +72,19 @@ def measure(fs: float, f0: float, seconds: float, repeats: int) -> list[tuple[st
         Tracker(cfg).process(x)
 
     rows.append(("C kernel (full tracker)", n_c / _best(c_kernel, repeats), "filter+RIV+bounds+adapt"))
+
+    from ..pipeline import track
+
+    m, c = modes_channels
+    n_mc = max(1, n_c // (m * c))  # the same total work as the single tracker's run
+    x_mc = x[:n_mc]
+
+    def modes_channels_run():
+        for _ in range(c):
+            track(x_mc, [cfg] * m)
+
+    rows.append((f"C kernel, {m} modes x {c} ch", n_mc * m * c / _best(modes_channels_run, repeats),
+                 f"track's pipeline, {m * c} trackers, per mode and channel"))
 
     x_ref = x[: min(n_c, int(60 * fs))]
     rows.append(("numpy reference", len(x_ref) / _best(lambda: ReferenceTracker(cfg).process(x_ref),
@@ -106,7 +126,13 @@ def run(args) -> int:
     _checks.positive(args.seconds, "--seconds")
     _checks.fits_in_memory(args.seconds * args.fs, BYTES_PER_INPUT, f"--seconds {args.seconds:g} at --fs {args.fs:g}")
     _checks.at_least(args.repeats, "--repeats", 1)
-    rows = measure(args.fs, args.mode, args.seconds, args.repeats)
+    try:
+        m, c = (int(v) for v in args.modes_channels.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--modes-channels {args.modes_channels!r}: expected MxC, for example 3x4") from None
+    _checks.at_least(m, "--modes-channels' modes", 1)
+    _checks.at_least(c, "--modes-channels' channels", 1)
+    rows = measure(args.fs, args.mode, args.seconds, args.repeats, (m, c))
     c_rate = rows[0][1]
     print(f"bench: fs = {args.fs:g} Hz, mode {args.mode:g} Hz, one mode, one core, best of {args.repeats}")
     print(f"{'engine':28s} {'input samples/s':>16s} {'C kernel is':>14s}  covers")
