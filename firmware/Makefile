@@ -40,8 +40,9 @@ DRIVER := run_vectors report
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
 FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The flutter monitor's C (no image calls it yet): warning-clean on both compilers (lint).
-MONITOR_SRC := $(CSRC)/mgw_flutter.c
+# The flutter monitor's C and the pair estimator (no image calls them yet): warning-clean on
+# both compilers (lint).
+MONITOR_SRC := $(CSRC)/mgw_flutter.c $(CSRC)/mgw_pair.c
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.

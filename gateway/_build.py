@@ -14,7 +14,8 @@ from cffi import FFI
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
-SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c"]
+SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c",
+           "mgw_pair.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
 FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
@@ -135,6 +136,36 @@ typedef struct {
 } mgw_modal;
 uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_real td,
                             mgw_modal *out);
+
+typedef struct {
+    mgw_real fs;
+    mgw_real f_lo;
+    mgw_real f_hi;
+    mgw_real memory_s;
+    mgw_real samples_per_period;
+    uint32_t lag;
+} mgw_pair_config;
+typedef struct {
+    uint64_t index;
+    mgw_real freq_hz[2];
+    mgw_real damping[2];
+    mgw_real freq_sigma_hz[2];
+    mgw_real damping_sigma[2];
+    uint32_t status[2];
+} mgw_pair_estimate;
+typedef struct {
+    uint32_t decim;
+    mgw_real td;
+    mgw_real theta[4];
+    mgw_real cov[16];
+    ...;
+} mgw_pair;
+#define MGW_PAIR_MAX_LAG ...
+void mgw_pair_config_default(mgw_pair_config *cfg, mgw_real fs, mgw_real f_lo, mgw_real f_hi);
+int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg);
+size_t mgw_pair_max_estimates(const mgw_pair *p, size_t n);
+size_t mgw_pair_process(mgw_pair *p, const mgw_real *x, size_t n, mgw_pair_estimate *out,
+                        size_t cap, size_t *consumed);
 
 int mgw_wavelet_design(mgw_wavelet *w, mgw_real fs, mgw_real fw, mgw_real cycles);
 typedef struct {
@@ -379,6 +410,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     sources = list(SOURCES)
     header = ('#include "mgw_tracker.h"\n'
               '#include "mgw_flutter.h"\n'
+              '#include "mgw_pair.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
               "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n")

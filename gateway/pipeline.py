@@ -43,28 +43,50 @@ class ModeResult:
     retunes: int
 
 
+def pair_min_samples(config) -> int:
+    """Fewest input samples that yield one estimate of a pair (gateway.pair.PairConfig)."""
+    return config.decimation * (config.lag + 6)
+
+
 def track(
     signal: np.ndarray,
     configs: Iterable[TrackerConfig],
     engine: str = "c",
     chunk: int = 1 << 16,
     progress: Callable[[int, int], None] | None = None,
+    pairs: Iterable = (),
 ) -> list[ModeResult]:
-    """Run one tracker per configuration over ``signal`` in chunks; estimates per mode."""
-    configs = list(configs)
-    trackers = [make_tracker(c, engine) for c in configs]
-    parts: list[list[np.ndarray]] = [[] for _ in trackers]
+    """Run one tracker per configuration over ``signal`` in chunks; estimates per mode.
+
+    ``pairs`` (gateway.pair.PairConfig) are tracked first, two modes each (lower frequency
+    first), so that their modes come before the ``configs``' ones."""
+    configs, pairs = list(configs), list(pairs)
+    if pairs and engine != "c":
+        raise UsageError("--pair runs on the C kernel only (the numpy reference has no pair estimator)")
+    from .pair import PairTracker
+
+    units = [(c, PairTracker(c)) for c in pairs] + [(c, make_tracker(c, engine)) for c in configs]
+    widths = [2 if k < len(pairs) else 1 for k in range(len(units))]
+    parts: list[list[np.ndarray]] = [[] for _ in range(sum(widths))]
     n = len(signal)
     for start in range(0, n, chunk):
         block = signal[start : start + chunk]
-        for t, out in zip(trackers, parts):
-            out.append(t.process(block))
+        slot = 0
+        for (_, t), w in zip(units, widths):
+            got = t.process(block)
+            for e in (got if w == 2 else [got]):
+                parts[slot].append(e)
+                slot += 1
         if progress is not None:
             progress(min(start + chunk, n), n)
-    return [
-        ModeResult(c, np.concatenate(p) if p else np.zeros(0, dtype=ESTIMATE_DTYPE), t.retunes)
-        for c, t, p in zip(configs, trackers, parts)
-    ]
+    out, slot = [], 0
+    for (c, t), w in zip(units, widths):
+        for _ in range(w):
+            p = parts[slot]
+            out.append(ModeResult(c, np.concatenate(p) if p else np.zeros(0, dtype=ESTIMATE_DTYPE),
+                                  getattr(t, "retunes", 0)))
+            slot += 1
+    return out
 
 
 @dataclass
@@ -82,23 +104,24 @@ class TrackedInput:
 
 def track_input(path: str, configs: list[TrackerConfig], engine: str = "c",
                 progress: Callable[[int, int], None] | None = None,
-                channels: list[str] | None = None) -> TrackedInput:
+                channels: list[str] | None = None, pairs: list | None = None) -> TrackedInput:
     """``modal-gateway track``'s work on one input (CSV, .npy, - for stdin): one signal, or
     each of ``channels`` of a multi-column one tracked independently with the same modes.
     UsageError for an input too short."""
     from .results import merge, rows_from_estimates
     from .signal_io import read_signal, read_signals
 
-    fs = configs[0].fs
+    pairs = list(pairs or ())
+    fs = (configs or pairs)[0].fs
     signals = [(None, read_signal(path))] if not channels else read_signals(path, channels)
-    need = max(min_samples(c) for c in configs)
+    need = max([min_samples(c) for c in configs] + [pair_min_samples(c) for c in pairs])
     per_channel, parts, index = [], [], []
     for k, (name, signal) in enumerate(signals):
         if signal.size < need:
             what = "" if name is None else f" in channel {name}"
             raise UsageError(f"signal too short{what}: {signal.size} samples, need at least {need} for these "
                              f"modes at fs={fs:g} Hz")
-        results = track(signal, configs, engine=engine, progress=progress)
+        results = track(signal, configs, engine=engine, progress=progress, pairs=pairs)
         rows = merge([rows_from_estimates(r.estimates, m, fs) for m, r in enumerate(results)])
         per_channel.append(results)
         parts.append(rows)

@@ -83,7 +83,9 @@ def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
         ax_f.fill_between(t, f - SIGMAS * sf, f + SIGMAS * sf, color="tab:blue", alpha=0.25,
                           lw=0, label="3-sigma bounds")
         ax_f.plot(t, f, color="tab:blue", lw=1.0, label="estimate")
-        ax_f.plot(t, r["wavelet_freq_hz"], color="tab:red", ls="--", lw=1.0, label="wavelet centre")
+        centre = np.where(r["wavelet_freq_hz"] > 0, r["wavelet_freq_hz"], np.nan)  # 0: a pair, no filter
+        if np.any(np.isfinite(centre)):
+            ax_f.plot(t, centre, color="tab:red", ls="--", lw=1.0, label="wavelet centre")
         ax_z.fill_between(t, z - SIGMAS * sz, z + SIGMAS * sz, color="tab:green", alpha=0.25, lw=0,
                           label="3-sigma bounds")
         ax_z.plot(t, z, color="tab:green", lw=1.0, label="estimate")
@@ -94,7 +96,7 @@ def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
             ax_z.plot(truth.time_s, truth.damping[:, k] * 100, color="k", lw=1.0, label="truth")
         if np.any(ok):
             # Scale to the estimates, not to the wide bounds of the first seconds.
-            lo, hi = np.nanpercentile(np.concatenate([f, r["wavelet_freq_hz"]]), [0.5, 99.5])
+            lo, hi = np.nanpercentile(np.concatenate([f, centre]), [0.5, 99.5])
             pad = max(0.05 * hi, 0.3 * (hi - lo))
             ax_f.set_ylim(lo - pad, hi + pad)
             lo, hi = np.nanpercentile(z, [1, 99])

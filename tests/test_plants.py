@@ -341,3 +341,18 @@ def test_cli_errors_exit_2_and_write_nothing(cli, tmp_path, capsys, argv):
 
 def test_cli_missing_directory(cli, tmp_path):
     assert cli(["simulate", "rig", "--out", str(tmp_path / "no" / "x.csv")]) == 2
+
+
+def test_simulate_param_sets_a_model_parameter_and_refuses_unknown_ones(tmp_path, capsys):
+    out = tmp_path / "w.csv"
+    assert main(["simulate", "flutter-steps", "--out", str(out), "--duration", "14", "--param",
+                 "sensor_chord=0.6", "--param", "pitch_stiffness_factor=0.5"]) == 0
+    ours = np.loadtxt(out, skiprows=1)
+    want = wing.flutter_steps(duration=14.0, seed=0, sensor_chord=0.6, pitch_stiffness_factor=0.5)
+    np.testing.assert_allclose(ours, want.signal, rtol=1e-6)
+    assert "flutter speed 154.35 m/s" in capsys.readouterr().out
+    for bad, message in (("bogus=1", "takes no parameter bogus"), ("sensor_chord", "expected NAME=VALUE"),
+                         ("sensor_chord=x", "expected NAME=VALUE")):
+        assert main(["simulate", "flutter-steps", "--out", str(tmp_path / "b.csv"), "--param", bad]) == 2
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "b.csv").exists()

@@ -46,7 +46,24 @@ def register(subparsers) -> None:
     parser.add_argument("--output", metavar="QUANTITY",
                         help="measured quantity: " + " or ".join(OUTPUTS)
                         + " (default displacement)")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a numeric parameter of the scenario's model, for example "
+                             "sensor_chord=0.6 or pitch_stiffness_factor=0.5 for the wing "
+                             "scenarios (repeatable; an unknown name lists the ones it takes)")
     parser.set_defaults(func=run)
+
+
+def _params(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--param {item!r}: expected NAME=VALUE with a number, for example sensor_chord=0.6") from None
+    return out
 
 
 def truth_path(out: Path) -> Path:
@@ -113,6 +130,7 @@ def run(args) -> int:
     output.resolve(str(truth_path(Path(args.out))), "--out (its truth file)", allow_stream=False)
     kw = {name: value for name, value in (("noise", args.noise), ("output", args.output))
           if value is not None}
+    kw.update(_params(args.param))
     sim = simulate(args.name, fs=args.fs, duration=args.duration, seed=args.seed, **kw)
     truth = truth_path(out)
     _write_atomically({out: (["response"], sim.signal[:, None]), truth: truth_table(sim)})

@@ -15,10 +15,18 @@ from ..sinks import CsvSink
 from . import _checks
 
 
-def add_tracker_options(p) -> None:
-    """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay``."""
-    p.add_argument("--mode", type=float, action="append", required=True, metavar="F0",
+def add_tracker_options(p, pair: bool = False) -> None:
+    """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
+    ``--pair``, and ``--mode`` becomes optional)."""
+    p.add_argument("--mode", type=float, action="append", required=not pair, metavar="F0",
                    help="initial centre frequency of a mode to track, Hz (repeat for several modes)")
+    if pair:
+        p.add_argument("--pair", metavar="F_LO,F_HI",
+                       help="two close modes tracked together, one of them possibly heavily damped "
+                            "(a flutter pair): their expected frequencies, Hz. An AR(4) fit on the "
+                            "subsampled raw response (no wavelet filter) gives both; they become "
+                            "modes 0 and 1, before the --mode ones. Uses --memory; the decimation "
+                            "gives 5 samples per period of F_HI")
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
     p.add_argument("--cycles", type=float, default=3.0, metavar="N",
@@ -61,12 +69,28 @@ def tracker_configs(args, fs: float) -> list[TrackerConfig]:
         raise UsageError(text) from None
 
 
+def pair_configs(args, fs: float) -> list:
+    """The --pair option as gateway.pair.PairConfig (none without it); errors name the option."""
+    if getattr(args, "pair", None) is None:
+        return []
+    from ..pair import PairConfig
+
+    try:
+        lo, hi = (float(v) for v in args.pair.split(","))
+    except ValueError:
+        raise UsageError(f"--pair {args.pair!r}: expected two frequencies F_LO,F_HI in Hz, for example 5.1,9.2") from None
+    if not (0 < lo < hi and hi < fs / 2):
+        raise UsageError(f"--pair {args.pair}: need 0 < F_LO < F_HI below the Nyquist frequency {fs / 2:g} Hz")
+    _checks.positive(args.memory, "--memory")
+    return [PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=args.memory)]
+
+
 def register(sub) -> None:
     p = sub.add_parser("track", help="track modes in a recorded signal (CSV, .npy or stdin)",
                        description=__doc__)
     p.add_argument("input", metavar="INPUT", help="one-column CSV (optional header), .npy, or - for stdin")
     p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
-    add_tracker_options(p)
+    add_tracker_options(p, pair=True)
     p.add_argument("--channel", action="append", metavar="NAME|INDEX",
                    help="a column of a multi-column input (its header name or 0-based index); repeat "
                         "for several, each tracked with the same modes (the results then get a "
@@ -132,10 +156,14 @@ def run(args) -> int:
         from ..truth import read_truth
 
         truth = read_truth(args.truth)
-    configs = tracker_configs(args, args.fs)
+    pairs = pair_configs(args, args.fs)
+    if not args.mode and not pairs:
+        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
+    configs = tracker_configs(args, args.fs) if args.mode else []
     if plot is not None and args.channel and len(args.channel) > 1:
         raise UsageError("--plot draws one channel: give one --channel, or leave out --plot")
-    done = track_input(args.input, configs, engine=args.engine, progress=_Progress(), channels=args.channel)
+    done = track_input(args.input, configs, engine=args.engine, progress=_Progress(), channels=args.channel,
+                       pairs=pairs)
     rows = done.rows
     sink = CsvSink(out, channels=done.channels)
     staged_plot = None
@@ -144,7 +172,8 @@ def run(args) -> int:
         if plot is not None:
             from ..plot import render_plot
 
-            staged_plot = render_plot(rows, plot, truth=truth, modes_f0=args.mode,
+            f0s = [f for c in pairs for f in (c.f_lo, c.f_hi)] + list(args.mode or [])
+            staged_plot = render_plot(rows, plot, truth=truth, modes_f0=f0s,
                                       title=f"{os.path.basename(args.input)}: {args.estimator}, "
                                             f"memory {args.memory:g} s")
     except BaseException:
