@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 CLI := $(VENV)/bin/modal-gateway
 OUT ?= out
 
-.PHONY: all venv demo test test-vcan firmware fuzz fault-matrix accuracy mutation bench bench-gateway clean
+.PHONY: all venv demo test test-vcan firmware fuzz fault-matrix accuracy flutter-accuracy mutation bench bench-gateway clean
 
 all: test
 
@@ -66,6 +66,10 @@ fault-matrix: $(VENV)/.installed
 
 accuracy: $(VENV)/.installed
 	$(PY) scripts/accuracy.py
+
+# The flutter monitor on tracked estimates (track --pair, flutter), both wing variants, 8 seeds.
+flutter-accuracy: $(VENV)/.installed
+	$(PY) scripts/flutter_accuracy.py
 
 # Planted bugs, one at a time, each against the tests that should catch it (scripts/mutation.py;
 # about 15 minutes; not part of `make test`). Fails if any survives.

@@ -101,19 +101,27 @@ static void publish(mgw_channel *ch, int64_t index, const mgw_estimate *e)
     ch->stats.published++;
 }
 
+/** @p v, or 0 when it is not finite. */
+static mgw_real finite_or_zero(mgw_real v)
+{
+    return isfinite(v) ? v : MGW_C(0.0);
+}
+
 /** The row of one estimate, its count, and its ModalResult frames when due. */
 static void emit(mgw_channel *ch, int64_t index, mgw_estimate e)
 {
     mgw_channel_row *row;
     int due;
+    /* Any one field may be the non-finite one, so each is tested again; in a helper, because
+       cppcheck (2.10) wrongly takes the retest of the first field as always false here. */
     if (!(isfinite(e.freq_hz) && isfinite(e.damping) && isfinite(e.freq_sigma_hz) &&
           isfinite(e.damping_sigma) && isfinite(e.wavelet_freq_hz))) {
         ch->stats.nonfinite++;
-        e.freq_hz = isfinite(e.freq_hz) ? e.freq_hz : MGW_C(0.0);
-        e.damping = isfinite(e.damping) ? e.damping : MGW_C(0.0);
-        e.freq_sigma_hz = isfinite(e.freq_sigma_hz) ? e.freq_sigma_hz : MGW_C(0.0);
-        e.damping_sigma = isfinite(e.damping_sigma) ? e.damping_sigma : MGW_C(0.0);
-        e.wavelet_freq_hz = isfinite(e.wavelet_freq_hz) ? e.wavelet_freq_hz : MGW_C(0.0);
+        e.freq_hz = finite_or_zero(e.freq_hz);
+        e.damping = finite_or_zero(e.damping);
+        e.freq_sigma_hz = finite_or_zero(e.freq_sigma_hz);
+        e.damping_sigma = finite_or_zero(e.damping_sigma);
+        e.wavelet_freq_hz = finite_or_zero(e.wavelet_freq_hz);
         e.status |= MGW_ST_NONFINITE;
     }
     due = ch->cfg.publish && ch->estimates % ch->cfg.publish_every == 0u;
@@ -235,10 +243,9 @@ static void bridge(mgw_channel *ch, int64_t index)
 {
     int64_t d = (int64_t)ch->est.decim;
     int64_t step = index - ch->last_index;
-    int64_t missing, k;
     mgw_real a1, a2;
     if (step > 0 && step % d == 0 && step / d - 1 <= (int64_t)ch->cfg.max_bridge && ch->have_hist) {
-        missing = step / d - 1;
+        int64_t missing = step / d - 1, k;
         if (ch->request_id != 0u && ch->have_ack) {
             mgw_mode_cancel_retune(&ch->est); /* no pending outputs for the missing instants */
             clear_request(ch);
@@ -503,7 +510,7 @@ int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est)
 int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x, size_t n,
                         size_t *consumed)
 {
-    size_t done = 0u, used, made;
+    size_t done = 0u, used;
     mgw_estimate e;
     if (consumed != NULL) {
         *consumed = 0u;
@@ -515,7 +522,7 @@ int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x
     /* one estimate at a time: each takes a row and at most two frames */
     while (done < n && ch->out.n_rows < ch->out.rows_cap && ch->out.n_frames + 2u <= ch->out.frames_cap) {
         used = 0u;
-        made = mgw_tracker_process(tracker, x + done, n - done, &e, 1u, &used);
+        size_t made = mgw_tracker_process(tracker, x + done, n - done, &e, 1u, &used);
         done += used;
         if (made == 1u) {
             emit(ch, (int64_t)e.index, e);

@@ -108,16 +108,16 @@ static mgw_real curve(const mgw_flutter_prediction *p, const mgw_real cov[6], in
 /** The first u in [0, SEARCH_SPANS] where the curve reaches 0; -1 if none. */
 static mgw_real first_zero(const mgw_flutter_prediction *p, const mgw_real cov[6], int side)
 {
-    mgw_real lo = MGW_C(0.0), hi, mid;
+    mgw_real lo = MGW_C(0.0);
     uint32_t k;
     if (!(curve(p, cov, side, lo) > MGW_C(0.0))) {
         return MGW_C(0.0);
     }
     for (k = 1u; k <= SEARCH_STEPS; ++k) {
-        hi = SEARCH_SPANS * (mgw_real)k / (mgw_real)SEARCH_STEPS;
+        mgw_real hi = SEARCH_SPANS * (mgw_real)k / (mgw_real)SEARCH_STEPS;
         if (!(curve(p, cov, side, hi) > MGW_C(0.0))) {
             for (k = 0u; k < BISECTIONS; ++k) {
-                mid = MGW_C(0.5) * (lo + hi);
+                mgw_real mid = MGW_C(0.5) * (lo + hi);
                 if (curve(p, cov, side, mid) > MGW_C(0.0)) {
                     lo = mid;
                 } else {
@@ -133,7 +133,7 @@ static mgw_real first_zero(const mgw_flutter_prediction *p, const mgw_real cov[6
 
 int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutter_prediction *out)
 {
-    mgw_real x_min, x_max, s[5] = {0}, t[3] = {0}, inv[6], cov[6], det, scale, u, w, r, zero;
+    mgw_real x_min, x_max, s[5] = {0}, t[3] = {0}, inv[6], cov[6], det, scale, u, zero;
     mgw_real a00, a01, a02, a11, a12, a22;
     uint32_t i, distinct = 0u;
     if (out == NULL) {
@@ -163,6 +163,7 @@ int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutte
     }
     /* normal equations in u = (x - x_last) / span, in [-1, 0]: sums of w u^k and w u^k y */
     for (i = 0u; i < n; ++i) {
+        mgw_real w;
         u = (pts[i].x - x_max) / out->x_span;
         w = MGW_C(1.0) / (pts[i].sigma * pts[i].sigma);
         s[0] += w;
@@ -207,6 +208,7 @@ int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutte
     out->c[2] = inv[2] * t[0] + inv[4] * t[1] + inv[5] * t[2];
     out->chi2 = MGW_C(0.0);
     for (i = 0u; i < n; ++i) {
+        mgw_real r;
         u = (pts[i].x - x_max) / out->x_span;
         r = (pts[i].y - (out->c[0] + u * (out->c[1] + u * out->c[2]))) / pts[i].sigma;
         out->chi2 += r * r;

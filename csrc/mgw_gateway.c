@@ -152,7 +152,6 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
                      mgw_channel_frame *frames, uint32_t frames_cap)
 {
     uint32_t m, bridge = 0u;
-    int rc;
     if (gw == NULL || cfg == NULL || channels == NULL || channel_cfgs == NULL || rows == NULL || frames == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
@@ -183,6 +182,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     gw->fail_mode = -1;
     for (m = 0u; m < cfg->n_modes; ++m) {
         mgw_channel_config c = channel_cfgs[m];
+        int rc;
         c.request_ids = &gw->request_ids;
         rc = mgw_channel_init(&channels[m], &c, rows, rows_cap, frames, frames_cap);
         if (rc != MGW_CHANNEL_OK) {
@@ -203,7 +203,6 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
 int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
 {
     uint32_t m;
-    int rc;
     if (gw == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
@@ -220,7 +219,7 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
     gw->next_send = now + gw->interval;
     gw->deadline = now + gw->cfg.configure_timeout;
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
-        rc = send_startup_request(gw, m);
+        int rc = send_startup_request(gw, m);
         if (rc != MGW_CHANNEL_OK) {
             gw->starting = 0u;
             return rc;
@@ -299,7 +298,6 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
 int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
 {
     uint32_t m, missing;
-    int rc;
     if (gw == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
@@ -338,6 +336,7 @@ int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
     if (reached(now, gw->next_send)) {
         for (m = 0u; m < gw->cfg.n_modes; ++m) {
             if ((missing >> m) & 1u) {
+                int rc;
                 gw->stats.configure_retries++;
                 rc = send_startup_request(gw, m);
                 if (rc != MGW_CHANNEL_OK) {
@@ -385,13 +384,12 @@ int mgw_gateway_bus_failed(mgw_gateway *gw)
 int mgw_gateway_finish(mgw_gateway *gw)
 {
     uint32_t m;
-    mgw_channel *ch;
     if (gw == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
     begin_call(gw);
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
-        ch = use(gw, m);
+        mgw_channel *ch = use(gw, m);
         (void)mgw_channel_finish(ch);
         took(gw, ch);
     }

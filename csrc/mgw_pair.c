@@ -79,8 +79,8 @@ int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg)
     if (!(cfg->f_hi < MGW_C(0.5) / p->td)) {
         return MGW_ERR_FREQ;
     }
-    if (!(cfg->memory_s >= p->td) || !isfinite(cfg->memory_s)) {
-        return MGW_ERR_MEMORY;
+    if (!(cfg->memory_s >= p->td)) {
+        return MGW_ERR_MEMORY; /* NaN too; +inf is allowed: no forgetting (lambda = 1) */
     }
     p->lambda = MGW_EXP(-p->td / cfg->memory_s);
     p->fast_lambda = MGW_EXP(MGW_LOG(p->lambda) * MGW_FAST_MEMORY_FACTOR);
@@ -278,7 +278,8 @@ static uint32_t regress(mgw_pair *p, mgw_real y, mgw_real inv[16])
         flush(p); /* overflow, or no signal at all: start afresh */
         return MGW_ST_NO_EXCITATION;
     }
-    if (p->fast < MGW_SILENCE_RATIO * (p->yy / p->w1)) {
+    if (p->lambda < MGW_C(1.0) && p->fast < MGW_SILENCE_RATIO * (p->yy / p->w1)) {
+        /* (without forgetting there is no short-term power: a batch fit sees all its data) */
         status |= MGW_ST_NO_EXCITATION;
     }
     solved = invert4(p->R, inv);

@@ -44,7 +44,7 @@ typedef struct {
     mgw_real fs;                 /**< input sampling rate, Hz */
     mgw_real f_lo;               /**< the lower mode's expected frequency, Hz (a start value) */
     mgw_real f_hi;               /**< the higher mode's, Hz; sets the decimation */
-    mgw_real memory_s;           /**< forgetting time constant, s */
+    mgw_real memory_s;           /**< forgetting time constant, s; +inf: none (a batch fit) */
     mgw_real samples_per_period; /**< decimated samples per period of f_hi (default 5) */
     uint32_t lag;                /**< residual MA order q (default 4: instruments 5..8 back) */
 } mgw_pair_config;
@@ -101,8 +101,8 @@ void mgw_pair_config_default(mgw_pair_config *cfg, mgw_real fs, mgw_real f_lo, m
  * @param cfg configuration
  * @return MGW_OK; MGW_ERR_FS; MGW_ERR_FREQ (not 0 < f_lo < f_hi < fs/2, or f_lo at or above
  *         the decimated Nyquist frequency); MGW_ERR_SPP (samples_per_period outside
- *         [MGW_SPP_MIN, MGW_SPP_MAX]); MGW_ERR_MEMORY (memory shorter than a decimated sample
- *         or not finite); MGW_ERR_TAPS (lag above MGW_PAIR_MAX_LAG)
+ *         [MGW_SPP_MIN, MGW_SPP_MAX]); MGW_ERR_MEMORY (memory shorter than a decimated sample,
+ *         or NaN); MGW_ERR_TAPS (lag above MGW_PAIR_MAX_LAG)
  */
 int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg);
 

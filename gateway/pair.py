@@ -21,7 +21,7 @@ _ERRORS = {
     "MGW_ERR_FS": "the sampling rate must be positive and finite",
     "MGW_ERR_FREQ": "the pair's frequencies must satisfy 0 < lower < higher, below the decimated Nyquist frequency",
     "MGW_ERR_SPP": "samples per period must be in [2.5, 32]",
-    "MGW_ERR_MEMORY": "the memory must be finite and at least one decimated sample long",
+    "MGW_ERR_MEMORY": "the memory must be at least one decimated sample long (inf: no forgetting)",
     "MGW_ERR_TAPS": "the lag (residual MA order) is above the kernel's limit",
 }
 

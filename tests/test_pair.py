@@ -223,3 +223,14 @@ def test_track_pair_refuses_bad_options(tmp_path, capsys, argv, message):
     assert main(["track", str(sig), "--fs", "200", *argv, "--out", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_infinite_memory_is_the_unweighted_batch_fit():
+    """memory inf: no forgetting, every sample weighs the same (a test point's batch fit)."""
+    fs = 200.0
+    x = _two_modes(6000, fs, [(5.0, 0.12), (9.0, 0.02)], seed=6)
+    t = PairTracker(PairConfig(fs, 5.0, 9.0, memory_s=math.inf))
+    est = t.process(x)
+    d = t.decimation
+    np.testing.assert_allclose(list(t._state.theta), _batch_iv(x[d - 1 :: d], 1.0, 4), rtol=1e-9, atol=1e-12)
+    assert not (est[0]["status"][-1] | est[1]["status"][-1]) & INVALID_MASK

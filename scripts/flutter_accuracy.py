@@ -1,0 +1,167 @@
+"""Flutter monitor accuracy on tracked estimates: predicted flutter speed, its interval, warnings.
+
+Per wing variant (the default binary wing, V_F = 182.4 m/s, and the strip-theory one,
+``pitch_stiffness_factor=0.5``, V_F = 154.4 m/s, a hump mode) and seed: ``simulate
+flutter-steps`` with the sensor at 60 % chord and test points at 0.60, 0.70, 0.78, 0.85, 0.90
+and 0.95 V_F (40 s each, then a ramp to 1.02 V_F); ``track --pair`` (the flap and pitch modes
+together, csrc/mgw_pair.c); ``flutter`` (both methods). The same commands a user runs, in a
+temporary directory. Reported per method: the prediction made after the last test point at or
+below 0.85, 0.90 and 0.95 V_F (error, and whether its 95 % interval covers V_F), the airspeed of
+the first warning, and warnings below 0.85 V_F. A second table: the pair's tracking accuracy
+(frequency and damping error, 3-sigma coverage) on the standard ``flutter-steps`` run.
+
+    python scripts/flutter_accuracy.py [--seeds 8] [--memory 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import math
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+from firmware_sim.plants import wing  # noqa: E402
+from gateway.cli import main as cli  # noqa: E402
+
+FRACTIONS = (0.60, 0.70, 0.78, 0.85, 0.90, 0.95)
+CUTOFFS = (0.85, 0.90, 0.95)
+VARIANTS = (("default", 1 / 6, "5,9.2"), ("strip theory (0.5)", 0.5, "5,9.2"))
+
+
+def _quiet(argv):
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = cli(argv)
+    if rc not in (0, 3):
+        raise SystemExit(f"{' '.join(argv)}: exit {rc}")
+
+
+def one_run(tmp: str, factor: float, pair: str, seed: int, memory: float) -> tuple[float, list[dict]]:
+    vf = wing.flutter_point(pitch_stiffness_factor=factor)[0]
+    points = tuple(round(f * vf, 2) for f in FRACTIONS)
+    sim = wing.flutter_steps(seed=seed, sensor_chord=0.6, pitch_stiffness_factor=factor,
+                             test_points=points, v_end=round(1.02 * vf, 2))
+    sig, truth = os.path.join(tmp, "sig.csv"), os.path.join(tmp, "sig.truth.csv")
+    np.savetxt(sig, sim.signal)
+    with open(truth, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "airspeed_m_s"])
+        w.writerows(zip(sim.time(), sim.extra["airspeed_m_s"]))
+    res, out = os.path.join(tmp, "res.csv"), os.path.join(tmp, "fl.csv")
+    _quiet(["track", sig, "--fs", str(sim.fs), "--pair", pair, "--memory", str(memory), "--out", res])
+    _quiet(["flutter", res, "--airspeed", truth, "--out", out])
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    return vf, rows
+
+
+def _num(s: str) -> float | None:
+    return None if s == "" else float(s)
+
+
+def summarise(vf: float, rows: list[dict], method: str) -> dict:
+    mine = [r for r in rows if r["method"] == method]
+    out = {}
+    for c in CUTOFFS:
+        upto = [r for r in mine if float(r["airspeed_m_s"]) <= c * vf * 1.001]
+        last = upto[-1] if upto else None
+        speed = None if last is None else _num(last["flutter_speed_m_s"])
+        if speed is None:
+            out[c] = None
+        else:
+            lo, hi = _num(last["flutter_speed_lo_m_s"]), _num(last["flutter_speed_hi_m_s"])
+            out[c] = (100.0 * (speed - vf) / vf, lo <= vf <= hi)
+    warn = [float(r["airspeed_m_s"]) / vf for r in mine if r["level"] == "warning"]
+    out["first_warning"] = warn[0] if warn else None
+    out["false_warnings"] = sum(1 for w in warn if w < 0.85 - 1e-9)
+    return out
+
+
+def table(results: dict, seeds: int) -> None:
+    print(f"Flutter monitor on tracked estimates (track --pair, flutter), {seeds} seeds, sensor at 60 % chord")
+    print("| wing (V_F) | method | points up to | predicted: error median (range) | 95 % interval covers | "
+          "first warning (V/V_F) | warnings below 0.85 V_F |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for (name, vf), per_method in results.items():
+        for method, runs in per_method.items():
+            firsts = [r["first_warning"] for r in runs if r["first_warning"] is not None]
+            late = sum(1 for r in runs if r["first_warning"] is None or r["first_warning"] >= 1.0)
+            false = sum(r["false_warnings"] for r in runs)
+            for c in CUTOFFS:
+                got = [r[c] for r in runs if r[c] is not None]
+                errs = [e for e, _ in got]
+                covered = sum(1 for _, ok in got if ok)
+                pred = (f"{np.median(errs):+.1f} % ({min(errs):+.1f} .. {max(errs):+.1f})" if errs else "none")
+                if len(got) < len(runs):
+                    pred += f", {len(runs) - len(got)} without"
+                warn = (f"{min(firsts):.2f} .. {max(firsts):.2f}" if firsts else "none") + \
+                       (f", {late} not before V_F" if late else "")
+                print(f"| {name} ({vf:.1f}) | {method} | {c:.2f} V_F | {pred} | {covered}/{len(got)} | "
+                      f"{warn if c == CUTOFFS[0] else ''} | {false if c == CUTOFFS[0] else ''} |")
+
+
+def tracking(seeds: int, memory: float) -> None:
+    """Flap and pitch modes of ``flutter-steps`` (its own test points, 140 .. 178 m/s, then the
+    ramp), sensor at 60 % chord, tracked by the pair estimator: errors and coverage over every
+    valid estimate after the first memory."""
+    from gateway.config import INVALID_MASK
+    from gateway.pair import PairConfig, PairTracker
+
+    print(f"\nPair tracking on flutter-steps (140 .. 178 m/s, then into flutter), {seeds} seeds, memory {memory:g} s")
+    print("| mode | truth f, damping | freq error: median, RMS | damping error: median, RMS | damping bias | "
+          "truth inside 3-sigma: f / damping |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    acc = {0: [], 1: []}
+    for seed in range(1, seeds + 1):
+        sim = wing.flutter_steps(seed=seed, sensor_chord=0.6)
+        est = PairTracker(PairConfig(sim.fs, 5.0, 9.2, memory_s=memory)).process(sim.signal)
+        for m in range(2):
+            e = est[m]
+            keep = ((e["status"] & INVALID_MASK) == 0) & (e["index"] >= memory * sim.fs)
+            idx = e["index"][keep].astype(int)
+            acc[m].append((e[keep], sim.truth_freq[idx, m], sim.truth_damping[idx, m]))
+    names = sim.meta["mode_names"]
+    for m in range(2):
+        e = np.concatenate([a[0] for a in acc[m]])
+        tf = np.concatenate([a[1] for a in acc[m]])
+        tz = np.concatenate([a[2] for a in acc[m]])
+        ferr = (e["freq_hz"] - tf) / tf
+        zerr = e["damping"] - tz
+        cf = np.mean(np.abs(e["freq_hz"] - tf) <= 3 * e["freq_sigma_hz"])
+        cz = np.mean(np.abs(zerr) <= 3 * e["damping_sigma"])
+        print(f"| {names[m]} | {tf.min():.2f}-{tf.max():.2f} Hz, {100 * tz.min():.1f}-{100 * tz.max():.1f} % | "
+              f"{100 * np.median(np.abs(ferr)):.2f} %, {100 * np.sqrt(np.mean(ferr ** 2)):.2f} % | "
+              f"{100 * np.median(np.abs(zerr)):.2f} pp, {100 * np.sqrt(np.mean(zerr ** 2)):.2f} pp | "
+              f"{100 * zerr.mean():+.2f} pp | {100 * cf:.1f} % / {100 * cz:.1f} % |")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=8)
+    p.add_argument("--memory", type=float, default=20.0)
+    args = p.parse_args(argv)
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, factor, pair in VARIANTS:
+            per = {"zw": [], "damping": []}
+            vf = None
+            for seed in range(1, args.seeds + 1):
+                vf, rows = one_run(tmp, factor, pair, seed, args.memory)
+                for method in per:
+                    per[method].append(summarise(vf, rows, method))
+            results[(name, vf)] = per
+    table(results, args.seeds)
+    tracking(args.seeds, args.memory)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
