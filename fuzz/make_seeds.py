@@ -34,6 +34,23 @@ def kernel_seeds():
     write("kernel_f32", "mapped-0", open(os.path.join(HERE, "corpus", "kernel", "mapped-1"), "rb").read())
 
 
+def pair_seeds():
+    """Mapped configurations (fs 200 Hz-ish, a 5 / 9 Hz pair, memory 5 s or none) with a
+    two-mode response; one raw configuration."""
+    rng = np.random.default_rng(7)
+    n = 2000
+    t = np.arange(n) / 200.0
+    x = np.sin(2 * np.pi * 5.0 * t) * np.exp(-0.5 * (t % 2)) + 0.3 * np.sin(2 * np.pi * 9.0 * t) \
+        + 0.1 * rng.standard_normal(n)
+    fs_byte = round((np.log10(200.0) - 1.0) / 4.0 * 255)
+    for k, (how, mem) in enumerate([(0, 25), (2, 255), (4, 25), (8, 10)]):
+        cfg = bytes([how, fs_byte, round(5.0 / (200.0 * 0.3) * 256) - 1, round((9.0 / 5.0 - 1) / 3 * 255), mem, 24, 4])
+        samples = x.astype(np.float32).tobytes() if how & 2 else x.tobytes()
+        write("pair", f"mapped-{k}", cfg + samples[:8000])
+    raw = bytes([1]) + np.array([200.0, 5.0, 9.0, 5.0, 5.0]).tobytes() + bytes([4])
+    write("pair", "raw-0", raw + x[:400].tobytes())
+
+
 def frame_seeds():
     from gateway.protocol import Encoder
 
@@ -197,6 +214,7 @@ def gateway_seeds():
 
 if __name__ == "__main__":
     kernel_seeds()
+    pair_seeds()
     frame_seeds()
     signal_seeds()
     channel_seeds()

@@ -2,11 +2,11 @@
 # Build and run every fuzz target for FUZZ_SECONDS (default 60) each; exit 1 on any finding.
 #
 #   fuzz/run.sh                 all targets
-#   fuzz/run.sh kernel protocol some of them (kernel kernel_f32 frames channel gateway protocol
-#                               signal_io)
+#   fuzz/run.sh kernel protocol some of them (kernel kernel_f32 pair frames channel gateway
+#                               protocol signal_io)
 #
 # libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined): kernel (double build),
-# kernel_f32 (MGW_USE_FLOAT), frames (csrc/mgw_frames.c over mgw_e2e.c and the generated
+# kernel_f32 (MGW_USE_FLOAT), pair (csrc/mgw_pair.c, the AR(4) pair estimator), frames (csrc/mgw_frames.c over mgw_e2e.c and the generated
 # mgw_dbc.c, if present), channel (csrc/mgw_channel.c: one mode's whole gateway logic over
 # the kernel and the frames), gateway (csrc/mgw_gateway.c: the node, 1..4 channels behind one
 # bus, its start-up handshake and heartbeat, over the channel). atheris targets
@@ -23,7 +23,7 @@ CC=${FUZZ_CC:-clang}
 CFLAGS="-g -O1 -std=c99 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -Icsrc"
 KERNEL_SRC="csrc/mgw_ar2.c csrc/mgw_modal.c csrc/mgw_mode.c csrc/mgw_tracker.c csrc/mgw_wavelet.c"
 FRAMES_SRC="csrc/mgw_frames.c csrc/mgw_e2e.c csrc/mgw_dbc.c"
-TARGETS=${*:-kernel kernel_f32 frames channel gateway protocol signal_io}
+TARGETS=${*:-kernel kernel_f32 pair frames channel gateway protocol signal_io}
 mkdir -p "$FUZZ_OUT"
 status=0
 summary=()
@@ -33,6 +33,7 @@ build() {  # target -> binary path, or empty
   case $t in
     kernel) $CC $CFLAGS fuzz/fuzz_kernel.c $KERNEL_SRC -lm -o "$bin" ;;
     kernel_f32) $CC $CFLAGS -DMGW_USE_FLOAT fuzz/fuzz_kernel.c $KERNEL_SRC -lm -o "$bin" ;;
+    pair) $CC $CFLAGS fuzz/fuzz_pair.c csrc/mgw_pair.c csrc/mgw_modal.c -lm -o "$bin" ;;
     frames) $CC $CFLAGS fuzz/fuzz_frames.c $FRAMES_SRC -lm -o "$bin" ;;
     channel) $CC $CFLAGS fuzz/fuzz_channel.c csrc/mgw_channel.c $FRAMES_SRC $KERNEL_SRC -lm -o "$bin" ;;
     gateway) $CC $CFLAGS fuzz/fuzz_gateway.c csrc/mgw_gateway.c csrc/mgw_channel.c $FRAMES_SRC $KERNEL_SRC -lm \
@@ -47,7 +48,7 @@ for t in $TARGETS; do
   args=(-max_total_time="$FUZZ_SECONDS" -artifact_prefix="$findings/" -print_final_stats=1)
   if [ -n "${FUZZ_SEED:-}" ]; then args+=(-seed="$FUZZ_SEED"); fi  # a reproducible campaign
   case $t in
-    kernel|kernel_f32|frames|channel|gateway)
+    kernel|kernel_f32|pair|frames|channel|gateway)
       if [ "$t" = frames ] && [ ! -f csrc/mgw_frames.h ]; then
         summary+=("$t: skipped (no csrc/mgw_frames.h)"); continue
       fi
