@@ -23,14 +23,20 @@ static uint32_t pole_of(mgw_real th1, mgw_real th2, mgw_real td, pole *p)
     return (p->sigma > MGW_C(0.0)) ? MGW_ST_UNSTABLE : 0u;
 }
 
+/* Natural frequency and damping ratio of the pole. */
+static void modal_of(const pole *p, mgw_real *freq_hz, mgw_real *damping)
+{
+    *freq_hz = p->wn / (MGW_C(2.0) * MGW_PI);
+    *damping = -p->sigma / p->wn;
+}
+
 uint32_t mgw_modal_from_theta(const mgw_real theta[2], mgw_real td, mgw_real *freq_hz,
                               mgw_real *damping)
 {
     pole p;
     uint32_t status = pole_of(theta[0], theta[1], td, &p);
     if (!(status & MGW_ST_REAL_POLES)) {
-        *freq_hz = p.wn / (MGW_C(2.0) * MGW_PI);
-        *damping = -p.sigma / p.wn;
+        modal_of(&p, freq_hz, damping);
     }
     return status;
 }
@@ -77,8 +83,7 @@ uint32_t mgw_modal_estimate(const mgw_real theta[2], const mgw_real cov[3], mgw_
     if (!isfinite(vz)) {
         vz = MGW_HUGE;
     }
-    out->freq_hz = p.wn / (MGW_C(2.0) * MGW_PI);
-    out->damping = -p.sigma / p.wn;
+    modal_of(&p, &out->freq_hz, &out->damping);
     out->freq_sigma_hz = MGW_SQRT(vf > MGW_C(0.0) ? vf : MGW_C(0.0));
     out->damping_sigma = MGW_SQRT(vz > MGW_C(0.0) ? vz : MGW_C(0.0));
     return status;

@@ -86,7 +86,7 @@ MUTATIONS = [
       ("tests/test_tracker_behaviour.py", "-x")),
     # --- the kernel --------------------------------------------------------------------------
     M("damping-sign", "the damping ratio's sign flipped in the C poles",
-      (("csrc/mgw_modal.c", "*damping = -p.sigma / p.wn;", "*damping = p.sigma / p.wn;"),),
+      (("csrc/mgw_modal.c", "*damping = -p->sigma / p->wn;", "*damping = p->sigma / p->wn;"),),
       ("tests/test_kernel_vs_reference.py", "-x")),
     M("bad-input-not-zeroed", "a non-finite sample replaced by 1 instead of 0",
       (("csrc/mgw_tracker.c", "        if (!isfinite(v)) {\n            v = MGW_C(0.0);",
