@@ -24,6 +24,8 @@ SCENARIOS = {
     "rig-step": Scenario("rig-step", 6.0, (0,), "1-DOF rig, stiffness step 10 -> 12 Hz"),
     "rig": Scenario("rig", 20.0, (0,), "1-DOF rig, 10 Hz, 2 % damping"),
     "chain": Scenario("chain", 20.0, (0, 1, 2, 3, 4), "5-mass chain with a close pair of modes"),
+    "chain-harmonic": Scenario("chain-harmonic", 20.0, (0, 1, 2, 3, 4),
+                               "5-mass chain with a rotating machine's lines at 24 and 48 Hz"),
 }
 
 

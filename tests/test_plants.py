@@ -13,7 +13,8 @@ from firmware_sim.plants import SCENARIOS, Simulation, _lti, chain, simulate, wi
 from gateway.cli import main
 from gateway.errors import UsageError
 
-SHORT = {"rig": 5.0, "rig-ramp": 5.0, "rig-step": 5.0, "flutter": 20.0, "flutter-steps": 21.0, "chain": 5.0}
+SHORT = {"rig": 5.0, "rig-ramp": 5.0, "rig-step": 5.0, "flutter": 20.0, "flutter-steps": 21.0, "chain": 5.0,
+         "chain-harmonic": 5.0}
 
 
 def peak_frequency(signal, fs, lo, hi, nperseg):

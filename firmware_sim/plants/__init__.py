@@ -12,6 +12,7 @@ Scenarios:
 ``flutter``   Wright & Cooper binary flap-pitch wing, airspeed ramped through flutter (:mod:`.wing`)
 ``flutter-steps`` the same wing flown as a flight test: constant-airspeed test points, then into flutter
 ``chain``     5-mass spring chain with a close mode pair (:mod:`.chain`)
+``chain-harmonic`` the chain plus a rotating machine's harmonic lines at 24 and 48 Hz (:mod:`.harmonic`)
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ def finish(name, fs, signal, truth_freq, truth_damping, extra, meta) -> Simulati
 
 
 from . import chain, rig, wing  # noqa: E402  (the scenario modules use Simulation above)
+from . import harmonic  # noqa: E402
 
 #: Scenario name -> factory ``(fs=..., duration=..., seed=..., noise=..., **kw) -> Simulation``.
 SCENARIOS: dict[str, Callable[..., Simulation]] = {
@@ -112,6 +114,7 @@ SCENARIOS: dict[str, Callable[..., Simulation]] = {
     "flutter": wing.flutter,
     "flutter-steps": wing.flutter_steps,
     "chain": chain.chain,
+    "chain-harmonic": harmonic.chain_harmonic,
 }
 
 
