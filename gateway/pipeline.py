@@ -100,20 +100,24 @@ class TrackedInput:
     samples: int
     channels: list[str] | None = None
     channel: np.ndarray | None = None
+    configs: list | None = None  # the modes' configurations (found ones with --mode auto)
 
 
-def track_input(path: str, configs: list[TrackerConfig], engine: str = "c",
+def track_input(path: str, configs, engine: str = "c",
                 progress: Callable[[int, int], None] | None = None,
                 channels: list[str] | None = None, pairs: list | None = None) -> TrackedInput:
     """``modal-gateway track``'s work on one input (CSV, .npy, - for stdin): one signal, or
     each of ``channels`` of a multi-column one tracked independently with the same modes.
-    UsageError for an input too short."""
+    ``configs``: the modes' configurations, or a function of the (first) signal that returns
+    them (``--mode auto``). UsageError for an input too short."""
     from .results import merge, rows_from_estimates
     from .signal_io import read_signal, read_signals
 
     pairs = list(pairs or ())
-    fs = (configs or pairs)[0].fs
     signals = [(None, read_signal(path))] if not channels else read_signals(path, channels)
+    if callable(configs):  # modes found in the (first) signal itself: --mode auto
+        configs = configs(signals[0][1])
+    fs = (configs or pairs)[0].fs
     need = max([min_samples(c) for c in configs] + [pair_min_samples(c) for c in pairs])
     per_channel, parts, index = [], [], []
     for k, (name, signal) in enumerate(signals):
@@ -128,7 +132,7 @@ def track_input(path: str, configs: list[TrackerConfig], engine: str = "c",
         index.append(np.full(len(rows), k, dtype=np.int64))
     samples = int(signals[0][1].size)
     if len(signals) == 1:  # one channel: today's rows, no channel column
-        return TrackedInput(parts[0], per_channel, samples)
+        return TrackedInput(parts[0], per_channel, samples, configs=configs)
     rows, chan = np.concatenate(parts), np.concatenate(index)
     order = np.lexsort((rows["mode"], chan, rows["time_s"]))
-    return TrackedInput(rows[order], per_channel, samples, [n for n, _ in signals], chan[order])
+    return TrackedInput(rows[order], per_channel, samples, [n for n, _ in signals], chan[order], configs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
@@ -15,12 +16,30 @@ from ..sinks import CsvSink
 from . import _checks
 
 
+def mode_value(text: str):
+    """A --mode value: a frequency in Hz, or ``auto``."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor auto") from None
+
+
 def add_tracker_options(p, pair: bool = False) -> None:
     """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
-    ``--pair``, and ``--mode`` becomes optional)."""
-    p.add_argument("--mode", type=float, action="append", required=not pair, metavar="F0",
-                   help="initial centre frequency of a mode to track, Hz (repeat for several modes)")
+    ``--pair`` and the acquisition options, and ``--mode`` becomes optional)."""
+    p.add_argument("--mode", type=mode_value, action="append", required=not pair, metavar="F0",
+                   help="initial centre frequency of a mode to track, Hz (repeat for several modes)"
+                        + ("; or auto: find the modes in the first seconds of the record" if pair else ""))
     if pair:
+        p.add_argument("--modes", type=int, metavar="N",
+                       help="with --mode auto: track at most the N strongest modes found")
+        p.add_argument("--band", metavar="LO:HI",
+                       help="with --mode auto: look for modes between LO and HI Hz only")
+        p.add_argument("--acquire-seconds", type=float, metavar="S",
+                       help="with --mode auto: the length of record searched (default 120 s, or the "
+                            "whole record if shorter)")
         p.add_argument("--pair", metavar="F_LO,F_HI",
                        help="two close modes tracked together, one of them possibly heavily damped "
                             "(a flutter pair): their expected frequencies, Hz. An AR(4) fit on the "
@@ -48,8 +67,12 @@ OPTION_NAMES = (("mode frequency", "--mode"), ("minimum retune interval", "--min
                 ("cycles", "--cycles"), ("tolerance", "--tolerance"), ("fs", "--fs"))
 
 
-def tracker_configs(args, fs: float) -> list[TrackerConfig]:
-    """One checked configuration per --mode; errors name the options."""
+def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
+    """One checked configuration per --mode (or per frequency of ``modes``); errors name the
+    options."""
+    if modes is None and "auto" in args.mode:
+        raise UsageError("--mode auto finds the modes in a record: it is for track (give this command "
+                         "the frequencies, for example from `track --mode auto` on a recording)")
     try:
         return [
             TrackerConfig(
@@ -57,7 +80,7 @@ def tracker_configs(args, fs: float) -> list[TrackerConfig]:
                 min_retune=args.min_retune, samples_per_period=args.samples_per_period,
                 estimator=args.estimator, adapt=not args.no_adapt,
             )
-            for f0 in args.mode
+            for f0 in (args.mode if modes is None else modes)
         ]
     except UsageError as exc:
         text = str(exc)
@@ -83,6 +106,38 @@ def pair_configs(args, fs: float) -> list:
         raise UsageError(f"--pair {args.pair}: need 0 < F_LO < F_HI below the Nyquist frequency {fs / 2:g} Hz")
     _checks.positive(args.memory, "--memory")
     return [PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=args.memory)]
+
+
+def _acquiring(args, report):
+    """--mode auto: a function of the (first channel's) signal that finds its modes, prints what
+    it found and returns their configurations."""
+    from ..acquire import acquire
+
+    band = None
+    if args.band is not None:
+        try:
+            lo, hi = (float(v) for v in args.band.split(":"))
+        except ValueError:
+            raise UsageError(f"--band {args.band!r}: expected LO:HI in Hz, for example 2:40") from None
+        band = (lo, hi)
+    if args.modes is not None:
+        _checks.at_least(args.modes, "--modes", 1)
+    if args.acquire_seconds is not None:
+        _checks.positive(args.acquire_seconds, "--acquire-seconds")
+
+    def configs_for(signal):
+        seconds = args.acquire_seconds
+        if seconds is None:
+            seconds = min(120.0, signal.size / args.fs)
+        found = acquire(signal, args.fs, n_modes=args.modes, band=band, seconds=seconds)
+        lines = found.lines()
+        if not found.modes:
+            raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
+        for line in lines:
+            print(line, file=report)
+        return tracker_configs(args, args.fs, modes=found.frequencies)
+
+    return configs_for
 
 
 def register(sub) -> None:
@@ -159,7 +214,16 @@ def run(args) -> int:
     pairs = pair_configs(args, args.fs)
     if not args.mode and not pairs:
         raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
-    configs = tracker_configs(args, args.fs) if args.mode else []
+    auto = "auto" in (args.mode or [])
+    report = sys.stderr if out.kind == "stdout" else sys.stdout
+    if auto:
+        if len(args.mode) > 1:
+            raise UsageError("--mode auto finds every mode itself: give it alone, without frequencies")
+        configs = _acquiring(args, report)
+    else:
+        if args.modes is not None or args.band is not None or args.acquire_seconds is not None:
+            raise UsageError("--modes, --band and --acquire-seconds go with --mode auto")
+        configs = tracker_configs(args, args.fs) if args.mode else []
     if plot is not None and args.channel and len(args.channel) > 1:
         raise UsageError("--plot draws one channel: give one --channel, or leave out --plot")
     done = track_input(args.input, configs, engine=args.engine, progress=_Progress(), channels=args.channel,
@@ -172,7 +236,7 @@ def run(args) -> int:
         if plot is not None:
             from ..plot import render_plot
 
-            f0s = [f for c in pairs for f in (c.f_lo, c.f_hi)] + list(args.mode or [])
+            f0s = [f for c in pairs for f in (c.f_lo, c.f_hi)] + [c.f0 for c in done.configs]
             staged_plot = render_plot(rows, plot, truth=truth, modes_f0=f0s,
                                       title=f"{os.path.basename(args.input)}: {args.estimator}, "
                                             f"memory {args.memory:g} s")
@@ -183,7 +247,6 @@ def run(args) -> int:
     if staged_plot is not None:
         staged_plot.commit()
     # With the results on standard output, the summary goes to stderr.
-    report = sys.stderr if out.kind == "stdout" else sys.stdout
     all_valid = True
     for k, results in enumerate(done.results):
         lines, valid = summary_lines(results, args.fs)
