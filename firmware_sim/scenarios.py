@@ -14,12 +14,18 @@ class Scenario:
     modes: tuple    # indices of the plant's modes to track (their initial frequencies are F0)
     about: str
     cycles: float = 3.0  # wavelet cycles: narrower where a strong neighbour mode is close
+    params: tuple = ()   # (name, value) model parameters of the plant
 
 
 SCENARIOS = {
     # 4 cycles keep the heavily damped flap mode (5 Hz, 45 % below) out of the pitch filter.
     "flutter": Scenario("flutter", 20.0, (1,), "binary wing, airspeed 170 -> 185 m/s through flutter (pitch mode)",
                         cycles=4.0),
+    # The flight-test sequence, with the sensor at 60 % chord where the flap mode shows too
+    # (the demo's flutter monitor fits both from the raw response).
+    "flutter-steps": Scenario("flutter-steps", 20.0, (1,),
+                              "binary wing flown as a flight test, test points 140 .. 178 m/s then "
+                              "into flutter (pitch mode)", cycles=4.0, params=(("sensor_chord", 0.6),)),
     "rig-ramp": Scenario("rig-ramp", 6.0, (0,), "1-DOF rig, stiffness ramp 10 -> 15 Hz"),
     "rig-step": Scenario("rig-step", 6.0, (0,), "1-DOF rig, stiffness step 10 -> 12 Hz"),
     "rig": Scenario("rig", 20.0, (0,), "1-DOF rig, 10 Hz, 2 % damping"),
@@ -40,6 +46,6 @@ def simulate(name: str, duration: float | None = None, seed: int = 0):
     from firmware_sim.plants import simulate as run_plant
 
     sc = get(name)
-    sim = run_plant(sc.plant, duration=duration, seed=seed)
+    sim = run_plant(sc.plant, duration=duration, seed=seed, **dict(sc.params))
     f0s = [float(sim.truth_freq[0, k]) for k in sc.modes]
     return sc, sim, f0s

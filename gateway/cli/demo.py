@@ -4,6 +4,12 @@ Plant -> FPGA accelerator emulator (numpy/PyWavelets) -> CAN bus -> gateway node
 -> results CSV, ModalResult frames and a plot. The accelerator runs in a thread and paces
 itself on the gateway's results (one result per decimated instant), so nothing queues up
 and every retune applies at the instant the kernel asked for it.
+
+On a flight-test scenario (the default, ``flutter-steps``: constant-airspeed test points, then
+into flutter) the demo then runs the flutter monitor as a flight-test engineer would: the
+flap and pitch modes from the raw response (the pair estimator, csrc/mgw_pair.c), a test point
+at the end of each dwell, and after each one the predicted flutter speed of both methods
+against the truth, the level, and a plot of frequency, damping and the margin against airspeed.
 """
 
 from __future__ import annotations
@@ -27,8 +33,8 @@ from . import _checks
 def register(sub) -> None:
     p = sub.add_parser("demo", help="the full HIL loop on a simulated structure (no hardware)",
                        description=__doc__)
-    p.add_argument("--scenario", default="flutter", choices=sorted(scenarios.SCENARIOS),
-                   help="simulated structure (default flutter)")
+    p.add_argument("--scenario", default="flutter-steps", choices=sorted(scenarios.SCENARIOS),
+                   help="simulated structure (default flutter-steps)")
     p.add_argument("--bus", default=None, metavar="SPEC",
                    help="bus for both nodes (default virtual:<private name>); e.g. socketcan:vcan0")
     p.add_argument("--out", default="out/demo", metavar="DIR", help="results.csv and plot.png go here")
@@ -63,6 +69,10 @@ def run(args) -> int:
     try:
         results = output.resolve(os.path.join(out_dir, "results.csv"), "--out")
         plot = plot_target(os.path.join(out_dir, "plot.png"), "--out")
+        flight_test = "airspeed_m_s" in sim.extra and "test_points_m_s" in sim.meta
+        if flight_test:
+            monitor_csv = output.resolve(os.path.join(out_dir, "flutter.csv"), "--out")
+            monitor_plot = plot_target(os.path.join(out_dir, "flutter.png"), "--out")
         spec = args.bus or f"virtual:modal-demo-{os.getpid()}"
         print(f"demo: {sc.about}; {len(sim.signal)} samples at {sim.fs:g} Hz; modes "
               + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
@@ -102,4 +112,58 @@ def run(args) -> int:
               f"(truth {sim.truth_freq[n, k]:.4f}),  damping = {100 * last['damping']:.3f} % "
               f"+- {300 * last['damping_sigma']:.3f}  (truth {100 * sim.truth_damping[n, k]:.3f} %)")
     print(f"wrote {results} ({len(rows)} rows) and {plot}")
+    if flight_test:
+        _flutter_monitor(sim, sc, monitor_csv, monitor_plot)
     return 0 if all_valid else NO_VALID_ESTIMATE
+
+
+def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
+    """The flutter monitor over the run: the pair from the raw response, test points, both
+    methods' predictions after each point against the truth, the first warning, the plot."""
+    from ..flutter import DEFAULT_DENSITY, FLUTTER_COLUMNS, monitor, test_points
+    from ..pair import PairConfig, PairTracker
+    from ..plot import render_flutter_plot
+    from ..results import merge, rows_from_estimates
+
+    pair = PairTracker(PairConfig(sim.fs, float(sim.truth_freq[0, 0]), float(sim.truth_freq[0, 1]),
+                                  memory_s=sc.memory))
+    est = pair.process(sim.signal)
+    rows = merge([rows_from_estimates(e, m, sim.fs) for m, e in enumerate(est)])
+    dwell = 0.5 * float(sim.meta["dwell_s"])
+    points, _ = test_points(rows, sim.time(), sim.extra["airspeed_m_s"], (0, 1), dwell)
+    vf = float(sim.meta["flutter_speed_m_s"])
+    print(f"flutter monitor: flap and pitch modes from the raw response (track --pair), "
+          f"{len(points)} test points; true flutter speed {vf:.1f} m/s")
+    if len(points) < 3:
+        print("flutter monitor: fewer than 3 test points, no prediction")
+        return
+    updates = monitor(points, density=DEFAULT_DENSITY)
+    for p in points:
+        line = f"  {p.airspeed_m_s:6.1f} m/s ({p.airspeed_m_s / vf:.2f} V_F):"
+        for u in (u for u in updates if u.time_s == p.time_s):
+            if u.speed is None:
+                pred = "no prediction"
+            else:
+                hi = "inf" if u.speed_hi == float("inf") else f"{u.speed_hi:.1f}"
+                pred = f"{u.speed:.1f} m/s ({100 * (u.speed - vf) / vf:+.1f} %, 95 %: {u.speed_lo:.1f} .. {hi})"
+            line += f"  {u.method} {pred} [{u.level}]"
+        print(line)
+    for method in ("zw", "damping"):
+        first = next((u for u in updates if u.method == method and u.level == "warning"), None)
+        print(f"  first {method} warning: " + (f"at {first.airspeed_m_s:.1f} m/s ({first.airspeed_m_s / vf:.2f} V_F)"
+                                                if first else "none"))
+    staged_plot = render_flutter_plot(points, updates, plot_target_, DEFAULT_DENSITY,
+                                      title=f"demo flutter monitor: flap and pitch from the raw response, "
+                                            f"true V_F {vf:.1f} m/s")
+    staged = output.AtomicFile(csv_target)
+    try:
+        staged.fh.write(",".join(FLUTTER_COLUMNS) + "\n")
+        for u in updates:
+            staged.fh.write(",".join(u.csv_fields()) + "\n")
+    except BaseException:
+        staged.abort()
+        staged_plot.abort()
+        raise
+    staged.commit()
+    staged_plot.commit()
+    print(f"wrote {csv_target} and {plot_target_}")
