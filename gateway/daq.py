@@ -240,27 +240,30 @@ class SignalTracker:
     two channels), else it is counted and skipped (a live bus).
     """
 
-    def __init__(self, source: SignalSource, configs: list[TrackerConfig], block: int = BLOCK,
-                 channel: str | None = None, strict_channel: bool = True, publish: bool = False):
-        from .channel import Channel
-
-        if not configs:
-            raise UsageError("at least one --mode is needed")
-        if len(configs) > MAX_PUBLISHED_MODES:
-            raise UsageError(f"at most {MAX_PUBLISHED_MODES} modes (the DBC's Mode signal), got {len(configs)}")
+    def __init__(self, source: SignalSource, configs: list[TrackerConfig] | None, block: int = BLOCK,
+                 channel: str | None = None, strict_channel: bool = True, publish: bool = False,
+                 find_modes: Callable[[np.ndarray], list[TrackerConfig]] | None = None,
+                 find_samples: int = 0, fs: float | None = None):
+        """``find_modes`` (with ``configs`` None, ``--mode auto``): the modes' configurations
+        from the first ``find_samples`` samples (or all of them, if the stream ends sooner),
+        which are then tracked from the start; no row before that."""
         self.source = source
-        self.configs = configs
-        self.fs = configs[0].fs
-        self.trackers = [Tracker(c) for c in configs]
-        self.channels = [Channel(c, m, publish=publish) for m, c in enumerate(configs)]
+        self._publish = publish
+        self._find = find_modes
+        self._find_samples = find_samples
+        self.configs: list[TrackerConfig] | None = None
+        self.trackers: list = []
+        self.channels: list = []
+        self._decimations: list[int] = []
+        self.fs = configs[0].fs if configs else fs
+        if find_modes is None:
+            self._start(configs)
         self._frames: list = []
         self.block = block
         self.channel = channel
         self.strict_channel = strict_channel
         self.stats = TrackStats()
-        self._decimations = [t.decimation for t in self.trackers]
         self._given = 0  # samples given to the kernel so far
-        self._next_due = min(self._decimations)  # sample count that completes the next estimate
         self._key = source.key
         self._seen_channel: str | None = None
         self._buf: list[float] = []
@@ -276,6 +279,25 @@ class SignalTracker:
         if csig is not None:
             self._c_scale, self._c_offset = csig.scale, csig.offset
         self._modulus = source.counter_modulus
+
+    def _start(self, configs: list[TrackerConfig] | None) -> None:
+        from .channel import Channel
+
+        if not configs:
+            raise UsageError("at least one --mode is needed")
+        if len(configs) > MAX_PUBLISHED_MODES:
+            raise UsageError(f"at most {MAX_PUBLISHED_MODES} modes (the DBC's Mode signal), got {len(configs)}")
+        self.configs = configs
+        self.fs = configs[0].fs
+        self.trackers = [Tracker(c) for c in configs]
+        self.channels = [Channel(c, m, publish=self._publish) for m, c in enumerate(configs)]
+        self._decimations = [t.decimation for t in self.trackers]
+        self._next_due = min(self._decimations)  # sample count that completes the next estimate
+
+    @property
+    def started(self) -> bool:
+        """The modes are known (given, or found in the first samples)."""
+        return self.configs is not None
 
     # -- input
     def push(self, msg: can.Message) -> bool:
@@ -378,12 +400,19 @@ class SignalTracker:
         The decimation of each mode is fixed, so until then :meth:`flush` would return no
         row: a live loop flushes only when due, one kernel call per estimate at most.
         """
+        if not self.started:
+            return len(self._buf) >= self._find_samples
         return self._given + len(self._buf) >= self._next_due
 
-    def flush(self) -> np.ndarray:
-        """Run the buffered samples through the kernel; their result rows (time order)."""
+    def flush(self, final: bool = False) -> np.ndarray:
+        """Run the buffered samples through the kernel; their result rows (time order).
+        Before the modes are found, nothing, until ``find_samples`` are buffered or ``final``."""
         if not self._buf:
             return np.zeros(0, dtype=ROW_DTYPE)
+        if not self.started:
+            if len(self._buf) < self._find_samples and not final:
+                return np.zeros(0, dtype=ROW_DTYPE)
+            self._start(self._find(np.array(self._buf[: self._find_samples or None], dtype=np.float64)))
         x = np.array(self._buf, dtype=np.float64)
         self._buf = []
         self._given += len(x)
@@ -411,7 +440,7 @@ class SignalTracker:
         for msg in messages:
             if self.push(msg) and len(self._buf) >= self.block:
                 yield self.flush()
-        rows = self.flush()
+        rows = self.flush(final=True)
         if len(rows):
             yield rows
 
@@ -617,7 +646,7 @@ def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarr
             detail = handler.failure if reopen is None else served.detail
     except KeyboardInterrupt:
         reason = "interrupted"
-    rows = tracker.flush()
+    rows = tracker.flush(final=True)
     if len(rows):
         on_rows(rows)
     return AcquireResult(reason, clock() - start, detail)
@@ -695,12 +724,15 @@ def check_rate(args) -> None:
         raise UsageError(f"--fs must be a positive finite rate, got {args.fs:g}")
 
 
-def tracker_from_args(args, configs: list[TrackerConfig], strict_channel: bool,
-                      publish: bool = False) -> SignalTracker:
-    """The SignalTracker that the source options and the estimator configurations describe."""
+def tracker_from_args(args, configs, strict_channel: bool, publish: bool = False) -> SignalTracker:
+    """The SignalTracker that the source options and the estimator configurations describe
+    (``configs`` a function of the first samples and their count: ``--mode auto``)."""
     db = load_dbc(args.dbc)
     source = resolve_signal(db, args.signal, args.message, args.counter,
                             dbc_name=os.path.basename(args.dbc))
+    if callable(configs):
+        return SignalTracker(source, None, channel=args.channel, strict_channel=strict_channel, publish=publish,
+                             find_modes=configs, find_samples=configs.samples, fs=args.fs)
     return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel, publish=publish)
 
 
@@ -725,7 +757,7 @@ def replay_log(path: str, tracker: SignalTracker, on_rows: Callable[[np.ndarray]
     if st.samples == 0 and st.bad_frames:
         raise UsageError(f"none of the {st.message_frames} frames of {tracker.source.message.name} in "
                          f"{path} decoded: " + ", ".join(f"{k} {v}" for k, v in sorted(st.errors.items())))
-    need = max(min_samples(c) for c in tracker.configs)
+    need = max(min_samples(c) for c in tracker.configs) if tracker.started else 0
     if st.samples < need:
         hint = ""
         if st.duplicates:

@@ -85,7 +85,7 @@ def test_commands_that_need_frequencies_refuse_auto(tmp_path, capsys):
     sig = tmp_path / "s.npy"
     np.save(sig, np.random.default_rng(0).standard_normal(20000))
     assert main(["batch", str(sig), "--fs", "500", "--mode", "auto", "--out-dir", str(tmp_path / "o")]) == 2
-    assert "it is for track" in capsys.readouterr().err
+    assert "give this command the frequencies" in capsys.readouterr().err
 
 
 def test_a_mode_that_is_neither_a_frequency_nor_auto_is_a_usage_error(tmp_path, capsys):

@@ -483,3 +483,77 @@ def test_acquire_reopens_a_bus_that_failed_and_loses_no_sample_after_it(db, daq)
     for m in frames[:3000]:
         want.push(m)
     np.testing.assert_array_equal(np.concatenate(got), want.flush())
+
+
+def test_replay_mode_auto_finds_the_rig_mode_and_equals_track(tmp_path, daq, reference, capsys):
+    """replay --mode auto: the modes found in the log's first samples, then tracked from the
+    start, row for row as track --mode auto on the same decoded samples; the rig's 10 Hz mode
+    is the oracle for what is found."""
+    frames, values = daq
+    log = tmp_path / "rig.log"
+    write_log(log, frames)
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    auto = ["--fs", str(FS), "--mode", "auto", "--memory", str(MEMORY)]
+    out_r, out_t = tmp_path / "replay.csv", tmp_path / "track.csv"
+    assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *auto, "--out", str(out_r)]) == 0
+    said = capsys.readouterr().out
+    assert main(["track", str(samples), *auto, "--out", str(out_t)]) in (0, 3)
+    said_track = capsys.readouterr().out
+    found = [float(line.split()[2]) for line in said.splitlines() if line.startswith("  mode ")]
+    assert found == [float(line.split()[2]) for line in said_track.splitlines() if line.startswith("  mode ")]
+    assert len(found) >= 1 and min(abs(f - 10.0) for f in found) < 0.2
+    assert out_r.read_text() == out_t.read_text()
+    assert said.index("acquisition:") < said.index("wrote ")
+
+
+def test_daq_and_replay_refuse_auto_options_without_auto(tmp_path, daq, capsys):
+    frames, _ = daq
+    log = tmp_path / "rig.log"
+    write_log(log, frames[:3000])
+    rc = main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", "--fs", str(FS), "--mode", "10",
+               "--band", "5:20", "--out", str(tmp_path / "o.csv")])
+    assert rc == 2 and "go with --mode auto" in capsys.readouterr().err
+
+
+def test_daq_mode_auto_on_a_live_bus_equals_replay(tmp_path, db, daq, capsys):
+    """daq --mode auto: nothing is tracked until the first --acquire-seconds are in; then the
+    modes found there are tracked from the first sample: the same rows as replay --mode auto
+    on a log of the same frames."""
+    frames, _ = daq
+    n = 15000
+    channel = f"daq-auto-{os.getpid()}-{time.monotonic_ns()}"
+    sender = can.Bus(interface="virtual", channel=channel)
+    failure = []
+
+    def send():
+        try:
+            if not _wait_for_members(channel, 2):
+                failure.append("the daq bus never opened")
+                return
+            for m in frames[:n]:
+                sender.send(m)
+        except Exception as exc:
+            failure.append(exc)
+
+    thread = threading.Thread(target=send, daemon=True)
+    thread.start()
+    auto = ["--fs", str(FS), "--mode", "auto", "--acquire-seconds", "12", "--memory", MEMORY]
+    out = tmp_path / "daq.csv"
+    try:
+        rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *auto,
+                   "--out", str(out), "--idle-timeout", "1", "--max-seconds", "60", "--no-publish"])
+        thread.join(timeout=10)
+    finally:
+        sender.shutdown()
+    assert not failure, failure
+    assert rc == 0
+    said = capsys.readouterr().out
+    assert "modes auto (found in the first 12 s of the signal; no row before)" in said
+    assert "acquisition:" in said
+    log = tmp_path / "rig.log"
+    write_log(log, frames[:n])
+    replayed = tmp_path / "replay.csv"
+    assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *auto, "--out", str(replayed)]) == 0
+    assert out.read_text() == replayed.read_text()
+    assert len(read_results(str(out))) > 1000

@@ -21,14 +21,14 @@ from ..sinks import CsvSink
 from ..stopping import stop_on_signals
 from . import _checks
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, tracker_configs
+from .track import add_tracker_options, mode_finder, tracker_configs
 
 
 def register(sub) -> None:
     p = sub.add_parser("daq", help="track modes in a DAQ signal on a CAN bus (your DBC)", description=__doc__)
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. socketcan:can0")
     add_source_options(p)
-    add_tracker_options(p)
+    add_tracker_options(p, auto=True)
     add_live_output_options(p)
     pub = p.add_mutually_exclusive_group()
     pub.add_argument("--publish-bus", metavar="SPEC", help="send ModalResult frames here instead of --bus")
@@ -52,8 +52,9 @@ def run(args) -> int:
     _checks.positive(args.max_seconds, "--max-seconds")
     _checks.positive(args.bitrate, "--bitrate")
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
-    configs = tracker_configs(args, args.fs)
     target, rotation = live_target(args, inputs=[args.dbc])
+    report = sys.stderr if target.kind == "stdout" else sys.stdout
+    configs = mode_finder(args, args.fs, report) or tracker_configs(args, args.fs)
     publish = not args.no_publish
     tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish)
     if publish and not args.publish_bus:
@@ -71,9 +72,10 @@ def run(args) -> int:
             if publisher is not None and out_bus is None:
                 publisher.bus = new_bus  # results go back on the bus they come from
 
-        report = sys.stderr if target.kind == "stdout" else sys.stdout
-        print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes "
-              + ", ".join(f"{c.f0:g} Hz" for c in tracker.configs), flush=True, file=report)
+        modes = (", ".join(f"{c.f0:g} Hz" for c in tracker.configs) if tracker.started else
+                 f"auto (found in the first {configs.samples / args.fs:g} s of the signal; no row before)")
+        print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes {modes}", flush=True,
+              file=report)
         with CsvSink(target, live=True, rotation=rotation) as sink:
             rows = RowSink(sink, publisher)
             with stop_on_signals() as stop:

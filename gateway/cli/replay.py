@@ -14,7 +14,7 @@ import sys
 from .. import output
 from ..daq import add_source_options, check_rate, tracker_from_args
 from ..sinks import CsvSink
-from .track import add_tracker_options, tracker_configs
+from .track import add_tracker_options, mode_finder, tracker_configs
 
 
 def register(sub) -> None:
@@ -22,7 +22,7 @@ def register(sub) -> None:
                        description=__doc__)
     p.add_argument("log", metavar="LOG", help="python-can log file (.asc, .blf, .log, .csv, .trc, ...)")
     add_source_options(p)
-    add_tracker_options(p)
+    add_tracker_options(p, auto=True)
     p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV (- for standard output)")
     p.set_defaults(func=run)
 
@@ -31,13 +31,13 @@ def run(args) -> int:
     from ..daq import RowSink, last_estimates, replay_log, summary
 
     check_rate(args)
-    configs = tracker_configs(args, args.fs)
     out = output.resolve(args.out, "--out", inputs=[args.log, args.dbc])
+    report = sys.stderr if out.kind == "stdout" else sys.stdout
+    configs = mode_finder(args, args.fs, report) or tracker_configs(args, args.fs)
     tracker = tracker_from_args(args, configs, strict_channel=True)
     with CsvSink(out) as sink:
         rows = RowSink(sink)
         replay_log(args.log, tracker, rows, channel=args.channel, counter=args.counter)
-    report = sys.stderr if out.kind == "stdout" else sys.stdout
     for line in summary(tracker) + last_estimates(rows.last):
         print(line, file=report)
     print(f"wrote {rows.rows} rows to {out}", file=report)

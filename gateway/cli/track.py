@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -26,20 +27,21 @@ def mode_value(text: str):
         raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor auto") from None
 
 
-def add_tracker_options(p, pair: bool = False) -> None:
+def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
     """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
-    ``--pair`` and the acquisition options, and ``--mode`` becomes optional)."""
+    ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto``)."""
     p.add_argument("--mode", type=mode_value, action="append", required=not pair, metavar="F0",
                    help="initial centre frequency of a mode to track, Hz (repeat for several modes)"
-                        + ("; or auto: find the modes in the first seconds of the record" if pair else ""))
-    if pair:
+                        + ("; or auto: find the modes in the first seconds of the signal" if auto else ""))
+    if auto:
         p.add_argument("--modes", type=int, metavar="N",
                        help="with --mode auto: track at most the N strongest modes found")
         p.add_argument("--band", metavar="LO:HI",
                        help="with --mode auto: look for modes between LO and HI Hz only")
         p.add_argument("--acquire-seconds", type=float, metavar="S",
-                       help="with --mode auto: the length of record searched (default 120 s, or the "
-                            "whole record if shorter)")
+                       help="with --mode auto: the length of signal searched (default 120 s, or the "
+                            "whole record if shorter); nothing is tracked before it is in")
+    if pair:
         p.add_argument("--pair", metavar="F_LO,F_HI",
                        help="two close modes tracked together, one of them possibly heavily damped "
                             "(a flutter pair): their expected frequencies, Hz. An AR(4) fit on the "
@@ -71,8 +73,8 @@ def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
     """One checked configuration per --mode (or per frequency of ``modes``); errors name the
     options."""
     if modes is None and "auto" in args.mode:
-        raise UsageError("--mode auto finds the modes in a record: it is for track (give this command "
-                         "the frequencies, for example from `track --mode auto` on a recording)")
+        raise UsageError("--mode auto finds the modes in raw samples (track, replay, daq): give this "
+                         "command the frequencies, for example from `track --mode auto` on a recording")
     try:
         return [
             TrackerConfig(
@@ -108,11 +110,19 @@ def pair_configs(args, fs: float) -> list:
     return [PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=args.memory)]
 
 
-def _acquiring(args, report):
-    """--mode auto: a function of the (first channel's) signal that finds its modes, prints what
-    it found and returns their configurations."""
+def mode_finder(args, fs: float, report):
+    """With --mode auto: a function of the first samples (``.samples`` of them are wanted; fewer
+    at the end of a short record) that finds the modes, prints what it found to ``report`` and
+    returns their configurations. None without --mode auto (after checking that its options
+    are not given alone)."""
     from ..acquire import acquire
 
+    if "auto" not in (args.mode or []):
+        if any(getattr(args, name, None) is not None for name in ("modes", "band", "acquire_seconds")):
+            raise UsageError("--modes, --band and --acquire-seconds go with --mode auto")
+        return None
+    if len(args.mode) > 1:
+        raise UsageError("--mode auto finds every mode itself: give it alone, without frequencies")
     band = None
     if args.band is not None:
         try:
@@ -125,18 +135,19 @@ def _acquiring(args, report):
     if args.acquire_seconds is not None:
         _checks.positive(args.acquire_seconds, "--acquire-seconds")
 
+    wanted = 120.0 if args.acquire_seconds is None else args.acquire_seconds
+
     def configs_for(signal):
-        seconds = args.acquire_seconds
-        if seconds is None:
-            seconds = min(120.0, signal.size / args.fs)
-        found = acquire(signal, args.fs, n_modes=args.modes, band=band, seconds=seconds)
+        seconds = min(wanted, signal.size / fs)
+        found = acquire(signal, fs, n_modes=args.modes, band=band, seconds=seconds)
         lines = found.lines()
         if not found.modes:
             raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
         for line in lines:
-            print(line, file=report)
-        return tracker_configs(args, args.fs, modes=found.frequencies)
+            print(line, file=report, flush=True)
+        return tracker_configs(args, fs, modes=found.frequencies)
 
+    configs_for.samples = int(math.ceil(wanted * fs))
     return configs_for
 
 
@@ -145,7 +156,7 @@ def register(sub) -> None:
                        description=__doc__)
     p.add_argument("input", metavar="INPUT", help="one-column CSV (optional header), .npy, or - for stdin")
     p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
-    add_tracker_options(p, pair=True)
+    add_tracker_options(p, pair=True, auto=True)
     p.add_argument("--channel", action="append", metavar="NAME|INDEX",
                    help="a column of a multi-column input (its header name or 0-based index); repeat "
                         "for several, each tracked with the same modes (the results then get a "
@@ -214,15 +225,9 @@ def run(args) -> int:
     pairs = pair_configs(args, args.fs)
     if not args.mode and not pairs:
         raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
-    auto = "auto" in (args.mode or [])
     report = sys.stderr if out.kind == "stdout" else sys.stdout
-    if auto:
-        if len(args.mode) > 1:
-            raise UsageError("--mode auto finds every mode itself: give it alone, without frequencies")
-        configs = _acquiring(args, report)
-    else:
-        if args.modes is not None or args.band is not None or args.acquire_seconds is not None:
-            raise UsageError("--modes, --band and --acquire-seconds go with --mode auto")
+    configs = mode_finder(args, args.fs, report)
+    if configs is None:
         configs = tracker_configs(args, args.fs) if args.mode else []
     if plot is not None and args.channel and len(args.channel) > 1:
         raise UsageError("--plot draws one channel: give one --channel, or leave out --plot")
