@@ -81,6 +81,7 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
     out = []
     for adapt in (True, False):
         lock, within, worst, rms_end, rms_settled, finals, retunes = [], [], [], [], [], [], []
+        cover_f, cover_z = [], []  # truth inside 3 sigma, every valid estimate during the ramp
         for seed in range(seeds):
             sim = simulate("rig-ramp", seed=seed)
             rows = run(sim, [10.0], memory=memory, cycles=cycles, adapt=adapt)[0]
@@ -94,6 +95,9 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
             within.append(bool(np.all(rel[ok & settled] < 0.10)))
             during = ok & (t >= 20) & (t <= 80)
             worst.append(np.max(rel[during]))
+            _, z_t = truth_at(sim, rows, 0)
+            cover_f.append(np.abs(rows["freq_hz"] - f_t)[during] <= 3 * rows["freq_sigma_hz"][during])
+            cover_z.append(np.abs(rows["damping"] - z_t)[during] <= 3 * rows["damping_sigma"][during])
             rms_end.append(np.sqrt(np.mean(rel[ok & (t > 80)] ** 2)))
             rms_settled.append(np.sqrt(np.mean(rel[ok & (t > 80 + 2 * memory)] ** 2)))
             finals.append(rows["freq_hz"][-1])
@@ -116,6 +120,8 @@ def ramp(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> list
             rms_settled_pct=100 * float(np.sqrt(np.mean(np.square(rms_settled)))),
             final_freq=float(np.mean(finals)),
             retunes=float(np.mean(retunes)),
+            cover_f_during=float(np.mean(np.concatenate(cover_f))),
+            cover_z_during=float(np.mean(np.concatenate(cover_z))),
         ))
     return out
 
@@ -196,12 +202,14 @@ def main(argv=None) -> int:
           f"{args.ramp_cycles:g} cycles, {args.seeds} seeds\n")
     print("| filter | lock kept (filter centred on the mode) | every estimate within 10 % "
           "| max freq error during ramp | freq RMS after ramp "
-          "| ... once settled (80 s + 2 memories) | mean final estimate (truth 15 Hz) | retunes |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| ... once settled (80 s + 2 memories) | mean final estimate (truth 15 Hz) | retunes "
+          "| truth inside 3-sigma during the ramp: freq / damping |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in ramp(args.ramp_memory, args.ramp_cycles, args.seeds, plot_dir):
         print(f"| {'adaptive' if r['adapt'] else 'fixed (--no-adapt)'} | {r['lock_kept']} | {r['within']} | "
               f"{r['max_err_during_pct']:.2f} % | {r['rms_end_pct']:.2f} % | {r['rms_settled_pct']:.2f} % | "
-              f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} |")
+              f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} | "
+              f"{100 * r['cover_f_during']:.1f} % / {100 * r['cover_z_during']:.1f} % |")
 
     print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory "
           f"{args.flutter_memory:g} s, {args.flutter_cycles:g} cycles\n")
