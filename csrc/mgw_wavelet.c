@@ -75,7 +75,17 @@ void mgw_ring_reset(mgw_ring *r)
     r->pos = 0u;
 }
 
-mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
+/* A host build may ask for an AVX2 clone of the FIR besides the baseline one, chosen at load
+   time (GCC on x86-64 Linux only). The same C, the same bits: each partial sum is still one
+   multiply and one add per tap, in the same order (no contraction under -std=c99). */
+#if defined(MGW_FIR_CLONES) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
+    defined(__linux__)
+#define MGW_FIR_TARGETS __attribute__((target_clones("avx2", "default")))
+#else
+#define MGW_FIR_TARGETS
+#endif
+
+MGW_FIR_TARGETS mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
 {
     /* The newest len samples end just before pos in the upper copy: one contiguous window.
        The group of lanes that holds the last tap runs past the newest sample, into older

@@ -496,8 +496,8 @@ def make_frames_builder() -> FFI:
 
 
 ffibuilder_frames = make_frames_builder()
-ffibuilder = make_builder("gateway._mgw_kernel", "double", [], frames=ffibuilder_frames)
-ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float", [("MGW_USE_FLOAT", None)])
+ffibuilder = make_builder("gateway._mgw_kernel", "double", [("MGW_FIR_CLONES", None)], frames=ffibuilder_frames)
+ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float", [("MGW_USE_FLOAT", None), ("MGW_FIR_CLONES", None)])
 
 if __name__ == "__main__":  # pragma: no cover
     ffibuilder.compile(verbose=True)
