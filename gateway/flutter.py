@@ -294,3 +294,24 @@ def monitor(points: list[TestPoint], methods=METHODS, density: float = DEFAULT_D
             speed, lo, hi = best[:3] if best is not None else (None, None, None)
             out.append(Update(p.time_s, v, "damping", z, sz, speed, lo, hi, _level(v, z, sz, lo)))
     return out
+
+
+def write_updates(target, updates: list[Update], staged_plot=None) -> None:
+    """The monitor's rows (FLUTTER_COLUMNS) to ``target`` (gateway.output.Target), written
+    through a temporary file; ``staged_plot`` (an AtomicFile drawn before) is committed with
+    it, or dropped with it if the rows cannot be written."""
+    from .output import AtomicFile
+
+    staged = AtomicFile(target)
+    try:
+        staged.fh.write(",".join(FLUTTER_COLUMNS) + "\n")
+        for u in updates:
+            staged.fh.write(",".join(u.csv_fields()) + "\n")
+    except BaseException:
+        staged.abort()
+        if staged_plot is not None:
+            staged_plot.abort()
+        raise
+    staged.commit()
+    if staged_plot is not None:
+        staged_plot.commit()

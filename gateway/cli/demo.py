@@ -120,7 +120,7 @@ def run(args) -> int:
 def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
     """The flutter monitor over the run: the pair from the raw response, test points, both
     methods' predictions after each point against the truth, the first warning, the plot."""
-    from ..flutter import DEFAULT_DENSITY, FLUTTER_COLUMNS, monitor, test_points
+    from ..flutter import DEFAULT_DENSITY, monitor, test_points, write_updates
     from ..pair import PairConfig, PairTracker
     from ..plot import render_flutter_plot
     from ..results import merge, rows_from_estimates
@@ -155,15 +155,5 @@ def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
     staged_plot = render_flutter_plot(points, updates, plot_target_, DEFAULT_DENSITY,
                                       title=f"demo flutter monitor: flap and pitch from the raw response, "
                                             f"true V_F {vf:.1f} m/s")
-    staged = output.AtomicFile(csv_target)
-    try:
-        staged.fh.write(",".join(FLUTTER_COLUMNS) + "\n")
-        for u in updates:
-            staged.fh.write(",".join(u.csv_fields()) + "\n")
-    except BaseException:
-        staged.abort()
-        staged_plot.abort()
-        raise
-    staged.commit()
-    staged_plot.commit()
+    write_updates(csv_target, updates, staged_plot)
     print(f"wrote {csv_target} and {plot_target_}")

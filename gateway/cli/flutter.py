@@ -26,9 +26,8 @@ from __future__ import annotations
 import math
 import sys
 
-from .. import output
 from ..errors import UsageError
-from ..flutter import DEFAULT_DENSITY, FLUTTER_COLUMNS, METHODS, monitor, read_airspeed, test_points
+from ..flutter import DEFAULT_DENSITY, METHODS, monitor, read_airspeed, test_points, write_updates
 from . import _checks
 from .track import check_outputs
 
@@ -89,19 +88,7 @@ def run(args) -> int:
 
         staged_plot = render_flutter_plot(points, updates, plot, args.density,
                                           title=f"{args.results}: modes {pair[0]} and {pair[1]}")
-    staged = output.AtomicFile(out)
-    try:
-        staged.fh.write(",".join(FLUTTER_COLUMNS) + "\n")
-        for u in updates:
-            staged.fh.write(",".join(u.csv_fields()) + "\n")
-    except BaseException:
-        staged.abort()
-        if staged_plot is not None:
-            staged_plot.abort()
-        raise
-    staged.commit()
-    if staged_plot is not None:
-        staged_plot.commit()
+    write_updates(out, updates, staged_plot)
     report = sys.stderr if out.kind == "stdout" else sys.stdout
     print(f"{len(points)} test points" + (f" ({skipped} dwells skipped: no valid estimate of both modes)"
                                           if skipped else ""), file=report)
