@@ -40,8 +40,8 @@ DRIVER := run_vectors report
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
 FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The flutter monitor's C and the pair estimator (no image calls them yet): warning-clean on
-# both compilers (lint).
+# The flutter monitor's C (no image calls it yet) and the pair estimator (the icount image
+# calls it): warning-clean on both compilers (lint).
 MONITOR_SRC := $(CSRC)/mgw_flutter.c $(CSRC)/mgw_pair.c
 FW_ONLY := startup semihost main_fw
 
@@ -268,11 +268,13 @@ callgrind: $(BUILD)/host_bench_double $(BUILD)/host_bench_float $(BUILD)/vectors
 
 # --- Cortex-M4 instruction counts (QEMU TCG plugin) -------------------------------------------
 
-# fw_icount.elf (main_icount.c) calls mgw_tracker_process once per sample and once per block;
-# icount_plugin.c, a plugin for the same qemu-system-arm, counts every instruction of each call
-# (icount_report.py runs both and prints the table). The plugin needs no QEMU header or library.
-ICOUNT_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) report startup semihost main_icount \
-	vectors_data)
+# fw_icount.elf (main_icount.c) calls mgw_tracker_process, then the pair estimator
+# mgw_pair_process (on a two-mode signal the image synthesises), once per sample and once per
+# block; icount_plugin.c, a plugin for the same qemu-system-arm, counts every instruction of each
+# call (icount_report.py runs both and prints the table). The plugin needs no QEMU header or
+# library. mgw_pair needs mgw_modal, which is in KERNEL.
+ICOUNT_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) mgw_pair report startup semihost \
+	main_icount vectors_data)
 ICOUNT_PLUGIN := $(BUILD)/icount_plugin.so
 
 $(BUILD)/fw_icount.elf: $(ICOUNT_ARM_OBJS) mps2_an386.ld

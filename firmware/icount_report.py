@@ -1,14 +1,18 @@
-"""Cortex-M4 instructions per input sample of mgw_tracker_process, counted by QEMU.
+"""Cortex-M4 instructions per input sample of mgw_tracker_process and mgw_pair_process,
+counted by QEMU.
 
 Runs the instruction-count image (main_icount.c) on QEMU's mps2-an386 with the TCG plugin
 icount_plugin.c. The plugin counts every guest instruction QEMU executes from the first
-instruction of ``mgw_tracker_process`` to its return, callees (libm, memcpy) included, and
-nothing of the harness that calls it, for every call: an exact count of executed
-instructions, not an estimate, and not cycles (an M4 takes 1 to 14+ cycles per instruction:
-loads, branches, VDIV/VSQRT; flash wait states on a real part).
+instruction of ``mgw_tracker_process`` or ``mgw_pair_process`` to its return, callees (libm,
+memcpy) included, and nothing of the harness that calls it, for every call: an exact count of
+executed instructions, not an estimate, and not cycles (an M4 takes 1 to 14+ cycles per
+instruction: loads, branches, VDIV/VSQRT; flash wait states on a real part).
 
-Per case of the test vectors (rig-step, 30 s at 1 kHz, float32), one call per input sample
-as an ADC interrupt would make it, and one call with the whole block. The columns:
+Per case of the test vectors (rig-step, 30 s at 1 kHz, float32) a tracker, and a pair estimator
+(row ``pair``, mgw_pair_config_default) on a two-mode signal the image synthesises (30 000
+samples at 200 Hz: 5 Hz at 15 % and 9.2 Hz at 1 % damping, white excitation and sensor noise);
+each with one call per input sample as an ADC interrupt would make it, and one call with the
+whole block. The columns (``-`` where they do not apply: the pair has no filter, no retune):
 
 * ``per sample``   mean over the one-sample calls of the run, warm-up and retunes included;
 * ``no est``       mean of the calls that produce no estimate (D - 1 of every D: ring push);
@@ -29,15 +33,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import struct
 import subprocess
 import sys
 
 QEMU_FLAGS = ["-M", "mps2-an386", "-cpu", "cortex-m4", "-display", "none", "-monitor", "none",
               "-serial", "none"]
 MEASURED = "mgw_tracker_process"
+PAIR_MEASURED = "mgw_pair_process"
 PROBE = "icount_probe"
 HARNESS = "icount_feed"
+PAIR_HARNESS = "icount_feed_pair"
 MARK = "icount_mark"
+#: The ICOUNT line's format version (main_icount.c).
+FORMAT = 2
 
 
 def symbols(nm: str, image: str) -> dict[str, tuple[int, int]]:
@@ -49,7 +58,7 @@ def symbols(nm: str, image: str) -> dict[str, tuple[int, int]]:
         words = line.split()
         if len(words) == 4:
             table[words[3]] = (int(words[0], 16) & ~1, int(words[1], 16))
-    for name in (MEASURED, PROBE, HARNESS, MARK):
+    for name in (MEASURED, PAIR_MEASURED, PROBE, HARNESS, PAIR_HARNESS, MARK):
         if name not in table:
             raise SystemExit(f"icount: no symbol {name} in {image}")
     return table
@@ -60,12 +69,11 @@ def run_qemu(args, syms) -> tuple[list[list[int]], list[str]]:
     os.makedirs(args.out, exist_ok=True)
     base = os.path.join(args.out, os.path.splitext(os.path.basename(args.image))[0])
     fw_out, counts_out = base + ".out", base + ".counts"
-    lo, size = syms[HARNESS]
     plugin = ",".join([
         f"file={os.path.abspath(args.plugin)}",
-        f"entry={syms[MEASURED][0]:#x}",
-        f"entry={syms[PROBE][0]:#x}",
-        f"harness={lo:#x}:{lo + size:#x}",
+        *(f"entry={syms[name][0]:#x}" for name in (MEASURED, PAIR_MEASURED, PROBE)),
+        *(f"harness={syms[name][0]:#x}:{syms[name][0] + syms[name][1]:#x}"
+          for name in (HARNESS, PAIR_HARNESS)),
         f"mark={syms[MARK][0]:#x}",
         f"out={os.path.abspath(counts_out)}",
     ])
@@ -90,7 +98,7 @@ def run_qemu(args, syms) -> tuple[list[list[int]], list[str]]:
             elif word == "end":
                 ended = True
             elif word == "open":
-                raise SystemExit(f"icount: a call did not return to {HARNESS}")
+                raise SystemExit(f"icount: a call did not return to {HARNESS} or {PAIR_HARNESS}")
             else:
                 current.append(int(word))
     if not ended or current:
@@ -98,17 +106,34 @@ def run_qemu(args, syms) -> tuple[list[list[int]], list[str]]:
     return groups, lines
 
 
+def real(word: str, bits: int) -> float:
+    """A real printed as the bit pattern of mgw_real (report.h)."""
+    return struct.unpack(">f" if bits == 32 else ">d", int(word, 16).to_bytes(bits // 8, "big"))[0]
+
+
 def parse(lines: list[str]) -> tuple[dict, list[dict]]:
     """The probe and the cases, in the order of the image's groups of calls."""
-    probe, cases = {}, []
+    probe, cases, bits = {}, [], 0
     for line in lines:
         w = line.split()
         if not w:
             continue
-        if w[0] == "PROBE":
+        if w[0] == "ICOUNT":
+            if int(w[1]) != FORMAT:
+                raise SystemExit(f"icount: image output format {w[1]}, expected {FORMAT}")
+            bits = int(w[2])
+        elif w[0] == "PROBE":
             probe = dict(calls=int(w[1]), insns=int(w[2]))
         elif w[0] == "CASE":
-            cases.append(dict(name=w[1], d=int(w[2]), taps=int(w[3]), design=[], swap=[]))
+            # taps "-": the pair estimator, which has no filter
+            cases.append(dict(name=w[1], function=w[2], d=int(w[3]),
+                              taps=None if w[4] == "-" else int(w[4]), design=[], swap=[]))
+        elif w[0] == "SIGNAL":
+            v = [real(x, bits) for x in w[3:8]]
+            cases[-1].update(signal_samples=int(w[2]), fs=v[0], truth=[(v[1], v[2]), (v[3], v[4])])
+        elif w[0] == "FIT":
+            v = [real(x, bits) for x in w[2:6]]
+            cases[-1].update(fit=[(v[0], v[1]), (v[2], v[3])], fit_status=[int(w[6]), int(w[7])])
         elif w[0] == "SAMPLES":
             cases[-1].update(calls=int(w[2]), estimates=int(w[3]), retunes=int(w[4]),
                              unexpected=int(w[5]))
@@ -169,7 +194,8 @@ def main(argv=None) -> int:
     def fmt(v: float, width: int) -> str:
         return f"{v:>{width}.1f}" if v == v else f"{'-':>{width}}"
 
-    print(f"Cortex-M4 instructions executed per call of {MEASURED} (QEMU TCG plugin, exact)")
+    functions = " and ".join(dict.fromkeys(c["function"] for c in cases)) or MEASURED
+    print(f"Cortex-M4 instructions executed per call of {functions} (QEMU TCG plugin, exact)")
     print(f"  {'case':<5} {'D':>3} {'taps':>5} {'per sample':>10} {'no est':>7} {'estimate':>8} "
           f"{'2 filters':>9} {'design':>7} {'max':>6} {'block':>7}")
     failed = 0
@@ -183,14 +209,24 @@ def main(argv=None) -> int:
             failed += 1
             continue
         cls = classify(c, per_sample)
-        print(f"  {c['name']:<5} {c['d']:>3} {c['taps']:>5} {fmt(mean(per_sample), 10)} "
+        taps = "-" if c["taps"] is None else c["taps"]
+        print(f"  {c['name']:<5} {c['d']:>3} {taps:>5} {fmt(mean(per_sample), 10)} "
               f"{fmt(mean(cls['none']), 7)} {fmt(mean(cls['estimate']), 8)} "
               f"{fmt(mean(cls['dual']), 9)} {fmt(mean(cls['design']), 7)} {max(per_sample):>6} "
               f"{fmt(block[0] / c['samples'], 7)}")
-    n = cases[0]["samples"] if cases else 0
+    n = sorted({c["samples"] for c in cases if "samples" in c})
+    n = " or ".join(str(v) for v in n) or "0"
     print(f"  per sample: mean of the {n} one-sample calls; no est, estimate, 2 filters, design:"
           f" mean per call of that kind;\n  max: the largest call; block: one call of {n} samples,"
           f" per sample")
+    def modes(m: list[tuple[float, float]]) -> str:
+        return ", ".join(f"{f:.3f} Hz {100 * z:.2f} %" for f, z in m)
+
+    for c in cases:
+        if "truth" in c and "fit" in c:
+            print(f"  {c['name']}: {c['function']} at fs {c['fs']:g} Hz, D {c['d']}; the signal's"
+                  f" modes {modes(c['truth'])};\n  its last estimate of the block {modes(c['fit'])}"
+                  f" (status {c['fit_status'][0]:#x}, {c['fit_status'][1]:#x})")
     print(f"  probe: {probe['calls']} calls of {probe['insns']} instructions counted exactly;"
           f" harness (argument set-up, call, loop) not counted")
     return 1 if failed else 0

@@ -163,14 +163,18 @@ def test_channel_image_matches_the_double_build_within_tolerances(build, channel
 
 def test_qemu_counts_the_m4_instructions_of_the_kernel_exactly(build):
     """`make -C firmware icount`: QEMU's own count of every instruction a call of
-    mgw_tracker_process executes. The oracle is a fixed asm probe of known length (26
-    instructions, one of them in an IT block), which must count exactly on every call; the
-    image's estimate counts, per sample and in one block, must agree with each other."""
+    mgw_tracker_process (rows riv, ls) or of the pair estimator mgw_pair_process (row pair, on a
+    two-mode signal the image synthesises) executes. The oracle is a fixed asm probe of known
+    length (26 instructions, one of them in an IT block), which must count exactly on every
+    call; the image's estimate counts, per sample and in one block, must agree with each other."""
     run = subprocess.run(["make", "-C", FIRMWARE, f"BUILD={build}", f"PY={sys.executable}", "icount"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, f"icount failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
-    rows = {w[0]: w for w in (line.split() for line in run.stdout.splitlines()) if w and w[0] in ("riv", "ls")}
-    assert set(rows) == {"riv", "ls"}
+    names = ("riv", "ls", "pair")
+    rows = {w[0]: w for w in (line.split() for line in run.stdout.splitlines()) if w and w[0] in names}
+    assert set(rows) == set(names)
+    # the pair has no FIR and no retune: taps, 2 filters and design do not apply
+    assert rows["pair"][2] == rows["pair"][6] == rows["pair"][7] == "-"
     for w in rows.values():
         per_sample, block = float(w[3]), float(w[9])
         # a decimated instant costs more than the samples between them, and a block call
