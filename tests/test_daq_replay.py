@@ -227,6 +227,31 @@ def _wait_for_members(channel: str, count: int, timeout: float = 10.0) -> bool:
     return False
 
 
+def _sending(prefix: str, frames, members: int, then=None):
+    """A fresh virtual channel and a started thread that sends ``frames`` on it once
+    ``members`` buses are open, then calls ``then()`` (also after a send error):
+    (channel, the sender's bus, the thread, the failures it met)."""
+    channel = f"{prefix}-{os.getpid()}-{time.monotonic_ns()}"
+    sender = can.Bus(interface="virtual", channel=channel)
+    failure = []
+
+    def send():
+        try:
+            if not _wait_for_members(channel, members):
+                failure.append("the daq bus never opened")
+                return
+            for m in frames:
+                sender.send(m)
+        except Exception as exc:  # reported by the test thread
+            failure.append(exc)
+        if then is not None:
+            then()
+
+    thread = threading.Thread(target=send, daemon=True)
+    thread.start()
+    return channel, sender, thread, failure
+
+
 def test_daq_on_virtual_bus_matches_and_publishes(tmp_path, db, daq, capsys):
     from gateway.protocol import Decoder
 
@@ -236,23 +261,8 @@ def test_daq_on_virtual_bus_matches_and_publishes(tmp_path, db, daq, capsys):
     traffic = list(frames[:n])
     traffic.insert(12345, can.Message(arbitration_id=msg.frame_id, data=b"\x00", is_extended_id=False))
     traffic.insert(10000, aux_frame(db, 1, 0.0))
-    channel = f"daq-test-{os.getpid()}-{time.monotonic_ns()}"
-    sender = can.Bus(interface="virtual", channel=channel)
+    channel, sender, thread, failure = _sending("daq-test", traffic, 3)
     listener = can.Bus(interface="virtual", channel=channel)
-    failure = []
-
-    def send():
-        try:
-            if not _wait_for_members(channel, 3):
-                failure.append("the daq bus never opened")
-                return
-            for m in traffic:
-                sender.send(m)
-        except Exception as exc:  # reported by the test thread
-            failure.append(exc)
-
-    thread = threading.Thread(target=send, daemon=True)
-    thread.start()
     out = tmp_path / "daq.csv"
     try:
         rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *OPTS,
@@ -290,26 +300,13 @@ def test_daq_ctrl_c_commits_what_was_processed(tmp_path, db, daq, capsys):
 
     frames, values = daq
     n = 5000
-    channel = f"daq-int-{os.getpid()}-{time.monotonic_ns()}"
-    sender = can.Bus(interface="virtual", channel=channel)
-    failure = []
-
-    def send_then_interrupt():
-        try:
-            if not _wait_for_members(channel, 2):
-                failure.append("the daq bus never opened")
-                return
-            for m in frames[:n]:
-                sender.send(m)
-            time.sleep(1.5)  # the daq has long processed them (and waits for more)
-        except Exception as exc:  # reported by the test thread
-            failure.append(exc)
+    def interrupt():
+        time.sleep(1.5)  # the daq has long processed them (and waits for more)
         _thread.interrupt_main()  # Ctrl-C
 
-    thread = threading.Thread(target=send_then_interrupt, daemon=True)
     out = tmp_path / "int.csv"
+    channel, sender, thread, failure = _sending("daq-int", frames[:n], 2, then=interrupt)
     try:
-        thread.start()
         rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *OPTS,
                    "--out", str(out), "--no-publish", "--idle-timeout", "20", "--max-seconds", "30"])
         thread.join(timeout=10)
@@ -522,22 +519,7 @@ def test_daq_mode_auto_on_a_live_bus_equals_replay(tmp_path, db, daq, capsys):
     on a log of the same frames."""
     frames, _ = daq
     n = 15000
-    channel = f"daq-auto-{os.getpid()}-{time.monotonic_ns()}"
-    sender = can.Bus(interface="virtual", channel=channel)
-    failure = []
-
-    def send():
-        try:
-            if not _wait_for_members(channel, 2):
-                failure.append("the daq bus never opened")
-                return
-            for m in frames[:n]:
-                sender.send(m)
-        except Exception as exc:
-            failure.append(exc)
-
-    thread = threading.Thread(target=send, daemon=True)
-    thread.start()
+    channel, sender, thread, failure = _sending("daq-auto", frames[:n], 2)
     auto = ["--fs", str(FS), "--mode", "auto", "--acquire-seconds", "12", "--memory", MEMORY]
     out = tmp_path / "daq.csv"
     try:
