@@ -173,6 +173,46 @@ def flutter(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> l
     return out
 
 
+def jumps(seeds: int, memory: float = 0.25) -> list[dict]:
+    """``rig-jumps`` (5 kHz, a 30-60 % jump every 1-2 s within 20..50 Hz), memory 0.25 s, the
+    default --min-retune of 1 s and 0.25 s. Per dwell after a jump: re-locked when, from some
+    instant on, every valid estimate to the next jump is within 1 % of the truth; that instant
+    (from the jump, in memories) is the re-lock time, and the RMS error after it the dwell's
+    error. Also: retunes of a stationary 26 Hz rig over 400 s with the same settings."""
+    out = []
+    for min_retune in (1.0, 0.25):
+        locked, times, errs, n_dwells = 0, [], [], 0
+        for seed in range(seeds):
+            sim = simulate("rig-jumps", seed=seed, schedule_seed=seed)
+            rows = run(sim, [26.0], memory=memory, min_retune=min_retune)[0]
+            ok = valid(rows)
+            t = rows["time_s"]
+            f_t, _ = truth_at(sim, rows, 0)
+            rel = np.abs(rows["freq_hz"] - f_t) / f_t
+            edges = list(sim.meta["jump_times_s"]) + [t[-1] + 1e-9]
+            for a, b in zip(edges[:-1], edges[1:]):
+                n_dwells += 1
+                sel = np.flatnonzero((t >= a) & (t < b) & ok)
+                if not sel.size:
+                    continue
+                bad = np.flatnonzero(rel[sel] > 0.01)
+                start = 0 if not bad.size else bad[-1] + 1
+                if start >= sel.size:
+                    continue
+                locked += 1
+                times.append((t[sel[start]] - a) / memory)
+                errs.append(np.sqrt(np.mean(rel[sel[start:]] ** 2)))
+        still = simulate("rig", fs=5000.0, duration=400.0, seed=1, f0=26.0)
+        rows = run(still, [26.0], memory=memory, min_retune=min_retune)[0]
+        out.append(dict(min_retune=min_retune, dwells=n_dwells, locked=locked,
+                        lock_median=float(np.median(times)) if times else float("nan"),
+                        lock_p90=float(np.percentile(times, 90)) if times else float("nan"),
+                        within_2=sum(1 for x in times if x <= 2.0),
+                        dwell_rms=100 * float(np.sqrt(np.mean(np.square(errs)))) if errs else float("nan"),
+                        stationary_retunes=int(np.sum((rows["status"] & 0x20) != 0))))
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=8)
@@ -210,6 +250,15 @@ def main(argv=None) -> int:
               f"{r['max_err_during_pct']:.2f} % | {r['rms_end_pct']:.2f} % | {r['rms_settled_pct']:.2f} % | "
               f"{r['final_freq']:.3f} Hz | {r['retunes']:.1f} | "
               f"{100 * r['cover_f_during']:.1f} % / {100 * r['cover_z_during']:.1f} % |")
+
+    print(f"\n## rig-jumps (5 kHz, a 30-60 % jump every 1-2 s), memory 0.25 s, {args.seeds} seeds\n")
+    print("| --min-retune | dwells re-locked (within 1 % to the next jump) | re-lock time, median / 90 % "
+          "(memories) | re-locked within 2 memories | freq RMS after re-lock | retunes of a stationary "
+          "rig in 400 s |")
+    print("|---|---|---|---|---|---|")
+    for r in jumps(args.seeds):
+        print(f"| {r['min_retune']:g} s | {r['locked']}/{r['dwells']} | {r['lock_median']:.1f} / "
+              f"{r['lock_p90']:.1f} | {r['within_2']} | {r['dwell_rms']:.2f} % | {r['stationary_retunes']} |")
 
     print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory "
           f"{args.flutter_memory:g} s, {args.flutter_cycles:g} cycles\n")

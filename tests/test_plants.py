@@ -14,7 +14,7 @@ from gateway.cli import main
 from gateway.errors import UsageError
 
 SHORT = {"rig": 5.0, "rig-ramp": 5.0, "rig-step": 5.0, "flutter": 20.0, "flutter-steps": 21.0, "chain": 5.0,
-         "chain-harmonic": 5.0}
+         "chain-harmonic": 5.0, "rig-jumps": 3.0}
 
 
 def peak_frequency(signal, fs, lo, hi, nperseg):
@@ -357,3 +357,24 @@ def test_simulate_param_sets_a_model_parameter_and_refuses_unknown_ones(tmp_path
         assert main(["simulate", "flutter-steps", "--out", str(tmp_path / "b.csv"), "--param", bad]) == 2
         assert message in capsys.readouterr().err
         assert not (tmp_path / "b.csv").exists()
+
+
+def test_rig_jumps_truth_follows_its_schedule():
+    """Every jump 30-60 % up or down, within 20..50 Hz, dwells of 1-2 s; the truth is the
+    schedule's frequency at every sample; the rig's noise stream is the same as without jumps."""
+    from firmware_sim.plants.rig import jump_schedule
+
+    sim = simulate("rig-jumps", duration=30.0, seed=3, schedule_seed=5)
+    times, freqs = jump_schedule(30.0, 5)
+    assert tuple(times[1:]) == sim.meta["jump_times_s"] and len(times) >= 15
+    ratio = freqs[1:] / freqs[:-1]
+    assert np.all((np.abs(ratio - 1) >= 0.3 - 1e-3) & (np.abs(ratio - 1) <= 0.6 + 1e-3) |
+                  (np.abs(1 / ratio - 1) >= 0.3 - 1e-3) & (np.abs(1 / ratio - 1) <= 0.6 + 1e-3))
+    assert freqs.min() >= 20.0 - 1e-9 and freqs.max() <= 50.0 + 1e-9
+    assert np.all(np.diff(times) >= 1.0) and np.all(np.diff(times) <= 2.0)
+    t = sim.time()
+    k = np.searchsorted(times, t, side="right") - 1
+    np.testing.assert_allclose(sim.truth_freq[:, 0], freqs[k], atol=1e-9)
+    f, bin_hz = peak_frequency(sim.signal[int(times[1] * 5000) + 1000:int(times[2] * 5000)], 5000.0, 15.0,
+                               60.0, 4096)
+    assert abs(f - freqs[1]) <= 1.5 * bin_hz

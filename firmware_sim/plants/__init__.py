@@ -9,6 +9,7 @@ Scenarios:
 ``rig``       1-DOF rig, 10 Hz, 2 % damping, stationary (:mod:`.rig`)
 ``rig-ramp``  the rig with stiffness ramped so the frequency goes 10 -> 15 Hz
 ``rig-step``  the rig with a stiffness step, 10 -> 12 Hz at t = 40 s
+``rig-jumps`` the rig at 5 kHz with a jump of 30-60 % in frequency every 1-2 s (20..50 Hz)
 ``flutter``   Wright & Cooper binary flap-pitch wing, airspeed ramped through flutter (:mod:`.wing`)
 ``flutter-steps`` the same wing flown as a flight test: constant-airspeed test points, then into flutter
 ``chain``     5-mass spring chain with a close mode pair (:mod:`.chain`)
@@ -115,6 +116,7 @@ SCENARIOS: dict[str, Callable[..., Simulation]] = {
     "flutter-steps": wing.flutter_steps,
     "chain": chain.chain,
     "chain-harmonic": harmonic.chain_harmonic,
+    "rig-jumps": rig.rig_jumps,
 }
 
 

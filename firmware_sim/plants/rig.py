@@ -86,3 +86,44 @@ def rig_step(fs=1000.0, duration=80.0, seed=0, noise=0.05, output="displacement"
     return _simulate("rig-step", lambda t: np.where(t < t_step, f_before, f_after), fs=fs,
                      duration=duration, seed=seed, noise=noise, output=output, zeta=zeta,
                      force_psd=force_psd)
+
+
+def jump_schedule(duration: float, schedule_seed: int = 0, f_start: float = 26.0, f_min: float = 20.0,
+                  f_max: float = 50.0, jump_min: float = 0.3, jump_max: float = 0.6,
+                  dwell_min: float = 1.0, dwell_max: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """(jump times, frequency of each dwell): dwells of ``dwell_min`` .. ``dwell_max`` s, each
+    frequency ``jump_min`` .. ``jump_max`` (relative) above or below the one before, staying
+    in [f_min, f_max]; drawn from ``schedule_seed`` (not the noise's seed: as in every
+    scenario, the truth does not depend on ``seed``)."""
+    rng = np.random.default_rng([schedule_seed, 0x4A554D50])  # "JUMP"
+    times, freqs = [0.0], [float(f_start)]
+    while True:
+        t = times[-1] + rng.uniform(dwell_min, dwell_max)
+        if t >= duration:
+            break
+        f, r = freqs[-1], rng.uniform(jump_min, jump_max)
+        up, down = f * (1 + r), f / (1 + r)
+        if up > f_max:
+            nxt = down
+        elif down < f_min:
+            nxt = up
+        else:
+            nxt = up if rng.random() < 0.5 else down
+        times.append(t)
+        freqs.append(round(nxt, FREQ_DECIMALS))
+    return np.array(times), np.array(freqs)
+
+
+def rig_jumps(fs=5000.0, duration=40.0, seed=0, noise=0.05, output="displacement",
+              f_start=26.0, schedule_seed=0, zeta=DAMPING_RATIO, force_psd=1.0) -> Simulation:
+    """Repeated stiffness jumps (a beam whose support clamps and releases, a rig switched
+    between configurations): every 1-2 s the frequency jumps by 30-60 % up or down within
+    20..50 Hz, from ``f_start`` (default 26 Hz), in the order ``schedule_seed`` draws.
+    ``meta`` holds the jump times and the dwells' frequencies."""
+    times, freqs = jump_schedule(float(duration), int(schedule_seed), float(f_start))
+    sim = _simulate("rig-jumps", lambda t: freqs[np.searchsorted(times, t, side="right") - 1], fs=fs,
+                    duration=duration, seed=seed, noise=noise, output=output, zeta=zeta,
+                    force_psd=force_psd)
+    sim.meta.update({"jump_times_s": tuple(float(v) for v in times[1:]),
+                     "dwell_freqs_hz": tuple(float(v) for v in freqs)})
+    return sim
