@@ -273,8 +273,8 @@ callgrind: $(BUILD)/host_bench_double $(BUILD)/host_bench_float $(BUILD)/vectors
 # block; icount_plugin.c, a plugin for the same qemu-system-arm, counts every instruction of each
 # call (icount_report.py runs both and prints the table). The plugin needs no QEMU header or
 # library. mgw_pair needs mgw_modal, which is in KERNEL.
-ICOUNT_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) mgw_pair report startup semihost \
-	main_icount vectors_data)
+ICOUNT_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) mgw_pair run_vectors report startup \
+	semihost main_icount vectors_data)
 ICOUNT_PLUGIN := $(BUILD)/icount_plugin.so
 
 $(BUILD)/fw_icount.elf: $(ICOUNT_ARM_OBJS) mps2_an386.ld

@@ -32,6 +32,7 @@
 #include "mgw_tracker.h"
 #include "report.h"
 #include "semihost.h"
+#include "run_vectors.h"
 #include "vectors.h"
 
 #include <stddef.h>
@@ -192,14 +193,7 @@ static int init_case(const fw_case *c)
 {
     mgw_mode_config cfg;
     int rc;
-    mgw_mode_config_default(&cfg, fw_vec_fs, c->f0);
-    cfg.cycles = c->cycles;
-    cfg.memory_s = c->memory_s;
-    cfg.tolerance = c->tolerance;
-    cfg.min_retune_s = c->min_retune_s;
-    cfg.samples_per_period = c->samples_per_period;
-    cfg.estimator = c->estimator;
-    cfg.adapt = c->adapt;
+    fw_case_config(c, &cfg);
     rc = mgw_tracker_init(&tracker, &cfg);
     if (rc != MGW_OK) {
         emit_error(c->name, "init", rc);

@@ -92,6 +92,19 @@ static int all_finite(const mgw_estimate *e)
            isfinite(e->damping_sigma) && isfinite(e->wavelet_freq_hz);
 }
 
+void fw_case_config(const fw_case *c, mgw_mode_config *cfg)
+{
+    /* The calling sequence of csrc/README.md: defaults, edit, (then) init. */
+    mgw_mode_config_default(cfg, fw_vec_fs, c->f0);
+    cfg->cycles = c->cycles;
+    cfg->memory_s = c->memory_s;
+    cfg->tolerance = c->tolerance;
+    cfg->min_retune_s = c->min_retune_s;
+    cfg->samples_per_period = c->samples_per_period;
+    cfg->estimator = c->estimator;
+    cfg->adapt = c->adapt;
+}
+
 /* One case; returns 0 when it ran to the end with the expected number of finite estimates. */
 static int run_case(fw_emit_fn emit, const fw_case *c)
 {
@@ -101,15 +114,7 @@ static int run_case(fw_emit_fn emit, const fw_case *c)
     rpt_line l;
     int rc;
 
-    /* The calling sequence of csrc/README.md: defaults, edit, init. */
-    mgw_mode_config_default(&cfg, fw_vec_fs, c->f0);
-    cfg.cycles = c->cycles;
-    cfg.memory_s = c->memory_s;
-    cfg.tolerance = c->tolerance;
-    cfg.min_retune_s = c->min_retune_s;
-    cfg.samples_per_period = c->samples_per_period;
-    cfg.estimator = c->estimator;
-    cfg.adapt = c->adapt;
+    fw_case_config(c, &cfg);
     rc = mgw_tracker_init(&tracker, &cfg);
     if (rc != MGW_OK) {
         emit_error(emit, c->name, "init", rc);

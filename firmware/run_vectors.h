@@ -10,6 +10,9 @@
 
 #include <stdint.h>
 
+#include "mgw_mode.h"
+#include "vectors.h"
+
 /** Receives one NUL-terminated output line, '\n' included. */
 typedef void (*fw_emit_fn)(const char *line);
 
@@ -20,5 +23,13 @@ typedef void (*fw_emit_fn)(const char *line);
  * @return number of failed cases (0: all ran; the numbers themselves are checked on the host)
  */
 uint32_t fw_run_vectors(fw_emit_fn emit, const char *only);
+
+/**
+ * @brief The tracker configuration of a case, by the calling sequence of csrc/README.md
+ *        (defaults, then the case's settings).
+ * @param c the case
+ * @param cfg configuration to fill
+ */
+void fw_case_config(const fw_case *c, mgw_mode_config *cfg);
 
 #endif /* FW_RUN_VECTORS_H */

@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fuzz_input.h"
 #include "mgw_tracker.h"
 
 #define MAX_SAMPLES 6000u
@@ -32,34 +33,6 @@ static void check_estimate(const mgw_estimate *e)
         !isfinite(e->damping_sigma) || !isfinite(e->wavelet_freq_hz)) {
         __builtin_trap();
     }
-}
-
-static double take_double(const uint8_t **p, size_t *n)
-{
-    double v = 0.0;
-    if (*n >= 8) {
-        memcpy(&v, *p, 8);
-        *p += 8;
-        *n -= 8;
-    }
-    return v;
-}
-
-static uint8_t take_u8(const uint8_t **p, size_t *n)
-{
-    uint8_t v = 0;
-    if (*n >= 1) {
-        v = **p;
-        *p += 1;
-        *n -= 1;
-    }
-    return v;
-}
-
-static uint16_t take_u16(const uint8_t **p, size_t *n)
-{
-    uint16_t lo = take_u8(p, n);
-    return (uint16_t)(lo | ((uint16_t)take_u8(p, n) << 8));
 }
 
 static void read_config(mgw_mode_config *c, uint8_t how, const uint8_t **p, size_t *n)

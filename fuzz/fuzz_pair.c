@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fuzz_input.h"
 #include "mgw_pair.h"
 
 #define MAX_SAMPLES 6000u
@@ -24,28 +25,6 @@
 static mgw_pair pair;
 static mgw_pair_estimate est[MAX_SAMPLES + 1];
 static mgw_real xs[MAX_SAMPLES];
-
-static double take_double(const uint8_t **p, size_t *n)
-{
-    double v = 0.0;
-    if (*n >= 8) {
-        memcpy(&v, *p, 8);
-        *p += 8;
-        *n -= 8;
-    }
-    return v;
-}
-
-static uint8_t take_u8(const uint8_t **p, size_t *n)
-{
-    uint8_t v = 0;
-    if (*n >= 1) {
-        v = **p;
-        *p += 1;
-        *n -= 1;
-    }
-    return v;
-}
 
 static void check(const mgw_pair_estimate *e)
 {

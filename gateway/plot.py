@@ -63,6 +63,17 @@ def plot_results(rows: np.ndarray, path, truth: Truth | None = None, title: str 
     render_plot(rows, target, truth=truth, title=title, modes_f0=modes_f0).commit()
 
 
+def _finish(fig, path, title, fmt) -> None:
+    """Title, layout, the file, and the figure closed: the end of every plot here."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(title, fontsize=10, wrap=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format=fmt)
+    plt.close(fig)
+
+
 def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
     import matplotlib
 
@@ -111,11 +122,7 @@ def _draw(rows, path, truth, title, modes_f0, fmt=None) -> None:
         ax_z.grid(alpha=0.3)
         ax_f.legend(loc="best", fontsize=8)
         ax_z.legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10, wrap=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format=fmt)
-    plt.close(fig)
+    _finish(fig, path, title, fmt)
 
 
 def render_flutter_plot(points, updates, target: output.Target, density: float, title: str = "") -> output.AtomicFile:
@@ -175,8 +182,4 @@ def _draw_flutter(points, updates, path, density, title, fmt) -> None:
     for ax in (ax_f, ax_z, ax_m):
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10, wrap=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, format=fmt)
-    plt.close(fig)
+    _finish(fig, path, title, fmt)
