@@ -42,7 +42,7 @@ FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
 # The flutter monitor's C (no image calls it yet) and the pair estimator (the icount image
 # calls it): warning-clean on both compilers (lint).
-MONITOR_SRC := $(CSRC)/mgw_flutter.c $(CSRC)/mgw_pair.c
+MONITOR_SRC := $(CSRC)/mgw_flutter.c $(CSRC)/mgw_flutter_monitor.c $(CSRC)/mgw_pair.c
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.

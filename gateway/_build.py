@@ -14,7 +14,7 @@ from cffi import FFI
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
-SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c",
+SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c", "mgw_flutter_monitor.c",
            "mgw_pair.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
@@ -215,6 +215,65 @@ typedef struct {
     mgw_real chi2;
 } mgw_flutter_prediction;
 int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutter_prediction *out);
+#define MGW_MONITOR_ZW ...
+#define MGW_MONITOR_DAMPING ...
+#define MGW_LEVEL_NONE ...
+#define MGW_LEVEL_ADVISORY ...
+#define MGW_LEVEL_WARNING ...
+#define MGW_MONITOR_MAX_POINTS ...
+#define MGW_MONITOR_MAX_OUT ...
+#define MGW_MONITOR_OK ...
+#define MGW_MONITOR_ERR_NULL ...
+#define MGW_MONITOR_ERR_CONFIG ...
+#define MGW_MONITOR_ERR_INPUT ...
+typedef struct {
+    mgw_real dwell_s;
+    mgw_real density;
+    mgw_real steady_fraction;
+    mgw_real steady_abs;
+    uint8_t methods;
+} mgw_flutter_monitor_config;
+typedef struct {
+    mgw_real time_s;
+    mgw_real airspeed;
+    mgw_real margin;
+    mgw_real margin_sigma;
+    mgw_real speed;
+    mgw_real speed_lo;
+    mgw_real speed_hi;
+    uint32_t points;
+    uint8_t method;
+    uint8_t level;
+} mgw_flutter_update;
+typedef struct {
+    uint32_t dwells;
+    uint32_t skipped;
+    uint32_t points;
+    uint32_t dropped;
+    uint32_t late;
+    uint32_t rejected;
+} mgw_flutter_monitor_stats;
+typedef struct {
+    mgw_real time_s;
+    mgw_real airspeed;
+    mgw_flutter_mode modes[2];
+} mgw_flutter_test_point;
+typedef struct {
+    mgw_flutter_monitor_config cfg;
+    mgw_flutter_test_point points[...];
+    uint32_t n_points;
+    uint32_t first;
+    mgw_flutter_update out[...];
+    uint32_t n_out;
+    mgw_flutter_monitor_stats stats;
+    ...;
+} mgw_flutter_monitor;
+void mgw_flutter_monitor_config_default(mgw_flutter_monitor_config *cfg);
+int mgw_flutter_monitor_init(mgw_flutter_monitor *mon, const mgw_flutter_monitor_config *cfg);
+int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_real time_s,
+                                 const mgw_flutter_mode *est);
+int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_real airspeed);
+int mgw_flutter_monitor_finish(mgw_flutter_monitor *mon, mgw_real t_end);
 """
 
 
@@ -410,6 +469,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     sources = list(SOURCES)
     header = ('#include "mgw_tracker.h"\n'
               '#include "mgw_flutter.h"\n'
+              '#include "mgw_flutter_monitor.h"\n'
               '#include "mgw_pair.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"

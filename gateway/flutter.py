@@ -114,14 +114,12 @@ def speed_from_pressure(q: float, density: float) -> float:
 #: The header of a flutter monitor's output (``modal-gateway flutter --out``).
 FLUTTER_COLUMNS = ("time_s", "airspeed_m_s", "method", "margin", "margin_sigma", "flutter_speed_m_s",
                    "flutter_speed_lo_m_s", "flutter_speed_hi_m_s", "level")
-METHODS = ("zw", "damping")
-#: Levels: ``warning`` when the predicted speed's lower bound is within WARNING_FRACTION of the
-#: current airspeed, or the margin's 3-sigma lower bound reaches 0 (or the pair is already
-#: unstable); ``advisory`` within ADVISORY_FRACTION.
-WARNING_FRACTION, ADVISORY_FRACTION = 0.05, 0.10
+METHODS = ("zw", "damping")  # csrc: MGW_MONITOR_ZW, MGW_MONITOR_DAMPING
+LEVELS = ("none", "advisory", "warning")  # csrc: MGW_LEVEL_*
+#: Levels and test points: csrc/mgw_flutter_monitor.h (``warning`` when the predicted speed's
+#: lower bound is within 5 % of the current airspeed, or the margin's 3-sigma lower bound
+#: reaches 0, or the pair is unstable; ``advisory`` within 10 %).
 DEFAULT_DENSITY = 1.225  # kg/m^3, sea level ISA
-#: Airspeed that counts as constant within a dwell: this fraction of it, or STEADY_ABS m/s.
-STEADY_FRACTION, STEADY_ABS = 0.002, 0.2
 
 
 @dataclass(frozen=True)
@@ -197,23 +195,77 @@ def read_airspeed(path: str, density: float = DEFAULT_DENSITY) -> tuple[np.ndarr
     return t, v
 
 
-def _dwells(t: np.ndarray, v: np.ndarray, dwell: float) -> list[tuple[int, int]]:
-    """Index ranges [a, b] of runs at constant airspeed lasting at least ``dwell`` s."""
-    out, a = [], 0
-    for k in range(1, len(t) + 1):
-        if k < len(t) and abs(v[k] - v[a]) <= max(STEADY_FRACTION * v[a], STEADY_ABS):
-            continue
-        if t[k - 1] - t[a] >= dwell:
-            out.append((a, k - 1))
-        a = k
-    return out
+class Monitor:
+    """The live flutter monitor of csrc/mgw_flutter_monitor.h over one mode pair: feed each
+    pair mode's rows and the airspeed samples (each stream in time order; the airspeed may lead
+    the estimates, as on a bus), and collect the test points and the updates after each one."""
+
+    def __init__(self, dwell_s: float, density: float = DEFAULT_DENSITY, methods=METHODS):
+        if lib is None:  # pragma: no cover
+            raise RuntimeError("the C kernel is not built")
+        cfg = ffi.new("mgw_flutter_monitor_config *")
+        lib.mgw_flutter_monitor_config_default(cfg)
+        cfg.dwell_s, cfg.density = dwell_s, density
+        cfg.methods = sum(1 << METHODS.index(m) for m in set(methods))
+        self._mon = ffi.new("mgw_flutter_monitor *")
+        if lib.mgw_flutter_monitor_init(self._mon, cfg) != lib.MGW_MONITOR_OK:
+            raise UsageError(f"flutter monitor: dwell {dwell_s!r} s and density {density!r} kg/m^3 "
+                             f"must be positive and finite, methods one of {METHODS}")
+        self._est = ffi.new("mgw_flutter_mode *")
+        self.points: list[TestPoint] = []
+        self.updates: list[Update] = []
+        self._taken = 0
+
+    @property
+    def stats(self):
+        return self._mon.stats
+
+    def estimate(self, which: int, time_s: float, est: ModeEstimate | None) -> None:
+        """One row of the pair's mode ``which`` (0 or 1); ``est`` None: no valid estimate."""
+        if est is not None:
+            _fill(self._est, est)
+        lib.mgw_flutter_monitor_estimate(self._mon, which, time_s, self._est if est is not None else ffi.NULL)
+        self._collect()
+
+    def airspeed(self, time_s: float, airspeed_m_s: float) -> None:
+        lib.mgw_flutter_monitor_airspeed(self._mon, time_s, airspeed_m_s)
+        self._collect()
+
+    def finish(self, t_end: float) -> None:
+        lib.mgw_flutter_monitor_finish(self._mon, t_end)
+        self._collect()
+
+    def _collect(self) -> None:
+        mon = self._mon
+        new = mon.stats.points - self._taken
+        for k in range(new):  # the newest ``new`` points of the ring, oldest first
+            p = mon.points[(mon.first + mon.n_points - new + k) % lib.MGW_MONITOR_MAX_POINTS]
+            self.points.append(TestPoint(float(p.time_s), float(p.airspeed),
+                                         tuple(_estimate_of(p.modes[j]) for j in range(2))))
+        self._taken = mon.stats.points
+        self.updates.extend(_update_of(mon.out[k]) for k in range(mon.n_out))
 
 
-def test_points(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int],
-                dwell: float) -> tuple[list[TestPoint], int]:
-    """The test points of a run (results ``rows``, the airspeed record): one per dwell of at
-    least ``dwell`` s at constant airspeed, taken at its end, and the number of dwells
-    skipped because a mode of the pair has no valid estimate in the dwell's second half."""
+def _none(v) -> float | None:
+    return None if math.isnan(v) else float(v)
+
+
+def _estimate_of(c) -> ModeEstimate:
+    return ModeEstimate(float(c.freq_hz), float(c.damping), math.sqrt(c.var_f), math.sqrt(c.var_z), float(c.cov_fz))
+
+
+def _update_of(u) -> Update:
+    return Update(float(u.time_s), float(u.airspeed), METHODS[u.method], _none(u.margin), _none(u.margin_sigma),
+                  _none(u.speed), _none(u.speed_lo), _none(u.speed_hi), LEVELS[u.level])
+
+
+def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int], dwell: float,
+            methods=METHODS, density: float = DEFAULT_DENSITY) -> Monitor:
+    """The monitor over a tracked run (results ``rows``) and its airspeed record: the rows of
+    the pair's modes and the airspeed samples fed as a bus would bring them (each airspeed
+    sample before the estimates later than the sample before it), then the end of the stream
+    at the results' last time. Its ``points``, ``updates`` and ``stats.skipped`` (dwells
+    without a valid estimate of both modes in their second half) are the result."""
     from .config import INVALID_MASK
 
     if not len(rows):
@@ -227,73 +279,27 @@ def test_points(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tu
     if t_air[0] > t0 or t_air[-1] < t1:
         raise UsageError(f"--airspeed covers {t_air[0]:g} .. {t_air[-1]:g} s, the results "
                          f"{t0:g} .. {t1:g} s")
-    valid = (rows["status"] & INVALID_MASK) == 0
-    points, skipped = [], 0
-    for a, b in _dwells(t_air, v_air, dwell):
-        start, end = float(t_air[a]), float(t_air[b])
-        half = start + 0.5 * (end - start)
-        chosen = []
-        for m in pair:
-            sel = np.flatnonzero(valid & (rows["mode"] == m) & (rows["time_s"] >= half) & (rows["time_s"] <= end))
-            if not sel.size:
-                break
-            r = rows[sel[-1]]
-            chosen.append(ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
-                                       float(r["damping_sigma"])))
-        if len(chosen) < 2:
-            skipped += 1
-            continue
-        points.append(TestPoint(min(end, t1), float(np.mean(v_air[a:b + 1])), tuple(chosen)))
-    return points, skipped
-
-
-def _level(airspeed: float, value: float | None, sigma: float | None, lo_speed: float | None) -> str:
-    if value is None or (sigma is not None and value - 3.0 * sigma <= 0):
-        return "warning"
-    if lo_speed is not None and lo_speed <= (1.0 + WARNING_FRACTION) * airspeed:
-        return "warning"
-    if lo_speed is not None and lo_speed <= (1.0 + ADVISORY_FRACTION) * airspeed:
-        return "advisory"
-    return "none"
-
-
-def monitor(points: list[TestPoint], methods=METHODS, density: float = DEFAULT_DENSITY) -> list[Update]:
-    """After each test point, one Update per method using the points so far only.
-
-    ``zw``: the pair's margin against dynamic pressure, extrapolated to 0 (csrc/mgw_flutter.h).
-    ``damping``: each mode's damping against airspeed, extrapolated to 0; the lower predicted
-    speed of the two, its mode's damping in the margin fields."""
-    out: list[Update] = []
-    zw_pts: list[tuple[float, float, float]] = []
-    for k, p in enumerate(points):
-        v = p.airspeed_m_s
-        if "zw" in methods:
-            m = margin(*p.modes)
-            speed = lo = hi = None
-            if m is not None and m.sigma > 0:
-                zw_pts.append((p.pressure(density), m.value, m.sigma))
-            if len(zw_pts) >= 3:
-                pred = extrapolate(*zip(*zw_pts))
-                if pred is not None:
-                    speed, lo, hi = (speed_from_pressure(x, density) for x in (pred.root, pred.lo, pred.hi))
-            out.append(Update(p.time_s, v, "zw", None if m is None else m.value, None if m is None else m.sigma,
-                              speed, lo, hi, _level(v, None if m is None else m.value,
-                                                    None if m is None else m.sigma, lo)))
-        if "damping" in methods:
-            best = None  # (speed, lo, hi, mode index in the pair)
-            if k >= 2:
-                for j in range(2):
-                    xs = [q.airspeed_m_s for q in points[:k + 1]]
-                    ys = [q.modes[j].damping for q in points[:k + 1]]
-                    ss = [max(q.modes[j].damping_sigma, 1e-12) for q in points[:k + 1]]
-                    pred = extrapolate(xs, ys, ss)
-                    if pred is not None and (best is None or pred.root < best[0]):
-                        best = (pred.root, pred.lo, pred.hi, j)
-            j = best[3] if best is not None else min(range(2), key=lambda i: p.modes[i].damping)
-            z, sz = p.modes[j].damping, p.modes[j].damping_sigma
-            speed, lo, hi = best[:3] if best is not None else (None, None, None)
-            out.append(Update(p.time_s, v, "damping", z, sz, speed, lo, hi, _level(v, z, sz, lo)))
-    return out
+    mon = Monitor(dwell, density, methods)
+    sel = np.flatnonzero(np.isin(rows["mode"], pair))
+    sel = sel[np.argsort(rows["time_s"][sel], kind="stable")]
+    # airspeed sample k goes before the rows later than sample k - 1
+    keys = np.concatenate(([-np.inf], np.asarray(t_air[:-1], dtype=float)))
+    fed = 0
+    for r in rows[sel]:
+        t = float(r["time_s"])
+        due = int(np.searchsorted(keys, t, side="left"))
+        while fed < due:
+            mon.airspeed(float(t_air[fed]), float(v_air[fed]))
+            fed += 1
+        valid = (int(r["status"]) & INVALID_MASK) == 0
+        mon.estimate(pair.index(int(r["mode"])), t,
+                     ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
+                                  float(r["damping_sigma"])) if valid else None)
+    while fed < len(t_air):
+        mon.airspeed(float(t_air[fed]), float(v_air[fed]))
+        fed += 1
+    mon.finish(t1)
+    return mon
 
 
 def write_updates(target, updates: list[Update], staged_plot=None) -> None:

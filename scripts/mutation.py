@@ -137,8 +137,14 @@ MUTATIONS = [
       (("csrc/mgw_flutter.h", "#define MGW_FLUTTER_Z95 MGW_C(1.959963984540054)", "#define MGW_FLUTTER_Z95 MGW_C(1.644853626951472)"),),
       ("tests/test_flutter_margin.py", "-x")),
     M("warning-fraction", "the warning given within 50 % of the predicted speed",
-      (("gateway/flutter.py", "WARNING_FRACTION, ADVISORY_FRACTION = 0.05, 0.10", "WARNING_FRACTION, ADVISORY_FRACTION = 0.5, 0.6"),),
-      ("tests/test_flutter_cli.py", "-x")),
+      (("csrc/mgw_flutter_monitor.h", "#define MGW_MONITOR_WARNING_FRACTION MGW_C(0.05)",
+        "#define MGW_MONITOR_WARNING_FRACTION MGW_C(0.5)"),),
+      ("tests/test_flutter_cli.py", "tests/test_flutter_monitor.py", "-x")),
+    M("monitor-no-snapshot", "a dwell's test point takes the latest estimate instead of the one "
+      "as of its last airspeed sample when the estimates are ahead",
+      (("csrc/mgw_flutter_monitor.c", "settle(mon, j, &mon->snap[j], mon->snap_t[j], mon->has_snap[j]);",
+        "settle(mon, j, &mon->latest[j], mon->latest_t[j], mon->has_latest[j]);"),),
+      ("tests/test_flutter_monitor.py", "-x")),
     # --- the DAQ path and the output policy ----------------------------------------------------
     M("counter-gap-one-too-many", "a DAQ counter gap of k inserts k NaN samples instead of k - 1",
       (("gateway/daq.py", "self._buf.extend([math.nan] * (delta - 1))", "self._buf.extend([math.nan] * delta)"),),

@@ -120,7 +120,7 @@ def run(args) -> int:
 def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
     """The flutter monitor over the run: the pair from the raw response, test points, both
     methods' predictions after each point against the truth, the first warning, the plot."""
-    from ..flutter import DEFAULT_DENSITY, monitor, test_points, write_updates
+    from ..flutter import DEFAULT_DENSITY, monitor, write_updates
     from ..pair import PairConfig, PairTracker
     from ..plot import render_flutter_plot
     from ..results import merge, rows_from_estimates
@@ -130,14 +130,14 @@ def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
     est = pair.process(sim.signal)
     rows = merge([rows_from_estimates(e, m, sim.fs) for m, e in enumerate(est)])
     dwell = 0.5 * float(sim.meta["dwell_s"])
-    points, _ = test_points(rows, sim.time(), sim.extra["airspeed_m_s"], (0, 1), dwell)
+    run_ = monitor(rows, sim.time(), sim.extra["airspeed_m_s"], (0, 1), dwell, density=DEFAULT_DENSITY)
+    points, updates = run_.points, run_.updates
     vf = float(sim.meta["flutter_speed_m_s"])
     print(f"flutter monitor: flap and pitch modes from the raw response (track --pair), "
           f"{len(points)} test points; true flutter speed {vf:.1f} m/s")
     if len(points) < 3:
         print("flutter monitor: fewer than 3 test points, no prediction")
         return
-    updates = monitor(points, density=DEFAULT_DENSITY)
     for p in points:
         line = f"  {p.airspeed_m_s:6.1f} m/s ({p.airspeed_m_s / vf:.2f} V_F):"
         for u in (u for u in updates if u.time_s == p.time_s):

@@ -27,7 +27,7 @@ import math
 import sys
 
 from ..errors import UsageError
-from ..flutter import DEFAULT_DENSITY, METHODS, monitor, read_airspeed, test_points, write_updates
+from ..flutter import DEFAULT_DENSITY, METHODS, monitor, read_airspeed, write_updates
 from . import _checks
 from .track import check_outputs
 
@@ -75,13 +75,13 @@ def run(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     t_air, v_air = read_airspeed(args.airspeed, args.density)
-    points, skipped = test_points(rows, t_air, v_air, pair, args.dwell)
+    methods = METHODS if args.method == "both" else (args.method,)
+    run_ = monitor(rows, t_air, v_air, pair, args.dwell, methods, args.density)
+    points, updates, skipped = run_.points, run_.updates, run_.stats.skipped
     if len(points) < 3:
         raise UsageError(f"{len(points)} test points (dwells of at least {args.dwell:g} s at constant airspeed"
                          + (f", {skipped} without a valid estimate of both modes" if skipped else "")
                          + "): at least 3 are needed to extrapolate")
-    methods = METHODS if args.method == "both" else (args.method,)
-    updates = monitor(points, methods, args.density)
     staged_plot = None
     if plot is not None:  # drawn before anything is committed
         from ..plot import render_flutter_plot
