@@ -119,13 +119,14 @@ static void update_zw(mgw_flutter_monitor *mon, const mgw_flutter_test_point *tp
 /** damping: each mode's damping against airspeed; the lower prediction. */
 static void update_damping(mgw_flutter_monitor *mon, const mgw_flutter_test_point *tp)
 {
-    mgw_flutter_point pts[MGW_MONITOR_MAX_POINTS];
-    mgw_flutter_prediction pred;
     mgw_flutter_update *u = new_update(mon, tp, MGW_MONITOR_DAMPING);
     mgw_real root = (mgw_real)NAN, lo = (mgw_real)NAN, hi = (mgw_real)NAN;
-    uint32_t i, j, chosen = tp->modes[1].damping < tp->modes[0].damping ? 1u : 0u;
-    int have = 0;
+    uint32_t chosen = tp->modes[1].damping < tp->modes[0].damping ? 1u : 0u;
     if (mon->n_points >= 3u) {
+        mgw_flutter_point pts[MGW_MONITOR_MAX_POINTS];
+        mgw_flutter_prediction pred;
+        uint32_t i, j;
+        int have = 0;
         for (j = 0u; j < 2u; ++j) {
             for (i = 0u; i < mon->n_points; ++i) {
                 const mgw_flutter_test_point *p = point(mon, i);
@@ -152,15 +153,23 @@ static void update_damping(mgw_flutter_monitor *mon, const mgw_flutter_test_poin
     u->level = level_of(tp->airspeed, u->margin, u->margin_sigma, u->speed_lo);
 }
 
-/** Mode j's candidate for the waiting dwell: its last valid estimate up to the dwell's end,
- *  from @p est (the latest, or the snapshot at the dwell's last airspeed sample). */
-static void settle(mgw_flutter_monitor *mon, uint32_t j, const mgw_flutter_mode *est, mgw_real t, uint8_t has)
+/** Mode j's candidate for the waiting dwell: its last valid estimate up to the dwell's end
+ *  (from the mode's recent estimates; the oldest of them, late, if all are beyond the end). */
+static void settle(mgw_flutter_monitor *mon, uint32_t j)
 {
     mgw_real half = mon->p_start + MGW_C(0.5) * (mon->p_end - mon->p_start);
+    uint32_t k, n = mon->n_hist[j];
     mon->p_done[j] = 1u;
-    mon->p_has[j] = (uint8_t)(has && t >= half);
-    mon->p_cand[j] = *est;
-    mon->p_late = (uint8_t)(mon->p_late | (mon->p_has[j] && t > mon->p_end));
+    mon->p_has[j] = 0u;
+    for (k = 0u; k < n; ++k) { /* newest first */
+        uint32_t at = (mon->hist_next[j] + MGW_MONITOR_HISTORY - 1u - k) % MGW_MONITOR_HISTORY;
+        if (mon->hist_t[j][at] <= mon->p_end || (k + 1u == n && n == MGW_MONITOR_HISTORY)) {
+            mon->p_has[j] = (uint8_t)(mon->hist_t[j][at] >= half);
+            mon->p_cand[j] = mon->hist[j][at];
+            mon->p_late = (uint8_t)(mon->p_late | (mon->p_has[j] && mon->hist_t[j][at] > mon->p_end));
+            return;
+        }
+    }
 }
 
 /** The waiting dwell's test point (or its skip), at most at time t_end. */
@@ -171,7 +180,7 @@ static void take_pending(mgw_flutter_monitor *mon, mgw_real t_end)
     mon->pending = 0u;
     for (j = 0u; j < 2u; ++j) {
         if (!mon->p_done[j]) { /* no later row came: every row of the mode is in */
-            settle(mon, j, &mon->latest[j], mon->latest_t[j], mon->has_latest[j]);
+            settle(mon, j);
         }
     }
     if (!(mon->p_has[0] && mon->p_has[1])) {
@@ -218,10 +227,8 @@ static void end_dwell(mgw_flutter_monitor *mon, mgw_real t_end)
     mon->p_late = 0u;
     for (j = 0u; j < 2u; ++j) {
         mon->p_done[j] = 0u;
-        if (mon->has_row[j] && mon->row_t[j] > mon->p_end) {
-            /* this mode's rows are ahead of the airspeed: its estimate as the dwell's last
-               airspeed sample came (late if even that was beyond the end) */
-            settle(mon, j, &mon->snap[j], mon->snap_t[j], mon->has_snap[j]);
+        if (mon->has_row[j] && mon->row_t[j] > mon->p_end) { /* every row up to the end is in */
+            settle(mon, j);
         }
     }
     if (mon->p_done[0] && mon->p_done[1]) {
@@ -247,14 +254,16 @@ int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_r
         rc = MGW_MONITOR_ERR_INPUT;
     }
     if (mon->pending && !mon->p_done[which] && time_s > mon->p_end) {
-        settle(mon, which, &mon->latest[which], mon->latest_t[which], mon->has_latest[which]);
+        settle(mon, which);
     }
     mon->has_row[which] = 1u;
     mon->row_t[which] = time_s;
     if (est != NULL) {
-        mon->latest[which] = *est;
-        mon->latest_t[which] = time_s;
-        mon->has_latest[which] = 1u;
+        uint32_t at = mon->hist_next[which];
+        mon->hist[which][at] = *est;
+        mon->hist_t[which][at] = time_s;
+        mon->hist_next[which] = (at + 1u) % MGW_MONITOR_HISTORY;
+        mon->n_hist[which] += mon->n_hist[which] < MGW_MONITOR_HISTORY ? 1u : 0u;
     }
     if (mon->pending && mon->p_done[0] && mon->p_done[1]) {
         take_pending(mon, time_s);
@@ -262,20 +271,8 @@ int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_r
     return rc;
 }
 
-/** Each mode's latest estimate as of the dwell's newest airspeed sample. */
-static void snapshot(mgw_flutter_monitor *mon)
-{
-    uint32_t j;
-    for (j = 0u; j < 2u; ++j) {
-        mon->snap[j] = mon->latest[j];
-        mon->snap_t[j] = mon->latest_t[j];
-        mon->has_snap[j] = mon->has_latest[j];
-    }
-}
-
 int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_real airspeed)
 {
-    mgw_real band;
     if (mon == NULL) {
         return MGW_MONITOR_ERR_NULL;
     }
@@ -288,13 +285,12 @@ int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_
     mon->has_air = 1u;
     mon->air_t = time_s;
     if (mon->in_dwell) {
-        band = mon->cfg.steady_fraction * mon->d_v0;
+        mgw_real band = mon->cfg.steady_fraction * mon->d_v0;
         band = band > mon->cfg.steady_abs ? band : mon->cfg.steady_abs;
         if (MGW_FABS(airspeed - mon->d_v0) <= band) {
             mon->d_end = time_s;
             mon->d_vsum += airspeed;
             ++mon->d_n;
-            snapshot(mon);
             return MGW_MONITOR_OK;
         }
         end_dwell(mon, (mgw_real)INFINITY);
@@ -303,7 +299,6 @@ int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_
     mon->d_start = mon->d_end = time_s;
     mon->d_v0 = mon->d_vsum = airspeed;
     mon->d_n = 1u;
-    snapshot(mon);
     return MGW_MONITOR_OK;
 }
 

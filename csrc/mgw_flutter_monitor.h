@@ -23,14 +23,14 @@
  * MGW_MONITOR_ADVISORY_FRACTION; else none.
  *
  * Order of the inputs. Each mode's estimates come in time order, the airspeed samples in time
- * order; the two streams may be merged in any way in which the airspeed does not lag the
- * estimates by more than one airspeed sample. A dwell's end is only known at the next airspeed
- * sample: a mode whose estimates have gone beyond the end by then gives its latest estimate as
- * of the dwell's last airspeed sample (exact in a time-ordered merge); for the others the test
- * point waits (pending) until they have an estimate later than the end, so the airspeed may
- * lead the estimates by any time up to one dwell (a filter's delay, on a bus). Either way the
- * test point is the same. An airspeed lagging further makes a test point take estimates after
- * its dwell's end (counted: late).
+ * order, and the two streams may be interleaved in any way within bounds: a dwell's end is
+ * only known at the next airspeed sample; a mode whose estimates have gone beyond the end by
+ * then takes its last valid estimate up to the end from its MGW_MONITOR_HISTORY most recent
+ * ones; for the others the test point waits (pending) until they have an estimate later than
+ * the end. So the airspeed may lead the estimates by up to one dwell (a filter's delay, on a
+ * bus) and lag them by up to MGW_MONITOR_HISTORY valid estimates, and the test point is the
+ * same as in a time-ordered merge. An airspeed lagging further makes a test point take the
+ * oldest estimate it has, after its dwell's end (counted: late).
  *
  * Capacity: the last MGW_MONITOR_MAX_POINTS test points; an older one is dropped from the fits
  * when a new one comes (counted).
@@ -72,6 +72,8 @@
 #define MGW_MONITOR_ADVISORY_FRACTION MGW_C(0.10)
 /** Test points the fits use at most (the newest ones). */
 #define MGW_MONITOR_MAX_POINTS 32u
+/** Valid estimates kept per mode: how far a mode's estimates may run ahead of the airspeed. */
+#define MGW_MONITOR_HISTORY 8u
 /** Updates one call can make: two test points (finish), one per method each. */
 #define MGW_MONITOR_MAX_OUT 4u
 
@@ -137,10 +139,11 @@ typedef struct {
     uint8_t pending, p_done[2];
     mgw_flutter_mode p_cand[2];
     uint8_t p_has[2], p_late;
-    /* each mode's last valid estimate, and what it was at the dwell's newest airspeed sample */
-    mgw_flutter_mode latest[2], snap[2];
-    mgw_real latest_t[2], snap_t[2], row_t[2];
-    uint8_t has_latest[2], has_snap[2], has_row[2];
+    /* each mode's last MGW_MONITOR_HISTORY valid estimates (a ring), its newest row's time */
+    mgw_flutter_mode hist[2][MGW_MONITOR_HISTORY];
+    mgw_real hist_t[2][MGW_MONITOR_HISTORY], row_t[2];
+    uint32_t hist_next[2], n_hist[2];
+    uint8_t has_row[2];
     mgw_real air_t;
     uint8_t has_air;
     mgw_flutter_update out[MGW_MONITOR_MAX_OUT];

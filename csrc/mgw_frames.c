@@ -20,6 +20,7 @@
 #include <math.h>
 
 #define P11_COUNTER_MAX 14u /* counter 0..14; 15 is never sent */
+#define FLOAT32_MAX 3.4028234663852886e38 /* the Encoder's _float32 bound */
 
 /* --- scaled signals, as cantools ------------------------------------------------------------ */
 
@@ -114,6 +115,12 @@ int mgw_frame_classify(uint32_t can_id, int is_extended, uint8_t *sub)
             msg = MGW_MSG_MODAL_RESULT_A;
         } else if (can_id == MGW_ID_MODAL_RESULT_B) {
             msg = MGW_MSG_MODAL_RESULT_B;
+        } else if (can_id == MGW_ID_FLIGHT_CONDITION) {
+            msg = MGW_MSG_FLIGHT_CONDITION;
+        } else if (can_id == MGW_ID_FLUTTER_WARNING) {
+            msg = MGW_MSG_FLUTTER_WARNING;
+        } else if (can_id == MGW_ID_FLUTTER_MARGIN) {
+            msg = MGW_MSG_FLUTTER_MARGIN;
         } else if (can_id >= MGW_ID_HEARTBEAT(MGW_NODE_DAQ) &&
                    can_id <= MGW_ID_HEARTBEAT(MGW_NODE_GATEWAY)) {
             msg = MGW_MSG_HEARTBEAT;
@@ -180,6 +187,21 @@ int mgw_frame_info_get(int msg, uint8_t sub, mgw_frame_info *info)
         can_id = MGW_ID_MODAL_RESULT_B;
         cycle_ms = MGW_DBC_MODAL_RESULT_B_CYCLE_TIME_MS;
         length = MGW_DBC_MODAL_RESULT_B_LENGTH;
+        break;
+    case MGW_MSG_FLIGHT_CONDITION:
+        can_id = MGW_ID_FLIGHT_CONDITION;
+        cycle_ms = MGW_DBC_FLIGHT_CONDITION_CYCLE_TIME_MS;
+        length = MGW_DBC_FLIGHT_CONDITION_LENGTH;
+        break;
+    case MGW_MSG_FLUTTER_WARNING: /* event-driven: one per test point and method */
+        can_id = MGW_ID_FLUTTER_WARNING;
+        cycle_ms = 0u;
+        length = MGW_DBC_FLUTTER_WARNING_LENGTH;
+        break;
+    case MGW_MSG_FLUTTER_MARGIN:
+        can_id = MGW_ID_FLUTTER_MARGIN;
+        cycle_ms = 0u;
+        length = MGW_DBC_FLUTTER_MARGIN_LENGTH;
         break;
     case MGW_MSG_HEARTBEAT:
         if (sub < MGW_NODE_DAQ || sub > MGW_NODE_GATEWAY) {
@@ -565,6 +587,155 @@ int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_hea
     msg->frames_sent = f.frames_sent;
     msg->e2e_errors = f.e2_e_errors;
     return p11_counter(f.counter, counter);
+}
+
+/* --- FlightCondition ------------------------------------------------------------------------ */
+
+int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8])
+{
+    struct mgw_dbc_flight_condition_t f;
+    double airspeed;
+    if (msg == NULL || out == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    airspeed = (double)msg->airspeed;
+    if (counter > P11_COUNTER_MAX || !scaled_ok(airspeed, MGW_AIRSPEED_SCALE, MGW_AIRSPEED_MAX)) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    f.crc = 0u;
+    f.counter = counter;
+    f.airspeed = (uint16_t)scaled_to_raw(airspeed, MGW_AIRSPEED_SCALE);
+    f.sample_index = msg->sample_index;
+    (void)mgw_dbc_flight_condition_pack(out, &f, MGW_DBC_FLIGHT_CONDITION_LENGTH);
+    mgw_e2e_p11_protect(out, MGW_DBC_FLIGHT_CONDITION_LENGTH, MGW_DATA_ID(MGW_ID_FLIGHT_CONDITION));
+    return MGW_FRAME_OK;
+}
+
+int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,
+                                uint8_t *counter)
+{
+    struct mgw_dbc_flight_condition_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_FLIGHT_CONDITION_LENGTH, MGW_DATA_ID(MGW_ID_FLIGHT_CONDITION));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_flight_condition_unpack(&f, in, MGW_DBC_FLIGHT_CONDITION_LENGTH);
+    msg->airspeed = (mgw_real)mgw_dbc_flight_condition_airspeed_decode(f.airspeed);
+    msg->sample_index = f.sample_index;
+    return p11_counter(f.counter, counter);
+}
+
+/* --- FlutterWarning and FlutterMargin ------------------------------------------------------- */
+
+/* A speed's raw value: NotAvailable for NaN and +inf, clamped above; -1 for a negative one. */
+static int32_t speed_raw(double v)
+{
+    if (isnan(v) || v == (double)INFINITY) {
+        return (int32_t)MGW_NOT_AVAILABLE_RAW;
+    }
+    if (v < 0.0) {
+        return -1;
+    }
+    return (int32_t)scaled_to_raw(v > MGW_FLUTTER_SPEED_MAX ? MGW_FLUTTER_SPEED_MAX : v, MGW_FLUTTER_SPEED_SCALE);
+}
+
+int mgw_pack_flutter_report(const mgw_flutter_report *msg, uint8_t counter_w, uint8_t counter_m,
+                            uint8_t out_w[8], uint8_t out_m[8])
+{
+    struct mgw_dbc_flutter_warning_t w;
+    struct mgw_dbc_flutter_margin_t m;
+    double margin, sigma;
+    int32_t speed, lo, hi;
+    if (msg == NULL || out_w == NULL || out_m == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    margin = (double)msg->margin;
+    sigma = (double)msg->margin_sigma;
+    speed = speed_raw((double)msg->speed);
+    lo = speed_raw((double)msg->speed_lo);
+    hi = speed_raw((double)msg->speed_hi);
+    if (counter_w > P11_COUNTER_MAX || counter_m > P11_COUNTER_MAX || msg->method > 1u || msg->level > 2u ||
+        speed < 0 || lo < 0 || hi < 0 || isinf(margin) || fabs(margin) > FLOAT32_MAX || sigma < 0.0) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    w.crc = 0u;
+    w.counter = counter_w;
+    w.method = msg->method;
+    w.level = msg->level;
+    w.flutter_speed = (uint16_t)speed;
+    w.flutter_speed_lo = (uint16_t)lo;
+    w.flutter_speed_hi = (uint16_t)hi;
+    m.crc = 0u;
+    m.counter = counter_m;
+    m.method = msg->method;
+    m.margin_valid = (uint8_t)!isnan(margin);
+    m.margin = isnan(margin) ? 0.0f : (float)margin;
+    if (isnan(margin) || isnan(sigma) || margin == 0.0) {
+        m.margin_sigma_ratio = (uint16_t)MGW_NOT_AVAILABLE_RAW;
+    } else {
+        double ratio = sigma / fabs(margin);
+        m.margin_sigma_ratio = (uint16_t)scaled_to_raw(ratio > MGW_SIGMA_RATIO_MAX ? MGW_SIGMA_RATIO_MAX : ratio,
+                                                       MGW_SIGMA_RATIO_SCALE);
+    }
+    (void)mgw_dbc_flutter_warning_pack(out_w, &w, MGW_DBC_FLUTTER_WARNING_LENGTH);
+    mgw_e2e_p11_protect(out_w, MGW_DBC_FLUTTER_WARNING_LENGTH, MGW_DATA_ID(MGW_ID_FLUTTER_WARNING));
+    (void)mgw_dbc_flutter_margin_pack(out_m, &m, MGW_DBC_FLUTTER_MARGIN_LENGTH);
+    mgw_e2e_p11_protect(out_m, MGW_DBC_FLUTTER_MARGIN_LENGTH, MGW_DATA_ID(MGW_ID_FLUTTER_MARGIN));
+    return MGW_FRAME_OK;
+}
+
+static mgw_real speed_of_raw(uint16_t raw, mgw_real not_available)
+{
+    return raw == MGW_NOT_AVAILABLE_RAW ? not_available : (mgw_real)((double)raw * MGW_FLUTTER_SPEED_SCALE);
+}
+
+int mgw_unpack_flutter_warning(const uint8_t in[8], uint8_t dlc, mgw_flutter_warning *msg,
+                               uint8_t *counter)
+{
+    struct mgw_dbc_flutter_warning_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_FLUTTER_WARNING_LENGTH, MGW_DATA_ID(MGW_ID_FLUTTER_WARNING));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_flutter_warning_unpack(&f, in, MGW_DBC_FLUTTER_WARNING_LENGTH);
+    msg->method = f.method;
+    msg->level = f.level;
+    msg->speed = speed_of_raw(f.flutter_speed, (mgw_real)NAN);
+    msg->speed_lo = speed_of_raw(f.flutter_speed_lo, (mgw_real)NAN);
+    msg->speed_hi = speed_of_raw(f.flutter_speed_hi, (mgw_real)INFINITY);
+    status = p11_counter(f.counter, counter);
+    return (f.method > 1u || f.level > 2u) ? MGW_FRAME_BAD_VALUE : status; /* the DBC ranges */
+}
+
+int mgw_unpack_flutter_margin(const uint8_t in[8], uint8_t dlc, mgw_flutter_margin_msg *msg,
+                              uint8_t *counter)
+{
+    struct mgw_dbc_flutter_margin_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_FLUTTER_MARGIN_LENGTH, MGW_DATA_ID(MGW_ID_FLUTTER_MARGIN));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_flutter_margin_unpack(&f, in, MGW_DBC_FLUTTER_MARGIN_LENGTH);
+    msg->method = f.method;
+    msg->margin_valid = f.margin_valid;
+    msg->margin = (mgw_real)f.margin;
+    msg->sigma_ratio = f.margin_sigma_ratio == MGW_NOT_AVAILABLE_RAW
+                           ? (mgw_real)NAN
+                           : (mgw_real)((double)f.margin_sigma_ratio * MGW_SIGMA_RATIO_SCALE);
+    status = p11_counter(f.counter, counter);
+    return (isfinite(f.margin) && f.method <= 1u) ? status : MGW_FRAME_BAD_VALUE;
 }
 
 /* --- FD sample frames ----------------------------------------------------------------------- */

@@ -2,8 +2,8 @@
  * @file mgw_frames.h
  * @brief The CAN frames of gateway/protocol/modal_gateway.dbc with their AUTOSAR E2E protection.
  *
- * Pack and unpack of every classic frame (TuneRequest, TuneAck, RawSample, FilteredSample_M00..15,
- * ModalResultA/B, Heartbeat_DAQ/ACCEL/GATEWAY) and of the two CAN FD frames (RawSampleFD,
+ * Pack and unpack of every classic frame (TuneRequest, TuneAck, RawSample, FlightCondition,
+ * FilteredSample_M00..15, ModalResultA/B, FlutterWarning, FlutterMargin, Heartbeat_DAQ/ACCEL/GATEWAY) and of the two CAN FD frames (RawSampleFD,
  * FilteredSampleFD), byte for byte as the Python side builds them (gateway.protocol.Encoder,
  * i.e. cantools encode plus the E2E CRC and counter), and a receive-side E2E checker with the
  * semantics of gateway.protocol.E2EChecker. docs/protocol.md describes the protocol; the DBC
@@ -110,6 +110,9 @@
 #define MGW_MSG_MODAL_RESULT_A 7
 #define MGW_MSG_MODAL_RESULT_B 8
 #define MGW_MSG_HEARTBEAT 9           /**< sub = node id (CAN ID 0x700 + node) */
+#define MGW_MSG_FLIGHT_CONDITION 10
+#define MGW_MSG_FLUTTER_WARNING 11
+#define MGW_MSG_FLUTTER_MARGIN 12
 /**@}*/
 
 /** @name CAN IDs (standard 11-bit; from the generated mgw_dbc.h), E2E Data IDs, lengths */
@@ -123,6 +126,9 @@
 #define MGW_ID_FILTERED_SAMPLE_FD MGW_DBC_FILTERED_SAMPLE_FD_FRAME_ID /* 0x210 */
 #define MGW_ID_MODAL_RESULT_A MGW_DBC_MODAL_RESULT_A_FRAME_ID /* 0x300 */
 #define MGW_ID_MODAL_RESULT_B MGW_DBC_MODAL_RESULT_B_FRAME_ID /* 0x301 */
+#define MGW_ID_FLIGHT_CONDITION MGW_DBC_FLIGHT_CONDITION_FRAME_ID /* 0x180 */
+#define MGW_ID_FLUTTER_WARNING MGW_DBC_FLUTTER_WARNING_FRAME_ID   /* 0x302 */
+#define MGW_ID_FLUTTER_MARGIN MGW_DBC_FLUTTER_MARGIN_FRAME_ID     /* 0x303 */
 /** 0x700 + node: Heartbeat_DAQ (node 1), _ACCEL (2), _GATEWAY (3). */
 #define MGW_ID_HEARTBEAT(node) \
     (MGW_DBC_HEARTBEAT_DAQ_FRAME_ID - MGW_NODE_DAQ + (unsigned)(node))
@@ -150,6 +156,13 @@
 #define MGW_DAMPING_MAX 1.3107
 #define MGW_DAMPING_SIGMA_SCALE 1e-05  /**< ModalResultB.DampingSigma */
 #define MGW_DAMPING_SIGMA_MAX 0.65535
+#define MGW_AIRSPEED_SCALE 0.01        /**< FlightCondition.Airspeed, m/s */
+#define MGW_AIRSPEED_MAX 655.35
+#define MGW_FLUTTER_SPEED_SCALE 0.01   /**< FlutterWarning.FlutterSpeed, Lo, Hi, m/s */
+#define MGW_FLUTTER_SPEED_MAX 655.34   /**< raw 65535 is NotAvailable */
+#define MGW_SIGMA_RATIO_SCALE 0.001    /**< FlutterMargin.MarginSigmaRatio */
+#define MGW_SIGMA_RATIO_MAX 65.534     /**< raw 65535 is NotAvailable */
+#define MGW_NOT_AVAILABLE_RAW 0xFFFFu  /**< the NotAvailable raw value of those 16-bit fields */
 /**@}*/
 
 /** @name TuneAck.AckStatus (DBC value table) */
@@ -225,6 +238,44 @@ typedef struct {
     uint8_t index_tag;
     uint8_t status; /**< MGW_RESULT_* bits; the pack adds the CLAMPED bits */
 } mgw_modal_result;
+
+/** FlightCondition (0x180, DAQ -> GATEWAY): the airspeed at one raw sample, every 100 ms. */
+typedef struct {
+    mgw_real airspeed;     /**< true airspeed, 0 .. 655.35 m/s, 0.01 m/s steps */
+    uint32_t sample_index; /**< raw sample index (mod 2^32) of the measurement */
+} mgw_flight_condition;
+
+/** One flutter monitor update as it is sent: FlutterWarning and FlutterMargin of one Method.
+ *  Pack policy: a speed that is NaN or +inf is sent as NotAvailable (a hi of +inf: no upper
+ *  bound), one above 655.34 m/s as 655.34, a negative one is BAD_VALUE; a NaN margin is sent
+ *  as MarginValid 0 with Margin 0, a margin that is +-inf or overflows float32 is BAD_VALUE;
+ *  MarginSigmaRatio is margin_sigma / |margin|, clamped to 65.534, NotAvailable when the
+ *  margin or its sigma is NaN or the margin is 0; a negative sigma is BAD_VALUE. */
+typedef struct {
+    mgw_real margin;        /**< zw: F, (rad/s)^4; damping: a damping ratio; NaN: none */
+    mgw_real margin_sigma;  /**< its standard deviation; NaN: not available */
+    mgw_real speed;         /**< predicted flutter speed, m/s; NaN: no prediction */
+    mgw_real speed_lo;      /**< lower end of the 95 % interval */
+    mgw_real speed_hi;      /**< upper end; +inf: no upper bound */
+    uint8_t method;         /**< 0 zw, 1 damping */
+    uint8_t level;          /**< 0 none, 1 advisory, 2 warning */
+} mgw_flutter_report;
+
+/** FlutterWarning (0x302, GATEWAY -> any) as unpacked: NotAvailable speeds are NaN, and a
+ *  FlutterSpeedHi of NotAvailable is +inf (no upper bound; the prediction exists only where
+ *  speed is not NaN). */
+typedef struct {
+    mgw_real speed, speed_lo, speed_hi;
+    uint8_t method, level;
+} mgw_flutter_warning;
+
+/** FlutterMargin (0x303, GATEWAY -> any) as unpacked: the signals, with a NotAvailable
+ *  MarginSigmaRatio as NaN (Margin as sent: 0 where MarginValid is 0). */
+typedef struct {
+    mgw_real margin;
+    mgw_real sigma_ratio;
+    uint8_t method, margin_valid;
+} mgw_flutter_margin_msg;
 
 /** Heartbeat_DAQ / _ACCEL / _GATEWAY (0x700 + node): every 100 ms. */
 typedef struct {
@@ -318,6 +369,21 @@ int mgw_pack_heartbeat(const mgw_heartbeat *msg, uint8_t counter, uint8_t out[8]
 /** `node` comes from the CAN ID; it selects the Data ID and is copied into msg->node. */
 int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_heartbeat *msg,
                          uint8_t *counter);
+
+int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,
+                                uint8_t *counter);
+
+/** Both frames of one update (FlutterWarning into out_w, FlutterMargin into out_m), as
+ *  Encoder.flutter_report builds them; all-or-nothing: on BAD_VALUE neither is written. */
+int mgw_pack_flutter_report(const mgw_flutter_report *msg, uint8_t counter_w, uint8_t counter_m,
+                            uint8_t out_w[8], uint8_t out_m[8]);
+int mgw_unpack_flutter_warning(const uint8_t in[8], uint8_t dlc, mgw_flutter_warning *msg,
+                               uint8_t *counter);
+/** Method above 1 or Level above 2 (outside their DBC ranges), a Margin that is NaN or inf,
+ *  with a right CRC: MGW_FRAME_BAD_VALUE (msg filled all the same, as the Decoder's signals). */
+int mgw_unpack_flutter_margin(const uint8_t in[8], uint8_t dlc, mgw_flutter_margin_msg *msg,
+                              uint8_t *counter);
 
 /** FD: counter 0..255; len is the number of data bytes (64), not the DLC code (15). */
 int mgw_pack_raw_sample_fd(const mgw_raw_sample_fd *msg, uint8_t counter, uint8_t out[64]);

@@ -22,6 +22,69 @@ static void begin_call(mgw_gateway *gw)
     gw->out.n_rows = 0u;
     gw->out.n_frames = 0u;
     gw->out.n_marked = 0u;
+    gw->out.n_flutter = 0u;
+}
+
+/** The flutter monitor's updates of its last call: to the caller, and as frames. */
+static void flutter_out(mgw_gateway *gw)
+{
+    uint32_t k;
+    for (k = 0u; k < gw->flutter.n_out && gw->out.n_flutter < MGW_MONITOR_MAX_OUT; ++k) {
+        const mgw_flutter_update *u = &gw->flutter.out[k];
+        mgw_flutter_report r;
+        mgw_channel_frame *fw = &gw->out.frames[gw->out.n_frames];
+        r.margin = u->margin;
+        r.margin_sigma = u->margin_sigma;
+        r.speed = u->speed;
+        r.speed_lo = u->speed_lo;
+        r.speed_hi = u->speed_hi;
+        r.method = u->method;
+        r.level = u->level;
+        gw->out.flutter[gw->out.n_flutter++] = *u;
+        gw->stats.flutter_updates++;
+        if (gw->out.n_frames + 2u > gw->out.frames_cap ||
+            mgw_pack_flutter_report(&r, gw->counter_fw, gw->counter_fm, fw->data, (fw + 1)->data) < 0) {
+            continue; /* not reached: the buffers are sized for it, the monitor's values fit */
+        }
+        fw->can_id = (uint16_t)MGW_ID_FLUTTER_WARNING;
+        (fw + 1)->can_id = (uint16_t)MGW_ID_FLUTTER_MARGIN;
+        fw->len = (fw + 1)->len = 8u;
+        fw->mode = (fw + 1)->mode = (uint8_t)MGW_FRAME_NO_MODE;
+        gw->out.n_frames += 2u;
+        gw->stats.flutter_frames += 2u;
+        gw->counter_fw = (uint8_t)((gw->counter_fw + 1u) % MGW_P11_COUNTER_MODULUS);
+        gw->counter_fm = (uint8_t)((gw->counter_fm + 1u) % MGW_P11_COUNTER_MODULUS);
+    }
+}
+
+/** Rows [first, first + n) of the node's output to the flutter monitor (those of its pair). */
+static void flutter_rows(mgw_gateway *gw, uint32_t first, uint32_t n)
+{
+    uint32_t k, j;
+    for (k = first; k < first + n; ++k) {
+        const mgw_channel_row *row = &gw->out.rows[k];
+        if (!gw->have_rows || row->time_index > gw->last_time_index) {
+            gw->last_time_index = row->time_index;
+            gw->have_rows = 1u;
+        }
+        if (!gw->cfg.flutter) {
+            continue;
+        }
+        for (j = 0u; j < 2u; ++j) {
+            if (row->mode == gw->cfg.flutter_pair[j]) {
+                mgw_flutter_mode m;
+                int valid = (row->est.status & MGW_ST_INVALID_MASK) == 0u;
+                m.freq_hz = row->est.freq_hz;
+                m.damping = row->est.damping;
+                m.var_f = row->est.freq_sigma_hz * row->est.freq_sigma_hz;
+                m.var_z = row->est.damping_sigma * row->est.damping_sigma;
+                m.cov_fz = MGW_C(0.0);
+                (void)mgw_flutter_monitor_estimate(&gw->flutter, j, (mgw_real)row->time_index / gw->fs,
+                                                   valid ? &m : NULL);
+                flutter_out(gw);
+            }
+        }
+    }
 }
 
 /** Point the channel's output at the free tail of the node's buffers (before its call). */
@@ -38,8 +101,10 @@ static mgw_channel *use(mgw_gateway *gw, uint32_t mode)
 /** Take what the channel's call produced into the node's output (after its call). */
 static void took(mgw_gateway *gw, const mgw_channel *ch)
 {
+    uint32_t first = gw->out.n_rows;
     gw->out.n_rows += ch->out.n_rows;
     gw->out.n_frames += ch->out.n_frames;
+    flutter_rows(gw, first, ch->out.n_rows);
 }
 
 static uint32_t all_modes(const mgw_gateway *gw)
@@ -55,7 +120,7 @@ static void send_heartbeat(mgw_gateway *gw)
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
         sent += gw->channels[m].stats.frames_sent;
     }
-    hb.frames_sent = sent;
+    hb.frames_sent = sent + gw->stats.flutter_frames;
     hb.e2e_errors = mgw_gateway_error_count(gw);
     hb.node = (uint8_t)MGW_NODE_GATEWAY;
     hb.end_of_stream = 0u;
@@ -131,6 +196,38 @@ static void mark_stale(mgw_gateway *gw, uint32_t mode, int publish, uint32_t now
     }
 }
 
+/** A FlightCondition frame: its airspeed to the flutter monitor when it is new intact data. */
+static int on_flight_condition(mgw_gateway *gw, const uint8_t *data, size_t len, uint32_t now)
+{
+    mgw_flight_condition fc;
+    uint8_t counter = 0u, lost = 0u;
+    int st, e2e;
+    int64_t index;
+    if (len != 8u) {
+        return MGW_GATEWAY_NOT_ROUTED;
+    }
+    st = mgw_unpack_flight_condition(data, 8u, &fc, &counter);
+    if (st == MGW_FRAME_WRONG_CRC) {
+        (void)mgw_e2e_record_wrong_crc(&gw->chk_fc);
+        gw->stats.rejected_frames++;
+        return MGW_CHANNEL_OK;
+    }
+    e2e = mgw_e2e_check_counter(&gw->chk_fc, counter, now, &lost);
+    if (st != MGW_FRAME_OK || (e2e != MGW_E2E_OK && e2e != MGW_E2E_OK_SOME_LOST)) {
+        gw->stats.rejected_frames++;
+        return MGW_CHANNEL_OK;
+    }
+    /* unwrapped to the nearest of the previous index (32-bit SampleIndex) */
+    index = gw->have_fc ? gw->fc_index + (int64_t)(int32_t)(fc.sample_index - (uint32_t)gw->fc_index)
+                        : (int64_t)fc.sample_index;
+    gw->fc_index = index;
+    gw->have_fc = 1u;
+    gw->stats.airspeeds++;
+    (void)mgw_flutter_monitor_airspeed(&gw->flutter, (mgw_real)index / gw->fs, fc.airspeed);
+    flutter_out(gw);
+    return MGW_CHANNEL_OK;
+}
+
 /* ----------------------------------------------------------------------------- API */
 
 void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes)
@@ -145,6 +242,10 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes)
     cfg->configure_retry_max = 2u * TICKS_PER_SECOND;
     cfg->configure_timeout = 10u * TICKS_PER_SECOND;
     cfg->heartbeat_repeat = TICKS_PER_SECOND / 5u;
+    cfg->flutter = 0u;
+    cfg->flutter_pair[0] = 0u;
+    cfg->flutter_pair[1] = 1u;
+    mgw_flutter_monitor_config_default(&cfg->flutter_cfg);
 }
 
 int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
@@ -171,6 +272,10 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     if (bridge > MGW_CHANNEL_MAX_BRIDGE) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
+    if (cfg->flutter && (cfg->flutter_pair[0] >= cfg->n_modes || cfg->flutter_pair[1] >= cfg->n_modes ||
+                         cfg->flutter_pair[0] == cfg->flutter_pair[1])) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
     if (rows_cap < MGW_GATEWAY_ROWS_PER_CALL(bridge, cfg->n_modes) ||
         frames_cap < MGW_GATEWAY_FRAMES_PER_CALL(bridge, cfg->n_modes)) {
         return MGW_CHANNEL_ERR_BUFFER;
@@ -190,7 +295,12 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
         }
     }
     if (mgw_e2e_init_msg(&gw->crc_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK ||
-        mgw_e2e_init_msg(&gw->crc_ack, MGW_MSG_TUNE_ACK, 0u, 0u) != MGW_FRAME_OK) {
+        mgw_e2e_init_msg(&gw->crc_ack, MGW_MSG_TUNE_ACK, 0u, 0u) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&gw->chk_fc, MGW_MSG_FLIGHT_CONDITION, 0u, 0u) != MGW_FRAME_OK) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    gw->fs = channel_cfgs[cfg->flutter ? cfg->flutter_pair[0] : 0u].mode_cfg.fs;
+    if (cfg->flutter && mgw_flutter_monitor_init(&gw->flutter, &cfg->flutter_cfg) != MGW_MONITOR_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
     gw->out.rows = rows;
@@ -291,6 +401,9 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
             return on_startup_ack(gw, &ack, now);
         }
         return MGW_CHANNEL_OK;
+    }
+    if (can_id == MGW_ID_FLIGHT_CONDITION && gw->cfg.flutter) {
+        return on_flight_condition(gw, data, len, now);
     }
     return MGW_GATEWAY_NOT_ROUTED;
 }
@@ -393,6 +506,11 @@ int mgw_gateway_finish(mgw_gateway *gw)
         (void)mgw_channel_finish(ch);
         took(gw, ch);
     }
+    if (gw->cfg.flutter) {
+        (void)mgw_flutter_monitor_finish(&gw->flutter, gw->have_rows ? (mgw_real)gw->last_time_index / gw->fs
+                                                                     : MGW_C(0.0));
+        flutter_out(gw);
+    }
     return MGW_CHANNEL_OK;
 }
 
@@ -410,6 +528,7 @@ void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
     }
     mgw_e2e_counters_add(total, &gw->crc_fd.counters);
     mgw_e2e_counters_add(total, &gw->crc_ack.counters);
+    mgw_e2e_counters_add(total, &gw->chk_fc.counters);
 }
 
 uint32_t mgw_gateway_error_count(const mgw_gateway *gw)

@@ -12,6 +12,13 @@
  * stale marks and the E2E supervision. Time comes in as an argument (ticks, microseconds in
  * the Python runner); no clock, heap or stdio.
  *
+ * With cfg.flutter it also runs the flutter monitor (mgw_flutter_monitor.h) on two of its
+ * modes: every row of those modes (valid: no MGW_ST_INVALID_MASK bit), at time
+ * time_index / fs, and every intact FlightCondition frame, at time SampleIndex / fs (the index
+ * unwrapped), go to the monitor; each update it makes is published as FlutterWarning and
+ * FlutterMargin and handed to the caller in out.flutter. mgw_gateway_finish ends the
+ * monitor's stream at the newest row. Without cfg.flutter, FlightCondition is not routed.
+ *
  * Lifecycle (the caller owns every buffer):
  *
  *     mgw_gateway gw; mgw_gateway_config gcfg; mgw_channel ch[N]; mgw_channel_config cc[N];
@@ -25,7 +32,8 @@
  *     bus failed, reopened:  mgw_gateway_bus_failed(&gw)
  *     end of stream:         mgw_gateway_finish(&gw)
  *     after each call:       gw.out.n_rows rows (each with its mode) to store, gw.out.n_frames
- *                            frames to send; gw.out.n_marked modes were marked stale.
+ *                            frames to send; gw.out.n_marked modes were marked stale;
+ *                            gw.out.n_flutter flutter monitor updates.
  *
  * A negative return of start, receive or tick is the start-up handshake failing (see the
  * MGW_GATEWAY_ERR_* codes); the caller reports it (gw.fail_mode, gw.fail_status, gw.unacked).
@@ -39,12 +47,14 @@
 #include <stdint.h>
 
 #include "mgw_channel.h"
+#include "mgw_flutter_monitor.h"
 
 /** Rows one gateway call can make with @p n modes (one channel's call, or one row per mode). */
 #define MGW_GATEWAY_ROWS_PER_CALL(max_bridge, n) (MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + (uint32_t)(n))
-/** Frames one gateway call can make: one channel's call, or three per mode, and a heartbeat. */
+/** Frames one gateway call can make: one channel's call, or three per mode, and a heartbeat;
+ *  and the flutter monitor's (FlutterWarning and FlutterMargin per update). */
 #define MGW_GATEWAY_FRAMES_PER_CALL(max_bridge, n) \
-    (MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) + 3u * (uint32_t)(n) + 1u)
+    (MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) + 3u * (uint32_t)(n) + 1u + 2u * MGW_MONITOR_MAX_OUT)
 
 /** @name Return codes (beyond MGW_CHANNEL_OK, _ERR_NULL, _ERR_CONFIG, _ERR_BUFFER) */
 /**@{*/
@@ -65,6 +75,10 @@ typedef struct {
     uint32_t configure_retry_max; /**< the wait doubles up to this */
     uint32_t configure_timeout;   /**< bound on each phase of the handshake */
     uint32_t heartbeat_repeat;    /**< Heartbeat_GATEWAY again while no filtered sample has come */
+    uint8_t flutter;              /**< nonzero: the flutter monitor on the modes flutter_pair,
+                                       fed their rows and the FlightCondition frames */
+    uint8_t flutter_pair[2];      /**< two different modes below n_modes */
+    mgw_flutter_monitor_config flutter_cfg;
 } mgw_gateway_config;
 
 /** Counters of the node itself (the channels count theirs). */
@@ -75,6 +89,9 @@ typedef struct {
     uint32_t configure_retries;   /**< of which resends */
     uint32_t configure_unanswered;/**< modes never acknowledged by an accelerator that streamed */
     uint8_t configured;           /**< every mode acknowledged and the stream started */
+    uint32_t airspeeds;           /**< FlightCondition frames given to the flutter monitor */
+    uint32_t flutter_updates;     /**< its updates (each sent as FlutterWarning and FlutterMargin) */
+    uint32_t flutter_frames;      /**< those frames */
 } mgw_gateway_stats;
 
 /** What one call produced (points into the caller's buffers). */
@@ -84,6 +101,8 @@ typedef struct {
     uint32_t rows_cap, frames_cap;
     uint32_t n_rows, n_frames;
     uint32_t n_marked;            /**< modes marked stale by this call */
+    mgw_flutter_update flutter[MGW_MONITOR_MAX_OUT]; /**< the flutter monitor's updates */
+    uint32_t n_flutter;
 } mgw_gateway_out;
 
 /** State of the node (caller-owned; fields read-only for the caller, except host_errors). */
@@ -93,6 +112,11 @@ typedef struct {
     mgw_gateway_out out;
     mgw_gateway_stats stats;
     mgw_e2e_checker crc_fd, crc_ack; /**< wrong-CRC counts of FD and TuneAck frames */
+    mgw_e2e_checker chk_fc;       /**< FlightCondition (with cfg.flutter) */
+    mgw_flutter_monitor flutter;  /**< (with cfg.flutter) */
+    mgw_real fs;                  /**< the pair's sampling rate: times are indices / fs */
+    int64_t fc_index;             /**< the last FlightCondition's unwrapped SampleIndex */
+    int64_t last_time_index;      /**< the newest row's time index (the stream's end) */
     uint32_t host_errors;         /**< errors the host counted in frames it decoded itself (other
                                        IDs): added to the heartbeat's E2EErrors */
     uint32_t deadline, next_send, interval;
@@ -106,10 +130,13 @@ typedef struct {
     uint8_t heartbeat_sent;       /**< ... and in its second phase: waiting for the stream */
     uint8_t streaming;            /**< a filtered sample has come during it */
     uint8_t counter_hb;           /**< Heartbeat_GATEWAY alive counter */
+    uint8_t counter_fw, counter_fm; /**< FlutterWarning, FlutterMargin alive counters */
+    uint8_t have_fc, have_rows;
 } mgw_gateway;
 
 /** @brief Default node settings for @p n_modes modes, in microsecond ticks: configure, first
- *         resend after 0.2 s doubling up to 2 s, 10 s bounds, heartbeat repeated every 0.2 s. */
+ *         resend after 0.2 s doubling up to 2 s, 10 s bounds, heartbeat repeated every 0.2 s;
+ *         no flutter monitor (its pair 0 and 1, its settings the monitor's defaults). */
 void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
 
 /**
@@ -122,7 +149,8 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
  * @param rows, rows_cap, frames, frames_cap output buffers shared by all channels, at least
  *        MGW_GATEWAY_ROWS_PER_CALL / MGW_GATEWAY_FRAMES_PER_CALL(largest max_bridge, n_modes)
  * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (n_modes, a channel's settings, a zero time
- *         setting), MGW_CHANNEL_ERR_BUFFER, MGW_CHANNEL_ERR_NULL
+ *         setting, the flutter pair or its monitor's settings), MGW_CHANNEL_ERR_BUFFER,
+ *         MGW_CHANNEL_ERR_NULL
  */
 int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
                      const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
@@ -153,7 +181,8 @@ int mgw_gateway_bus_off(mgw_gateway *gw, uint32_t now);
 /** @brief The bus failed and was reopened: every mode's next estimate is flagged stale. */
 int mgw_gateway_bus_failed(mgw_gateway *gw);
 
-/** @brief End of stream: every channel's mgw_channel_finish, in mode order. */
+/** @brief End of stream: every channel's mgw_channel_finish, in mode order; then the
+ *         flutter monitor's end (its last test points). */
 int mgw_gateway_finish(mgw_gateway *gw);
 
 /** @brief The E2E counters of every stream the node checks (channels and wrong-CRC counts). */

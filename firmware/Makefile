@@ -38,11 +38,11 @@ DRIVER := run_vectors report
 # frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_gateway
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The flutter monitor's C (no image calls it yet) and the pair estimator (the icount image
-# calls it): warning-clean on both compilers (lint).
-MONITOR_SRC := $(CSRC)/mgw_flutter.c $(CSRC)/mgw_flutter_monitor.c $(CSRC)/mgw_pair.c
+# The pair estimator (the icount image calls it): warning-clean on both compilers (lint). The
+# flutter margin and monitor are the gateway node's (FRAMES above).
+MONITOR_SRC := $(CSRC)/mgw_pair.c
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.

@@ -406,7 +406,7 @@ class AcceleratorNode:
                  source: Optional[Iterable] = None, realtime: bool = False, fd: bool = False,
                  max_ahead: Optional[int] = None, ahead_timeout: float = 1.0,
                  heartbeat_hz: float = 10.0, daq_timeout: float = 5.0,
-                 configure_timeout: float = 60.0):
+                 configure_timeout: float = 60.0, airspeed=None, airspeed_hz: float = 10.0):
         self.bus = bus
         self.accelerator = accelerator
         self.source = source
@@ -417,6 +417,11 @@ class AcceleratorNode:
         self.daq_timeout = daq_timeout
         self.configure_timeout = configure_timeout
         self.heartbeat_period = max(1, round(accelerator.fs / heartbeat_hz))
+        # the air data system's FlightCondition frames, played by this node: the airspeed
+        # (m/s, one value per input sample) at every fs / airspeed_hz-th sample
+        self.airspeed = None if airspeed is None else np.asarray(airspeed, dtype=float)
+        self.airspeed_period = max(1, round(accelerator.fs / airspeed_hz))
+        self._next_airspeed = 0
         self.encoder = Encoder()
         self.decoder = Decoder()
         self.stats = NodeStats()
@@ -623,7 +628,15 @@ class AcceleratorNode:
 
     # -- output
     def _process(self, block: np.ndarray) -> None:
-        """Filter one block, send its outputs and, when due, a heartbeat."""
+        """Filter one block, send its outputs and, when due, a heartbeat. The block's
+        FlightCondition frames go first: measured with the samples, they come before the
+        filter outputs of the same samples, as on a bus where the filter takes time."""
+        if self.airspeed is not None:
+            end = min(self.accelerator.index + len(block), len(self.airspeed))
+            while self._next_airspeed < end:
+                k = self._next_airspeed
+                self.bus.send(self.encoder.flight_condition(k, float(self.airspeed[k])))
+                self._next_airspeed += self.airspeed_period
         for event in self.accelerator.push(block):
             self.stats.outputs += 1
             if not event.pending:

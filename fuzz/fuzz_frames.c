@@ -6,8 +6,10 @@
  * (bit 0: write a valid E2E CRC for the kind so the unpack gets past the CRC check), then
  * the frame bytes (zero-padded to 64). Checks: no crash or UB; a frame that unpacks OK
  * packs again (OK or CLAMPED) with the same counter and unpacks to the same structure;
- * unpacked float samples of an OK frame are finite.
+ * unpacked float samples of an OK frame are finite. FlutterWarning and FlutterMargin, packed
+ * together, each go round with the other half of the report absent.
  */
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -57,6 +59,44 @@ static void fix_crc(uint8_t *buf, size_t len, int kind, uint8_t sub)
             CHECK(memcmp(&a, &b, sizeof a) == 0);                                                \
         }                                                                                        \
     } while (0)
+/* FlutterWarning and FlutterMargin are packed together (mgw_pack_flutter_report): each one's
+   round trip packs a report whose other half is absent. */
+static int pack_warning(const mgw_flutter_warning *w, uint8_t counter, uint8_t *out)
+{
+    mgw_flutter_report r;
+    uint8_t other[8];
+    r.margin = r.margin_sigma = (mgw_real)NAN;
+    r.speed = w->speed;
+    r.speed_lo = w->speed_lo;
+    r.speed_hi = w->speed_hi;
+    r.method = w->method;
+    r.level = w->level;
+    return mgw_pack_flutter_report(&r, counter, 0u, out, other);
+}
+
+static int pack_margin(const mgw_flutter_margin_msg *m, uint8_t counter, uint8_t *out)
+{
+    mgw_flutter_report r;
+    uint8_t other[8];
+    r.margin = m->margin_valid ? m->margin : (mgw_real)NAN;
+    r.margin_sigma = m->sigma_ratio * (m->margin < 0 ? -m->margin : m->margin);
+    r.speed = r.speed_lo = r.speed_hi = (mgw_real)NAN;
+    r.method = m->method;
+    r.level = 0u;
+    return mgw_pack_flutter_report(&r, 0u, counter, other, out);
+}
+
+/* What a FlutterMargin says once packed again: Margin 0 without MarginValid, no ratio without
+   a nonzero margin. */
+static void margin_as_sent(mgw_flutter_margin_msg *m)
+{
+    if (!m->margin_valid) {
+        m->margin = (mgw_real)0;
+    }
+    if (m->margin == (mgw_real)0) {
+        m->sigma_ratio = (mgw_real)NAN;
+    }
+}
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
@@ -66,7 +106,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (size < 4) {
         return 0;
     }
-    int kind = 1 + data[0] % 9u;
+    int kind = 1 + data[0] % 12u;
     uint8_t len = data[1] % 65u, sub = data[2] % 17u, flags = data[3];
     memset(buf, 0, sizeof buf);
     memcpy(buf, data + 4, size - 4 > 64 ? 64 : size - 4);
@@ -119,6 +159,19 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     case MGW_MSG_HEARTBEAT:
         ROUND_TRIP(mgw_heartbeat, mgw_unpack_heartbeat(buf, len, sub, &a, &counter),
                    mgw_pack_heartbeat(&a, counter, out), mgw_unpack_heartbeat(out, 8, sub, &b, &c2), (void)0);
+        break;
+    case MGW_MSG_FLIGHT_CONDITION:
+        ROUND_TRIP(mgw_flight_condition, mgw_unpack_flight_condition(buf, len, &a, &counter),
+                   mgw_pack_flight_condition(&a, counter, out), mgw_unpack_flight_condition(out, 8, &b, &c2),
+                   (void)0);
+        break;
+    case MGW_MSG_FLUTTER_WARNING:
+        ROUND_TRIP(mgw_flutter_warning, mgw_unpack_flutter_warning(buf, len, &a, &counter),
+                   pack_warning(&a, counter, out), mgw_unpack_flutter_warning(out, 8, &b, &c2), (void)0);
+        break;
+    case MGW_MSG_FLUTTER_MARGIN:
+        ROUND_TRIP(mgw_flutter_margin_msg, mgw_unpack_flutter_margin(buf, len, &a, &counter),
+                   pack_margin(&a, counter, out), mgw_unpack_flutter_margin(out, 8, &b, &c2), margin_as_sent(&a));
         break;
     case MGW_MSG_RAW_SAMPLE_FD:
         ROUND_TRIP(mgw_raw_sample_fd, mgw_unpack_raw_sample_fd(buf, len, &a, &counter),

@@ -7,7 +7,8 @@
  * 0, 1, 2, 4, 8, 16, 64, 1024), the estimator (bit 6: LS) and (bit 7) a last mode of 66 cycles
  * at 2.5 samples per period, which mgw_mode_init accepts above ~16 Hz but a TuneRequest cannot
  * carry (MGW_GATEWAY_ERR_REQUEST); byte 1 the start-up frequency f0 (1..100 Hz at fs = 1 kHz;
- * mode m runs at f0 (1 + m/3)). With configure on, mgw_gateway_start runs first. Then records
+ * mode m runs at f0 (1 + m/3)), its bit 7 the flutter monitor on modes 0 and 1 (n_modes >= 2,
+ * 0.5 s dwells). With configure on, mgw_gateway_start runs first. Then records
  * of 12 bytes:
  *   r[0]   kind (low 3 bits: FilteredSample_Mxx, FilteredSampleFD, TuneAck, a frame of any ID
  *          and random bytes, tick, bus-off, bus failed, end of stream); bit 3 a wrong CRC (one
@@ -18,7 +19,8 @@
  *          5-6 the TuneAck's RequestId: 0 (start-up), the channel's in flight (1, 2), r[10] (3)
  *   r[2-5] a float32 sample value; the TuneAck: r[2] the offset of EffectiveIndex; the random
  *          frame: r[2-3] the ID (r[3] bit 7: r[2] & 7 picks a served ID, among them
- *          FilteredSample_M<r[2] >> 4>), r[4-5] with r[6], r[11] the seed of its bytes, and
+ *          FilteredSample_M<r[2] >> 4>, and r[2] & 15 == 15 FlightCondition), r[4-5] with
+ *          r[6], r[11] the seed of its bytes, and
  *          r[6], r[7], r[4], r[5] its first bytes after the CRC
  *   r[6]   the alive counter when not the next; the byte a wrong CRC flips a bit of
  *   r[7]   the index jump (classic x7, FD x5)
@@ -37,7 +39,9 @@
  * output stays within its capacities and gw.out.n_marked <= n_modes; every row is finite,
  * of a served mode, and its time index strictly after the mode's one before; every frame sent
  * has length 8 and is a TuneRequest, a ModalResult A followed by its B (same mode and
- * IndexTag) of a served mode, or Heartbeat_GATEWAY (mode MGW_FRAME_NO_MODE, only while
+ * IndexTag) of a served mode, a FlutterWarning followed by its FlutterMargin (same Method; mode
+ * MGW_FRAME_NO_MODE, only with the monitor on, one pair per flutter update of the call), or
+ * Heartbeat_GATEWAY (mode MGW_FRAME_NO_MODE, only while
  * starting, its FramesSent and E2EErrors those of the node), with a valid Profile 11 CRC and
  * unpacking as OK with the frame's mode; a TuneRequest with RequestId 0 only from start-up.
  * Frames the harness knows the fate of: a FilteredSample_Mxx, FD or TuneAck of a mode without
@@ -91,7 +95,7 @@ static void same_state(uint32_t n)
 
 static uint32_t frames_sent_total(uint32_t n)
 {
-    uint32_t m, sent = gw.stats.heartbeats - 1u; /* the heartbeat does not count itself */
+    uint32_t m, sent = gw.stats.heartbeats - 1u + gw.stats.flutter_frames; /* the heartbeat does not count itself */
     for (m = 0u; m < n; ++m) {
         sent += channels[m].stats.frames_sent;
     }
@@ -100,8 +104,9 @@ static uint32_t frames_sent_total(uint32_t n)
 
 static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8_t *have_time)
 {
-    uint32_t k, heartbeats = 0u;
+    uint32_t k, heartbeats = 0u, flutter_pairs = 0u;
     CHECK(gw.out.rows == rows && gw.out.frames == frames);
+    CHECK(gw.out.n_flutter <= MGW_MONITOR_MAX_OUT && (gw.cfg.flutter || gw.out.n_flutter == 0u));
     CHECK(gw.out.n_rows <= gw.out.rows_cap && gw.out.n_frames <= gw.out.frames_cap);
     CHECK(gw.out.n_marked <= n);
     CHECK(gw.request_ids >= 1u);
@@ -135,6 +140,17 @@ static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8
             CHECK(a.mode == f->mode && b.mode == f->mode && a.index_tag == b.index_tag);
             k++; /* B checked with A (its CRC too, next) */
             CHECK(mgw_e2e_p11_crc_ok(gw.out.frames[k].data, 8u, MGW_DATA_ID(MGW_ID_MODAL_RESULT_B)));
+        } else if (f->can_id == MGW_ID_FLUTTER_WARNING) {
+            mgw_flutter_warning w;
+            mgw_flutter_margin_msg fm;
+            CHECK(gw.cfg.flutter && f->mode == MGW_FRAME_NO_MODE && k + 1u < gw.out.n_frames);
+            CHECK(gw.out.frames[k + 1u].can_id == MGW_ID_FLUTTER_MARGIN);
+            CHECK(mgw_unpack_flutter_warning(f->data, 8u, &w, &counter) == MGW_FRAME_OK);
+            CHECK(mgw_unpack_flutter_margin(gw.out.frames[k + 1u].data, 8u, &fm, &counter) == MGW_FRAME_OK);
+            CHECK(w.method == fm.method && w.method == gw.out.flutter[flutter_pairs].method);
+            flutter_pairs++;
+            k++;
+            CHECK(mgw_e2e_p11_crc_ok(gw.out.frames[k].data, 8u, MGW_DATA_ID(MGW_ID_FLUTTER_MARGIN)));
         } else {
             mgw_heartbeat hb;
             uint32_t errors = mgw_gateway_error_count(&gw);
@@ -148,6 +164,7 @@ static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8
         }
     }
     CHECK(heartbeats <= 1u);
+    CHECK(flutter_pairs == gw.out.n_flutter);
 }
 
 static int is_startup_failure(int rc)
@@ -209,6 +226,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
     mgw_gateway_config_default(&gcfg, n);
     gcfg.configure = (uint8_t)((data[0] >> 2) & 1u);
+    gcfg.flutter = (uint8_t)((data[1] & 0x80u) && n >= 2u);
+    gcfg.flutter_cfg.dwell_s = (mgw_real)0.5;
     rows_cap = MGW_GATEWAY_ROWS_PER_CALL(bridge, n);
     frames_cap = MGW_GATEWAY_FRAMES_PER_CALL(bridge, n);
     if (mgw_gateway_init(&gw, &gcfg, channels, ccfg, rows, rows_cap, frames, frames_cap) != MGW_CHANNEL_OK) {
@@ -332,6 +351,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             size_t len = (size_t)(r[10] % 65u), k, head;
             if ((r[3] & 0x80u) && (r[2] & 7u) == 2u) {
                 id = MGW_ID_FILTERED_SAMPLE(r[2] >> 4); /* a served mode or not */
+            }
+            if ((r[3] & 0x80u) && (r[2] & 15u) == 15u) {
+                id = MGW_ID_FLIGHT_CONDITION;
             }
             for (k = 0u; k < sizeof frame; k++) {
                 frame[k] = (uint8_t)(xorshift(&seed) >> 24);

@@ -36,7 +36,8 @@ build() {  # target -> binary path, or empty
     pair) $CC $CFLAGS fuzz/fuzz_pair.c csrc/mgw_pair.c csrc/mgw_modal.c -lm -o "$bin" ;;
     frames) $CC $CFLAGS fuzz/fuzz_frames.c $FRAMES_SRC -lm -o "$bin" ;;
     channel) $CC $CFLAGS fuzz/fuzz_channel.c csrc/mgw_channel.c $FRAMES_SRC $KERNEL_SRC -lm -o "$bin" ;;
-    gateway) $CC $CFLAGS fuzz/fuzz_gateway.c csrc/mgw_gateway.c csrc/mgw_channel.c $FRAMES_SRC $KERNEL_SRC -lm \
+    gateway) $CC $CFLAGS fuzz/fuzz_gateway.c csrc/mgw_gateway.c csrc/mgw_channel.c csrc/mgw_flutter.c \
+        csrc/mgw_flutter_monitor.c $FRAMES_SRC $KERNEL_SRC -lm \
                -o "$bin" ;;
   esac
 }

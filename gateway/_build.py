@@ -409,6 +409,9 @@ typedef struct {
     uint32_t configure_retry_max;
     uint32_t configure_timeout;
     uint32_t heartbeat_repeat;
+    uint8_t flutter;
+    uint8_t flutter_pair[2];
+    mgw_flutter_monitor_config flutter_cfg;
 } mgw_gateway_config;
 typedef struct {
     uint32_t rejected_frames;
@@ -417,6 +420,9 @@ typedef struct {
     uint32_t configure_retries;
     uint32_t configure_unanswered;
     uint8_t configured;
+    uint32_t airspeeds;
+    uint32_t flutter_updates;
+    uint32_t flutter_frames;
 } mgw_gateway_stats;
 typedef struct {
     mgw_channel_row *rows;
@@ -426,6 +432,8 @@ typedef struct {
     uint32_t n_rows;
     uint32_t n_frames;
     uint32_t n_marked;
+    mgw_flutter_update flutter[...];
+    uint32_t n_flutter;
 } mgw_gateway_out;
 typedef struct {
     mgw_gateway_config cfg;
@@ -434,6 +442,8 @@ typedef struct {
     mgw_gateway_stats stats;
     mgw_e2e_checker crc_fd;
     mgw_e2e_checker crc_ack;
+    mgw_e2e_checker chk_fc;
+    mgw_flutter_monitor flutter;
     uint32_t host_errors;
     uint32_t sends;
     uint32_t unacked;

@@ -469,15 +469,106 @@ class ResultPublisher:
         return rows
 
 
+#: The frames a DAQ tracker publishes (the families of the shipped DBC).
+PUBLISHED_FAMILIES = ("ModalResultA", "ModalResultB", "FlutterWarning", "FlutterMargin")
+
+
 def check_publish_ids(source: SignalSource) -> None:
-    """The DAQ message must not use a ModalResult ID when results go on the same bus."""
+    """The DAQ message must not use a published frame's ID when results go on the same bus."""
     from .protocol import message_specs
 
     for spec in message_specs().values():
-        if spec.family in ("ModalResultA", "ModalResultB") and \
+        if spec.family in PUBLISHED_FAMILIES and \
                 (spec.message.frame_id, False) == source.key:
             raise UsageError(f"message {source.message.name} uses CAN ID 0x{source.key[0]:X} of "
                              f"{spec.name}; publish elsewhere (--publish-bus) or not at all (--no-publish)")
+
+
+class LiveFlutter:
+    """The flutter monitor beside a DAQ's trackers: the rows of the pair's modes and the
+    airspeed signal of the user's DBC into the C monitor (gateway.flutter.Monitor), each
+    update to ``on_update`` and, with a bus, as FlutterWarning and FlutterMargin frames.
+
+    An airspeed frame is stamped with the newest sample of the tracked signal received
+    before it (the DAQ's one time base): the airspeed leads the estimates of that time, as
+    the monitor expects. Frames of the airspeed's message that do not decode, or carry a value
+    that is not finite and >= 0, are counted in ``bad_airspeed`` and left out."""
+
+    def __init__(self, settings, airspeed: SignalSource, tracker: SignalTracker, on_update=None,
+                 bus: can.BusABC | None = None):
+        from .flutter import Monitor
+        from .protocol import Encoder
+
+        self.settings, self.airspeed, self.tracker = settings, airspeed, tracker
+        self.monitor = Monitor(settings.dwell_s, settings.density, settings.methods)
+        self.on_update, self.bus = on_update, bus
+        self._encoder = Encoder()
+        self._key = airspeed.key
+        self.airspeeds = self.bad_airspeed = self.frames = self.send_errors = 0
+        self._last_time = None
+        self._sent = 0  # updates handed on
+        self.t_end = 0.0  # the newest row's time
+
+    def frame(self, msg: can.Message) -> None:
+        """A received frame: its airspeed to the monitor if it is the airspeed's message."""
+        if msg.is_error_frame or msg.is_remote_frame or (msg.arbitration_id, bool(msg.is_extended_id)) != self._key:
+            return
+        try:
+            value = float(self.airspeed.message.decode(bytes(msg.data or b""), decode_choices=False)
+                          [self.airspeed.signal.name])
+        except Exception:  # cantools: DecodeError, a frame of another multiplexed group, ...
+            self.bad_airspeed += 1
+            return
+        if not (math.isfinite(value) and value >= 0):
+            self.bad_airspeed += 1
+            return
+        t = max(self.tracker.stats.samples - 1, 0) / self.tracker.fs
+        if self._last_time is not None and not t > self._last_time:
+            return  # no new signal sample since the last airspeed: the same instant
+        self._last_time = t
+        self.airspeeds += 1
+        self.monitor.airspeed(t, value)
+        self._emit()
+
+    def rows(self, rows: np.ndarray) -> None:
+        from .config import INVALID_MASK
+        from .flutter import ModeEstimate
+
+        pair = self.settings.pair
+        if len(rows):
+            self.t_end = max(self.t_end, float(rows["time_s"].max()))
+        for r in rows[np.isin(rows["mode"], pair)]:
+            valid = (int(r["status"]) & INVALID_MASK) == 0
+            self.monitor.estimate(pair.index(int(r["mode"])), float(r["time_s"]),
+                                  ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
+                                               float(r["damping_sigma"])) if valid else None)
+            self._emit()
+
+    def finish(self) -> None:
+        """The end of the stream, at the newest row."""
+        self.monitor.finish(self.t_end)
+        self._emit()
+
+    @property
+    def updates(self) -> list:
+        return self.monitor.updates
+
+    def _emit(self) -> None:
+        new = self.monitor.updates[self._sent:]
+        self._sent = len(self.monitor.updates)
+        for u in new:
+            if self.on_update is not None:
+                self.on_update(u)
+            if self.bus is not None:
+                from .flutter import LEVELS, METHODS
+
+                for m in self._encoder.flutter_report(METHODS.index(u.method), LEVELS.index(u.level), u.margin,
+                                                      u.margin_sigma, u.speed, u.speed_lo, u.speed_hi):
+                    try:
+                        self.bus.send(m)
+                        self.frames += 1
+                    except can.CanError:
+                        self.send_errors += 1
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -578,9 +669,10 @@ class _Acquisition:
 
     done = False
 
-    def __init__(self, bus, tracker: SignalTracker, on_rows, tick, on_reopen):
+    def __init__(self, bus, tracker: SignalTracker, on_rows, tick, on_reopen, on_frame=None):
         self._bus, self.tracker, self.on_rows, self._tick = bus, tracker, on_rows, tick
         self._on_reopen = on_reopen
+        self._on_frame = on_frame
         self.failure = ""
 
     @property
@@ -594,6 +686,8 @@ class _Acquisition:
             self._on_reopen(bus)
 
     def frame(self, msg: can.Message) -> bool:
+        if self._on_frame is not None:
+            self._on_frame(msg)
         return self.tracker.push(msg)  # activity: a frame that carried the signal
 
     def drained(self) -> None:
@@ -621,12 +715,14 @@ def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarr
             stop: Callable[[], bool] | None = None,
             tick: Callable[[], None] | None = None, reopen: Callable[[], can.BusABC] | None = None,
             reconnect_timeout: float = 10.0,
-            on_reopen: Callable[[can.BusABC], None] | None = None) -> AcquireResult:
+            on_reopen: Callable[[can.BusABC], None] | None = None,
+            on_frame: Callable[[can.Message], None] | None = None) -> AcquireResult:
     """Serve ``bus`` through the live commands' one receive loop (gateway.runner) until
     ``max_seconds``, ``idle_timeout`` s without a frame carrying the signal, a stop request
     (``stop()`` true: SIGINT/SIGTERM, see gateway.stopping), Ctrl-C or a bus error that
     ``reopen()`` (if given) cannot mend within ``reconnect_timeout`` s. ``tick()``, if given,
-    is called about every ``poll`` s; ``on_reopen(bus)`` with the bus once it was reopened.
+    is called about every ``poll`` s; ``on_reopen(bus)`` with the bus once it was reopened;
+    ``on_frame(msg)`` with every frame before the tracker takes it.
 
     Frames are read in bursts of up to ``burst``; after each burst the new samples go
     through the kernel and their rows to ``on_rows``. Returns why it stopped; the samples
@@ -635,7 +731,7 @@ def acquire(bus: can.BusABC, tracker: SignalTracker, on_rows: Callable[[np.ndarr
     from .runner import serve
 
     start = clock()
-    handler = _Acquisition(bus, tracker, on_rows, tick, on_reopen)
+    handler = _Acquisition(bus, tracker, on_rows, tick, on_reopen, on_frame)
     detail = ""
     try:
         served = serve(handler, idle_timeout, max_seconds=max_seconds, stop=stop, reopen=reopen,
@@ -691,9 +787,10 @@ def last_estimates(rows_by_mode: dict[int, np.void]) -> list[str]:
 class RowSink:
     """Rows to a CsvSink, remembering the last row of each mode (for the summary)."""
 
-    def __init__(self, sink, publisher: ResultPublisher | None = None):
+    def __init__(self, sink, publisher: ResultPublisher | None = None, flutter: LiveFlutter | None = None):
         self.sink = sink
         self.publisher = publisher
+        self.flutter = flutter
         self.last: dict[int, np.void] = {}
         self.rows = 0
 
@@ -702,6 +799,8 @@ class RowSink:
             rows = self.publisher.publish(rows)
         self.sink.write_rows(rows)
         self.rows += len(rows)
+        if self.flutter is not None:
+            self.flutter.rows(rows)
         for mode in np.unique(rows["mode"]):
             self.last[int(mode)] = rows[rows["mode"] == mode][-1].copy()
 

@@ -195,6 +195,21 @@ def read_airspeed(path: str, density: float = DEFAULT_DENSITY) -> tuple[np.ndarr
     return t, v
 
 
+@dataclass(frozen=True)
+class FlutterSettings:
+    """A live flutter monitor's settings (the gateway node's, ``run --flutter-pair``)."""
+
+    pair: tuple  # (I, J): the two mode indices
+    dwell_s: float = 20.0
+    density: float = DEFAULT_DENSITY
+    methods: tuple = METHODS
+
+    def fill(self, cfg) -> None:
+        """Write them into an ``mgw_flutter_monitor_config`` (its other fields as they are)."""
+        cfg.dwell_s, cfg.density = self.dwell_s, self.density
+        cfg.methods = sum(1 << METHODS.index(m) for m in set(self.methods))
+
+
 class Monitor:
     """The live flutter monitor of csrc/mgw_flutter_monitor.h over one mode pair: feed each
     pair mode's rows and the airspeed samples (each stream in time order; the airspeed may lead
@@ -205,8 +220,7 @@ class Monitor:
             raise RuntimeError("the C kernel is not built")
         cfg = ffi.new("mgw_flutter_monitor_config *")
         lib.mgw_flutter_monitor_config_default(cfg)
-        cfg.dwell_s, cfg.density = dwell_s, density
-        cfg.methods = sum(1 << METHODS.index(m) for m in set(methods))
+        FlutterSettings((0, 1), dwell_s, density, tuple(methods)).fill(cfg)
         self._mon = ffi.new("mgw_flutter_monitor *")
         if lib.mgw_flutter_monitor_init(self._mon, cfg) != lib.MGW_MONITOR_OK:
             raise UsageError(f"flutter monitor: dwell {dwell_s!r} s and density {density!r} kg/m^3 "
@@ -243,7 +257,7 @@ class Monitor:
             self.points.append(TestPoint(float(p.time_s), float(p.airspeed),
                                          tuple(_estimate_of(p.modes[j]) for j in range(2))))
         self._taken = mon.stats.points
-        self.updates.extend(_update_of(mon.out[k]) for k in range(mon.n_out))
+        self.updates.extend(update_of(mon.out[k]) for k in range(mon.n_out))
 
 
 def _none(v) -> float | None:
@@ -254,7 +268,8 @@ def _estimate_of(c) -> ModeEstimate:
     return ModeEstimate(float(c.freq_hz), float(c.damping), math.sqrt(c.var_f), math.sqrt(c.var_z), float(c.cov_fz))
 
 
-def _update_of(u) -> Update:
+def update_of(u) -> Update:
+    """The Update of a C ``mgw_flutter_update``."""
     return Update(float(u.time_s), float(u.airspeed), METHODS[u.method], _none(u.margin), _none(u.margin_sigma),
                   _none(u.speed), _none(u.speed_lo), _none(u.speed_hi), LEVELS[u.level])
 
@@ -266,8 +281,6 @@ def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[
     sample before the estimates later than the sample before it), then the end of the stream
     at the results' last time. Its ``points``, ``updates`` and ``stats.skipped`` (dwells
     without a valid estimate of both modes in their second half) are the result."""
-    from .config import INVALID_MASK
-
     if not len(rows):
         raise UsageError("the results file has no rows")
     modes = sorted(set(int(m) for m in np.unique(rows["mode"])))
@@ -279,10 +292,17 @@ def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[
     if t_air[0] > t0 or t_air[-1] < t1:
         raise UsageError(f"--airspeed covers {t_air[0]:g} .. {t_air[-1]:g} s, the results "
                          f"{t0:g} .. {t1:g} s")
-    mon = Monitor(dwell, density, methods)
+    return replay(rows, t_air, v_air, pair, Monitor(dwell, density, methods))
+
+
+def replay(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int], mon: Monitor) -> Monitor:
+    """Feed ``mon`` the rows of the pair's modes and the airspeed samples as a bus brings them
+    (each airspeed sample before the estimates later than the sample before it), then the end
+    of the stream at the results' last time; no checks (see :func:`monitor`)."""
+    from .config import INVALID_MASK
+
     sel = np.flatnonzero(np.isin(rows["mode"], pair))
     sel = sel[np.argsort(rows["time_s"][sel], kind="stable")]
-    # airspeed sample k goes before the rows later than sample k - 1
     keys = np.concatenate(([-np.inf], np.asarray(t_air[:-1], dtype=float)))
     fed = 0
     for r in rows[sel]:
@@ -298,7 +318,7 @@ def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[
     while fed < len(t_air):
         mon.airspeed(float(t_air[fed]), float(v_air[fed]))
         fed += 1
-    mon.finish(t1)
+    mon.finish(float(rows["time_s"].max()) if len(rows) else 0.0)
     return mon
 
 

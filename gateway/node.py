@@ -150,7 +150,7 @@ class GatewayNode:
                  reconnect_timeout: float = 10.0, publish_every: int = 1,
                  keep_rows: bool = True, error_frames: str | None = "socketcan",
                  configure: bool = True, configure_timeout: float | None = None,
-                 configure_retry: float = 0.2, clock=time.monotonic):
+                 configure_retry: float = 0.2, clock=time.monotonic, flutter=None, on_flutter=None):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its channels and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
@@ -167,7 +167,12 @@ class GatewayNode:
         ``protocol.controller``) or None (count error frames, decode nothing).
 
         ``clock``: seconds, for the frames' times (E2E supervision, stale marks, the start-up
-        handshake's timers)."""
+        handshake's timers).
+
+        ``flutter`` (a :class:`gateway.flutter.FlutterSettings`): the C node runs the flutter
+        monitor on that pair of modes and the bus's FlightCondition frames, publishes
+        FlutterWarning and FlutterMargin after each test point, and hands each update to
+        ``on_flutter`` and to :attr:`flutter_updates`."""
         if error_frames not in ("socketcan", None):
             raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
@@ -201,6 +206,13 @@ class GatewayNode:
         gcfg.configure_retry_max = max(gcfg.configure_retry, round(_MAX_CONFIGURE_INTERVAL * 1e6))
         gcfg.configure_timeout = max(1, round(min(self.configure_timeout, _MAX_C_INTERVAL) * 1e6))
         gcfg.heartbeat_repeat = round(_HEARTBEAT_REPEAT * 1e6)
+        if flutter is not None:
+            a, b = flutter.pair
+            if not (0 <= a < n and 0 <= b < n and a != b):
+                raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n} tracked")
+            gcfg.flutter = 1
+            gcfg.flutter_pair = [a, b]
+            flutter.fill(gcfg.flutter_cfg)
         ccfgs = ffi.new("mgw_channel_config[]", n)
         for m, c in enumerate(configs):
             channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
@@ -223,6 +235,8 @@ class GatewayNode:
         self._node_rejected = 0  # frames the decoder did not pass as new intact data
         self._started = False  # the start-up handshake was begun (configure())
         self._rows: list[tuple] | None = [] if keep_rows else None
+        self.on_flutter = on_flutter
+        self.flutter_updates: list = []  # the flutter monitor's updates (few: one per test point and method)
         self._receive = lib.mgw_gateway_receive
         self._buffer = ffi.buffer
 
@@ -405,6 +419,14 @@ class GatewayNode:
             for k in range(n):
                 f = frames[k]
                 self._send(Frame.classic(f.can_id, buffer(f.data, f.len)))
+        if out.n_flutter:
+            from .flutter import update_of
+
+            for k in range(out.n_flutter):
+                u = update_of(out.flutter[k])
+                self.flutter_updates.append(u)
+                if self.on_flutter is not None:
+                    self.on_flutter(u)
         if out.n_marked:
             self.decoder.poll(self.clock() if now is None else now)
         if rc < 0:

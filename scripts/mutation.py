@@ -140,10 +140,11 @@ MUTATIONS = [
       (("csrc/mgw_flutter_monitor.h", "#define MGW_MONITOR_WARNING_FRACTION MGW_C(0.05)",
         "#define MGW_MONITOR_WARNING_FRACTION MGW_C(0.5)"),),
       ("tests/test_flutter_cli.py", "tests/test_flutter_monitor.py", "-x")),
-    M("monitor-no-snapshot", "a dwell's test point takes the latest estimate instead of the one "
-      "as of its last airspeed sample when the estimates are ahead",
-      (("csrc/mgw_flutter_monitor.c", "settle(mon, j, &mon->snap[j], mon->snap_t[j], mon->has_snap[j]);",
-        "settle(mon, j, &mon->latest[j], mon->latest_t[j], mon->has_latest[j]);"),),
+    M("monitor-newest-estimate", "a dwell's test point takes a mode's newest estimate instead of "
+      "its last one up to the dwell's end when the estimates are ahead of the airspeed",
+      (("csrc/mgw_flutter_monitor.c",
+        "if (mon->hist_t[j][at] <= mon->p_end || (k + 1u == n && n == MGW_MONITOR_HISTORY)) {",
+        "if (k == 0u) {"),),
       ("tests/test_flutter_monitor.py", "-x")),
     # --- the DAQ path and the output policy ----------------------------------------------------
     M("counter-gap-one-too-many", "a DAQ counter gap of k inserts k NaN samples instead of k - 1",

@@ -9,6 +9,11 @@ wavelet centre, and require the same status on every row.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import time
+
 import numpy as np
 
 from gateway.config import TrackerConfig
@@ -33,3 +38,64 @@ def assert_loop_matches_offline(loop, offline):
     np.testing.assert_allclose(loop["freq_sigma_hz"], offline["freq_sigma_hz"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["damping_sigma"], offline["damping_sigma"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["wavelet_freq_hz"], offline["wavelet_freq_hz"], rtol=0, atol=1e-4)
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CLI = [sys.executable, "-m", "gateway"]
+
+
+def run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False, stderr=None):
+    """Start the emulator and the gateway as two processes; returns the gateway's stdout
+    (and puts its stderr into the list ``stderr``, if given)."""
+    procs = []
+    try:
+        if start_gateway_first:
+            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(gw)
+            time.sleep(2.0)
+            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(em)
+        else:
+            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(em)
+            line = em.stdout.readline()
+            assert line.startswith("PORT "), (line, em.stderr.read() if em.poll() is not None else "")
+            port = line.split()[1]
+            run_args = [a.replace("{PORT}", port) for a in run_args]
+            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            procs.append(gw)
+        out, err = gw.communicate(timeout=timeout)
+        assert gw.returncode == 0, err
+        if stderr is not None:
+            stderr.append(err)
+        assert em.wait(timeout=60) == 0, em.stderr.read()
+        return out
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+def assert_flutter_csv_matches(path, want, rel=1e-6) -> int:
+    """The rows of a flutter monitor's CSV (``run``/``daq --flutter-out``) against the updates
+    ``want`` (gateway.flutter.Update), within ``rel`` (the results file they were computed
+    from holds 10 significant digits); returns the number of rows."""
+    import pytest
+
+    with open(path) as fh:
+        lines = fh.read().splitlines()
+    assert lines[0].split(",")[0] == "time_s" and len(lines) == 1 + len(want)
+    for line, u in zip(lines[1:], want):
+        got, fields = line.split(","), u.csv_fields()
+        assert got[2] == u.method and got[8] == u.level, (line, u)
+        for text, value in zip(got[:2] + got[3:8], fields[:2] + fields[3:8]):
+            if "" in (text, value) or "inf" in (text, value):
+                assert text == value, (line, u)
+            else:
+                assert float(text) == pytest.approx(float(value), rel=rel), (line, u)
+    return len(lines) - 1

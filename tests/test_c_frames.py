@@ -90,6 +90,12 @@ typedef struct { mgw_real freq_hz; mgw_real freq_sigma; mgw_real damping; mgw_re
                  uint8_t mode; uint8_t index_tag; uint8_t status; } mgw_modal_result;
 typedef struct { uint32_t frames_sent; uint32_t e2e_errors; uint8_t node; uint8_t end_of_stream; }
     mgw_heartbeat;
+typedef struct { mgw_real airspeed; uint32_t sample_index; } mgw_flight_condition;
+typedef struct { mgw_real margin; mgw_real margin_sigma; mgw_real speed; mgw_real speed_lo;
+                 mgw_real speed_hi; uint8_t method; uint8_t level; } mgw_flutter_report;
+typedef struct { mgw_real speed, speed_lo, speed_hi; uint8_t method, level; } mgw_flutter_warning;
+typedef struct { mgw_real margin; mgw_real sigma_ratio; uint8_t method, margin_valid; }
+    mgw_flutter_margin_msg;
 typedef struct { uint32_t first_index; float samples[14]; uint8_t count; } mgw_raw_sample_fd;
 typedef struct { uint32_t first_index; float samples[13]; uint8_t mode; uint8_t count;
                  uint8_t tune_id; uint8_t pending; uint8_t index_step; } mgw_filtered_sample_fd;
@@ -126,6 +132,15 @@ int mgw_pack_modal_result(const mgw_modal_result *msg, uint8_t counter_a, uint8_
 int mgw_pack_heartbeat(const mgw_heartbeat *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_heartbeat *msg,
                          uint8_t *counter);
+int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,
+                                uint8_t *counter);
+int mgw_pack_flutter_report(const mgw_flutter_report *msg, uint8_t counter_w, uint8_t counter_m,
+                            uint8_t out_w[8], uint8_t out_m[8]);
+int mgw_unpack_flutter_warning(const uint8_t in[8], uint8_t dlc, mgw_flutter_warning *msg,
+                               uint8_t *counter);
+int mgw_unpack_flutter_margin(const uint8_t in[8], uint8_t dlc, mgw_flutter_margin_msg *msg,
+                              uint8_t *counter);
 int mgw_pack_raw_sample_fd(const mgw_raw_sample_fd *msg, uint8_t counter, uint8_t out[64]);
 int mgw_unpack_raw_sample_fd(const uint8_t in[64], uint8_t len, mgw_raw_sample_fd *msg,
                              uint8_t *counter);
@@ -157,8 +172,9 @@ uint32_t frames_vector_digest(int kind, uint32_t n, uint32_t seed);
 
 STRUCTS = ["mgw_tune_request", "mgw_tune_ack", "mgw_raw_sample", "mgw_filtered_sample",
            "mgw_modal_result_a", "mgw_modal_result_b", "mgw_modal_result", "mgw_heartbeat",
-           "mgw_raw_sample_fd", "mgw_filtered_sample_fd", "mgw_frame_info", "mgw_e2e_counters",
-           "mgw_e2e_checker"]
+           "mgw_flight_condition", "mgw_flutter_report", "mgw_flutter_warning",
+           "mgw_flutter_margin_msg", "mgw_raw_sample_fd", "mgw_filtered_sample_fd",
+           "mgw_frame_info", "mgw_e2e_counters", "mgw_e2e_checker"]
 
 
 def header_constants() -> dict[str, float]:
@@ -239,7 +255,10 @@ FAMILY_KIND = {("TuneRequest", False): "MGW_MSG_TUNE_REQUEST",
                ("FilteredSample", True): "MGW_MSG_FILTERED_SAMPLE_FD",
                ("ModalResultA", False): "MGW_MSG_MODAL_RESULT_A",
                ("ModalResultB", False): "MGW_MSG_MODAL_RESULT_B",
-               ("Heartbeat", False): "MGW_MSG_HEARTBEAT"}
+               ("Heartbeat", False): "MGW_MSG_HEARTBEAT",
+               ("FlightCondition", False): "MGW_MSG_FLIGHT_CONDITION",
+               ("FlutterWarning", False): "MGW_MSG_FLUTTER_WARNING",
+               ("FlutterMargin", False): "MGW_MSG_FLUTTER_MARGIN"}
 
 
 def test_frame_table_matches_the_dbc(c):
@@ -267,8 +286,10 @@ def test_frame_table_matches_the_dbc(c):
         if can_id not in known:
             assert c.lib.mgw_frame_classify(can_id, 0, sub) == K["MGW_MSG_NONE"], hex(can_id)
     # no (kind, sub) pair beyond the DBC's messages (sub is ignored where the ID has none)
+    kinds = {k for k in K if k.startswith("MGW_MSG_")} - {"MGW_MSG_NONE"}
+    assert set(FAMILY_KIND.values()) == kinds  # every kind of the header is a DBC family
     ids = set()
-    for kind in range(12):
+    for kind in range(-1, max(K[k] for k in FAMILY_KIND.values()) + 4):
         for s in range(256):
             if c.lib.mgw_frame_info_get(kind, s, info) == K["MGW_FRAME_OK"]:
                 ids.add(info.can_id)
@@ -276,7 +297,14 @@ def test_frame_table_matches_the_dbc(c):
 
 
 SCALED = {"FreqHz": "MGW_FREQ_HZ", "Cycles": "MGW_CYCLES", "FreqSigma": "MGW_FREQ_SIGMA",
-          "Damping": "MGW_DAMPING", "DampingSigma": "MGW_DAMPING_SIGMA"}
+          "Damping": "MGW_DAMPING", "DampingSigma": "MGW_DAMPING_SIGMA",
+          "Airspeed": "MGW_AIRSPEED", "FlutterSpeed": "MGW_FLUTTER_SPEED",
+          "FlutterSpeedLo": "MGW_FLUTTER_SPEED", "FlutterSpeedHi": "MGW_FLUTTER_SPEED",
+          "MarginSigmaRatio": "MGW_SIGMA_RATIO"}
+# Scaled signals whose raw 65535 is NotAvailable (DBC value table; beyond the DBC maximum): the
+# Decoder gives raw * scale, the C unpack this value.
+NOT_AVAILABLE = {"FlutterSpeed": math.nan, "FlutterSpeedLo": math.nan,
+                 "FlutterSpeedHi": math.inf, "MarginSigmaRatio": math.nan}
 
 
 def test_dbc_layout_is_what_the_c_assumes():
@@ -286,11 +314,17 @@ def test_dbc_layout_is_what_the_c_assumes():
             assert sig.byte_order == "little_endian", f"{msg.name}.{sig.name}: Motorola signal"
             assert sig.offset == 0, f"{msg.name}.{sig.name}"
             if sig.is_float:
-                assert sig.length == 32 and (sig.name == "Value" or sig.name.startswith("Sample"))
+                assert sig.length == 32 and (sig.name in ("Value", "Margin")
+                                             or sig.name.startswith("Sample"))
             elif sig.scale != 1:
                 prefix = SCALED[sig.name]
                 assert (sig.scale, sig.minimum, sig.maximum) == (
                     K[f"{prefix}_SCALE"], 0, K[f"{prefix}_MAX"]), f"{msg.name}.{sig.name}"
+            na = {int(k) for k, v in (sig.choices or {}).items() if str(v) == "NotAvailable"}
+            if na or sig.name in NOT_AVAILABLE:  # raw 65535, just above the DBC maximum
+                assert (sig.name in NOT_AVAILABLE, na, sig.length, sig.is_signed) == (
+                    True, {K["MGW_NOT_AVAILABLE_RAW"]}, 16, False), f"{msg.name}.{sig.name}"
+                assert round(sig.maximum / sig.scale) == K["MGW_NOT_AVAILABLE_RAW"] - 1, sig.name
     choices = load_database().get_message_by_name("TuneAck").get_signal_by_name("AckStatus").choices
     assert {int(k): str(v) for k, v in choices.items()} == {
         K["MGW_ACK_APPLIED"]: "Applied", K["MGW_ACK_REJECTED_OUT_OF_RANGE"]: "RejectedOutOfRange",
@@ -446,6 +480,67 @@ def sample_list(s, count: int) -> list[float]:
     return [s.samples[k] if k < len(s.samples) else 0.0 for k in range(count)]
 
 
+def flutter_pack(c, s, counters):
+    """mgw_pack_flutter_report; all-or-nothing: a refused report leaves both buffers alone."""
+    out_w, out_m = c.ffi.new("uint8_t[8]", b"\xaa" * 8), c.ffi.new("uint8_t[8]", b"\xbb" * 8)
+    status = c.lib.mgw_pack_flutter_report(s, counters[0], counters[1], out_w, out_m)
+    frames = [bytes(c.ffi.buffer(out_w)), bytes(c.ffi.buffer(out_m))]
+    if status < 0:
+        assert frames == [b"\xaa" * 8, b"\xbb" * 8]
+    return status, frames
+
+
+def speed_value(rng: random.Random) -> float:
+    """A FlutterSpeed/Lo/Hi: the scaled-signal cases (negative: refused; NaN, +inf: NotAvailable;
+    above 655.34: clamped), more often around the clamp and the NotAvailable raw 65535."""
+    if rng.random() < 0.15:
+        top = K["MGW_FLUTTER_SPEED_MAX"]
+        return rng.choice([top, math.nextafter(top, math.inf), math.nextafter(top, 0.0), 655.345,
+                           655.3449999, 655.35, 655.355, 700.0, math.nan, math.inf, -0.0, 5e-324])
+    return scaled_value(rng, "MGW_FLUTTER_SPEED")
+
+
+def margin_value(rng: random.Random) -> float:
+    """A margin: any float32 class, zeros, NaN (no margin), beyond float32 (refused), below its
+    smallest subnormal (nonzero, sent as 0), powers of two, and doubles that Margin rounds."""
+    r = rng.random()
+    if r < 0.35:
+        return random_float32(rng)
+    if r < 0.55:
+        big = 3.4028234663852886e38
+        return rng.choice([0.0, -0.0, math.nan, math.nan, 1e-46, -1e-46, big, -big,
+                           math.nextafter(big, math.inf), -math.nextafter(big, math.inf), 1e39,
+                           -1e300, 1e-300, 1.0, -2.0, 0.25, 1024.0, -0.5])
+    return rng.gauss(0.0, 10.0 ** rng.randint(-8, 8))
+
+
+def margin_sigma_value(rng: random.Random, margin: float) -> float:
+    """A margin's sigma: ratios sigma / |margin| in range, about half steps, at and above the
+    65.534 clamp; 0, -0.0, NaN (not available), +inf, negative (refused)."""
+    m = abs(margin) if math.isfinite(margin) else 1.0
+    step = K["MGW_SIGMA_RATIO_SCALE"]
+    r = rng.random()
+    if r < 0.45:
+        return rng.uniform(0.0, K["MGW_SIGMA_RATIO_MAX"]) * m
+    if r < 0.65:
+        return (rng.randrange(int(round(K["MGW_SIGMA_RATIO_MAX"] / step))) + 0.5) * step * m
+    return rng.choice([0.0, -0.0, math.nan, math.inf, -math.inf, -1e-9, -1.0, 65.534 * m,
+                       65.5345 * m, 65.535 * m, 100.0 * m, 1e300, 5e-324])
+
+
+def flutter_report_values(rng: random.Random) -> dict:
+    margin = margin_value(rng)
+    none = rng.random() < 0.1  # no prediction: what the monitor sends before it has one
+    return {"method": rng.choice([0, 1, 0, 1, 0, 1, 2, 3, 255, rng.randrange(256)])
+            if rng.random() < 0.2 else rng.randrange(2),
+            "level": rng.choice([0, 1, 2, 3, 4, 255, rng.randrange(256)])
+            if rng.random() < 0.2 else rng.randrange(3),
+            "margin": margin, "margin_sigma": margin_sigma_value(rng, margin),
+            "speed": math.nan if none else speed_value(rng),
+            "speed_lo": math.nan if none else speed_value(rng),
+            "speed_hi": math.inf if none else speed_value(rng)}
+
+
 def heartbeat_name(node: int) -> str:
     return {1: "Heartbeat_DAQ", 2: "Heartbeat_ACCEL", 3: "Heartbeat_GATEWAY"}.get(node, "?")
 
@@ -532,6 +627,36 @@ MESSAGES = [
         lambda c, d, n, name, s, k: c.lib.mgw_unpack_heartbeat(
             d, n, {"Heartbeat_DAQ": 1, "Heartbeat_ACCEL": 2, "Heartbeat_GATEWAY": 3}[name], s, k)),
     Message(
+        "FlightCondition", "mgw_flight_condition", 8,
+        {"Airspeed": "airspeed", "SampleIndex": "sample_index"},
+        lambda r: {"airspeed": scaled_value(r, "MGW_AIRSPEED"),
+                   "sample_index": r.choice([0, 2**20, 2**32 - 1, r.randrange(2**32)])},
+        single("mgw_pack_flight_condition"),
+        lambda e, s: [e.flight_condition(s.sample_index, s.airspeed)],
+        lambda s: [("FlightCondition", None)],
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_flight_condition(d, n, s, k)),
+    Message(
+        "FlutterReport", "mgw_flutter_report", 8,  # both frames; unpacked as WARNING / MARGIN
+        {},
+        flutter_report_values,
+        flutter_pack,
+        lambda e, s: e.flutter_report(s.method, s.level, s.margin, s.margin_sigma, s.speed,
+                                      s.speed_lo, s.speed_hi),
+        lambda s: [("FlutterWarning", None), ("FlutterMargin", None)],
+        None),
+    Message(
+        "FlutterWarning", "mgw_flutter_warning", 8,
+        {"Method": "method", "Level": "level", "FlutterSpeed": "speed",
+         "FlutterSpeedLo": "speed_lo", "FlutterSpeedHi": "speed_hi"},
+        None, None, None, None,
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_flutter_warning(d, n, s, k)),
+    Message(
+        "FlutterMargin", "mgw_flutter_margin_msg", 8,
+        {"Method": "method", "MarginValid": "margin_valid", "Margin": "margin",
+         "MarginSigmaRatio": "sigma_ratio"},
+        None, None, None, None,
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_flutter_margin(d, n, s, k)),
+    Message(
         "RawSampleFD", "mgw_raw_sample_fd", 64,
         {"Count": "count", "FirstIndex": "first_index", "Sample": "samples"},
         lambda r: dict(zip(("count", "samples"), fd_samples(r, 14)),
@@ -614,10 +739,21 @@ def test_pack_matches_the_encoder(c, name):
         for msg in expected:  # the Encoder's ID is the one the C table gives
             kind = c.lib.mgw_frame_classify(msg.arbitration_id, 0, sub)
             assert kind != K["MGW_MSG_NONE"]
+            raw = load_database().decode_message(msg.arbitration_id, msg.data,
+                                                 decode_choices=False, scaling=False)
+            for sig in NOT_AVAILABLE.keys() & raw.keys():  # NotAvailable and the clamp, sent
+                if raw[sig] >= K["MGW_NOT_AVAILABLE_RAW"] - 1:
+                    outcomes.add(f"{sig}={raw[sig]}")
+            if raw.get("MarginValid") == 0:
+                outcomes.add("no margin")
         outcomes.add("clamped" if status == K["MGW_FRAME_CLAMPED"] else "ok")
     assert {"ok", "rejected"} <= outcomes, outcomes
     if name == "ModalResult":
         assert "clamped" in outcomes
+    if name == "FlutterReport":
+        assert {f"{sig}={raw}" for sig in NOT_AVAILABLE
+                for raw in (K["MGW_NOT_AVAILABLE_RAW"], K["MGW_NOT_AVAILABLE_RAW"] - 1)} | {
+            "no margin"} <= outcomes, outcomes
 
 
 def seed_of(name: str) -> int:
@@ -640,6 +776,27 @@ def test_pack_refuses_counters_out_of_range_and_null(c):
         assert c.lib.mgw_pack_tune_request(req, counter, out) == K["MGW_FRAME_BAD_VALUE"]
     assert c.lib.mgw_pack_tune_request(c.ffi.NULL, 0, out) == K["MGW_FRAME_ERR_NULL"]
     assert c.lib.mgw_pack_tune_request(req, 0, c.ffi.NULL) == K["MGW_FRAME_ERR_NULL"]
+    fc = fill(c, "mgw_flight_condition", {"airspeed": 80.0, "sample_index": 7})
+    assert c.lib.mgw_pack_flight_condition(fc, 14, out) == K["MGW_FRAME_OK"]
+    assert c.lib.mgw_pack_flight_condition(fc, 15, out) == K["MGW_FRAME_BAD_VALUE"]
+    assert c.lib.mgw_pack_flight_condition(c.ffi.NULL, 0, out) == K["MGW_FRAME_ERR_NULL"]
+    assert c.lib.mgw_pack_flight_condition(fc, 0, c.ffi.NULL) == K["MGW_FRAME_ERR_NULL"]
+    fr = fill(c, "mgw_flutter_report", {"margin": 1.0, "margin_sigma": 0.1, "speed": 100.0,
+                                        "speed_lo": 90.0, "speed_hi": 110.0})
+    out_m = c.ffi.new("uint8_t[8]")
+    assert c.lib.mgw_pack_flutter_report(fr, 14, 14, out, out_m) == K["MGW_FRAME_OK"]
+    for cw, cm in ((15, 0), (0, 15), (255, 255)):
+        assert c.lib.mgw_pack_flutter_report(fr, cw, cm, out, out_m) == K["MGW_FRAME_BAD_VALUE"]
+    for args in ((c.ffi.NULL, out, out_m), (fr, c.ffi.NULL, out_m), (fr, out, c.ffi.NULL)):
+        assert c.lib.mgw_pack_flutter_report(args[0], 0, 0, args[1], args[2]) == \
+            K["MGW_FRAME_ERR_NULL"]
+    s = c.ffi.new("mgw_flight_condition *")
+    w, mm = c.ffi.new("mgw_flutter_warning *"), c.ffi.new("mgw_flutter_margin_msg *")
+    for unpack, msg in ((c.lib.mgw_unpack_flight_condition, s),
+                        (c.lib.mgw_unpack_flutter_warning, w),
+                        (c.lib.mgw_unpack_flutter_margin, mm)):
+        assert unpack(c.ffi.NULL, 8, msg, c.ffi.NULL) == K["MGW_FRAME_ERR_NULL"]
+        assert unpack(out, 8, c.ffi.NULL, c.ffi.NULL) == K["MGW_FRAME_ERR_NULL"]
     with pytest.raises(EncodeError):  # cantools' Counter range is 0..14 as well
         load_database().encode_message("TuneRequest", {"CRC": 0, "Counter": 15, "Mode": 1,
                                                        "RequestId": 0, "FreqHz": 1, "Cycles": 1})
@@ -654,6 +811,14 @@ def test_rejected_pack_writes_nothing(c):
     fs = fill(c, "mgw_filtered_sample", {"mode": 2, "value": math.inf})
     assert c.lib.mgw_pack_filtered_sample(fs, 0, out) == K["MGW_FRAME_BAD_VALUE"]
     assert bytes(c.ffi.buffer(out)) == b"\xaa" * 8
+    fc = fill(c, "mgw_flight_condition", {"airspeed": math.nan})
+    assert c.lib.mgw_pack_flight_condition(fc, 0, out) == K["MGW_FRAME_BAD_VALUE"]
+    assert bytes(c.ffi.buffer(out)) == b"\xaa" * 8
+    for bad in ({"speed_hi": -1.0}, {"margin": math.inf}, {"margin_sigma": -0.5}, {"level": 3}):
+        fr = fill(c, "mgw_flutter_report", {"margin": 1.0, "margin_sigma": 0.1, "speed": 100.0,
+                                            "speed_lo": 90.0, "speed_hi": 110.0, **bad})
+        assert c.lib.mgw_pack_flutter_report(fr, 0, 0, out, out_b) == K["MGW_FRAME_BAD_VALUE"]
+        assert bytes(c.ffi.buffer(out)) == b"\xaa" * 8 and bytes(c.ffi.buffer(out_b)) == b"\xbb" * 8
 
 
 def test_modal_result_clamps_and_flags_as_the_encoder(c):
@@ -672,6 +837,62 @@ def test_modal_result_clamps_and_flags_as_the_encoder(c):
         assert b.error is None and b.signals["Status"] == 1 | flags
 
 
+FLUTTER_POLICY = [
+    # (margin, sigma, speed, lo, hi) -> raw (FlutterSpeed, Lo, Hi, MarginValid, Margin, Ratio);
+    # NA = NotAvailable (raw 65535)
+    ((2.0, 0.5, 100.0, 90.0, 110.0), (10000, 9000, 11000, 1, 2.0, 250)),
+    ((math.nan, 0.5, math.nan, math.nan, math.inf), ("NA", "NA", "NA", 0, 0.0, "NA")),
+    ((-4.0, math.nan, 700.0, 655.34, math.inf), (65534, 65534, "NA", 1, -4.0, "NA")),
+    ((0.0, 1.0, 655.35, 0.0, 655.345), (65534, 0, 65534, 1, 0.0, "NA")),
+    ((-0.0, 1.0, -0.0, -0.0, -0.0), (0, 0, 0, 1, -0.0, "NA")),
+    ((1e-3, 1.0, 1.0, 0.5, 2.0), (100, 50, 200, 1, f32(1e-3), 65534)),
+    ((1.0, math.inf, 1.0, 0.5, 2.0), (100, 50, 200, 1, 1.0, 65534)),
+    ((1.0, 0.0, 1.0, 0.5, 2.0), (100, 50, 200, 1, 1.0, 0)),
+    ((1e-46, 1.0, 1.0, 0.5, 2.0), (100, 50, 200, 1, 0.0, 65534)),  # Margin underflows to 0
+]
+
+
+@pytest.mark.parametrize("case, raw", FLUTTER_POLICY)
+def test_flutter_report_policy_as_the_encoder(c, case, raw):
+    """NotAvailable, clamping and MarginValid as mgw_flutter_report documents them; the C pack
+    gives the Encoder's bytes (None is NaN for the Encoder) and the C unpack maps raw 65535 back
+    to NaN (FlutterSpeedHi: +inf), where the Decoder gives raw * scale."""
+    margin, sigma, speed, lo, hi = case
+    if c.precision == "float" and margin == 1e-46:
+        pytest.skip("1e-46 is 0 as a float: a double-build case")
+    r = fill(c, "mgw_flutter_report", {"method": 1, "level": 2, "margin": margin,
+                                       "margin_sigma": sigma, "speed": speed, "speed_lo": lo,
+                                       "speed_hi": hi})
+    status, frames = flutter_pack(c, r, [0, 0])
+    assert status == K["MGW_FRAME_OK"]
+    args = [None if isinstance(v, float) and math.isnan(v) else v for v in case]
+    for enc_args in (case, args):
+        assert [bytes(m.data) for m in Encoder().flutter_report(1, 2, *enc_args)] == frames
+    status, frames = flutter_pack(c, r, [3, 4])  # counter_w into FlutterWarning, _m into Margin
+    assert status == K["MGW_FRAME_OK"]
+    db = load_database()
+    w = db.decode_message("FlutterWarning", frames[0], decode_choices=False, scaling=False)
+    mm = db.decode_message("FlutterMargin", frames[1], decode_choices=False, scaling=False)
+    na = K["MGW_NOT_AVAILABLE_RAW"]
+    got = (w["FlutterSpeed"], w["FlutterSpeedLo"], w["FlutterSpeedHi"], mm["MarginValid"],
+           mm["Margin"], mm["MarginSigmaRatio"])
+    want = tuple(na if v == "NA" else v for v in raw)
+    assert got == want and math.copysign(1.0, got[4]) == math.copysign(1.0, want[4])
+    assert (w["Method"], w["Level"], mm["Method"], w["Counter"], mm["Counter"]) == (1, 2, 1, 3, 4)
+    dec = Decoder()
+    for data, dbc_name in zip(frames, ("FlutterWarning", "FlutterMargin")):
+        assert check_unpack(c, dec, dbc_name, data) == K["MGW_FRAME_OK"]
+    uw = c.ffi.new("mgw_flutter_warning *")
+    assert c.lib.mgw_unpack_flutter_warning(frames[0], 8, uw, c.ffi.NULL) == K["MGW_FRAME_OK"]
+    for field, value, absent in (("speed", want[0], math.nan), ("speed_lo", want[1], math.nan),
+                                 ("speed_hi", want[2], math.inf)):
+        got_v = getattr(uw, field)
+        if value == na:
+            assert math.isnan(got_v) if math.isnan(absent) else got_v == absent, field
+        else:
+            assert got_v == c.real(value * K["MGW_FLUTTER_SPEED_SCALE"]), field
+
+
 # --- unpack ----------------------------------------------------------------------------------
 
 
@@ -684,6 +905,15 @@ def c_signals(c: CLib, m: Message, s, data: bytes) -> dict:
             if sig == "Value":
                 bits = c.ffi.cast("uint32_t *", c.ffi.addressof(s, "value"))[0]
                 assert bits == int.from_bytes(data[4:8], "little")
+            if sig == "Margin":  # float32 in an mgw_real: bit for bit in float, exact in double
+                if c.precision == "float":
+                    bits = c.ffi.cast("uint32_t *", c.ffi.addressof(s, "margin"))[0]
+                    assert bits == int.from_bytes(data[2:6], "little")
+                else:
+                    want = struct.unpack("<f", data[2:6])[0]
+                    assert (math.isnan(want) and math.isnan(s.margin)) or (
+                        s.margin == want
+                        and math.copysign(1.0, s.margin) == math.copysign(1.0, want))
             continue
         first = 64 if m.name == "RawSampleFD" else 96
         bits = c.ffi.cast("uint32_t *", s.samples)
@@ -720,8 +950,15 @@ def check_unpack(c: CLib, dec: Decoder, dbc_name: str, data: bytes, dlc: int | N
     got = c_signals(c, m, s, data)
     assert counter[0] == frame.signals["Counter"]
     assert set(got) | {"CRC", "Counter"} == set(frame.signals), dbc_name
+    raw = spec.message.decode(data[:dlc], decode_choices=False, scaling=False)
     for sig, want in frame.signals.items():
         if sig in ("CRC", "Counter"):
+            continue
+        if sig in NOT_AVAILABLE and raw[sig] == K["MGW_NOT_AVAILABLE_RAW"]:
+            # the Decoder: raw * scale, in range (655.35, 65.535); the C: NaN or +inf
+            assert want == raw[sig] * spec.message.get_signal_by_name(sig).scale, (sig, want)
+            want = NOT_AVAILABLE[sig]
+            assert same_value(c, got[sig], want, False), (dbc_name, sig, got[sig], want)
             continue
         assert same_value(c, got[sig], want, sig in SCALED), (dbc_name, sig, got[sig], want)
     return status
@@ -751,6 +988,12 @@ def random_frame(rng: random.Random, dbc_name: str) -> bytes:
         pattern = rng.choice([0x7FC00000, 0xFFC00000, 0x7F800000, 0xFF800000, 0x7F800001,
                               0x00000001, 0x80000000])
         data[sig.start // 8:sig.start // 8 + 4] = pattern.to_bytes(4, "little")
+    na = [s for s in spec.message.signals if s.name in NOT_AVAILABLE]
+    if na and rng.random() < 0.5:  # NotAvailable (raw 65535) and the raw just below it
+        for sig in na:
+            if rng.random() < 0.5:
+                raw = rng.choice([K["MGW_NOT_AVAILABLE_RAW"], K["MGW_NOT_AVAILABLE_RAW"] - 1])
+                data[sig.start // 8:sig.start // 8 + 2] = raw.to_bytes(2, "little")
     if spec.message.is_fd and rng.random() < 0.5:  # small counts, so NaN slots matter
         shift = 4 if dbc_name == "FilteredSampleFD" else 0
         data[3] = (data[3] & (0x0F << (4 - shift))) | (rng.choice([0, 1, 2, 13, 14, 15]) << shift)
@@ -799,10 +1042,33 @@ def test_unpack_bad_values(c):
     fd[8 + 1 * 4:8 + 2 * 4] = struct.pack("<f", math.inf)  # in valid slot 1: bad
     PROFILE_05.protect(fd, 0x5101)
     assert check_unpack(c, dec, "RawSampleFD", bytes(fd)) == K["MGW_FRAME_BAD_VALUE"]
+    data = bytearray(enc.flight_condition(5, 655.35).data)
+    data[1] |= 0x0F  # counter 15
+    PROFILE_11.protect(data, 0x5180)
+    assert check_unpack(c, dec, "FlightCondition", bytes(data)) == K["MGW_FRAME_BAD_VALUE"]
+    warning, margin = (bytearray(f.data) for f in enc.flutter_report(
+        0, 1, 2.0, 0.1, math.nan, math.nan, math.inf))
+    assert check_unpack(c, dec, "FlutterWarning", bytes(warning)) == K["MGW_FRAME_OK"]
+    assert check_unpack(c, dec, "FlutterMargin", bytes(margin)) == K["MGW_FRAME_OK"]
+    for method, level, want in ((1, 2, "OK"), (2, 0, "BAD_VALUE"), (3, 2, "BAD_VALUE"),
+                                (0, 3, "BAD_VALUE")):
+        data = bytearray(warning)
+        data[1] = (data[1] & 0x0F) | method << 4 | level << 6  # outside the DBC ranges: bad
+        PROFILE_11.protect(data, 0x5302)
+        assert check_unpack(c, dec, "FlutterWarning", bytes(data)) == K[f"MGW_FRAME_{want}"]
+    for method, valid, value, want in ((1, 1, 3.0, "OK"), (0, 0, 3.0, "OK"),
+                                       (2, 1, 3.0, "BAD_VALUE"), (1, 1, math.nan, "BAD_VALUE"),
+                                       (1, 0, -math.inf, "BAD_VALUE")):
+        data = bytearray(margin)
+        data[1] = (data[1] & 0x0F) | method << 4 | valid << 6
+        data[2:6] = struct.pack("<f", value)
+        PROFILE_11.protect(data, 0x5303)
+        assert check_unpack(c, dec, "FlutterMargin", bytes(data)) == K[f"MGW_FRAME_{want}"]
 
 
 @pytest.mark.parametrize("dbc_name", ["TuneRequest", "TuneAck", "RawSample", "FilteredSample_M07",
                                       "ModalResultA", "ModalResultB", "Heartbeat_GATEWAY",
+                                      "FlightCondition", "FlutterWarning", "FlutterMargin",
                                       "RawSampleFD", "FilteredSampleFD"])
 def test_every_wrong_length_is_rejected(c, dbc_name):
     dec = Decoder()
@@ -843,7 +1109,8 @@ def test_every_single_bit_flip_is_wrong_crc(c, dbc_name):
 
 
 @pytest.mark.parametrize("dbc_name", ["TuneRequest", "TuneAck", "FilteredSample_M00",
-                                      "ModalResultA", "ModalResultB", "Heartbeat_GATEWAY"])
+                                      "ModalResultA", "ModalResultB", "Heartbeat_GATEWAY",
+                                      "FlightCondition", "FlutterWarning", "FlutterMargin"])
 def test_every_double_bit_flip_of_a_classic_frame_is_wrong_crc(c, dbc_name):
     m = unpacker_for(dbc_name)
     s = c.ffi.new(f"{m.ctype} *")
@@ -876,6 +1143,15 @@ def test_masquerade_under_another_mode_or_node_is_wrong_crc(c):
     ta = c.ffi.new("mgw_tune_ack *")  # a TuneRequest is not a TuneAck
     data = bytes(enc.tune_request(1, 12.5, 3.0, 4).data)
     assert c.lib.mgw_unpack_tune_ack(data, 8, ta, c.ffi.NULL) == K["MGW_FRAME_WRONG_CRC"]
+    w, m = (bytes(f.data) for f in enc.flutter_report(1, 1, 2.0, 0.1, 100.0, 90.0, 110.0))
+    fw, fm = c.ffi.new("mgw_flutter_warning *"), c.ffi.new("mgw_flutter_margin_msg *")
+    assert c.lib.mgw_unpack_flutter_warning(w, 8, fw, c.ffi.NULL) == K["MGW_FRAME_OK"]
+    assert c.lib.mgw_unpack_flutter_margin(m, 8, fm, c.ffi.NULL) == K["MGW_FRAME_OK"]
+    assert c.lib.mgw_unpack_flutter_margin(w, 8, fm, c.ffi.NULL) == K["MGW_FRAME_WRONG_CRC"]
+    assert c.lib.mgw_unpack_flutter_warning(m, 8, fw, c.ffi.NULL) == K["MGW_FRAME_WRONG_CRC"]
+    fc = c.ffi.new("mgw_flight_condition *")  # a RawSample is not a FlightCondition
+    data = bytes(enc.raw_sample(3, 1.5).data)
+    assert c.lib.mgw_unpack_flight_condition(data, 8, fc, c.ffi.NULL) == K["MGW_FRAME_WRONG_CRC"]
 
 
 # --- E2E receive check -----------------------------------------------------------------------
@@ -895,7 +1171,9 @@ def c_counters(chk) -> dict:
 
 @pytest.mark.parametrize("dbc_name, max_delta", [("FilteredSample_M03", 3), ("TuneAck", 1),
                                                  ("ModalResultB", 14), ("RawSampleFD", 3),
-                                                 ("FilteredSampleFD", 255)])
+                                                 ("FilteredSampleFD", 255),
+                                                 ("FlightCondition", 3), ("FlutterWarning", 2),
+                                                 ("FlutterMargin", 5)])
 def test_e2e_checker_matches_python(c, dbc_name, max_delta):
     spec = message_specs()[dbc_name]
     profile = spec.profile
@@ -982,6 +1260,10 @@ def test_e2e_init_rejects_what_python_rejects(c):
     assert c.lib.mgw_e2e_init_msg(chk, K["MGW_MSG_FILTERED_SAMPLE"], 5, 50) == K["MGW_FRAME_OK"]
     assert (chk.data_id, chk.profile, chk.max_delta, chk.timeout) == (0x5205, 11, 3, 50)
     assert c.lib.mgw_e2e_init_msg(chk, K["MGW_MSG_HEARTBEAT"], 4, 0) == K["MGW_FRAME_BAD_VALUE"]
+    for kind, data_id in (("MGW_MSG_FLIGHT_CONDITION", 0x5180), ("MGW_MSG_FLUTTER_WARNING", 0x5302),
+                          ("MGW_MSG_FLUTTER_MARGIN", 0x5303)):
+        assert c.lib.mgw_e2e_init_msg(chk, K[kind], 9, 500) == K["MGW_FRAME_OK"]  # sub ignored
+        assert (chk.data_id, chk.profile, chk.max_delta, chk.timeout) == (data_id, 11, 3, 500)
 
 
 def test_e2e_without_timeout_never_reports_no_new_data(c):

@@ -102,10 +102,12 @@ def test_the_live_monitor_gives_the_offline_monitors_points_and_updates(seed, pa
         assert any(u.speed is not None for u in want)
 
 
-@pytest.mark.parametrize("lead_s", [0.0, 0.7, 3.0, 19.0])
-def test_an_airspeed_leading_the_estimates_changes_nothing(lead_s):
-    """On a bus the airspeed arrives before the estimates of its time (the filter's delay):
-    each test point waits for both modes' estimates up to its dwell's end."""
+@pytest.mark.parametrize("lead_s", [-1.5, -0.3, 0.0, 0.7, 3.0, 19.0])
+def test_an_airspeed_leading_or_lagging_the_estimates_changes_nothing(lead_s):
+    """On a bus the airspeed arrives before the estimates of its time (the filter's delay), or
+    a little after them (a block of outputs sent before the block's airspeed): each test point
+    waits for both modes' estimates up to its dwell's end, or finds its estimate among the
+    mode's recent ones (MGW_MONITOR_HISTORY: 8, here 2 s)."""
     rows, t_air, v_air = flight(SPEEDS, seed=5)
     want = monitor(rows, t_air, v_air, (0, 1), 20.0)
     mon = Monitor(20.0)
@@ -129,13 +131,14 @@ def test_an_airspeed_leading_the_estimates_changes_nothing(lead_s):
 
 
 def test_an_airspeed_lagging_the_estimates_is_counted_late():
-    """2 s behind: every test point takes estimates after its dwell's end."""
+    """5 s behind, beyond the 8 estimates a mode keeps: every test point takes an estimate
+    after its dwell's end."""
     rows, t_air, v_air = flight(SPEEDS[:4], seed=6, invalid=0.0)
     mon = Monitor(20.0)
     sel = rows[np.isin(rows["mode"], (0, 1))]
     fed = 0
-    for r in sel:  # the airspeed 2 s behind
-        while fed < len(t_air) and t_air[fed] <= r["time_s"] - 2.0:
+    for r in sel:  # the airspeed 5 s behind
+        while fed < len(t_air) and t_air[fed] <= r["time_s"] - 5.0:
             mon.airspeed(float(t_air[fed]), float(v_air[fed]))
             fed += 1
         mon.estimate(int(r["mode"]), float(r["time_s"]), ModeEstimate(float(r["freq_hz"]), float(r["damping"]),

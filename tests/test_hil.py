@@ -27,10 +27,10 @@ TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("Freq
 from gateway.protocol import Decoder
 from gateway.results import merge, read_results
 
-from hil_common import assert_loop_matches_offline, offline_rows
+from hil_common import assert_loop_matches_offline, offline_rows, run_pair
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CLI = [sys.executable, "-m", "gateway"]
+from hil_common import CLI  # noqa: E402,F811
 
 
 def scenario(name="rig-ramp", seconds=60.0):
@@ -96,43 +96,6 @@ def test_gateway_on_decoded_frames_is_bit_identical_to_kernel():
     assert [int(r["status"]) for r in rows] == [e[5] for e in replay]
 
 
-def _run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False, stderr=None):
-    """Start the emulator and the gateway as two processes; returns the gateway's stdout
-    (and puts its stderr into the list ``stderr``, if given)."""
-    procs = []
-    try:
-        if start_gateway_first:
-            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            procs.append(gw)
-            time.sleep(2.0)
-            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            procs.append(em)
-        else:
-            em = subprocess.Popen(CLI + ["emulate", *emulate_args], cwd=ROOT, env=env, text=True,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            procs.append(em)
-            line = em.stdout.readline()
-            assert line.startswith("PORT "), (line, em.stderr.read() if em.poll() is not None else "")
-            port = line.split()[1]
-            run_args = [a.replace("{PORT}", port) for a in run_args]
-            gw = subprocess.Popen(CLI + ["run", *run_args], cwd=ROOT, env=env, text=True,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            procs.append(gw)
-        out, err = gw.communicate(timeout=timeout)
-        assert gw.returncode == 0, err
-        if stderr is not None:
-            stderr.append(err)
-        assert em.wait(timeout=60) == 0, em.stderr.read()
-        return out
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-
-
 def _check_two_process_result(out_csv, stdout, name="rig-ramp", seconds=40.0):
     sim, f0s, configs = scenario(name, seconds)
     offline = offline_rows(sim.signal, sim.fs, configs)
@@ -144,7 +107,7 @@ def _check_two_process_result(out_csv, stdout, name="rig-ramp", seconds=40.0):
 def test_slcan_two_processes(tmp_path):
     out = tmp_path / "slcan.csv"
     err = []
-    stdout = _run_pair(
+    stdout = run_pair(
         ["--serve-slcan", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
         ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--out", str(out), "--progress"],
         stderr=err)
@@ -162,7 +125,7 @@ def test_slcan_accelerator_configured_by_the_gateway(tmp_path):
     signal = tmp_path / "x.npy"
     np.save(signal, sim.signal)
     out = tmp_path / "configured.csv"
-    stdout = _run_pair(
+    stdout = run_pair(
         ["--serve-slcan", "--input", str(signal), "--fs", str(sim.fs), "--max-ahead", "0"],
         ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--fs", str(sim.fs), "--out", str(out)])
     configs = [TrackerConfig(fs=sim.fs, f0=10.0, memory=6.0)]
@@ -217,7 +180,7 @@ def _vcan_up() -> bool:
 @pytest.mark.skipif(not _vcan_up(), reason="no vcan0 on this kernel; `make test-vcan` runs this test in a VM")
 def test_vcan_two_processes(tmp_path):
     out = tmp_path / "vcan.csv"
-    stdout = _run_pair(
+    stdout = run_pair(
         ["--bus", "socketcan:vcan0", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
         ["--bus", "socketcan:vcan0", "--mode", "10", "--memory", "6", "--out", str(out)],
         start_gateway_first=True)

@@ -48,6 +48,8 @@ def one_frame_of_each_type():
         enc.tune_request(1, 12.3456, 7.25, request_id=9),
         enc.tune_ack(1, 9, effective_index=2**31 + 5),
         *enc.modal_result(1, 12.34, 0.0123, 0.0021, 0.0004, ResultStatus.VALID, index=4321),
+        enc.flight_condition(2**32 + 5, 123.456),
+        *enc.flutter_report(1, 2, 0.75, 0.03, 150.0, 140.0, math.inf),
         enc.status("GATEWAY", frames_sent=17, e2e_errors=3),
     ]
 
@@ -112,7 +114,7 @@ def test_crc8_misses_a_double_bit_error_on_64_bytes_but_crc16_catches_it():
 def test_dbc_loads_and_every_message_is_e2e_protected():
     db = load_database()
     specs = message_specs()
-    assert len(db.messages) == len(specs) == 26
+    assert len(db.messages) == len(specs) == 29
     for msg in db.messages:
         names = {s.name for s in msg.signals}
         assert {"CRC", "Counter"} <= names, msg.name
@@ -146,7 +148,7 @@ def decode_all(frames):
 def test_round_trip_of_every_frame_type():
     frames = decode_all(one_frame_of_each_type())
     assert all(f.ok for f in frames), [f.detail for f in frames if not f.ok]
-    raw, raw_fd, filt, filt_fd, req, ack, res_a, res_b, hb = frames
+    raw, raw_fd, filt, filt_fd, req, ack, res_a, res_b, fc, warn, margin, hb = frames
 
     assert raw.name == "RawSample" and raw.samples == ((123456, -1.25),)
     assert raw_fd.name == "RawSample" and raw_fd.message == "RawSampleFD"
@@ -170,6 +172,17 @@ def test_round_trip_of_every_frame_type():
     assert res_b.signals["Damping"] == pytest.approx(0.0123, abs=1e-5 + 1e-12)
     assert res_b.signals["DampingSigma"] == pytest.approx(0.0004, abs=0.5e-5 + 1e-12)
     assert res_b.signals["Status"] == ResultStatus.VALID
+
+    assert fc.name == "FlightCondition" and fc.signals["SampleIndex"] == 5
+    assert fc.signals["Airspeed"] == pytest.approx(123.456, abs=0.5e-2 + 1e-12)
+    assert (warn.name, warn.signals["Method"], warn.signals["Level"]) == ("FlutterWarning", 1, 2)
+    assert warn.signals["FlutterSpeed"] == pytest.approx(150.0, abs=0.5e-2 + 1e-12)
+    assert warn.signals["FlutterSpeedLo"] == pytest.approx(140.0, abs=0.5e-2 + 1e-12)
+    # +inf: no upper bound, sent as NotAvailable (raw 65535); undecoded choices give raw * scale
+    assert warn.signals["FlutterSpeedHi"] == pytest.approx(655.35)
+    assert (margin.signals["Method"], margin.signals["MarginValid"]) == (1, 1)
+    assert margin.signals["Margin"] == f32(0.75)
+    assert margin.signals["MarginSigmaRatio"] == pytest.approx(0.04, abs=0.5e-3 + 1e-12)
 
     assert hb.name == "Heartbeat" and hb.signals["Node"] == 3
     assert (hb.signals["FramesSent"], hb.signals["E2EErrors"]) == (17, 3)
@@ -224,6 +237,30 @@ def test_heartbeat_wraps_and_saturates():
     assert enc.frames_sent == 1
 
 
+def test_flutter_report_not_available_and_clamps():
+    """No prediction and no margin: NotAvailable (raw 65535, decoded 655.35 / 65.535 since the
+    Decoder does not decode choices) and MarginValid 0; beyond the fields: clamped."""
+    enc, dec = Encoder(), Decoder()
+    warn, margin = (dec.decode(m, now=0.0) for m in enc.flutter_report(0, 0, None, None, None,
+                                                                        math.nan, None))
+    assert warn.ok and margin.ok
+    assert [warn.signals[s] for s in ("FlutterSpeed", "FlutterSpeedLo", "FlutterSpeedHi")] == \
+        pytest.approx([655.35] * 3)
+    assert (margin.signals["MarginValid"], margin.signals["Margin"]) == (0, 0.0)
+    assert margin.signals["MarginSigmaRatio"] == pytest.approx(65.535)
+    warn, margin = (dec.decode(m, now=0.0) for m in enc.flutter_report(1, 1, -1e-3, 1.0, 1e4,
+                                                                        655.345, 700.0))
+    assert warn.ok and margin.ok
+    assert [warn.signals[s] for s in ("FlutterSpeed", "FlutterSpeedLo", "FlutterSpeedHi")] == \
+        pytest.approx([655.34] * 3)
+    assert (margin.signals["MarginValid"], margin.signals["Margin"]) == (1, f32(-1e-3))
+    assert margin.signals["MarginSigmaRatio"] == pytest.approx(65.534)
+    zero = dec.decode(enc.flutter_report(0, 0, 0.0, 1.0, 1.0, 1.0, 1.0)[1], now=0.0)
+    assert zero.signals["MarginValid"] == 1 and zero.signals["MarginSigmaRatio"] == \
+        pytest.approx(65.535)  # a zero margin has no ratio
+    assert enc.frames_sent == 6
+
+
 @pytest.mark.parametrize("build", [
     lambda e: e.filtered_sample(16, 0, 1.0, 0),
     lambda e: e.tune_request(16, 10.0, 5.0, 1),
@@ -237,6 +274,18 @@ def test_heartbeat_wraps_and_saturates():
     lambda e: e.filtered_samples_fd(0, 0, [1.0], 0, index_step=0),
     lambda e: e.modal_result(0, math.nan, 0.01, 0.001, 0.001),
     lambda e: e.status("NOBODY", 0, 0),
+    lambda e: e.flight_condition(0, math.nan),
+    lambda e: e.flight_condition(0, math.inf),
+    lambda e: e.flight_condition(0, 655.36),
+    lambda e: e.flight_condition(0, -0.01),
+    lambda e: e.flight_condition(-1, 10.0),
+    lambda e: e.flutter_report(2, 0, 1.0, 0.1, 100.0, 90.0, 110.0),
+    lambda e: e.flutter_report(0, 3, 1.0, 0.1, 100.0, 90.0, 110.0),
+    lambda e: e.flutter_report(0, 0, 1.0, 0.1, -1.0, 90.0, 110.0),
+    lambda e: e.flutter_report(0, 0, 1.0, 0.1, 100.0, 90.0, -math.inf),
+    lambda e: e.flutter_report(0, 0, math.inf, 0.1, 100.0, 90.0, 110.0),
+    lambda e: e.flutter_report(0, 0, 1e39, 0.1, 100.0, 90.0, 110.0),
+    lambda e: e.flutter_report(0, 0, 1.0, -0.1, 100.0, 90.0, 110.0),
 ])
 def test_encoder_rejects_bad_arguments(build):
     with pytest.raises(ValueError):

@@ -53,3 +53,14 @@ def fits_in_memory(samples: float, bytes_per_sample: float, what: str) -> None:
     if not need <= have:
         raise UsageError(f"{what}: {plain(float(samples))} samples need about {need / 2**30:.3g} GiB, "
                          f"more than half of this machine's {2 * have / 2**30:.3g} GiB")
+
+
+def mode_pair(text: str, option: str) -> tuple[int, int]:
+    """Two different non-negative mode indices written ``I,J``."""
+    try:
+        a, b = (int(w) for w in text.split(","))
+    except ValueError:
+        raise UsageError(f"{option} {text}: give two mode indices, e.g. 0,1") from None
+    if a == b or a < 0 or b < 0:
+        raise UsageError(f"{option} {text}: two different non-negative mode indices")
+    return a, b

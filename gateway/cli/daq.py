@@ -9,6 +9,11 @@ samples, which the kernel flags (status bad_input). Stops after --max-seconds, a
 or when the bus fails and cannot be reopened within --reconnect-timeout; the results so far
 are written in every case. Exit 0 if samples were processed (2 after a lost bus), 2 if none
 arrived.
+
+With ``--flutter-pair I,J --airspeed-signal NAME`` it also runs the flutter monitor on modes
+I and J and the airspeed signal of your DBC (m/s; its own message), prints each update,
+publishes FlutterWarning and FlutterMargin after each test point with the results, and
+writes the updates with ``--flutter-out``.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from ..daq import add_source_options, check_rate, tracker_from_args
 from ..errors import UsageError
 from ..sinks import CsvSink
 from ..stopping import stop_on_signals
-from . import _checks
+from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
 from .track import add_tracker_options, mode_finder, tracker_configs
 
@@ -40,7 +45,36 @@ def register(sub) -> None:
     p.add_argument("--reconnect-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="when the bus fails (adapter unplugged), keep trying to reopen it this long "
                         "(default 10 s; 0: stop at once)")
+    _live_flutter.add_options(p, "the airspeed in --airspeed-signal")
+    p.add_argument("--airspeed-signal", metavar="NAME",
+                   help="with --flutter-pair: the airspeed signal (m/s) of your DBC")
+    p.add_argument("--airspeed-message", metavar="NAME", help="its message (needed if several have it)")
     p.set_defaults(func=run)
+
+
+def _flutter(args, tracker, target, bus):
+    """The live flutter monitor of --flutter-pair, or None; its --flutter-out target."""
+    import os
+
+    from ..daq import LiveFlutter, load_dbc, resolve_signal
+
+    if args.flutter_pair is None:
+        if args.airspeed_signal is not None or args.airspeed_message is not None:
+            raise UsageError("--airspeed-signal goes with --flutter-pair I,J")
+    elif args.airspeed_signal is None:
+        raise UsageError("--flutter-pair needs --airspeed-signal NAME: the airspeed of your DBC")
+    elif not tracker.started:
+        raise UsageError("--flutter-pair needs the modes given (--mode F0 ...), not --mode auto")
+    settings, out = _live_flutter.settings(args, len(tracker.configs) if tracker.started else 2,
+                                           inputs=[args.dbc], taken=(target,))
+    if settings is None:
+        return None, None
+    source = resolve_signal(load_dbc(args.dbc), args.airspeed_signal, args.airspeed_message,
+                            dbc_name=os.path.basename(args.dbc))
+    if source.key == tracker.source.key:
+        raise UsageError(f"--airspeed-signal {args.airspeed_signal} is in the tracked signal's message "
+                         f"{source.message.name}: one frame is one sample of the signal, give the airspeed its own message")
+    return LiveFlutter(settings, source, tracker, on_update=_live_flutter.report, bus=bus), out
 
 
 def run(args) -> int:
@@ -59,6 +93,7 @@ def run(args) -> int:
     tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish)
     if publish and not args.publish_bus:
         check_publish_ids(tracker.source)
+    flutter, flutter_out = _flutter(args, tracker, target, None)  # checked before the bus opens
     bus = open_bus(args.bus, bitrate=args.bitrate)
     buses = [bus]  # the bus, and each one it was reopened as
     out_bus = None
@@ -66,24 +101,32 @@ def run(args) -> int:
         if publish and args.publish_bus:
             out_bus = open_bus(args.publish_bus, bitrate=args.bitrate)
         publisher = ResultPublisher(out_bus or bus, tracker) if publish else None
+        if flutter is not None and publish:
+            flutter.bus = out_bus or bus
 
         def reopened(new_bus):
             buses.append(new_bus)
             if publisher is not None and out_bus is None:
                 publisher.bus = new_bus  # results go back on the bus they come from
+                if flutter is not None:
+                    flutter.bus = new_bus
 
         modes = (", ".join(f"{c.f0:g} Hz" for c in tracker.configs) if tracker.started else
                  f"auto (found in the first {configs.samples / args.fs:g} s of the signal; no row before)")
         print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes {modes}", flush=True,
               file=report)
         with CsvSink(target, live=True, rotation=rotation) as sink:
-            rows = RowSink(sink, publisher)
+            rows = RowSink(sink, publisher, flutter)
             with stop_on_signals() as stop:
                 result = acquire(bus, tracker, rows, idle_timeout=args.idle_timeout,
                                  max_seconds=args.max_seconds, stop=stop.is_set, tick=sink.poll,
                                  reopen=(lambda: open_bus(args.bus, bitrate=args.bitrate))
                                  if args.reconnect_timeout > 0 else None,
-                                 reconnect_timeout=args.reconnect_timeout, on_reopen=reopened)
+                                 reconnect_timeout=args.reconnect_timeout, on_reopen=reopened,
+                                 on_frame=None if flutter is None else flutter.frame)
+            if flutter is not None:
+                flutter.finish()
+                _live_flutter.write(flutter_out, flutter.updates)
             if tracker.stats.samples == 0:
                 why = _why(args, tracker, result)
                 if result.reason != "idle":
@@ -96,6 +139,11 @@ def run(args) -> int:
     print(f"stopped: {_why(args, tracker, result)}; {written(sink)} ({result.seconds:.1f} s)", file=report)
     for line in summary(tracker) + last_estimates(rows.last):
         print(line, file=report)
+    if flutter is not None:
+        print(f"flutter monitor: {flutter.airspeeds} airspeeds"
+              + (f" ({flutter.bad_airspeed} not decoded or not valid)" if flutter.bad_airspeed else "")
+              + f", {len(flutter.monitor.points)} test points, {len(flutter.updates)} updates"
+              + (f", {flutter.frames} frames sent" if flutter.bus is not None else ""), file=report)
     if publisher is not None:
         line = f"published {publisher.frames} ModalResult frames"
         if publisher.send_errors:

@@ -13,6 +13,12 @@ its start-up TuneRequests and its heartbeat, as a real accelerator is configured
 (docs/protocol.md, "Start-up configuration"). ``--serve-slcan`` puts the node behind an
 emulated SLCAN adapter on a pseudo-terminal (printed as ``PORT <path>``) for a gateway in
 another process: ``run --bus slcan:<path>``.
+
+The node also plays the air data system where there is an airspeed: a scenario's own (the
+flutter wing's) or ``--airspeed AIRSPEED.csv`` beside ``--input`` (``time_s`` and
+``airspeed_m_s`` or ``dynamic_pressure_pa``, linearly interpolated to the samples). It sends
+it as FlightCondition frames, 10 per second of input, for a gateway's flutter monitor
+(``run --flutter-pair I,J``).
 """
 
 from __future__ import annotations
@@ -37,6 +43,8 @@ def register(sub) -> None:
     src.add_argument("--input", metavar="FILE", help="raw signal: one-column CSV or .npy (needs --fs)")
     src.add_argument("--from-bus", action="store_true", help="filter the DAQ's RawSample frames")
     p.add_argument("--fs", type=float, help="sampling rate of --input / --from-bus, Hz")
+    p.add_argument("--airspeed", metavar="AIRSPEED.csv",
+                   help="with --input: the airspeed to send as FlightCondition frames")
     p.add_argument("--mode", type=float, action="append", metavar="F0",
                    help="start-up centre frequency of a mode, for a stand-alone accelerator that "
                         "streams at once (default: the scenario's modes; with --input / --from-bus, "
@@ -64,22 +72,41 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _airspeed(args, n: int, fs: float):
+    """--airspeed at the n samples of --input (m/s), or None."""
+    if args.airspeed is None:
+        return None
+    import numpy as np
+
+    from ..flutter import read_airspeed
+
+    t, v = read_airspeed(args.airspeed)
+    times = np.arange(n) / fs
+    if n and (t[0] > times[0] or t[-1] < times[-1]):
+        raise UsageError(f"--airspeed covers {t[0]:g} .. {t[-1]:g} s, the input 0 .. {times[-1]:g} s")
+    return np.interp(times, t, v)
+
+
 def _signal(args):
-    """(signal or None for --from-bus, fs, start-up f0s or None: configured by the gateway)."""
+    """(signal or None for --from-bus, fs, start-up f0s or None: configured by the gateway,
+    airspeed per sample or None)."""
+    if args.airspeed is not None and not args.input:
+        raise UsageError("--airspeed goes with --input (a scenario sends its own airspeed)")
     if args.scenario:
         sc, sim, f0s = scenarios.simulate(args.scenario, duration=args.duration, seed=args.seed)
         if args.cycles is None:
             args.cycles = sc.cycles
-        return sim.signal, sim.fs, args.mode or f0s
+        return sim.signal, sim.fs, args.mode or f0s, sim.extra.get("airspeed_m_s")
     if not args.fs or args.fs <= 0:
         raise UsageError("--input and --from-bus need --fs HZ")
     if not args.mode and args.cycles is not None:
         raise UsageError("--cycles needs --mode: without it the gateway's start-up requests set the filters")
     if args.from_bus:
-        return None, args.fs, args.mode
+        return None, args.fs, args.mode, None
     from ..signal_io import read_signal
 
-    return read_signal(args.input), args.fs, args.mode
+    signal = read_signal(args.input)
+    return signal, args.fs, args.mode, _airspeed(args, len(signal), args.fs)
 
 
 def run(args) -> int:
@@ -102,7 +129,7 @@ def run(args) -> int:
     if not SPP_MIN <= args.samples_per_period <= SPP_MAX:
         raise UsageError(f"--samples-per-period must be in [{SPP_MIN:g}, {SPP_MAX:g}], "
                          f"got {_checks.plain(args.samples_per_period)}")
-    signal, fs, f0s = _signal(args)
+    signal, fs, f0s, airspeed = _signal(args)
     if args.cycles is None:
         args.cycles = 3.0
     accel = Accelerator(fs, f0s, cycles=args.cycles, samples_per_period=args.samples_per_period,
@@ -117,7 +144,8 @@ def run(args) -> int:
 
     def node(bus):
         return AcceleratorNode(bus, accel, source, realtime=args.realtime, fd=args.fd,
-                               max_ahead=args.max_ahead, configure_timeout=args.configure_timeout)
+                               max_ahead=args.max_ahead, configure_timeout=args.configure_timeout,
+                               airspeed=airspeed)
 
     if args.serve_slcan:
         from firmware_sim.slcan_device import SlcanDevice

@@ -51,22 +51,12 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _pair(text: str) -> tuple[int, int]:
-    try:
-        a, b = (int(w) for w in text.split(","))
-    except ValueError:
-        raise UsageError(f"--pair {text}: give two mode indices, e.g. 0,1") from None
-    if a == b or a < 0 or b < 0:
-        raise UsageError(f"--pair {text}: two different non-negative mode indices")
-    return a, b
-
-
 def run(args) -> int:
     from ..results import read_results
 
     _checks.positive(args.density, "--density")
     _checks.positive(args.dwell, "--dwell")
-    pair = _pair(args.pair)
+    pair = _checks.mode_pair(args.pair, "--pair")
     out, plot = check_outputs(args, [args.results, args.airspeed])
     try:
         rows = read_results(args.results)

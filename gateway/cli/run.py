@@ -3,7 +3,9 @@
 Reads the accelerator's filtered samples, estimates frequency and damping with bounds, asks
 the accelerator to retune (retrying a missing acknowledge), publishes ModalResult frames and
 writes the results CSV (the seven columns of ``track``). Exits 0 after the accelerator's
-end of stream and prints the E2E counters.
+end of stream and prints the E2E counters. With ``--flutter-pair I,J`` it also runs the
+flutter monitor on those two modes and the bus's FlightCondition frames (airspeed), and
+publishes FlutterWarning and FlutterMargin after each test point.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from ..errors import UsageError
 from ..sinks import CsvSink
 from ..status_line import LiveStatus
 from ..stopping import stop_on_signals
-from . import _checks
+from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
 from .track import add_tracker_options, tracker_configs
 
@@ -39,6 +41,7 @@ def register(sub) -> None:
                         "each mode's latest frequency and damping with 3-sigma bounds")
     p.add_argument("--reconnect-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="when the bus fails (adapter unplugged), keep trying to reopen it this long")
+    _live_flutter.add_options(p, "the bus's FlightCondition frames")
     p.set_defaults(func=run)
 
 
@@ -63,6 +66,7 @@ def run(args) -> int:
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     _checks.positive(args.bitrate, "--bitrate")
     target, rotation = live_target(args)
+    flutter, flutter_out = _live_flutter.settings(args, len(configs), taken=(target,))
     bus = open_bus(args.bus, bitrate=args.bitrate)
     failure = None
     sink = CsvSink(target, live=True, rotation=rotation)
@@ -80,7 +84,8 @@ def run(args) -> int:
                            reopen=lambda: open_bus(args.bus, bitrate=args.bitrate),
                            reconnect_timeout=args.reconnect_timeout,
                            keep_rows=False,  # every row is in the CSV; a run may last for days
-                           error_frames=error_frames_of(parse_spec(args.bus)[0]))
+                           error_frames=error_frames_of(parse_spec(args.bus)[0]),
+                           flutter=flutter, on_flutter=_live_flutter.report)
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
         gc.collect()
@@ -100,6 +105,7 @@ def run(args) -> int:
     except BaseException:
         sink.abort()  # a live file keeps the rows it has; none: an existing file stays as it was
         raise
+    _live_flutter.write(flutter_out, node.flutter_updates)  # the updates so far, also after a failure
     if failure is not None:
         sink.abort()
         where = written(sink) if sink.rows else f"nothing was written ({target} unchanged)"

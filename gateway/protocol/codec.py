@@ -330,6 +330,49 @@ class Encoder:
         return [self._build("ModalResultA", mode, part_a),
                 self._build("ModalResultB", mode, part_b)]
 
+    def flight_condition(self, index: int, airspeed: float) -> can.Message:
+        """FlightCondition: the airspeed (m/s, 0 .. 655.35) at raw sample ``index`` (mod 2**32)."""
+        return self._build("FlightCondition", None, {
+            "Airspeed": _finite("airspeed", airspeed),
+            "SampleIndex": self._wrap("FlightCondition", "SampleIndex", index),
+        })
+
+    def flutter_report(self, method: int, level: int, margin: float | None, margin_sigma: float | None,
+                       speed: float | None, speed_lo: float | None, speed_hi: float | None) -> list[can.Message]:
+        """FlutterWarning and FlutterMargin of one flutter monitor update (the policy of
+        ``mgw_flutter_report`` in csrc/mgw_frames.h): None, NaN or +inf speeds are sent as
+        NotAvailable (a speed_hi of inf: no upper bound), speeds above 655.34 m/s as 655.34;
+        a margin of None or NaN as MarginValid 0; MarginSigmaRatio = sigma / |margin|, at most
+        65.534, NotAvailable without a margin, a sigma or with a zero margin."""
+        if method not in (0, 1) or level not in (0, 1, 2):
+            raise ValueError(f"FlutterWarning: Method must be 0 or 1 and Level 0..2, got {method!r}, {level!r}")
+        na = "NotAvailable"
+
+        def speed_signal(name, v):
+            v = math.nan if v is None else float(v)
+            if math.isnan(v) or v == math.inf:
+                return na
+            if v < 0:
+                raise ValueError(f"FlutterWarning.{name} must be >= 0, got {v}")
+            return min(v, 655.34)
+
+        margin = math.nan if margin is None else float(margin)
+        sigma = math.nan if margin_sigma is None else float(margin_sigma)
+        if math.isinf(margin) or abs(margin) > _FLOAT32_MAX:
+            raise ValueError(f"FlutterMargin.Margin must be a finite float32, got {margin}")
+        if sigma < 0:
+            raise ValueError(f"FlutterMargin: the margin's sigma must be >= 0, got {sigma}")
+        signals_w = {"Method": method, "Level": level, "FlutterSpeed": speed_signal("FlutterSpeed", speed),
+                     "FlutterSpeedLo": speed_signal("FlutterSpeedLo", speed_lo),
+                     "FlutterSpeedHi": speed_signal("FlutterSpeedHi", speed_hi)}
+        if math.isnan(margin) or math.isnan(sigma) or margin == 0:
+            ratio = na
+        else:
+            ratio = min(sigma / abs(margin), 65.534)
+        signals_m = {"Method": method, "MarginValid": int(not math.isnan(margin)),
+                     "Margin": 0.0 if math.isnan(margin) else margin, "MarginSigmaRatio": ratio}
+        return [self._build("FlutterWarning", None, signals_w), self._build("FlutterMargin", None, signals_m)]
+
     def status(
         self,
         node: int | str,
@@ -661,7 +704,8 @@ def _value_checks(spec: MessageSpec) -> tuple[tuple[str, bool, float, float, int
     """Per signal of ``spec``: (name, is_float, low, high, FD slot number or None), cached.
 
     ``low`` / ``high`` are the DBC range widened by half a scale step for scaled integers
-    (their values carry rounding); -inf / inf when the DBC gives no bound.
+    (their values carry rounding), and to a named raw value beyond it (NotAvailable);
+    -inf / inf when the DBC gives no bound.
     """
     cached = _VALUE_CHECKS.get(id(spec.message))
     if cached is not None and cached[0] is spec.message:
@@ -672,6 +716,8 @@ def _value_checks(spec: MessageSpec) -> tuple[tuple[str, bool, float, float, int
         slack = 0.0 if sig.is_float else abs(sig.scale) / 2
         low = -math.inf if sig.minimum is None else sig.minimum - slack
         high = math.inf if sig.maximum is None else sig.maximum + slack
+        for raw in (sig.choices or {}):  # a named raw value beyond the range (NotAvailable)
+            high = max(high, int(raw) * sig.scale + slack)
         checks.append((sig.name, bool(sig.is_float), low, high,
                        int(slot.group(1)) if slot else None))
     _VALUE_CHECKS[id(spec.message)] = (spec.message, tuple(checks))

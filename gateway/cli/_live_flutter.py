@@ -1,0 +1,66 @@
+"""The live flutter monitor's options of ``run`` and ``daq``: the C gateway node runs it on a
+pair of the tracked modes and the airspeed, publishes FlutterWarning and FlutterMargin after
+each test point (docs/protocol.md), prints one line per update and, with ``--flutter-out``,
+writes the updates as ``modal-gateway flutter`` does."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from .. import output
+from ..errors import UsageError
+from ..flutter import DEFAULT_DENSITY, FlutterSettings
+from . import _checks
+
+
+def add_options(p, airspeed_from: str) -> None:
+    g = p.add_argument_group("flutter monitor")
+    g.add_argument("--flutter-pair", metavar="I,J",
+                   help=f"run the flutter monitor on modes I and J (their --mode order) and {airspeed_from}")
+    g.add_argument("--flutter-dwell", type=float, default=20.0, metavar="S",
+                   help="shortest dwell at constant airspeed that makes a test point (default 20 s)")
+    g.add_argument("--density", type=float, default=DEFAULT_DENSITY, metavar="KG_M3",
+                   help=f"air density for dynamic pressure (default {DEFAULT_DENSITY:g})")
+    g.add_argument("--flutter-out", metavar="FLUTTER.csv",
+                   help="also write the monitor's updates (modal-gateway flutter's columns)")
+
+
+def settings(args, n_modes: int, inputs=(), taken=()) -> tuple[FlutterSettings | None, output.Target | None]:
+    """(the monitor's settings or None, the --flutter-out target or None), checked before any work."""
+    if args.flutter_pair is None:
+        for option, given in (("--flutter-out", args.flutter_out is not None),):
+            if given:
+                raise UsageError(f"{option} needs --flutter-pair I,J")
+        return None, None
+    _checks.positive(args.flutter_dwell, "--flutter-dwell")
+    _checks.positive(args.density, "--density")
+    pair = _checks.mode_pair(args.flutter_pair, "--flutter-pair")
+    if max(pair) >= n_modes:
+        raise UsageError(f"--flutter-pair {args.flutter_pair}: {n_modes} modes are tracked (indices 0 .. {n_modes - 1})")
+    target = None
+    if args.flutter_out is not None:
+        target = output.resolve(args.flutter_out, "--flutter-out", inputs=inputs)
+        for other in taken:
+            if other is not None and other.path == target.path:
+                raise UsageError(f"--flutter-out {args.flutter_out} is the same file as {other.option}")
+    return FlutterSettings(pair, args.flutter_dwell, args.density), target
+
+
+def report(update, stream=None) -> None:
+    """One line per update, as it comes."""
+    stream = sys.stderr if stream is None else stream
+    if update.speed is None:
+        pred = "no prediction"
+    else:
+        hi = "inf" if not math.isfinite(update.speed_hi) else f"{update.speed_hi:.1f}"
+        pred = f"flutter speed {update.speed:.1f} m/s (95 %: {update.speed_lo:.1f} .. {hi})"
+    print(f"flutter: t = {update.time_s:g} s, test point {update.airspeed_m_s:.1f} m/s, {update.method}: {pred} "
+          f"[{update.level}]", file=stream, flush=True)
+
+
+def write(target, updates) -> None:
+    if target is not None:
+        from ..flutter import write_updates
+
+        write_updates(target, updates)

@@ -1,0 +1,100 @@
+"""``daq --flutter-pair I,J --airspeed-signal NAME``: the flutter monitor beside a DAQ's
+trackers, on the user's own DBC (tests/data/daq_wing.dbc: the wing's response in DAQ_Accel,
+one frame per sample at 200 Hz, the airspeed in AirData at 10 Hz).
+
+Oracle: the monitor over the results the daq wrote and the airspeed as the frames carried it,
+each stamped with the sample before it; cantools for the published frames."""
+
+from __future__ import annotations
+
+import os
+
+import can
+import cantools
+import numpy as np
+import pytest
+
+from gateway.cli import main
+from gateway.results import read_results
+
+pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
+
+from hil_common import assert_flutter_csv_matches  # noqa: E402
+from test_daq_replay import _sending  # noqa: E402
+
+DBC = os.path.join(os.path.dirname(__file__), "data", "daq_wing.dbc")
+FS = 200.0
+OPTS = ["--fs", "200", "--mode", "5.06", "--mode", "9.46", "--memory", "20", "--cycles", "4"]
+
+
+@pytest.fixture(scope="module")
+def flight():
+    from firmware_sim import scenarios
+
+    _, sim, _ = scenarios.simulate("flutter-steps", duration=130.0, seed=3)
+    db = cantools.database.load_file(DBC)
+    accel, air = db.get_message_by_name("DAQ_Accel"), db.get_message_by_name("AirData")
+    frames, t_air, v_air = [], [], []
+    for k, x in enumerate(sim.signal):
+        if k % 20 == 0:  # the air data system at 10 Hz, before the sample of its time
+            data = air.encode({"Airspeed": float(sim.extra["airspeed_m_s"][k])})
+            frames.append(can.Message(arbitration_id=air.frame_id, data=data, is_extended_id=False))
+            t_air.append(max(k - 1, 0) / FS)
+            v_air.append(air.decode(data)["Airspeed"])
+        frames.append(can.Message(arbitration_id=accel.frame_id, is_extended_id=False,
+                                  data=accel.encode({"Counter": k % 256, "Accel": float(x)})))
+    return frames, np.array(t_air), np.array(v_air)
+
+
+def test_daq_runs_the_flutter_monitor_on_the_users_airspeed(tmp_path, flight, capsys):
+    from gateway.flutter import Monitor, replay
+    from gateway.protocol import Decoder
+
+    frames, t_air, v_air = flight
+    channel, sender, thread, failure = _sending("daq-flutter", frames, 3)
+    listener = can.Bus(interface="virtual", channel=channel)
+    out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
+    try:
+        rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *OPTS,
+                   "--out", str(out), "--idle-timeout", "1", "--max-seconds", "120",
+                   "--flutter-pair", "0,1", "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
+                   "--flutter-out", str(fl)])
+        thread.join(timeout=10)
+        received = []
+        while (m := listener.recv(timeout=0)) is not None:
+            received.append(m)
+    finally:
+        sender.shutdown()
+        listener.shutdown()
+    assert not failure and rc == 0
+    captured = capsys.readouterr()
+    rows = read_results(str(out))
+    # the first airspeed comes before any sample: stamped 0, as is the first sample's
+    want = replay(rows, t_air, v_air, (0, 1), Monitor(15.0)).updates
+    n = assert_flutter_csv_matches(fl, want)
+    assert n >= 2 * 5
+    assert f"flutter monitor: {len(t_air)} airspeeds, {n // 2} test points, " \
+           f"{n} updates, {2 * n} frames sent" in captured.out
+    assert sum(line.startswith("flutter: ") for line in captured.err.splitlines()) == n
+    dec = Decoder(fast=False)
+    published = [dec.decode(m, now=0.0) for m in received if m.arbitration_id in (0x302, 0x303)]
+    assert len(published) == 2 * (n) and all(f.ok for f in published)
+    assert [f.signals["Method"] for f in published[::2]] == [("zw", "damping").index(u.method) for u in want]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--flutter-pair", "0,1"], "--flutter-pair needs --airspeed-signal NAME"),
+    (["--airspeed-signal", "Airspeed"], "--airspeed-signal goes with --flutter-pair"),
+    (["--flutter-pair", "0,2", "--airspeed-signal", "Airspeed"], "2 modes are tracked"),
+    (["--flutter-pair", "0,1", "--airspeed-signal", "Accel"], "is in the tracked signal's message"),
+    (["--flutter-pair", "0,1", "--airspeed-signal", "Speed"], "no signal 'Speed'"),
+    (["--flutter-pair", "1,1", "--airspeed-signal", "Airspeed"], "two different"),
+    (["--flutter-out", "x.csv"], "--flutter-out needs --flutter-pair"),
+])
+def test_bad_flutter_options_are_refused_before_the_bus_opens(tmp_path, capsys, extra, message):
+    rc = main(["daq", "--bus", "virtual:never-opened", "--dbc", DBC, "--signal", "Accel", *OPTS,
+               "--out", str(tmp_path / "r.csv"), *extra])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "r.csv").exists()
