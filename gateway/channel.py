@@ -144,6 +144,20 @@ class Channel:
         e.damping_sigma, e.wavelet_freq_hz, e.status = damping_sigma, wavelet_freq_hz, status
         return lib.mgw_channel_estimate(self.c, e)
 
+    def estimates(self, est: np.ndarray) -> tuple[np.ndarray, list]:
+        """Estimates made in software (ESTIMATE_DTYPE rows: a pair estimator's, which has no
+        C tracker of this channel) out through the channel, as :meth:`samples` returns them."""
+        parts, frames = [], []
+        for r in est:
+            self.estimate(int(r["index"]), float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
+                          float(r["damping_sigma"]), float(r["wavelet_freq_hz"]), int(r["status"]))
+            out = self.c.out
+            if out.n_rows:
+                parts.append(out_rows(out.rows, out.n_rows, self.fs))
+                frames.append(list(self.frames()))
+        rows = np.concatenate(parts) if parts else np.zeros(0, dtype=ROW_DTYPE)
+        return rows, frames
+
     def samples(self, tracker, x: np.ndarray) -> tuple[np.ndarray, list]:
         """Raw samples through ``tracker`` (a gateway.kernel.Tracker of this mode's
         configuration: the filter in software) and out through the channel: (ROW_DTYPE

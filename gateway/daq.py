@@ -243,19 +243,26 @@ class SignalTracker:
     def __init__(self, source: SignalSource, configs: list[TrackerConfig] | None, block: int = BLOCK,
                  channel: str | None = None, strict_channel: bool = True, publish: bool = False,
                  find_modes: Callable[[np.ndarray], list[TrackerConfig]] | None = None,
-                 find_samples: int = 0, fs: float | None = None):
+                 find_samples: int = 0, fs: float | None = None, pairs=()):
         """``find_modes`` (with ``configs`` None, ``--mode auto``): the modes' configurations
         from the first ``find_samples`` samples (or all of them, if the stream ends sooner),
-        which are then tracked from the start; no row before that."""
+        which are then tracked from the start; no row before that. ``pairs``
+        (gateway.pair.PairConfig, ``--pair``): each pair estimator's two modes come first,
+        modes 0 and 1 (lower frequency first), as in ``track``."""
         self.source = source
         self._publish = publish
+        self.pair_configs = list(pairs)
+        if self.pair_configs and find_modes is not None:
+            raise UsageError("--pair goes with given modes (--mode F0 ...) or alone, not with --mode auto")
         self._find = find_modes
         self._find_samples = find_samples
         self.configs: list[TrackerConfig] | None = None
         self.trackers: list = []
         self.channels: list = []
+        self.pair_trackers: list = []
+        self.pair_channels: list = []
         self._decimations: list[int] = []
-        self.fs = configs[0].fs if configs else fs
+        self.fs = configs[0].fs if configs else (self.pair_configs[0].fs if self.pair_configs else fs)
         if find_modes is None:
             self._start(configs)
         self._frames: list = []
@@ -282,17 +289,31 @@ class SignalTracker:
 
     def _start(self, configs: list[TrackerConfig] | None) -> None:
         from .channel import Channel
+        from .pair import PairTracker
 
-        if not configs:
+        configs = list(configs or [])
+        pairs = self.pair_configs
+        if not configs and not pairs:
             raise UsageError("at least one --mode is needed")
-        if len(configs) > MAX_PUBLISHED_MODES:
-            raise UsageError(f"at most {MAX_PUBLISHED_MODES} modes (the DBC's Mode signal), got {len(configs)}")
+        first = 2 * len(pairs)  # the pairs' modes come first
+        if first + len(configs) > MAX_PUBLISHED_MODES:
+            raise UsageError(f"at most {MAX_PUBLISHED_MODES} modes (the DBC's Mode signal), got "
+                             f"{first + len(configs)}")
         self.configs = configs
-        self.fs = configs[0].fs
+        self.fs = configs[0].fs if configs else pairs[0].fs
+        self.pair_trackers = [PairTracker(c) for c in pairs]
+        # a pair mode's channel takes its estimates only (its own estimator is not used)
+        self.pair_channels = [Channel(TrackerConfig(fs=c.fs, f0=f, memory=20.0), 2 * k + j, publish=self._publish)
+                              for k, c in enumerate(pairs) for j, f in enumerate((c.f_lo, c.f_hi))]
         self.trackers = [Tracker(c) for c in configs]
-        self.channels = [Channel(c, m, publish=self._publish) for m, c in enumerate(configs)]
-        self._decimations = [t.decimation for t in self.trackers]
+        self.channels = [Channel(c, first + m, publish=self._publish) for m, c in enumerate(configs)]
+        self._decimations = [t.decimation for t in self.trackers] + [t.decimation for t in self.pair_trackers]
         self._next_due = min(self._decimations)  # sample count that completes the next estimate
+
+    @property
+    def n_modes(self) -> int:
+        """Modes tracked: each pair's two, then one per configuration."""
+        return 2 * len(self.pair_configs) + len(self.configs or ())
 
     @property
     def started(self) -> bool:
@@ -418,6 +439,11 @@ class SignalTracker:
         self._given += len(x)
         self._next_due = min((self._given // d + 1) * d for d in self._decimations)
         per_mode, per_row = [], []
+        for k, pt in enumerate(self.pair_trackers):
+            for e, ch in zip(pt.process(x), self.pair_channels[2 * k:2 * k + 2]):
+                rows, frames = ch.estimates(e)
+                per_mode.append(rows)
+                per_row.extend(frames)
         for tracker, ch in zip(self.trackers, self.channels):
             rows, frames = ch.samples(tracker, x)
             per_mode.append(rows)
@@ -823,16 +849,18 @@ def check_rate(args) -> None:
         raise UsageError(f"--fs must be a positive finite rate, got {args.fs:g}")
 
 
-def tracker_from_args(args, configs, strict_channel: bool, publish: bool = False) -> SignalTracker:
+def tracker_from_args(args, configs, strict_channel: bool, publish: bool = False, pairs=()) -> SignalTracker:
     """The SignalTracker that the source options and the estimator configurations describe
-    (``configs`` a function of the first samples and their count: ``--mode auto``)."""
+    (``configs`` a function of the first samples and their count: ``--mode auto``; ``pairs``
+    the --pair estimators')."""
     db = load_dbc(args.dbc)
     source = resolve_signal(db, args.signal, args.message, args.counter,
                             dbc_name=os.path.basename(args.dbc))
     if callable(configs):
         return SignalTracker(source, None, channel=args.channel, strict_channel=strict_channel, publish=publish,
-                             find_modes=configs, find_samples=configs.samples, fs=args.fs)
-    return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel, publish=publish)
+                             find_modes=configs, find_samples=configs.samples, fs=args.fs, pairs=pairs)
+    return SignalTracker(source, configs, channel=args.channel, strict_channel=strict_channel, publish=publish,
+                         pairs=pairs)
 
 
 def replay_log(path: str, tracker: SignalTracker, on_rows: Callable[[np.ndarray], None],
@@ -856,7 +884,10 @@ def replay_log(path: str, tracker: SignalTracker, on_rows: Callable[[np.ndarray]
     if st.samples == 0 and st.bad_frames:
         raise UsageError(f"none of the {st.message_frames} frames of {tracker.source.message.name} in "
                          f"{path} decoded: " + ", ".join(f"{k} {v}" for k, v in sorted(st.errors.items())))
-    need = max(min_samples(c) for c in tracker.configs) if tracker.started else 0
+    from .pipeline import pair_min_samples
+
+    need = max([min_samples(c) for c in tracker.configs] + [pair_min_samples(c) for c in tracker.pair_configs]) \
+        if tracker.started else 0
     if st.samples < need:
         hint = ""
         if st.duplicates:

@@ -146,6 +146,10 @@ MUTATIONS = [
         "if (mon->hist_t[j][at] <= mon->p_end || (k + 1u == n && n == MGW_MONITOR_HISTORY)) {",
         "if (k == 0u) {"),),
       ("tests/test_flutter_monitor.py", "-x")),
+    M("flight-condition-time", "the gateway stamps a FlightCondition one sample late",
+      (("csrc/mgw_gateway.c", "(void)mgw_flutter_monitor_airspeed(&gw->flutter, (mgw_real)index / gw->fs, fc.airspeed);",
+        "(void)mgw_flutter_monitor_airspeed(&gw->flutter, (mgw_real)(index + 1) / gw->fs, fc.airspeed);"),),
+      ("tests/test_hil_flutter.py", "-x")),
     # --- the DAQ path and the output policy ----------------------------------------------------
     M("counter-gap-one-too-many", "a DAQ counter gap of k inserts k NaN samples instead of k - 1",
       (("gateway/daq.py", "self._buf.extend([math.nan] * (delta - 1))", "self._buf.extend([math.nan] * delta)"),),

@@ -34,23 +34,24 @@ def flight():
     _, sim, _ = scenarios.simulate("flutter-steps", duration=130.0, seed=3)
     db = cantools.database.load_file(DBC)
     accel, air = db.get_message_by_name("DAQ_Accel"), db.get_message_by_name("AirData")
-    frames, t_air, v_air = [], [], []
+    frames, t_air, v_air, values = [], [], [], []
     for k, x in enumerate(sim.signal):
         if k % 20 == 0:  # the air data system at 10 Hz, before the sample of its time
             data = air.encode({"Airspeed": float(sim.extra["airspeed_m_s"][k])})
             frames.append(can.Message(arbitration_id=air.frame_id, data=data, is_extended_id=False))
             t_air.append(max(k - 1, 0) / FS)
             v_air.append(air.decode(data)["Airspeed"])
-        frames.append(can.Message(arbitration_id=accel.frame_id, is_extended_id=False,
-                                  data=accel.encode({"Counter": k % 256, "Accel": float(x)})))
-    return frames, np.array(t_air), np.array(v_air)
+        data = accel.encode({"Counter": k % 256, "Accel": float(x)})
+        frames.append(can.Message(arbitration_id=accel.frame_id, is_extended_id=False, data=data))
+        values.append(accel.decode(data)["Accel"])
+    return frames, np.array(t_air), np.array(v_air), np.array(values)
 
 
 def test_daq_runs_the_flutter_monitor_on_the_users_airspeed(tmp_path, flight, capsys):
     from gateway.flutter import Monitor, replay
     from gateway.protocol import Decoder
 
-    frames, t_air, v_air = flight
+    frames, t_air, v_air, _ = flight
     channel, sender, thread, failure = _sending("daq-flutter", frames, 3)
     listener = can.Bus(interface="virtual", channel=channel)
     out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
@@ -98,3 +99,48 @@ def test_bad_flutter_options_are_refused_before_the_bus_opens(tmp_path, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not (tmp_path / "r.csv").exists()
+
+
+def test_daq_pair_tracks_as_track_pair_and_feeds_the_monitor(tmp_path, flight, capsys):
+    """``daq --pair``: the pair estimator on the DAQ's signal, its two modes 0 and 1 row for
+    row as ``track --pair`` on the decoded samples; the live monitor on them."""
+    from gateway.flutter import Monitor, replay
+
+    frames, t_air, v_air, values = flight
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    pair_opts = ["--fs", "200", "--pair", "5,9.2", "--memory", "20"]
+    assert main(["track", str(samples), *pair_opts, "--out", str(tmp_path / "track.csv")]) == 0
+    channel, sender, thread, failure = _sending("daq-pair", frames, 2)
+    out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
+    try:
+        rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *pair_opts,
+                   "--out", str(out), "--idle-timeout", "1", "--max-seconds", "120", "--no-publish",
+                   "--flutter-pair", "0,1", "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
+                   "--flutter-out", str(fl)])
+        thread.join(timeout=10)
+    finally:
+        sender.shutdown()
+    assert not failure and rc == 0
+    assert "pair 5 + 9.2 Hz" in capsys.readouterr().out
+    assert out.read_text() == (tmp_path / "track.csv").read_text()
+    want = replay(read_results(str(out)), t_air, v_air, (0, 1), Monitor(15.0)).updates
+    assert assert_flutter_csv_matches(fl, want) >= 2 * 5
+    assert any(u.speed is not None for u in want)
+
+
+def test_replay_pair_equals_track_pair(tmp_path, flight):
+    _, _, _, values = flight
+    frames = flight[0]
+    log = tmp_path / "wing.asc"
+    with can.ASCWriter(str(log)) as writer:
+        for k, m in enumerate(frames):
+            writer.on_message_received(can.Message(timestamp=k * 1e-3, arbitration_id=m.arbitration_id,
+                                                   data=m.data, is_extended_id=False))
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    pair_opts = ["--fs", "200", "--pair", "5,9.2", "--memory", "20"]
+    assert main(["track", str(samples), *pair_opts, "--mode", "20", "--out", str(tmp_path / "track.csv")]) == 0
+    assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *pair_opts, "--mode", "20",
+                 "--out", str(tmp_path / "replay.csv")]) == 0
+    assert (tmp_path / "replay.csv").read_text() == (tmp_path / "track.csv").read_text()

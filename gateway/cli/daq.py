@@ -26,14 +26,14 @@ from ..sinks import CsvSink
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, mode_finder, tracker_configs
+from .track import add_tracker_options, mode_finder, pair_configs, tracker_configs
 
 
 def register(sub) -> None:
     p = sub.add_parser("daq", help="track modes in a DAQ signal on a CAN bus (your DBC)", description=__doc__)
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. socketcan:can0")
     add_source_options(p)
-    add_tracker_options(p, auto=True)
+    add_tracker_options(p, pair=True, auto=True)
     add_live_output_options(p)
     pub = p.add_mutually_exclusive_group()
     pub.add_argument("--publish-bus", metavar="SPEC", help="send ModalResult frames here instead of --bus")
@@ -65,7 +65,7 @@ def _flutter(args, tracker, target, bus):
         raise UsageError("--flutter-pair needs --airspeed-signal NAME: the airspeed of your DBC")
     elif not tracker.started:
         raise UsageError("--flutter-pair needs the modes given (--mode F0 ...), not --mode auto")
-    settings, out = _live_flutter.settings(args, len(tracker.configs) if tracker.started else 2,
+    settings, out = _live_flutter.settings(args, tracker.n_modes if tracker.started else 2,
                                            inputs=[args.dbc], taken=(target,))
     if settings is None:
         return None, None
@@ -88,9 +88,14 @@ def run(args) -> int:
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     target, rotation = live_target(args, inputs=[args.dbc])
     report = sys.stderr if target.kind == "stdout" else sys.stdout
-    configs = mode_finder(args, args.fs, report) or tracker_configs(args, args.fs)
+    pairs = pair_configs(args, args.fs)
+    if not args.mode and not pairs:
+        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
+    configs = mode_finder(args, args.fs, report)
+    if configs is None:
+        configs = tracker_configs(args, args.fs) if args.mode else []
     publish = not args.no_publish
-    tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish)
+    tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish, pairs=pairs)
     if publish and not args.publish_bus:
         check_publish_ids(tracker.source)
     flutter, flutter_out = _flutter(args, tracker, target, None)  # checked before the bus opens
@@ -111,7 +116,8 @@ def run(args) -> int:
                 if flutter is not None:
                     flutter.bus = new_bus
 
-        modes = (", ".join(f"{c.f0:g} Hz" for c in tracker.configs) if tracker.started else
+        modes = (", ".join([f"pair {c.f_lo:g} + {c.f_hi:g} Hz" for c in tracker.pair_configs]
+                           + [f"{c.f0:g} Hz" for c in tracker.configs]) if tracker.started else
                  f"auto (found in the first {configs.samples / args.fs:g} s of the signal; no row before)")
         print(f"daq: {tracker.source.name} on {args.bus} at {tracker.fs:g} Hz, modes {modes}", flush=True,
               file=report)

@@ -13,8 +13,9 @@ import sys
 
 from .. import output
 from ..daq import add_source_options, check_rate, tracker_from_args
+from ..errors import UsageError
 from ..sinks import CsvSink
-from .track import add_tracker_options, mode_finder, tracker_configs
+from .track import add_tracker_options, mode_finder, pair_configs, tracker_configs
 
 
 def register(sub) -> None:
@@ -22,7 +23,7 @@ def register(sub) -> None:
                        description=__doc__)
     p.add_argument("log", metavar="LOG", help="python-can log file (.asc, .blf, .log, .csv, .trc, ...)")
     add_source_options(p)
-    add_tracker_options(p, auto=True)
+    add_tracker_options(p, pair=True, auto=True)
     p.add_argument("--out", required=True, metavar="OUT.csv", help="results CSV (- for standard output)")
     p.set_defaults(func=run)
 
@@ -33,8 +34,13 @@ def run(args) -> int:
     check_rate(args)
     out = output.resolve(args.out, "--out", inputs=[args.log, args.dbc])
     report = sys.stderr if out.kind == "stdout" else sys.stdout
-    configs = mode_finder(args, args.fs, report) or tracker_configs(args, args.fs)
-    tracker = tracker_from_args(args, configs, strict_channel=True)
+    pairs = pair_configs(args, args.fs)
+    if not args.mode and not pairs:
+        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
+    configs = mode_finder(args, args.fs, report)
+    if configs is None:
+        configs = tracker_configs(args, args.fs) if args.mode else []
+    tracker = tracker_from_args(args, configs, strict_channel=True, pairs=pairs)
     with CsvSink(out) as sink:
         rows = RowSink(sink)
         replay_log(args.log, tracker, rows, channel=args.channel, counter=args.counter)
