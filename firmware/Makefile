@@ -101,19 +101,23 @@ CH_OUTPUTS := $(BUILD)/fw_channel.out $(BUILD)/fw_channel_refmath.out \
 # RAM per mode (size_table.py): the default limits and a firmware-sized filter.
 PROBES := $(BUILD)/probe/default.o $(BUILD)/probe/taps1024.o $(BUILD)/probe/taps1024_hist128.o
 
-.PHONY: all image run channel size stack sanitize lint callgrind clean
+.PHONY: all image run channel monitor size stack sanitize lint callgrind clean
 .DELETE_ON_ERROR:
 
 all: image $(HOST_BINS)
 
 image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf $(BUILD)/fw_channel.elf \
-	$(BUILD)/fw_channel_refmath.elf
+	$(BUILD)/fw_channel_refmath.elf $(BUILD)/fw_monitor.elf
 
 # --- test vectors ------------------------------------------------------------------------------
 
 $(BUILD)/vectors_data.c $(BUILD)/vectors.npz &: make_vectors.py
 	@mkdir -p $(BUILD)
 	$(PY) make_vectors.py --out $(BUILD)
+
+$(BUILD)/monitor_data.c $(BUILD)/monitor_vectors.npz &: make_monitor_vectors.py
+	@mkdir -p $(BUILD)
+	$(PY) make_monitor_vectors.py --out $(BUILD)
 
 $(BUILD)/channel_data.c $(BUILD)/channel_vectors.npz &: make_channel_vectors.py make_vectors.py
 	@mkdir -p $(BUILD)
@@ -133,6 +137,17 @@ $(ARM_OBJ)/%.o: %.c
 $(ARM_OBJ)/vectors_data.o: $(BUILD)/vectors_data.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+$(ARM_OBJ)/monitor_data.o: $(BUILD)/monitor_data.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+# The flutter monitor image (main_monitor_fw.c): the monitor on a flight test's estimates.
+MON_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,mgw_flutter mgw_flutter_monitor report startup semihost \
+	main_monitor_fw monitor_data)
+
+$(BUILD)/fw_monitor.elf: $(MON_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(MON_ARM_OBJS) -lm -o $@
 
 $(ARM_OBJ)/channel_data.o: $(BUILD)/channel_data.c
 	@mkdir -p $(@D)
@@ -168,7 +183,7 @@ $(BUILD)/%.out: $(BUILD)/%.elf
 
 RUN_OUTPUTS := $(BUILD)/fw.out $(BUILD)/fw_small.out $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
 
-run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz channel
+run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz channel monitor
 	$(PY) compare.py --vectors $(BUILD)/vectors.npz firmware $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_small.out $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
@@ -182,6 +197,10 @@ channel: $(CH_OUTPUTS) $(BUILD)/channel_vectors.npz
 		--python $(BUILD)/channel_host_double.out \
 		--tolerance $(BUILD)/fw_channel.out $(BUILD)/channel_host_double.out \
 		--tolerance $(BUILD)/fw_channel_refmath.out $(BUILD)/channel_host_double.out
+
+# The flutter monitor: M4 (float) against the double build through the Python binding.
+monitor: $(BUILD)/fw_monitor.out $(BUILD)/monitor_vectors.npz
+	$(PY) compare_monitor.py --vectors $(BUILD)/monitor_vectors.npz $(BUILD)/fw_monitor.out
 
 # --- sizes -------------------------------------------------------------------------------------
 

@@ -48,13 +48,14 @@ pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"needs {', '.join(MISSING
 OUTPUTS = ("fw.out", "fw_small.out", "fw_refmath.out", "host_refmath.out")
 CHANNEL_OUTPUTS = ("fw_channel.out", "fw_channel_refmath.out", "channel_host_refmath.out",
                    "channel_host_double.out")
+MONITOR_OUTPUTS = ("fw_monitor.out", "monitor_vectors.npz")
 
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory) -> str:
     """Build every image and run it under QEMU (a non-zero exit status fails the make)."""
     out = str(tmp_path_factory.mktemp("firmware"))
-    targets = [os.path.join(out, name) for name in (*OUTPUTS, *CHANNEL_OUTPUTS)]
+    targets = [os.path.join(out, name) for name in (*OUTPUTS, *CHANNEL_OUTPUTS, *MONITOR_OUTPUTS)]
     run = subprocess.run(["make", "-C", FIRMWARE, "-j2", f"BUILD={out}", f"PY={sys.executable}", *targets],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, f"firmware build or QEMU run failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
@@ -182,3 +183,21 @@ def test_qemu_counts_the_m4_instructions_of_the_kernel_exactly(build):
         assert 0 < float(w[4]) < float(w[5])
         assert 0 < block < per_sample
     assert "probe: 16 calls of 26 instructions counted exactly" in run.stdout
+
+
+# ----------------------------------------------------------------------------- the flutter monitor
+def test_flutter_monitor_on_the_m4_matches_the_double_build(build):
+    """csrc/mgw_flutter_monitor.c in the float build on the M4 (main_monitor_fw.c) over a
+    flight test's pair estimates: the double build's updates (make_monitor_vectors.py, the
+    Python binding) at the same events, within float tolerances (firmware/compare_monitor.py)."""
+    import numpy as np
+
+    import compare_monitor  # noqa: E402  (firmware/compare_monitor.py)
+
+    expected = np.load(os.path.join(build, "monitor_vectors.npz"))["expected"]
+    got, done = compare_monitor.parse(read(build, "fw_monitor.out"))
+    assert done is not None and done[0] == 6 and done[3] == 0  # six test points, nothing refused
+    assert len(expected) == 12 and {int(m) for m in expected[:, 1]} == {0, 1}
+    assert any(np.isfinite(expected[:, 7]))  # some predictions, to compare
+    problems = compare_monitor.compare(expected, got)
+    assert not problems, "\n".join(problems)
