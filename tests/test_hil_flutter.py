@@ -126,11 +126,12 @@ def test_run_flutter_pair_against_emulate_in_two_processes(tmp_path):
     f0s = ("5.06", "9.46")
     out, fl = tmp_path / "results.csv", tmp_path / "flutter.csv"
     err = []
-    run_pair(["--serve-slcan", "--scenario", "flutter-steps", "--duration", "130", "--seed", "3",
-              "--mode", f0s[0], "--mode", f0s[1], "--max-ahead", "0"],
-             ["--bus", "slcan:{PORT}", "--fs", "200", "--mode", f0s[0], "--mode", f0s[1], "--memory", "20",
-              "--cycles", "4", "--out", str(out), "--flutter-pair", "0,1", "--flutter-dwell", "15", "--flutter-out", str(fl)],
-             stderr=err)
+    stdout = run_pair(
+        ["--serve-slcan", "--scenario", "flutter-steps", "--duration", "130", "--seed", "3",
+         "--mode", f0s[0], "--mode", f0s[1], "--max-ahead", "0"],
+        ["--bus", "slcan:{PORT}", "--fs", "200", "--mode", f0s[0], "--mode", f0s[1], "--memory", "20", "--cycles", "4",
+         "--out", str(out), "--flutter-pair", "0,1", "--flutter-dwell", "15", "--flutter-out", str(fl)],
+        stderr=err)
     rows = read_results(str(out))
     k = np.arange(0, len(sim.signal), 20)
     v = np.array([round(x / 0.01) for x in sim.extra["airspeed_m_s"][k]]) * 0.01
@@ -138,6 +139,9 @@ def test_run_flutter_pair_against_emulate_in_two_processes(tmp_path):
     assert assert_flutter_csv_matches(fl, want) >= 2 * 5
     printed = [line for line in err[0].splitlines() if line.startswith("flutter: ")]
     assert len(printed) == len(want) and "test point 150.0 m/s, zw" in printed[2]
+    airspeeds = math.ceil(len(sim.signal) / 20)
+    assert f"flutter monitor: {airspeeds} airspeeds, {len(want) // 2} test points, {len(want)} updates, " \
+           f"{2 * len(want)} frames sent" in stdout
 
 
 @pytest.mark.parametrize("args, message", [

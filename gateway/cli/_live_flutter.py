@@ -59,6 +59,20 @@ def report(update, stream=None) -> None:
           f"[{update.level}]", file=stream, flush=True)
 
 
+def summary(airspeeds: int, stats, updates: int, frames: int | None) -> str:
+    """The monitor's closing line (``stats``: an ``mgw_flutter_monitor_stats``)."""
+    line = f"flutter monitor: {airspeeds} airspeeds, {stats.points} test points"
+    notes = [f"{n} {what}" for n, what in ((stats.skipped, "dwells without a valid estimate of both modes"),
+                                           (stats.late, "taken late"), (stats.rejected, "inputs refused"),
+                                           (stats.dropped, "older points beyond the 32 fitted")) if n]
+    if notes:
+        line += " (" + ", ".join(notes) + ")"
+    line += f", {updates} updates"
+    if frames is not None:
+        line += f", {frames} frames sent"
+    return line
+
+
 def write(target, updates) -> None:
     if target is not None:
         from ..flutter import write_updates

@@ -146,10 +146,10 @@ def run(args) -> int:
     for line in summary(tracker) + last_estimates(rows.last):
         print(line, file=report)
     if flutter is not None:
-        print(f"flutter monitor: {flutter.airspeeds} airspeeds"
-              + (f" ({flutter.bad_airspeed} not decoded or not valid)" if flutter.bad_airspeed else "")
-              + f", {len(flutter.monitor.points)} test points, {len(flutter.updates)} updates"
-              + (f", {flutter.frames} frames sent" if flutter.bus is not None else ""), file=report)
+        print(_live_flutter.summary(flutter.airspeeds, flutter.monitor.stats, len(flutter.updates),
+                                    flutter.frames if flutter.bus is not None else None), file=report)
+        if flutter.bad_airspeed:
+            print(f"airspeed frames not decoded or not finite and >= 0: {flutter.bad_airspeed}", file=report)
     if publisher is not None:
         line = f"published {publisher.frames} ModalResult frames"
         if publisher.send_errors:

@@ -117,6 +117,9 @@ def run(args) -> int:
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
           f"{stats.tune_retries} tune retries; E2E: {e2e}", file=report)
+    if flutter is not None:
+        print(_live_flutter.summary(node.gw.stats.airspeeds, node.gw.flutter.stats, len(node.flutter_updates),
+                                    node.gw.stats.flutter_frames), file=report)
     if stats.frame_errors:
         print("frame errors: " + ", ".join(f"{k} {v}" for k, v in stats.frame_errors.items()), file=report)
     if stats.error_frames:
