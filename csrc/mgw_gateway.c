@@ -107,6 +107,12 @@ static void took(mgw_gateway *gw, const mgw_channel *ch)
     flutter_rows(gw, first, ch->out.n_rows);
 }
 
+/** Channels of the node: one per mode, and the pair estimator's two. */
+static uint32_t n_channels(const mgw_gateway_config *cfg)
+{
+    return cfg->n_modes + (cfg->pair ? 2u : 0u);
+}
+
 static uint32_t all_modes(const mgw_gateway *gw)
 {
     return gw->cfg.n_modes >= 32u ? 0xFFFFFFFFu : (1u << gw->cfg.n_modes) - 1u;
@@ -117,7 +123,7 @@ static void send_heartbeat(mgw_gateway *gw)
     mgw_heartbeat hb;
     uint32_t m, sent = gw->stats.heartbeats;
     mgw_channel_frame *f;
-    for (m = 0u; m < gw->cfg.n_modes; ++m) {
+    for (m = 0u; m < n_channels(&gw->cfg); ++m) {
         sent += gw->channels[m].stats.frames_sent;
     }
     hb.frames_sent = sent + gw->stats.flutter_frames;
@@ -228,6 +234,107 @@ static int on_flight_condition(mgw_gateway *gw, const uint8_t *data, size_t len,
     return MGW_CHANNEL_OK;
 }
 
+/** Raw samples [x, x + n) to the pair estimator: its estimates out through the pair's two
+ *  channels (rows, frames, the flutter monitor). */
+static void pair_samples(mgw_gateway *gw, const mgw_real *x, uint32_t n)
+{
+    mgw_pair_estimate est[MGW_GATEWAY_PAIR_SAMPLES + 1u];
+    size_t used = 0u, k, made;
+    uint32_t j;
+    made = mgw_pair_process(&gw->pair, x, n, est, MGW_GATEWAY_PAIR_SAMPLES + 1u, &used);
+    gw->stats.raw_samples += (uint32_t)used;
+    for (k = 0u; k < made; ++k) {
+        for (j = 0u; j < 2u; ++j) {
+            mgw_channel *ch = use(gw, gw->cfg.n_modes + j);
+            mgw_estimate e;
+            e.index = est[k].index + (uint64_t)gw->raw_base;
+            e.freq_hz = est[k].freq_hz[j];
+            e.damping = est[k].damping[j];
+            e.freq_sigma_hz = est[k].freq_sigma_hz[j];
+            e.damping_sigma = est[k].damping_sigma[j];
+            e.wavelet_freq_hz = MGW_C(0.0); /* no wavelet filter */
+            e.status = est[k].status[j];
+            (void)mgw_channel_estimate(ch, &e);
+            took(gw, ch);
+        }
+    }
+}
+
+/** A RawSample or RawSampleFD frame: its samples, in index order, to the pair estimator. */
+static int on_raw(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now)
+{
+    mgw_real x[MGW_GATEWAY_PAIR_SAMPLES];
+    mgw_raw_sample_fd fd;
+    mgw_raw_sample rs;
+    uint8_t counter = 0u, lost = 0u, count;
+    int st, e2e;
+    int64_t first, gap;
+    uint32_t k, n = 0u, bits;
+    mgw_e2e_checker *chk = can_id == MGW_ID_RAW_SAMPLE ? &gw->chk_raw : &gw->chk_raw_fd;
+    if (len != (can_id == MGW_ID_RAW_SAMPLE ? 8u : 64u)) {
+        return MGW_GATEWAY_NOT_ROUTED;
+    }
+    if (can_id == MGW_ID_RAW_SAMPLE) {
+        st = mgw_unpack_raw_sample(data, 8u, &rs, &counter);
+        fd.first_index = rs.sample_index;
+        fd.samples[0] = rs.value;
+        fd.count = 1u;
+        bits = 20u;
+    } else {
+        st = mgw_unpack_raw_sample_fd(data, 64u, &fd, &counter);
+        bits = 32u;
+    }
+    if (st == MGW_FRAME_WRONG_CRC) {
+        (void)mgw_e2e_record_wrong_crc(chk);
+        gw->stats.rejected_frames++;
+        return MGW_CHANNEL_OK;
+    }
+    e2e = mgw_e2e_check_counter(chk, counter, now, &lost);
+    if (st != MGW_FRAME_OK || (e2e != MGW_E2E_OK && e2e != MGW_E2E_OK_SOME_LOST)) {
+        gw->stats.rejected_frames++;
+        return MGW_CHANNEL_OK;
+    }
+    count = fd.count;
+    /* unwrapped to the nearest of the next index expected */
+    {
+        uint32_t mask = bits == 32u ? 0xFFFFFFFFu : (1u << bits) - 1u;
+        uint32_t half = bits == 32u ? 0x80000000u : 1u << (bits - 1u);
+        uint32_t delta = (fd.first_index - (uint32_t)gw->raw_next) & mask;
+        first = gw->have_raw ? gw->raw_next + (int64_t)delta - (delta >= half ? (int64_t)mask + 1 : 0)
+                             : (int64_t)fd.first_index;
+    }
+    if (!gw->have_raw) {
+        gw->have_raw = 1u;
+        gw->raw_next = first;
+        gw->raw_base = first;
+    }
+    gap = first - gw->raw_next;
+    k = 0u;
+    if (gap < 0) { /* late or repeated samples: only those beyond the newest go on */
+        if (-gap >= (int64_t)count) {
+            gw->stats.raw_late += count;
+            return MGW_CHANNEL_OK;
+        }
+        k = (uint32_t)(-gap);
+        gw->stats.raw_late += k;
+    } else if (gap > (int64_t)MGW_GATEWAY_PAIR_MAX_GAP) { /* too long to bridge: start afresh */
+        (void)mgw_pair_init(&gw->pair, &gw->cfg.pair_cfg); /* accepted at mgw_gateway_init */
+        gw->raw_base = first;
+        gw->stats.raw_restarts++;
+    } else if (gap > 0) {
+        gw->stats.raw_gaps++;
+        for (; n < (uint32_t)gap; ++n) {
+            x[n] = (mgw_real)NAN;
+        }
+    }
+    for (; k < count; ++k) {
+        x[n++] = (mgw_real)fd.samples[k];
+    }
+    gw->raw_next = first + (int64_t)count;
+    pair_samples(gw, x, n);
+    return MGW_CHANNEL_OK;
+}
+
 /* ----------------------------------------------------------------------------- API */
 
 void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes)
@@ -256,12 +363,12 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     if (gw == NULL || cfg == NULL || channels == NULL || channel_cfgs == NULL || rows == NULL || frames == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
-    if (cfg->n_modes < 1u || cfg->n_modes > MGW_NUM_MODES || cfg->configure_retry == 0u ||
+    if (cfg->n_modes < 1u || n_channels(cfg) > MGW_NUM_MODES || cfg->configure_retry == 0u ||
         cfg->configure_retry_max < cfg->configure_retry || cfg->configure_timeout == 0u ||
         cfg->heartbeat_repeat == 0u) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    for (m = 0u; m < cfg->n_modes; ++m) {
+    for (m = 0u; m < n_channels(cfg); ++m) {
         if (channel_cfgs[m].mode != m) {
             return MGW_CHANNEL_ERR_CONFIG;
         }
@@ -272,7 +379,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     if (bridge > MGW_CHANNEL_MAX_BRIDGE) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    if (cfg->flutter && (cfg->flutter_pair[0] >= cfg->n_modes || cfg->flutter_pair[1] >= cfg->n_modes ||
+    if (cfg->flutter && (cfg->flutter_pair[0] >= n_channels(cfg) || cfg->flutter_pair[1] >= n_channels(cfg) ||
                          cfg->flutter_pair[0] == cfg->flutter_pair[1])) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
@@ -285,7 +392,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     gw->channels = channels;
     gw->request_ids = 1u;
     gw->fail_mode = -1;
-    for (m = 0u; m < cfg->n_modes; ++m) {
+    for (m = 0u; m < n_channels(cfg); ++m) {
         mgw_channel_config c = channel_cfgs[m];
         int rc;
         c.request_ids = &gw->request_ids;
@@ -300,6 +407,11 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
         return MGW_CHANNEL_ERR_CONFIG;
     }
     gw->fs = channel_cfgs[cfg->flutter ? cfg->flutter_pair[0] : 0u].mode_cfg.fs;
+    if (cfg->pair && (mgw_pair_init(&gw->pair, &cfg->pair_cfg) != MGW_OK ||
+                      mgw_e2e_init_msg(&gw->chk_raw, MGW_MSG_RAW_SAMPLE, 0u, 0u) != MGW_FRAME_OK ||
+                      mgw_e2e_init_msg(&gw->chk_raw_fd, MGW_MSG_RAW_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK)) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
     if (cfg->flutter && mgw_flutter_monitor_init(&gw->flutter, &cfg->flutter_cfg) != MGW_MONITOR_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
@@ -404,6 +516,9 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
     }
     if (can_id == MGW_ID_FLIGHT_CONDITION && gw->cfg.flutter) {
         return on_flight_condition(gw, data, len, now);
+    }
+    if ((can_id == MGW_ID_RAW_SAMPLE || can_id == MGW_ID_RAW_SAMPLE_FD) && gw->cfg.pair) {
+        return on_raw(gw, can_id, data, len, now);
     }
     return MGW_GATEWAY_NOT_ROUTED;
 }
@@ -525,6 +640,10 @@ void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
         mgw_channel_e2e_totals(&gw->channels[m], &c);
         mgw_e2e_counters_add(total, &c);
+    }
+    if (gw->cfg.pair) {
+        mgw_e2e_counters_add(total, &gw->chk_raw.counters);
+        mgw_e2e_counters_add(total, &gw->chk_raw_fd.counters);
     }
     mgw_e2e_counters_add(total, &gw->crc_fd.counters);
     mgw_e2e_counters_add(total, &gw->crc_ack.counters);

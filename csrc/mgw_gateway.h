@@ -19,6 +19,16 @@
  * FlutterMargin and handed to the caller in out.flutter. mgw_gateway_finish ends the
  * monitor's stream at the newest row. Without cfg.flutter, FlightCondition is not routed.
  *
+ * With cfg.pair it also runs the pair estimator (mgw_pair.h, two close modes from the raw
+ * response, e.g. a flutter pair with a heavily damped mode) on the RawSample and RawSampleFD
+ * frames the DAQ sends the accelerator, which the node overhears: after their E2E check, each
+ * sample in index order (indices unwrapped; a gap of up to MGW_GATEWAY_PAIR_MAX_GAP missing
+ * samples is filled with NaN, which the estimator flags; a longer one or a jump back restarts
+ * it). Its estimates go out through two more channels, modes n_modes and n_modes + 1 (lower
+ * frequency first): rows, ModalResult frames, and the flutter monitor if it is their pair.
+ * The caller then gives n_modes + 2 channels and channel settings. Without cfg.pair,
+ * RawSample and RawSampleFD are not routed.
+ *
  * Lifecycle (the caller owns every buffer):
  *
  *     mgw_gateway gw; mgw_gateway_config gcfg; mgw_channel ch[N]; mgw_channel_config cc[N];
@@ -48,13 +58,22 @@
 
 #include "mgw_channel.h"
 #include "mgw_flutter_monitor.h"
+#include "mgw_pair.h"
 
-/** Rows one gateway call can make with @p n modes (one channel's call, or one row per mode). */
-#define MGW_GATEWAY_ROWS_PER_CALL(max_bridge, n) (MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + (uint32_t)(n))
+/** The longest run of missing raw samples the pair estimator is given as NaN (flagged bad
+ *  input); a longer one restarts it. */
+#define MGW_GATEWAY_PAIR_MAX_GAP 50u
+/** Raw samples one call gives the pair estimator at most: a gap and an FD frame's 14. */
+#define MGW_GATEWAY_PAIR_SAMPLES (MGW_GATEWAY_PAIR_MAX_GAP + MGW_RAW_SAMPLE_FD_SLOTS)
+/** Rows one gateway call can make with @p n modes (one channel's call, or one row per mode,
+ *  or two per pair estimate of a raw-sample frame). */
+#define MGW_GATEWAY_ROWS_PER_CALL(max_bridge, n) \
+    (MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + (uint32_t)(n) + 2u * MGW_GATEWAY_PAIR_SAMPLES)
 /** Frames one gateway call can make: one channel's call, or three per mode, and a heartbeat;
  *  and the flutter monitor's (FlutterWarning and FlutterMargin per update). */
 #define MGW_GATEWAY_FRAMES_PER_CALL(max_bridge, n) \
-    (MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) + 3u * (uint32_t)(n) + 1u + 2u * MGW_MONITOR_MAX_OUT)
+    (MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) + 3u * (uint32_t)(n) + 1u + 2u * MGW_MONITOR_MAX_OUT + \
+     4u * MGW_GATEWAY_PAIR_SAMPLES)
 
 /** @name Return codes (beyond MGW_CHANNEL_OK, _ERR_NULL, _ERR_CONFIG, _ERR_BUFFER) */
 /**@{*/
@@ -77,8 +96,11 @@ typedef struct {
     uint32_t heartbeat_repeat;    /**< Heartbeat_GATEWAY again while no filtered sample has come */
     uint8_t flutter;              /**< nonzero: the flutter monitor on the modes flutter_pair,
                                        fed their rows and the FlightCondition frames */
-    uint8_t flutter_pair[2];      /**< two different modes below n_modes */
+    uint8_t flutter_pair[2];      /**< two different modes below n_modes (+ 2 with pair) */
     mgw_flutter_monitor_config flutter_cfg;
+    uint8_t pair;                 /**< nonzero: the pair estimator on the RawSample(FD) frames the
+                                       node overhears, its two modes n_modes and n_modes + 1 */
+    mgw_pair_config pair_cfg;
 } mgw_gateway_config;
 
 /** Counters of the node itself (the channels count theirs). */
@@ -92,6 +114,10 @@ typedef struct {
     uint32_t airspeeds;           /**< FlightCondition frames given to the flutter monitor */
     uint32_t flutter_updates;     /**< its updates (each sent as FlutterWarning and FlutterMargin) */
     uint32_t flutter_frames;      /**< those frames */
+    uint32_t raw_samples;         /**< raw samples given to the pair estimator (gaps' NaN included) */
+    uint32_t raw_gaps;            /**< runs of missing raw samples filled with NaN */
+    uint32_t raw_restarts;        /**< longer gaps or jumps back: the pair estimator restarted */
+    uint32_t raw_late;            /**< raw samples older than the newest one, dropped */
 } mgw_gateway_stats;
 
 /** What one call produced (points into the caller's buffers). */
@@ -117,6 +143,10 @@ typedef struct {
     mgw_real fs;                  /**< the pair's sampling rate: times are indices / fs */
     int64_t fc_index;             /**< the last FlightCondition's unwrapped SampleIndex */
     int64_t last_time_index;      /**< the newest row's time index (the stream's end) */
+    mgw_pair pair;                /**< (with cfg.pair) */
+    mgw_e2e_checker chk_raw, chk_raw_fd; /**< RawSample, RawSampleFD (with cfg.pair) */
+    int64_t raw_next;             /**< the unwrapped index of the next raw sample expected */
+    int64_t raw_base;             /**< the stream index of the pair estimator's sample 0 */
     uint32_t host_errors;         /**< errors the host counted in frames it decoded itself (other
                                        IDs): added to the heartbeat's E2EErrors */
     uint32_t deadline, next_send, interval;
@@ -131,7 +161,7 @@ typedef struct {
     uint8_t streaming;            /**< a filtered sample has come during it */
     uint8_t counter_hb;           /**< Heartbeat_GATEWAY alive counter */
     uint8_t counter_fw, counter_fm; /**< FlutterWarning, FlutterMargin alive counters */
-    uint8_t have_fc, have_rows;
+    uint8_t have_fc, have_rows, have_raw;
 } mgw_gateway;
 
 /** @brief Default node settings for @p n_modes modes, in microsecond ticks: configure, first
@@ -143,7 +173,7 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
  * @brief Start the node and its channels.
  * @param gw state (caller-owned)
  * @param cfg node settings (copied)
- * @param channels cfg->n_modes channel states (caller-owned, initialised here)
+ * @param channels cfg->n_modes channel states (+ 2 with cfg->pair; caller-owned, initialised here)
  * @param channel_cfgs their settings: channel_cfgs[m].mode must be m; request_ids is replaced
  *        by the node's shared counter
  * @param rows, rows_cap, frames, frames_cap output buffers shared by all channels, at least

@@ -38,11 +38,9 @@ DRIVER := run_vectors report
 # frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_gateway
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The pair estimator (the icount image calls it): warning-clean on both compilers (lint). The
-# flutter margin and monitor are the gateway node's (FRAMES above).
-MONITOR_SRC := $(CSRC)/mgw_pair.c
+# The flutter margin and monitor and the pair estimator are the gateway node's (FRAMES above).
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.
@@ -317,7 +315,7 @@ LINT_OPTS := -O0 -O2 -O3 -Os
 # (cantools' code, regenerated, never edited: tests/test_frames_generated.py).
 lint:
 	@mkdir -p $(BUILD)/lint
-	@set -e; for src in $(KERNEL_SRC) $(FRAMES_SRC) $(MONITOR_SRC); do for opt in $(LINT_OPTS); do \
+	@set -e; for src in $(KERNEL_SRC) $(FRAMES_SRC); do for opt in $(LINT_OPTS); do \
 		obj=$(BUILD)/lint/$$(basename $$src .c)$$opt; \
 		$(HOST_CC) $(WARN) $$opt -c $$src -o $$obj.host.o; \
 		$(HOST_CC) $(WARN) $$opt -DMGW_USE_FLOAT -c $$src -o $$obj.hostf.o; \

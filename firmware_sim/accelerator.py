@@ -406,7 +406,8 @@ class AcceleratorNode:
                  source: Optional[Iterable] = None, realtime: bool = False, fd: bool = False,
                  max_ahead: Optional[int] = None, ahead_timeout: float = 1.0,
                  heartbeat_hz: float = 10.0, daq_timeout: float = 5.0,
-                 configure_timeout: float = 60.0, airspeed=None, airspeed_hz: float = 10.0):
+                 configure_timeout: float = 60.0, airspeed=None, airspeed_hz: float = 10.0,
+                 raw_out: bool = False):
         self.bus = bus
         self.accelerator = accelerator
         self.source = source
@@ -422,6 +423,9 @@ class AcceleratorNode:
         self.airspeed = None if airspeed is None else np.asarray(airspeed, dtype=float)
         self.airspeed_period = max(1, round(accelerator.fs / airspeed_hz))
         self._next_airspeed = 0
+        # the DAQ's raw samples on the bus as well (RawSample, or RawSampleFD with fd), as a DAQ
+        # sending them to this node would put them there: for a gateway's pair estimator
+        self.raw_out = raw_out
         self.encoder = Encoder()
         self.decoder = Decoder()
         self.stats = NodeStats()
@@ -631,6 +635,14 @@ class AcceleratorNode:
         """Filter one block, send its outputs and, when due, a heartbeat. The block's
         FlightCondition frames go first: measured with the samples, they come before the
         filter outputs of the same samples, as on a bus where the filter takes time."""
+        if self.raw_out:
+            first = self.accelerator.index
+            if self.fd:
+                for k in range(0, len(block), 14):
+                    self.bus.send(self.encoder.raw_samples_fd(first + k, [float(v) for v in block[k:k + 14]]))
+            else:
+                for k, v in enumerate(block):
+                    self.bus.send(self.encoder.raw_sample(first + k, float(v)))
         if self.airspeed is not None:
             end = min(self.accelerator.index + len(block), len(self.airspeed))
             while self._next_airspeed < end:

@@ -17,7 +17,7 @@ from .accelerator import Accelerator, AcceleratorNode, signal_blocks
 def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=None, progress=None,
              listener=None, fd: bool = False, max_ahead: int = 0, publish_every: int = 1,
              max_seconds: float | None = None, pin: bool = True, configured_by_gateway: bool = False,
-             configure_timeout: float = 10.0, airspeed=None, flutter=None):
+             configure_timeout: float = 10.0, airspeed=None, flutter=None, pair=None):
     """Accelerator (thread) and gateway on the bus ``spec``; returns (node, accelerator node).
 
     The gateway starts with its start-up handshake (docs/protocol.md). By default the
@@ -34,7 +34,9 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
     the gateway's run (wall time). ``pin``: both threads run on one CPU meanwhile (they share
     the GIL; see gateway/affinity.py). ``airspeed`` (m/s per input sample): the accelerator
     node also sends it as FlightCondition frames; ``flutter`` (a FlutterSettings): the
-    gateway runs its flutter monitor on them (``node.flutter_updates``).
+    gateway runs its flutter monitor on them (``node.flutter_updates``). ``pair`` (a
+    gateway.pair.PairConfig): the accelerator node also puts the raw samples on the bus (as the
+    DAQ would) and the gateway runs the pair estimator on them (its modes after ``configs``').
     """
     bus_accel, bus_gateway = open_bus(spec), open_bus(spec)
     accel = Accelerator(fs, None if configured_by_gateway else [c.f0 for c in configs],
@@ -43,7 +45,8 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
     block = min(c.decimation for c in configs)
     accel_node = AcceleratorNode(bus_accel, accel, source=signal_blocks(signal, block),
                                  max_ahead=max_ahead, ahead_timeout=2.0, fd=fd,
-                                 configure_timeout=configure_timeout, airspeed=airspeed)
+                                 configure_timeout=configure_timeout, airspeed=airspeed,
+                                 raw_out=pair is not None)
     failure: list[BaseException] = []
 
     def accel_thread():
@@ -54,7 +57,8 @@ def run_loop(spec: str, signal, fs: float, configs: list[TrackerConfig], sink=No
 
     thread = threading.Thread(target=accel_thread, name="accelerator", daemon=True)
     try:
-        node = GatewayNode(bus_gateway, configs, sink=sink, publish_every=publish_every, flutter=flutter)
+        node = GatewayNode(bus_gateway, configs, sink=sink, publish_every=publish_every, flutter=flutter,
+                           pair=pair)
         if listener is not None:
             handle = node.handle
 

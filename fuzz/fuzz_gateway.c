@@ -8,7 +8,8 @@
  * at 2.5 samples per period, which mgw_mode_init accepts above ~16 Hz but a TuneRequest cannot
  * carry (MGW_GATEWAY_ERR_REQUEST); byte 1 the start-up frequency f0 (1..100 Hz at fs = 1 kHz;
  * mode m runs at f0 (1 + m/3)), its bit 7 the flutter monitor on modes 0 and 1 (n_modes >= 2,
- * 0.5 s dwells). With configure on, mgw_gateway_start runs first. Then records
+ * 0.5 s dwells), its bit 6 the pair estimator (3 and 7 Hz, 2 s memory) on the raw-sample frames,
+ * its modes n_modes and n_modes + 1. With configure on, mgw_gateway_start runs first. Then records
  * of 12 bytes:
  *   r[0]   kind (low 3 bits: FilteredSample_Mxx, FilteredSampleFD, TuneAck, a frame of any ID
  *          and random bytes, tick, bus-off, bus failed, end of stream); bit 3 a wrong CRC (one
@@ -96,7 +97,7 @@ static void same_state(uint32_t n)
 static uint32_t frames_sent_total(uint32_t n)
 {
     uint32_t m, sent = gw.stats.heartbeats - 1u + gw.stats.flutter_frames; /* the heartbeat does not count itself */
-    for (m = 0u; m < n; ++m) {
+    for (m = 0u; m < n + (gw.cfg.pair ? 2u : 0u); ++m) {
         sent += channels[m].stats.frames_sent;
     }
     return sent;
@@ -114,7 +115,7 @@ static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8
         const mgw_channel_row *r = &gw.out.rows[k];
         CHECK(isfinite(r->est.freq_hz) && isfinite(r->est.damping) && isfinite(r->est.freq_sigma_hz) &&
               isfinite(r->est.damping_sigma) && isfinite(r->est.wavelet_freq_hz));
-        CHECK(r->mode < n);
+        CHECK(r->mode < n + (gw.cfg.pair ? 2u : 0u)); /* the pair's two modes after the n */
         CHECK(!have_time[r->mode] || r->time_index > last_time[r->mode]);
         last_time[r->mode] = r->time_index;
         have_time[r->mode] = 1u;
@@ -133,7 +134,7 @@ static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8
         } else if (f->can_id == MGW_ID_MODAL_RESULT_A) {
             mgw_modal_result_a a;
             mgw_modal_result_b b;
-            CHECK(f->mode < n && k + 1u < gw.out.n_frames);
+            CHECK(f->mode < n + (gw.cfg.pair ? 2u : 0u) && k + 1u < gw.out.n_frames);
             CHECK(gw.out.frames[k + 1u].can_id == MGW_ID_MODAL_RESULT_B && gw.out.frames[k + 1u].mode == f->mode);
             CHECK(mgw_unpack_modal_result_a(f->data, 8u, &a, &counter) == MGW_FRAME_OK);
             CHECK(mgw_unpack_modal_result_b(gw.out.frames[k + 1u].data, 8u, &b, &counter) == MGW_FRAME_OK);
@@ -228,6 +229,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     gcfg.configure = (uint8_t)((data[0] >> 2) & 1u);
     gcfg.flutter = (uint8_t)((data[1] & 0x80u) && n >= 2u);
     gcfg.flutter_cfg.dwell_s = (mgw_real)0.5;
+    gcfg.pair = (uint8_t)((data[1] & 0x40u) != 0u);
+    mgw_pair_config_default(&gcfg.pair_cfg, (mgw_real)1000, (mgw_real)3, (mgw_real)7);
+    gcfg.pair_cfg.memory_s = (mgw_real)2;
+    if (gcfg.pair) {
+        for (m = n; m < n + 2u; ++m) { /* the pair's channels: estimates only */
+            mgw_mode_config_default(&mcfg, (mgw_real)1000, (mgw_real)(m == n ? 3 : 7));
+            mgw_channel_config_default(&ccfg[m], &mcfg, (uint8_t)m);
+            ccfg[m].max_bridge = bridge;
+        }
+    }
     rows_cap = MGW_GATEWAY_ROWS_PER_CALL(bridge, n);
     frames_cap = MGW_GATEWAY_FRAMES_PER_CALL(bridge, n);
     if (mgw_gateway_init(&gw, &gcfg, channels, ccfg, rows, rows_cap, frames, frames_cap) != MGW_CHANNEL_OK) {

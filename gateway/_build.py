@@ -412,6 +412,8 @@ typedef struct {
     uint8_t flutter;
     uint8_t flutter_pair[2];
     mgw_flutter_monitor_config flutter_cfg;
+    uint8_t pair;
+    mgw_pair_config pair_cfg;
 } mgw_gateway_config;
 typedef struct {
     uint32_t rejected_frames;
@@ -423,6 +425,10 @@ typedef struct {
     uint32_t airspeeds;
     uint32_t flutter_updates;
     uint32_t flutter_frames;
+    uint32_t raw_samples;
+    uint32_t raw_gaps;
+    uint32_t raw_restarts;
+    uint32_t raw_late;
 } mgw_gateway_stats;
 typedef struct {
     mgw_channel_row *rows;

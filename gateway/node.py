@@ -150,7 +150,8 @@ class GatewayNode:
                  reconnect_timeout: float = 10.0, publish_every: int = 1,
                  keep_rows: bool = True, error_frames: str | None = "socketcan",
                  configure: bool = True, configure_timeout: float | None = None,
-                 configure_retry: float = 0.2, clock=time.monotonic, flutter=None, on_flutter=None):
+                 configure_retry: float = 0.2, clock=time.monotonic, flutter=None, on_flutter=None,
+                 pair=None):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its channels and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
@@ -172,7 +173,11 @@ class GatewayNode:
         ``flutter`` (a :class:`gateway.flutter.FlutterSettings`): the C node runs the flutter
         monitor on that pair of modes and the bus's FlightCondition frames, publishes
         FlutterWarning and FlutterMargin after each test point, and hands each update to
-        ``on_flutter`` and to :attr:`flutter_updates`."""
+        ``on_flutter`` and to :attr:`flutter_updates`.
+
+        ``pair`` (a :class:`gateway.pair.PairConfig`): the C node also runs the pair estimator
+        on the RawSample / RawSampleFD frames it overhears (the DAQ's to the accelerator); its
+        two modes are len(configs) and len(configs) + 1, after the accelerator's."""
         if error_frames not in ("socketcan", None):
             raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
@@ -206,21 +211,30 @@ class GatewayNode:
         gcfg.configure_retry_max = max(gcfg.configure_retry, round(_MAX_CONFIGURE_INTERVAL * 1e6))
         gcfg.configure_timeout = max(1, round(min(self.configure_timeout, _MAX_C_INTERVAL) * 1e6))
         gcfg.heartbeat_repeat = round(_HEARTBEAT_REPEAT * 1e6)
+        n_all = n + (2 if pair is not None else 0)
+        if pair is not None:
+            gcfg.pair = 1
+            lib.mgw_pair_config_default(ffi.addressof(gcfg, "pair_cfg"), pair.fs, pair.f_lo, pair.f_hi)
+            gcfg.pair_cfg.memory_s, gcfg.pair_cfg.samples_per_period = pair.memory_s, pair.samples_per_period
+            gcfg.pair_cfg.lag = pair.lag
         if flutter is not None:
             a, b = flutter.pair
-            if not (0 <= a < n and 0 <= b < n and a != b):
-                raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n} tracked")
+            if not (0 <= a < n_all and 0 <= b < n_all and a != b):
+                raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n_all} tracked")
             gcfg.flutter = 1
             gcfg.flutter_pair = [a, b]
             flutter.fill(gcfg.flutter_cfg)
-        ccfgs = ffi.new("mgw_channel_config[]", n)
-        for m, c in enumerate(configs):
+        # the pair's two channels take its estimates only (their own estimator is not used)
+        self.pair_configs = [] if pair is None else [TrackerConfig(fs=pair.fs, f0=f, memory=20.0)
+                                                     for f in (pair.f_lo, pair.f_hi)]
+        ccfgs = ffi.new("mgw_channel_config[]", n_all)
+        for m, c in enumerate([*configs, *self.pair_configs]):
             channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
                            max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
                            cfg=ccfgs + m)
         n_rows = lib.mgw_gateway_rows_per_call(max_bridge, n)
         n_frames = lib.mgw_gateway_frames_per_call(max_bridge, n)
-        self._c_channels = ffi.new("mgw_channel[]", n)
+        self._c_channels = ffi.new("mgw_channel[]", n_all)
         self._rows_buf = ffi.new("mgw_channel_row[]", n_rows)
         self._frames_buf = ffi.new("mgw_channel_frame[]", n_frames)
         self.gw = ffi.new("mgw_gateway *")
@@ -229,7 +243,8 @@ class GatewayNode:
         if rc != lib.MGW_CHANNEL_OK:
             raise ValueError(f"the gateway node refused its configuration (code {rc}): "
                              f"{n} modes, max_bridge {max_bridge}")
-        self.channels = [Channel.of(self._c_channels + m, c, m, self) for m, c in enumerate(configs)]
+        self.channels = [Channel.of(self._c_channels + m, c, m, self)
+                         for m, c in enumerate([*configs, *self.pair_configs])]
         self.decoder = Decoder(clock=clock)  # the frames that are no channel's
         self._stats = GatewayStats()
         self._node_rejected = 0  # frames the decoder did not pass as new intact data

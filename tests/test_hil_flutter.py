@@ -112,30 +112,33 @@ def test_a_flutter_pair_the_node_does_not_track_is_refused(pair):
 
 
 @pytest.mark.slcan
-def test_run_flutter_pair_against_emulate_in_two_processes(tmp_path):
-    """``emulate --scenario flutter-steps`` sends the wing's airspeed; ``run --flutter-pair``
-    publishes, prints and writes the monitor's updates, the same as the monitor over its
-    results file and the airspeed the frames carried (the FlightCondition grid and steps; the
-    results file holds 10 significant digits, hence the tolerance)."""
+def test_run_pair_and_flutter_pair_against_emulate_in_two_processes(tmp_path):
+    """``emulate --scenario flutter-steps --raw-out`` sends the wing's airspeed and its raw
+    samples; ``run --mode 9.46 --pair 5,9.2 --flutter-pair 1,2`` tracks the pitch mode with the
+    accelerator's filter and the pair from the raw samples, and publishes, prints and writes
+    the monitor's updates on the pair: the same as the monitor over its results file and the
+    airspeed the frames carried (the FlightCondition grid and steps; the results file holds 10
+    significant digits, hence the tolerance)."""
     from hil_common import assert_flutter_csv_matches, run_pair
 
-    from gateway.flutter import Monitor, read_airspeed, replay
+    from gateway.flutter import Monitor, replay
     from gateway.results import read_results
 
     sc, sim, _ = scenarios.simulate("flutter-steps", duration=130.0, seed=3)
-    f0s = ("5.06", "9.46")
     out, fl = tmp_path / "results.csv", tmp_path / "flutter.csv"
     err = []
     stdout = run_pair(
         ["--serve-slcan", "--scenario", "flutter-steps", "--duration", "130", "--seed", "3",
-         "--mode", f0s[0], "--mode", f0s[1], "--max-ahead", "0"],
-        ["--bus", "slcan:{PORT}", "--fs", "200", "--mode", f0s[0], "--mode", f0s[1], "--memory", "20", "--cycles", "4",
-         "--out", str(out), "--flutter-pair", "0,1", "--flutter-dwell", "15", "--flutter-out", str(fl)],
+         "--mode", "9.46", "--max-ahead", "0", "--raw-out"],
+        ["--bus", "slcan:{PORT}", "--fs", "200", "--mode", "9.46", "--memory", "20", "--cycles", "4",
+         "--pair", "5,9.2", "--out", str(out), "--flutter-pair", "1,2", "--flutter-dwell", "15",
+         "--flutter-out", str(fl)],
         stderr=err)
     rows = read_results(str(out))
+    assert set(np.unique(rows["mode"])) == {0, 1, 2}
     k = np.arange(0, len(sim.signal), 20)
     v = np.array([round(x / 0.01) for x in sim.extra["airspeed_m_s"][k]]) * 0.01
-    want = replay(rows, k / sim.fs, v, (0, 1), Monitor(15.0)).updates  # 18.6 s dwells
+    want = replay(rows, k / sim.fs, v, (1, 2), Monitor(15.0)).updates  # 18.6 s dwells
     assert assert_flutter_csv_matches(fl, want) >= 2 * 5
     printed = [line for line in err[0].splitlines() if line.startswith("flutter: ")]
     assert len(printed) == len(want) and "test point 150.0 m/s, zw" in printed[2]
@@ -155,6 +158,11 @@ def test_run_flutter_pair_against_emulate_in_two_processes(tmp_path):
      "--flutter-out needs --flutter-pair"),
     (["emulate", "--bus", "virtual:never", "--scenario", "flutter-steps", "--airspeed", "{d}/a.csv"],
      "--airspeed goes with --input"),
+    (["emulate", "--bus", "virtual:never", "--from-bus", "--fs", "200", "--raw-out"],
+     "--raw-out: with --from-bus"),
+    (["run", "--bus", "virtual:never", "--pair", "5,9.2", "--out", "{d}/r.csv"], "give the accelerator's modes"),
+    (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "9", "--pair", "5,9.2", "--out", "{d}/r.csv",
+      "--flutter-pair", "1,3"], "--flutter-pair 1,3: 3 modes are tracked"),
 ])
 def test_bad_flutter_options_are_refused(tmp_path, capsys, args, message):
     from gateway.cli import main
@@ -163,3 +171,101 @@ def test_bad_flutter_options_are_refused(tmp_path, capsys, args, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and message in err[0], err
     assert not any(tmp_path.iterdir())
+
+
+# ----------------------------------------------------------------------------- the pair in the node
+@pytest.fixture(scope="module")
+def live_pair(request):
+    """The HIL loop with the pitch mode's wavelet channel (mode 0) and the pair estimator on the
+    raw samples the accelerator node puts on the bus (modes 1 and 2), monitored live."""
+    from gateway.pair import PairConfig
+
+    sc, sim, f0s = scenarios.simulate("flutter-steps", seed=1)
+    configs = [TrackerConfig(fs=sim.fs, f0=f, memory=sc.memory, cycles=sc.cycles) for f in f0s]
+    pair = PairConfig(sim.fs, 5.0, 9.2, memory_s=20.0)
+    node, _ = run_loop(f"virtual:hil-pair-{id(request)}", sim.signal, sim.fs, configs,
+                       airspeed=sim.extra["airspeed_m_s"], flutter=FlutterSettings((1, 2), dwell_s=20.0), pair=pair)
+    return sim, pair, node
+
+
+def test_the_nodes_pair_estimator_is_the_offline_one_on_the_bus_samples(live_pair):
+    """Rows of modes 1 and 2 bit for bit the pair estimator's on the float32 samples the
+    RawSample frames carried (gateway.pair.PairTracker: the same C, offline)."""
+    from gateway.pair import PairTracker
+
+    sim, pair, node = live_pair
+    est = PairTracker(pair).process(np.float32(sim.signal).astype(np.float64))
+    rows = node.rows()
+    assert node.gw.stats.raw_samples == len(sim.signal)
+    assert (node.gw.stats.raw_gaps, node.gw.stats.raw_restarts, node.gw.stats.raw_late) == (0, 0, 0)
+    for j in range(2):
+        r = rows[rows["mode"] == 1 + j]
+        assert len(r) == len(est[j]) > 10000
+        for field in ("freq_hz", "damping", "freq_sigma_hz", "damping_sigma"):
+            assert np.array_equal(r[field], est[j][field]), field
+        assert np.array_equal(r["time_s"], est[j]["index"] / sim.fs)
+        assert np.array_equal(r["status"], est[j]["status"]) and not r["wavelet_freq_hz"].any()
+
+
+def test_the_live_monitor_on_the_nodes_pair(live_pair):
+    sim, _, node = live_pair
+    rows = node.rows()
+    k = np.arange(0, len(sim.signal), 20)
+    v = np.array([round(x / 0.01) for x in sim.extra["airspeed_m_s"][k]]) * 0.01
+    t = k / sim.fs
+    points, _ = oracle.test_points(rows[rows["time_s"] <= t[-1]], t, v, (1, 2), 20.0)
+    want = oracle.monitor(points, METHODS, 1.225)
+    got = node.flutter_updates
+    assert len(got) == len(want) == 2 * len(sim.meta["test_points_m_s"])
+    for g, w in zip(got, want):
+        assert (g.method, g.level) == (w.method, w.level)
+        for field in ("time_s", "airspeed_m_s", "margin", "margin_sigma", "speed", "speed_lo", "speed_hi"):
+            a, b = getattr(g, field), getattr(w, field)
+            assert (a is None and b is None) or a == b or abs(a - b) <= 1e-9 * abs(b), (field, g, w)
+    # with the pair's flap estimates the margin predicts, where the wavelet channel's did not
+    assert any(u.speed is not None for u in got if u.method == "zw")
+
+
+def test_raw_sample_gaps_late_frames_and_jumps_as_the_offline_estimator_sees_them():
+    """RawSample frames fed to a node one by one: a gap of 10 samples (NaN, flagged), a
+    repeated frame (dropped), the 20-bit index wrapping, and a jump of 500 (a restart there)."""
+    from gateway.node import GatewayNode
+    from gateway.pair import PairConfig, PairTracker
+    from gateway.protocol import Encoder
+
+    fs = 200.0
+    rng = np.random.default_rng(4)
+    t = np.arange(6000) / fs
+    x = np.float32(np.sin(2 * np.pi * 5.0 * t) + 0.3 * np.sin(2 * np.pi * 9.0 * t)
+                   + 0.2 * rng.normal(size=t.size)).astype(np.float64)
+    start = (1 << 20) - 1500  # the classic frame's 20-bit index wraps after 1 500 samples
+    pair = PairConfig(fs, 5.0, 9.2, memory_s=5.0)
+    enc = Encoder()
+    bus = open_bus("virtual:hil-pair-gaps")
+    try:
+        node = GatewayNode(bus, [TrackerConfig(fs=fs, f0=9.0, memory=5.0)], pair=pair, configure=False)
+        sent = []
+        for k in range(len(x)):
+            if 2000 <= k < 2010 or 4000 <= k < 4500:  # a gap, and a jump beyond the bridged 50
+                continue
+            sent.append(k)
+            node.handle(enc.raw_sample(start + k, float(x[k])))
+            if k == 3000:
+                node.handle(enc.raw_sample(start + k, float(x[k])))  # repeated
+        rows = node.rows()
+    finally:
+        bus.shutdown()
+    st = node.gw.stats
+    assert (st.raw_gaps, st.raw_late, st.raw_restarts) == (1, 1, 1)
+    bridged = x[:4000].copy()
+    bridged[2000:2010] = np.nan
+    before = PairTracker(pair).process(bridged)
+    after = PairTracker(pair).process(x[4500:])
+    for j in range(2):
+        r = rows[rows["mode"] == 1 + j]
+        want_f = np.concatenate([before[j]["freq_hz"], after[j]["freq_hz"]])
+        want_i = np.concatenate([before[j]["index"], after[j]["index"] + 4500]) + start
+        assert np.array_equal(r["freq_hz"], want_f)
+        assert np.array_equal(np.round(r["time_s"] * fs).astype(np.int64), want_i.astype(np.int64))
+        bad = r["status"][(want_i >= start + 2000) & (want_i < start + 2020)]
+        assert bad.any()  # the NaN samples' estimates are flagged (bad input)

@@ -45,6 +45,9 @@ def register(sub) -> None:
     p.add_argument("--fs", type=float, help="sampling rate of --input / --from-bus, Hz")
     p.add_argument("--airspeed", metavar="AIRSPEED.csv",
                    help="with --input: the airspeed to send as FlightCondition frames")
+    p.add_argument("--raw-out", action="store_true",
+                   help="also put the raw samples on the bus (RawSample, RawSampleFD with --fd), as the DAQ "
+                        "would: for a gateway's --pair")
     p.add_argument("--mode", type=float, action="append", metavar="F0",
                    help="start-up centre frequency of a mode, for a stand-alone accelerator that "
                         "streams at once (default: the scenario's modes; with --input / --from-bus, "
@@ -129,6 +132,8 @@ def run(args) -> int:
     if not SPP_MIN <= args.samples_per_period <= SPP_MAX:
         raise UsageError(f"--samples-per-period must be in [{SPP_MIN:g}, {SPP_MAX:g}], "
                          f"got {_checks.plain(args.samples_per_period)}")
+    if args.raw_out and args.from_bus:
+        raise UsageError("--raw-out: with --from-bus the DAQ's raw samples are on the bus already")
     signal, fs, f0s, airspeed = _signal(args)
     if args.cycles is None:
         args.cycles = 3.0
@@ -145,7 +150,7 @@ def run(args) -> int:
     def node(bus):
         return AcceleratorNode(bus, accel, source, realtime=args.realtime, fd=args.fd,
                                max_ahead=args.max_ahead, configure_timeout=args.configure_timeout,
-                               airspeed=airspeed)
+                               airspeed=airspeed, raw_out=args.raw_out)
 
     if args.serve_slcan:
         from firmware_sim.slcan_device import SlcanDevice

@@ -5,7 +5,11 @@ the accelerator to retune (retrying a missing acknowledge), publishes ModalResul
 writes the results CSV (the seven columns of ``track``). Exits 0 after the accelerator's
 end of stream and prints the E2E counters. With ``--flutter-pair I,J`` it also runs the
 flutter monitor on those two modes and the bus's FlightCondition frames (airspeed), and
-publishes FlutterWarning and FlutterMargin after each test point.
+publishes FlutterWarning and FlutterMargin after each test point. With ``--pair F_LO,F_HI`` it
+also runs the pair estimator (two close modes, one possibly heavily damped: a flutter pair)
+on the raw samples the DAQ sends the accelerator (RawSample / RawSampleFD, overheard); its two
+modes come after the --mode ones (the accelerator numbers its filters 0 .. N-1), e.g.
+``--mode 9.4 --pair 5,9.2 --flutter-pair 1,2``.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from ..status_line import LiveStatus
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, tracker_configs
+from .track import add_tracker_options, pair_configs, tracker_configs
 
 
 def register(sub) -> None:
@@ -27,7 +31,7 @@ def register(sub) -> None:
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. slcan:/dev/pts/3")
     p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
                    help="the accelerator's input sampling rate (default 1000 Hz)")
-    add_tracker_options(p)
+    add_tracker_options(p, pair=True)
     add_live_output_options(p)
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
     p.add_argument("--publish-every", type=int, default=1, metavar="N",
@@ -60,13 +64,16 @@ def run(args) -> int:
     from ..bus import open_bus, parse_spec
     from ..node import BusLost, BusSilent, GatewayNode
 
+    if not args.mode:
+        raise UsageError("give the accelerator's modes: --mode F0 ... (a --pair comes after them)")
     configs = tracker_configs(args, args.fs)
+    pairs = pair_configs(args, args.fs)
     _checks.at_least(args.publish_every, "--publish-every", 1)
     _checks.positive(args.idle_timeout, "--idle-timeout")
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     _checks.positive(args.bitrate, "--bitrate")
     target, rotation = live_target(args)
-    flutter, flutter_out = _live_flutter.settings(args, len(configs), taken=(target,))
+    flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,))
     bus = open_bus(args.bus, bitrate=args.bitrate)
     failure = None
     sink = CsvSink(target, live=True, rotation=rotation)
@@ -85,7 +92,8 @@ def run(args) -> int:
                            reconnect_timeout=args.reconnect_timeout,
                            keep_rows=False,  # every row is in the CSV; a run may last for days
                            error_frames=error_frames_of(parse_spec(args.bus)[0]),
-                           flutter=flutter, on_flutter=_live_flutter.report)
+                           flutter=flutter, on_flutter=_live_flutter.report,
+                           pair=pairs[0] if pairs else None)
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
         gc.collect()
