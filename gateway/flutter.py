@@ -253,11 +253,19 @@ class Monitor:
         mon = self._mon
         new = mon.stats.points - self._taken
         for k in range(new):  # the newest ``new`` points of the ring, oldest first
-            p = mon.points[(mon.first + mon.n_points - new + k) % lib.MGW_MONITOR_MAX_POINTS]
-            self.points.append(TestPoint(float(p.time_s), float(p.airspeed),
-                                         tuple(_estimate_of(p.modes[j]) for j in range(2))))
+            self.points.append(_point_of(mon.points[(mon.first + mon.n_points - new + k) % lib.MGW_MONITOR_MAX_POINTS]))
         self._taken = mon.stats.points
         self.updates.extend(update_of(mon.out[k]) for k in range(mon.n_out))
+
+
+def ring_points(mon) -> list[TestPoint]:
+    """The test points a C ``mgw_flutter_monitor`` holds (its newest MGW_MONITOR_MAX_POINTS),
+    oldest first."""
+    return [_point_of(mon.points[(mon.first + k) % lib.MGW_MONITOR_MAX_POINTS]) for k in range(mon.n_points)]
+
+
+def _point_of(p) -> TestPoint:
+    return TestPoint(float(p.time_s), float(p.airspeed), tuple(_estimate_of(p.modes[j]) for j in range(2)))
 
 
 def _none(v) -> float | None:

@@ -78,13 +78,21 @@ def run(args) -> int:
               + ", ".join(f"{f:.3f} Hz" for f in f0s) + f"; bus {spec}")
         started = time.monotonic()
         live = LiveStatus(sys.stderr)
+        pair = flutter = None
+        if flight_test:  # the flap and pitch modes from the raw samples too, monitored live
+            from ..flutter import FlutterSettings
+            from ..pair import PairConfig
+
+            pair = PairConfig(sim.fs, float(sim.truth_freq[0, 0]), float(sim.truth_freq[0, 1]), memory_s=sc.memory)
+            flutter = FlutterSettings((len(configs), len(configs) + 1), dwell_s=0.5 * float(sim.meta["dwell_s"]))
         with CsvSink(results) as sink:
             node, accel_node = run_loop(spec, sim.signal, sim.fs, configs, sink=sink,
-                                        progress=live if live.tty else None)
+                                        progress=live if live.tty else None, airspeed=sim.extra.get("airspeed_m_s"),
+                                        pair=pair, flutter=flutter)
             live.close()
             rows = node.rows()
             truth = Truth(sim.time(), sim.truth_freq, sim.truth_damping)
-            render_plot(rows, plot, truth=truth, modes_f0=f0s,
+            render_plot(rows[rows["mode"] < len(configs)], plot, truth=truth, modes_f0=f0s,
                         title=f"HIL demo: {sc.about}, memory {sc.memory:g} s, {sc.cycles:g} cycles").commit()
     except BaseException:
         if made and not os.listdir(out_dir):
@@ -99,7 +107,10 @@ def run(args) -> int:
           f"{stats.retunes} retunes, {stats.tune_retries} retries; {elapsed:.1f} s")
     n = len(sim.signal) - 1
     all_valid = True
-    for mode, k in enumerate(sc.modes):
+    tracked = list(enumerate(sc.modes))
+    if flight_test:  # the pair estimator's modes after the accelerator's: flap (0) and pitch (1)
+        tracked += [(len(configs), 0), (len(configs) + 1, 1)]
+    for mode, k in tracked:
         r = rows[rows["mode"] == mode]
         ok = (r["status"] & INVALID_MASK) == 0
         truth_text = (f"(truth {sim.truth_freq[n, k]:.4f} Hz, damping {100 * sim.truth_damping[n, k]:.3f} %)")
@@ -113,28 +124,22 @@ def run(args) -> int:
               f"+- {300 * last['damping_sigma']:.3f}  (truth {100 * sim.truth_damping[n, k]:.3f} %)")
     print(f"wrote {results} ({len(rows)} rows) and {plot}")
     if flight_test:
-        _flutter_monitor(sim, sc, monitor_csv, monitor_plot)
+        _flutter_monitor(sim, node, monitor_csv, monitor_plot)
     return 0 if all_valid else NO_VALID_ESTIMATE
 
 
-def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
-    """The flutter monitor over the run: the pair from the raw response, test points, both
-    methods' predictions after each point against the truth, the first warning, the plot."""
-    from ..flutter import DEFAULT_DENSITY, monitor, write_updates
-    from ..pair import PairConfig, PairTracker
+def _flutter_monitor(sim, node, csv_target, plot_target_) -> None:
+    """The gateway node's live flutter monitor over the run: its pair estimator's flap and
+    pitch modes (from the raw samples on the bus), the test points, both methods' predictions
+    after each point against the truth, the first warning, the plot."""
+    from ..flutter import DEFAULT_DENSITY, ring_points, write_updates
     from ..plot import render_flutter_plot
-    from ..results import merge, rows_from_estimates
 
-    pair = PairTracker(PairConfig(sim.fs, float(sim.truth_freq[0, 0]), float(sim.truth_freq[0, 1]),
-                                  memory_s=sc.memory))
-    est = pair.process(sim.signal)
-    rows = merge([rows_from_estimates(e, m, sim.fs) for m, e in enumerate(est)])
-    dwell = 0.5 * float(sim.meta["dwell_s"])
-    run_ = monitor(rows, sim.time(), sim.extra["airspeed_m_s"], (0, 1), dwell, density=DEFAULT_DENSITY)
-    points, updates = run_.points, run_.updates
+    points, updates = ring_points(node.gw.flutter), node.flutter_updates
+    a, b = (int(m) for m in node.gw.cfg.flutter_pair)
     vf = float(sim.meta["flutter_speed_m_s"])
-    print(f"flutter monitor: flap and pitch modes from the raw response (track --pair), "
-          f"{len(points)} test points; true flutter speed {vf:.1f} m/s")
+    print(f"flutter monitor (live, in the gateway node): flap and pitch modes {a} and {b} from the raw samples "
+          f"on the bus (the pair estimator), {len(points)} test points; true flutter speed {vf:.1f} m/s")
     if len(points) < 3:
         print("flutter monitor: fewer than 3 test points, no prediction")
         return
@@ -153,7 +158,7 @@ def _flutter_monitor(sim, sc, csv_target, plot_target_) -> None:
         print(f"  first {method} warning: " + (f"at {first.airspeed_m_s:.1f} m/s ({first.airspeed_m_s / vf:.2f} V_F)"
                                                 if first else "none"))
     staged_plot = render_flutter_plot(points, updates, plot_target_, DEFAULT_DENSITY,
-                                      title=f"demo flutter monitor: flap and pitch from the raw response, "
+                                      title=f"demo flutter monitor (live): flap and pitch from the raw samples, "
                                             f"true V_F {vf:.1f} m/s")
     write_updates(csv_target, updates, staged_plot)
     print(f"wrote {csv_target} and {plot_target_}")
