@@ -150,6 +150,9 @@ MUTATIONS = [
       (("csrc/mgw_gateway.c", "(void)mgw_flutter_monitor_airspeed(&gw->flutter, (mgw_real)index / gw->fs, fc.airspeed);",
         "(void)mgw_flutter_monitor_airspeed(&gw->flutter, (mgw_real)(index + 1) / gw->fs, fc.airspeed);"),),
       ("tests/test_hil_flutter.py", "-x")),
+    M("raw-gap-one-short", "the gateway bridges a gap of k raw samples with k - 1 NaN",
+      (("csrc/mgw_gateway.c", "        for (; n < (uint32_t)gap; ++n) {", "        for (; n + 1u < (uint32_t)gap; ++n) {"),),
+      ("tests/test_hil_flutter.py", "-x", "-k", "gaps")),
     # --- the DAQ path and the output policy ----------------------------------------------------
     M("counter-gap-one-too-many", "a DAQ counter gap of k inserts k NaN samples instead of k - 1",
       (("gateway/daq.py", "self._buf.extend([math.nan] * (delta - 1))", "self._buf.extend([math.nan] * delta)"),),
