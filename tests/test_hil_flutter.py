@@ -269,3 +269,20 @@ def test_raw_sample_gaps_late_frames_and_jumps_as_the_offline_estimator_sees_the
         assert np.array_equal(np.round(r["time_s"] * fs).astype(np.int64), want_i.astype(np.int64))
         bad = r["status"][(want_i >= start + 2000) & (want_i < start + 2020)]
         assert bad.any()  # the NaN samples' estimates are flagged (bad input)
+
+
+def test_the_nodes_pair_estimator_on_raw_sample_fd_frames():
+    """The accelerator node sends the raw samples as RawSampleFD frames (14 each) with its FD
+    outputs: the node's pair rows are the offline estimator's all the same."""
+    from gateway.pair import PairConfig, PairTracker
+
+    sc, sim, f0s = scenarios.simulate("flutter-steps", duration=60.0, seed=2)
+    configs = [TrackerConfig(fs=sim.fs, f0=f, memory=sc.memory, cycles=sc.cycles) for f in f0s]
+    pair = PairConfig(sim.fs, 5.0, 9.2, memory_s=10.0)
+    node, _ = run_loop(f"virtual:hil-pair-fd-{id(sim)}", sim.signal, sim.fs, configs, fd=True, pair=pair)
+    est = PairTracker(pair).process(np.float32(sim.signal).astype(np.float64))
+    rows = node.rows()
+    assert node.gw.stats.raw_samples == len(sim.signal) and node.gw.stats.raw_gaps == 0
+    for j in range(2):
+        r = rows[rows["mode"] == 1 + j]
+        assert np.array_equal(r["freq_hz"], est[j]["freq_hz"]) and np.array_equal(r["damping"], est[j]["damping"])
