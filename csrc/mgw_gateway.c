@@ -224,8 +224,12 @@ static int on_flight_condition(mgw_gateway *gw, const uint8_t *data, size_t len,
         return MGW_CHANNEL_OK;
     }
     /* unwrapped to the nearest of the previous index (32-bit SampleIndex) */
-    index = gw->have_fc ? gw->fc_index + (int64_t)(int32_t)(fc.sample_index - (uint32_t)gw->fc_index)
-                        : (int64_t)fc.sample_index;
+    if (gw->have_fc) {
+        uint32_t delta = fc.sample_index - (uint32_t)gw->fc_index;
+        index = gw->fc_index + (int64_t)delta - (delta >= 0x80000000u ? (int64_t)0x100000000 : 0);
+    } else {
+        index = (int64_t)fc.sample_index;
+    }
     gw->fc_index = index;
     gw->have_fc = 1u;
     gw->stats.airspeeds++;
