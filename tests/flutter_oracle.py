@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from gateway.config import INVALID_MASK
-from gateway.errors import UsageError
 from gateway.flutter import METHODS, DEFAULT_DENSITY, ModeEstimate, TestPoint, Update, extrapolate, margin, \
     speed_from_pressure
 
@@ -37,17 +36,7 @@ def test_points(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tu
     least ``dwell`` s at constant airspeed, taken at its end, and the number of dwells
     skipped because a mode of the pair has no valid estimate in the dwell's second half."""
 
-    if not len(rows):
-        raise UsageError("the results file has no rows")
-    modes = sorted(set(int(m) for m in np.unique(rows["mode"])))
-    for m in pair:
-        if m not in modes:
-            raise UsageError(f"--pair: mode {m} was not tracked (the results have modes "
-                             f"{', '.join(map(str, modes))})")
-    t0, t1 = float(rows["time_s"].min()), float(rows["time_s"].max())
-    if t_air[0] > t0 or t_air[-1] < t1:
-        raise UsageError(f"--airspeed covers {t_air[0]:g} .. {t_air[-1]:g} s, the results "
-                         f"{t0:g} .. {t1:g} s")
+    t1 = float(rows["time_s"].max())  # the caller checked the inputs (gateway.flutter.monitor does)
     valid = (rows["status"] & INVALID_MASK) == 0
     points, skipped = [], 0
     for a, b in _dwells(t_air, v_air, dwell):

@@ -29,9 +29,8 @@ def add_options(p, airspeed_from: str) -> None:
 def settings(args, n_modes: int, inputs=(), taken=()) -> tuple[FlutterSettings | None, output.Target | None]:
     """(the monitor's settings or None, the --flutter-out target or None), checked before any work."""
     if args.flutter_pair is None:
-        for option, given in (("--flutter-out", args.flutter_out is not None),):
-            if given:
-                raise UsageError(f"{option} needs --flutter-pair I,J")
+        if args.flutter_out is not None:
+            raise UsageError("--flutter-out needs --flutter-pair I,J")
         return None, None
     _checks.positive(args.flutter_dwell, "--flutter-dwell")
     _checks.positive(args.density, "--density")

@@ -26,7 +26,7 @@ from ..sinks import CsvSink
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, mode_finder, pair_configs, tracker_configs
+from .track import add_tracker_options, modes_of
 
 
 def register(sub) -> None:
@@ -88,12 +88,7 @@ def run(args) -> int:
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     target, rotation = live_target(args, inputs=[args.dbc])
     report = sys.stderr if target.kind == "stdout" else sys.stdout
-    pairs = pair_configs(args, args.fs)
-    if not args.mode and not pairs:
-        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
-    configs = mode_finder(args, args.fs, report)
-    if configs is None:
-        configs = tracker_configs(args, args.fs) if args.mode else []
+    configs, pairs = modes_of(args, args.fs, report)
     publish = not args.no_publish
     tracker = tracker_from_args(args, configs, strict_channel=False, publish=publish, pairs=pairs)
     if publish and not args.publish_bus:

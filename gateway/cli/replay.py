@@ -13,9 +13,8 @@ import sys
 
 from .. import output
 from ..daq import add_source_options, check_rate, tracker_from_args
-from ..errors import UsageError
 from ..sinks import CsvSink
-from .track import add_tracker_options, mode_finder, pair_configs, tracker_configs
+from .track import add_tracker_options, modes_of
 
 
 def register(sub) -> None:
@@ -34,12 +33,7 @@ def run(args) -> int:
     check_rate(args)
     out = output.resolve(args.out, "--out", inputs=[args.log, args.dbc])
     report = sys.stderr if out.kind == "stdout" else sys.stdout
-    pairs = pair_configs(args, args.fs)
-    if not args.mode and not pairs:
-        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
-    configs = mode_finder(args, args.fs, report)
-    if configs is None:
-        configs = tracker_configs(args, args.fs) if args.mode else []
+    configs, pairs = modes_of(args, args.fs, report)
     tracker = tracker_from_args(args, configs, strict_channel=True, pairs=pairs)
     with CsvSink(out) as sink:
         rows = RowSink(sink)

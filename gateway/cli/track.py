@@ -110,6 +110,18 @@ def pair_configs(args, fs: float) -> list:
     return [PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=args.memory)]
 
 
+def modes_of(args, fs: float, report) -> tuple:
+    """(the --mode configurations, or with --mode auto the function that finds them; the
+    --pair configurations): at least one of --mode and --pair, checked."""
+    pairs = pair_configs(args, fs)
+    if not args.mode and not pairs:
+        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
+    configs = mode_finder(args, fs, report)
+    if configs is None:
+        configs = tracker_configs(args, fs) if args.mode else []
+    return configs, pairs
+
+
 def mode_finder(args, fs: float, report):
     """With --mode auto: a function of the first samples (``.samples`` of them are wanted; fewer
     at the end of a short record) that finds the modes, prints what it found to ``report`` and
@@ -222,13 +234,8 @@ def run(args) -> int:
         from ..truth import read_truth
 
         truth = read_truth(args.truth)
-    pairs = pair_configs(args, args.fs)
-    if not args.mode and not pairs:
-        raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
     report = sys.stderr if out.kind == "stdout" else sys.stdout
-    configs = mode_finder(args, args.fs, report)
-    if configs is None:
-        configs = tracker_configs(args, args.fs) if args.mode else []
+    configs, pairs = modes_of(args, args.fs, report)
     if plot is not None and args.channel and len(args.channel) > 1:
         raise UsageError("--plot draws one channel: give one --channel, or leave out --plot")
     done = track_input(args.input, configs, engine=args.engine, progress=_Progress(), channels=args.channel,
