@@ -17,6 +17,12 @@ static void flush_statistics(mgw_ar2 *e)
     e->w1 = MGW_C(0.0);
     e->w2 = MGW_C(0.0);
     e->fast = MGW_C(0.0);
+    memset(e->G, 0, sizeof e->G);
+    memset(e->gr, 0, sizeof e->gr);
+    memset(e->Gs, 0, sizeof e->Gs);
+    memset(e->grs, 0, sizeof e->grs);
+    e->guide_ok = 0;
+    e->guide_short_ok = 0;
     e->scount = 0u;
     e->spos = 0u;
     e->updates = 0u;
@@ -46,6 +52,7 @@ int mgw_ar2_init(mgw_ar2 *e, int method, mgw_real lambda, uint32_t q, const mgw_
     e->lambda = lambda;
     e->q = q;
     e->fast_lambda = MGW_EXP(MGW_LOG(lambda) * MGW_FAST_MEMORY_FACTOR);
+    e->short_lambda = MGW_EXP(MGW_LOG(lambda) * MGW_GUIDE_SHORT_FACTOR);
     if (theta0 != NULL) {
         e->theta[0] = theta0[0];
         e->theta[1] = theta0[1];
@@ -76,6 +83,49 @@ static void push_history(mgw_ar2 *e, mgw_real y)
     if (e->hcount < MGW_MAX_HIST) {
         ++e->hcount;
     }
+}
+
+/* cos of the pole angle of the least-squares fit in (G, gr); 0 when it is singular or has no
+   complex pole pair. */
+static int guide_cos(const mgw_real G[3], const mgw_real gr[2], mgw_real *c)
+{
+    mgw_real det = G[0] * G[2] - G[1] * G[1], th1, th2;
+    if (!(det > MGW_SINGULAR_EPS * (G[0] * G[0] + G[2] * G[2]))) {
+        return 0;
+    }
+    th1 = (G[2] * gr[0] - G[1] * gr[1]) / det;
+    th2 = (G[0] * gr[1] - G[1] * gr[0]) / det;
+    if (!(-th2 > MGW_C(0.0))) {
+        return 0;
+    }
+    *c = th1 / (MGW_C(2.0) * MGW_SQRT(-th2));
+    return MGW_FABS(*c) < MGW_C(1.0);
+}
+
+void mgw_ar2_discount(mgw_ar2 *e, mgw_real keep)
+{
+    mgw_real a;
+    unsigned i;
+    if (!(e->w1 > keep)) {
+        return;
+    }
+    a = keep / e->w1;
+    for (i = 0u; i < 4u; ++i) {
+        e->R[i] = a * e->R[i];
+        e->g1[i] = a * e->g1[i];
+    }
+    for (i = 0u; i < 3u; ++i) {
+        e->g0[i] = a * e->g0[i];
+        e->G[i] = a * e->G[i];
+    }
+    for (i = 0u; i < 2u; ++i) {
+        e->r[i] = a * e->r[i];
+        e->gr[i] = a * e->gr[i];
+    }
+    e->yy = a * e->yy;
+    e->ee = a * e->ee;
+    e->w1 = a * e->w1;
+    e->w2 = a * a * e->w2;
 }
 
 /* Covariance of the parameters from the accumulated statistics; returns status bits. */
@@ -141,6 +191,19 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     e->R[3] = lam * e->R[3] + z[1] * phi[1];
     e->r[0] = lam * e->r[0] + z[0] * y;
     e->r[1] = lam * e->r[1] + z[1] * y;
+    {
+        const mgw_real ls = e->short_lambda;
+        e->G[0] = lam * e->G[0] + phi[0] * phi[0];
+        e->G[1] = lam * e->G[1] + phi[0] * phi[1];
+        e->G[2] = lam * e->G[2] + phi[1] * phi[1];
+        e->gr[0] = lam * e->gr[0] + phi[0] * y;
+        e->gr[1] = lam * e->gr[1] + phi[1] * y;
+        e->Gs[0] = ls * e->Gs[0] + phi[0] * phi[0];
+        e->Gs[1] = ls * e->Gs[1] + phi[0] * phi[1];
+        e->Gs[2] = ls * e->Gs[2] + phi[1] * phi[1];
+        e->grs[0] = ls * e->grs[0] + phi[0] * y;
+        e->grs[1] = ls * e->grs[1] + phi[1] * y;
+    }
     e->yy = lam * e->yy + y * y;
     e->fast = e->fast_lambda * e->fast + (MGW_C(1.0) - e->fast_lambda) * (y * y);
     e->w1 = lam * e->w1 + MGW_C(1.0);
@@ -206,6 +269,8 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     if ((status & MGW_ST_NO_EXCITATION) == 0u) {
         status |= parameter_covariance(e, inv);
     }
+    e->guide_ok = guide_cos(e->G, e->gr, &e->guide);
+    e->guide_short_ok = guide_cos(e->Gs, e->grs, &e->guide_short);
     push_history(e, y);
     return status;
 }

@@ -18,6 +18,11 @@
  * covariance of the scores s = z e truncated at lag q (exact for an MA(q) residual);
  * LS uses the classical sigma^2 R^{-1}. Both are scaled by W2 / W1 (sums of the weights and of
  * their squares), which is exact for exponential forgetting during and after warm-up.
+ *
+ * Beside the estimate, two least-squares fits of the same samples guide the adaptation (see
+ * mgw_config.h): one with the estimator's forgetting, one MGW_GUIDE_SHORT_FACTOR times faster.
+ * Each gives the cosine of its pole angle (the frequency, damping aside) when it has a complex
+ * pole pair.
  */
 #ifndef MGW_AR2_H
 #define MGW_AR2_H
@@ -43,6 +48,14 @@ typedef struct {
     mgw_real w1, w2;                  /**< sum of the weights and of their squares */
     mgw_real fast;                    /**< short-term power of y (memory / MGW_FAST_MEMORY_FACTOR) */
     mgw_real fast_lambda;             /**< its forgetting factor */
+    mgw_real G[3];                    /**< guide: sum w phi phi^T (11, 12, 22) */
+    mgw_real gr[2];                   /**< guide: sum w phi y */
+    mgw_real Gs[3];                   /**< short guide: the same with short_lambda */
+    mgw_real grs[2];
+    mgw_real short_lambda;            /**< the short guide's forgetting factor */
+    mgw_real guide;                   /**< cos of the guide's pole angle (when guide_ok) */
+    mgw_real guide_short;             /**< cos of the short guide's pole angle (when guide_short_ok) */
+    int guide_ok, guide_short_ok;
     mgw_real theta[2];                /**< (th1, th2) */
     mgw_real cov[3];                  /**< parameter covariance (11, 12, 22) */
     uint32_t updates;                 /**< regression updates since init or flush */
@@ -84,6 +97,14 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y);
  * @param q new residual MA order
  */
 void mgw_ar2_set_history(mgw_ar2 *e, const mgw_real *hist, uint32_t n, uint32_t q);
+
+/**
+ * @brief Scale the statistics down to a total weight of @p keep samples (theta is unchanged;
+ *        the short guide and the short-term power are left as they are).
+ * @param e estimator
+ * @param keep weight to keep, in samples (nothing happens if the statistics weigh less)
+ */
+void mgw_ar2_discount(mgw_ar2 *e, mgw_real keep);
 
 /** @brief Sample @p k steps back in the history (k = 1 is the newest). */
 static inline mgw_real mgw_ar2_past(const mgw_ar2 *e, uint32_t k)

@@ -18,6 +18,7 @@ typedef float mgw_real;
 #define MGW_LOG logf
 #define MGW_EXP expf
 #define MGW_COS cosf
+#define MGW_SIN sinf
 #define MGW_ATAN2 atan2f
 #define MGW_FABS fabsf
 #define MGW_CEIL ceilf
@@ -34,6 +35,7 @@ typedef double mgw_real;
 #define MGW_LOG log
 #define MGW_EXP exp
 #define MGW_COS cos
+#define MGW_SIN sin
 #define MGW_ATAN2 atan2
 #define MGW_FABS fabs
 #define MGW_CEIL ceil
@@ -72,6 +74,42 @@ typedef double mgw_real;
 /** While the mode drifts (for one memory after each retune) the estimator's memory is this
     fraction of the configured one: it follows faster and settles back once the drift stops. */
 #define MGW_DRIFT_MEMORY_FRACTION MGW_C(0.5)
+
+/** @name Adaptation: when to retune (mgw_mode.c, maybe_start_retune)
+ *
+ * The decision is made on a least-squares AR(2) fit of the same filtered samples (the guide):
+ * its frequency is light-tailed where RIV's has rare wild excursions at short memories, and
+ * its damping bias does not matter here. A retune needs the guide outside the tolerance and
+ * more than MGW_RETUNE_FLOOR_K noise floors from the centre, the floor being the frequency's
+ * efficient standard deviation over the estimator's span, sqrt(zeta f / (2 pi T)), T =
+ * W1^2 / W2 decimated periods (two memories once warmed up), zeta the mean damping. So a
+ * stationary mode is not retuned by noise at any memory, and the rate follows the memory.
+ * A mode that leaves the filter's band (a jump) is re-acquired at once: when a guide with a
+ * MGW_GUIDE_SHORT_FACTOR times shorter memory stays outside the band (half the filter's
+ * relative bandwidth, 1 / (2 cycles)) by more than MGW_REACQUIRE_K of its own floors for
+ * MGW_REACQUIRE_PERSIST memories, the filter is retuned there without waiting for the minimum
+ * interval, and at the swap the statistics keep only MGW_REACQUIRE_KEEP memories of weight,
+ * so that the old filter's data stop holding the estimate back. The guides, fitted to a
+ * filter centred elsewhere, are pulled towards its centre (the structure's response near the
+ * old centre competes with the attenuated mode), so one retune lands part of the way: up to
+ * MGW_FOLLOW_UPS retunes after a re-acquisition need only MGW_FOLLOW_UP_K floors (the mode is
+ * known to be moving), until the guide is found inside the tolerance. */
+/**@{*/
+#define MGW_GUIDE_SHORT_FACTOR MGW_C(4.0)
+#define MGW_RETUNE_FLOOR_K MGW_C(7.0)
+#define MGW_REACQUIRE_K MGW_C(7.0)
+#define MGW_REACQUIRE_PERSIST MGW_C(0.125)
+#define MGW_REACQUIRE_KEEP MGW_C(0.125)
+#define MGW_FOLLOW_UPS 3u
+#define MGW_FOLLOW_UP_K MGW_C(3.0)
+/** The floor's damping: the mean of the valid estimates over this many memories, with the
+    prior filling the part of the window that has no data yet, and at least the minimum. */
+#define MGW_DAMPING_MEMORIES MGW_C(16.0)
+#define MGW_DAMPING_PRIOR MGW_C(0.02)
+#define MGW_DAMPING_MIN MGW_C(0.01)
+/** Default minimum time between two retunes, in memories (mgw_mode_config_default). */
+#define MGW_RETUNE_INTERVAL_MEMORIES MGW_C(0.5)
+/**@}*/
 
 /** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
 #define MGW_SPP_MIN MGW_C(2.5)

@@ -15,7 +15,7 @@ void mgw_mode_config_default(mgw_mode_config *cfg, mgw_real fs, mgw_real f0)
     cfg->cycles = MGW_C(3.0);
     cfg->memory_s = MGW_C(20.0);
     cfg->tolerance = MGW_C(0.02);
-    cfg->min_retune_s = MGW_C(1.0);
+    cfg->min_retune_s = MGW_RETUNE_INTERVAL_MEMORIES * cfg->memory_s;
     cfg->samples_per_period = MGW_C(8.0);
     cfg->estimator = MGW_EST_RIV;
     cfg->adapt = 1;
@@ -35,6 +35,38 @@ static int fits(const mgw_mode *m, mgw_real fw)
     uint32_t half = mgw_wavelet_half_length(m->cfg.fs, fw, m->cfg.cycles);
     return half > 0u && 2u * half + 1u <= MGW_MAX_TAPS &&
            mgw_ar2_history_needed(MGW_EST_RIV, mgw_mode_ma_order(m, fw)) <= MGW_MAX_HIST;
+}
+
+/* cos of the pole angle of a mode at f sampled every td: 1 at or below 0, -1 at or above the
+   decimated Nyquist frequency (so that a band edge beyond either never excludes a guide). */
+static mgw_real cos_at(mgw_real f, mgw_real td)
+{
+    if (!(f > MGW_C(0.0))) {
+        return MGW_C(1.0);
+    }
+    if (!(f * td < MGW_C(0.5))) {
+        return MGW_C(-1.0);
+    }
+    return MGW_COS(MGW_C(2.0) * MGW_PI * f * td);
+}
+
+/* The guide's values at the centre and at the edges of the tolerance and of the band. */
+static void centre(mgw_mode *m)
+{
+    mgw_real fw = m->fw, td = m->td, tol = m->cfg.tolerance, band = MGW_C(0.5) / m->cfg.cycles;
+    mgw_real a = MGW_C(2.0) * MGW_PI * fw * td;
+    m->c_tol[0] = cos_at(fw * (MGW_C(1.0) + tol), td);
+    m->c_tol[1] = cos_at(fw * (MGW_C(1.0) - tol), td);
+    m->c_band[0] = cos_at(fw * (MGW_C(1.0) + band), td);
+    m->c_band[1] = cos_at(fw * (MGW_C(1.0) - band), td);
+    m->c_centre = MGW_COS(a);
+    m->hz_per_cos = MGW_C(1.0) / (MGW_SIN(a) * MGW_C(2.0) * MGW_PI * td);
+}
+
+/* Frequency of the pole angle whose cos is c. */
+static mgw_real freq_of_cos(mgw_real c, mgw_real td)
+{
+    return MGW_ATAN2(MGW_SQRT(MGW_C(1.0) - c * c), c) / (MGW_C(2.0) * MGW_PI * td);
 }
 
 static void initial_theta(mgw_real f, mgw_real td, mgw_real theta[2])
@@ -125,6 +157,12 @@ int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg)
         m->min_retune_steps = (steps < MGW_C(4294967295.0)) ? (uint32_t)steps : 0xFFFFFFFFu;
     }
     m->since_retune = 0u;
+    {
+        mgw_real steps = MGW_CEIL(MGW_REACQUIRE_PERSIST * cfg->memory_s / m->td);
+        m->reacquire_steps = (steps < MGW_C(4294967295.0)) ? (uint32_t)steps : 0xFFFFFFFFu;
+    }
+    m->lambda_damping = MGW_EXP(-m->td / (MGW_DAMPING_MEMORIES * cfg->memory_s));
+    centre(m);
     return MGW_OK;
 }
 
@@ -132,6 +170,7 @@ void mgw_mode_cancel_retune(mgw_mode *m)
 {
     m->pending = 0;
     m->pcount = 0u;
+    m->reacquiring = 0;
 }
 
 static void fill(const mgw_mode *m, const mgw_modal *mod, uint32_t status, mgw_estimate *out)
@@ -159,14 +198,54 @@ static void fill_held(const mgw_mode *m, uint32_t status, mgw_estimate *out)
     fill(m, &none, status | MGW_ST_HELD, out);
 }
 
+/* The decision of mgw_config.h's "Adaptation": a re-acquisition when the short guide has
+   stayed outside the band, else a retune when the guide is outside the tolerance, each by
+   enough noise floors. */
 static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *status)
 {
-    mgw_real f = est->freq_hz, drift = MGW_FABS(f - m->fw), target = f;
-    if (!m->cfg.adapt || m->pending || (*status & MGW_ST_INVALID_MASK) != 0u ||
-        m->since_retune < m->min_retune_steps) {
+    const mgw_ar2 *e = &m->est;
+    mgw_real full, zeta, floor2, drift, target = MGW_C(0.0);
+    int found = 0, reacquire = 0;
+
+    if (!m->cfg.adapt || m->pending || (*status & MGW_ST_INVALID_MASK) != 0u) {
         return MGW_ACT_NONE;
     }
-    if (!(drift > m->cfg.tolerance * m->fw) || !(drift > MGW_C(3.0) * est->freq_sigma_hz)) {
+    full = MGW_C(1.0) / (MGW_C(1.0) - m->lambda_damping);
+    zeta = (m->zeta_sum + MGW_DAMPING_PRIOR * (full - m->zeta_w)) / full;
+    zeta = MGW_FABS(zeta);
+    if (zeta < MGW_DAMPING_MIN) {
+        zeta = MGW_DAMPING_MIN;
+    }
+    floor2 = zeta * est->freq_hz * e->w2 / (MGW_C(2.0) * MGW_PI * e->w1 * e->w1 * m->td);
+    if (e->guide_short_ok && !(m->c_band[0] <= e->guide_short && e->guide_short <= m->c_band[1])) {
+        drift = (e->guide_short - m->c_centre) * m->hz_per_cos;
+        if (drift * drift > MGW_REACQUIRE_K * MGW_REACQUIRE_K * MGW_GUIDE_SHORT_FACTOR * floor2) {
+            if (m->outside < 0xFFFFFFFFu) {
+                ++m->outside;
+            }
+            if (m->outside >= m->reacquire_steps) {
+                target = freq_of_cos(e->guide_short, m->td);
+                found = reacquire = 1;
+            }
+        } else {
+            m->outside = 0u;
+        }
+    } else {
+        m->outside = 0u;
+    }
+    if (!found && m->since_retune >= m->min_retune_steps && e->guide_ok) {
+        if (!(m->c_tol[0] <= e->guide && e->guide <= m->c_tol[1])) {
+            mgw_real k = (m->follow_ups > 0u) ? MGW_FOLLOW_UP_K : MGW_RETUNE_FLOOR_K;
+            drift = (e->guide - m->c_centre) * m->hz_per_cos;
+            if (drift * drift > k * k * floor2) {
+                target = freq_of_cos(e->guide, m->td);
+                found = 1;
+            }
+        } else {
+            m->follow_ups = 0u;
+        }
+    }
+    if (!found) {
         return MGW_ACT_NONE;
     }
     if (target < m->fw_min) {
@@ -180,6 +259,7 @@ static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *st
         return MGW_ACT_NONE;
     }
     m->pending = 1;
+    m->reacquiring = reacquire;
     m->fw_pending = target;
     m->q_pending = mgw_mode_ma_order(m, target);
     m->pcount = 0u;
@@ -228,6 +308,13 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
             if (m->pcount >= mgw_ar2_history_needed(m->cfg.estimator, m->q_pending)) {
                 mgw_ar2_set_history(&m->est, m->phist, m->pcount, m->q_pending);
                 m->fw = m->fw_pending;
+                centre(m);
+                if (m->reacquiring) {
+                    mgw_ar2_discount(&m->est, MGW_REACQUIRE_KEEP * m->cfg.memory_s / m->td);
+                    m->follow_ups = MGW_FOLLOW_UPS;
+                } else if (m->follow_ups > 0u) {
+                    --m->follow_ups;
+                }
                 mgw_mode_cancel_retune(m);
                 m->since_retune = 0u;
                 m->drift_steps = m->memory_steps;
@@ -255,6 +342,10 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
     if ((status & MGW_ST_WARMUP) == 0u) {
         m->last = mod;
         m->have_last = 1;
+        if ((status & MGW_ST_INVALID_MASK) == 0u) {
+            m->zeta_sum = m->lambda_damping * m->zeta_sum + mod.damping;
+            m->zeta_w = m->lambda_damping * m->zeta_w + MGW_C(1.0);
+        }
     }
     if (action == MGW_ACT_NONE) {
         action = maybe_start_retune(m, out, &out->status);

@@ -28,7 +28,8 @@ typedef struct {
     mgw_real cycles;             /**< wavelet bandwidth: cycles of the Morlet envelope */
     mgw_real memory_s;           /**< estimator memory: time constant of the forgetting, s */
     mgw_real tolerance;          /**< retune when |f - fw| > tolerance * fw, in (0, 1) */
-    mgw_real min_retune_s;       /**< minimum time between two retunes, s */
+    mgw_real min_retune_s;       /**< minimum time between two retunes, s (a re-acquisition
+                                      does not wait for it) */
     mgw_real samples_per_period; /**< decimated samples per period at f0 */
     int estimator;               /**< MGW_EST_RIV (default) or MGW_EST_LS */
     int adapt;                   /**< nonzero: retune the filter as the mode drifts */
@@ -75,10 +76,20 @@ typedef struct {
     mgw_real lambda_drift;    /**< the shorter memory's, used while the mode drifts */
     uint32_t memory_steps;    /**< decimated steps in one memory */
     uint32_t drift_steps;     /**< steps left with the shorter memory */
+    /* adaptation (see mgw_config.h): the guide's values at the centre, at the tolerance's and
+       the band's edges (cos of the pole angle), and Hz per unit of cos at the centre */
+    mgw_real c_centre, c_tol[2], c_band[2], hz_per_cos;
+    int reacquiring;          /**< the pending retune is a re-acquisition */
+    uint32_t follow_ups;      /**< retunes left at MGW_FOLLOW_UP_K floors after a re-acquisition */
+    uint32_t outside;         /**< consecutive estimates with the short guide outside the band */
+    uint32_t reacquire_steps; /**< how many make a re-acquisition */
+    mgw_real lambda_damping;  /**< forgetting of the damping's running mean */
+    mgw_real zeta_sum, zeta_w; /**< its weighted sum and weight */
 } mgw_mode;
 
 /**
- * @brief Fill a configuration with the defaults for a mode near @p f0.
+ * @brief Fill a configuration with the defaults for a mode near @p f0 (min_retune_s is
+ *        MGW_RETUNE_INTERVAL_MEMORIES of the default memory: set it again if memory_s changes).
  * @param cfg configuration (out)
  * @param fs sampling rate, Hz
  * @param f0 initial centre frequency, Hz

@@ -263,7 +263,7 @@ def checksum(events) -> int:
 
 # ----------------------------------------------------------------------------- output
 C_MODE_FIELDS = (("f0", "f0"), ("cycles", "cycles"), ("memory", "memory_s"), ("tolerance", "tolerance"),
-                 ("min_retune", "min_retune_s"), ("samples_per_period", "samples_per_period"))
+                 ("retune_interval", "min_retune_s"), ("samples_per_period", "samples_per_period"))
 
 
 def c_ident(name: str) -> str:

@@ -43,7 +43,7 @@ C_FIELDS = (
     ("cycles", "cycles"),
     ("memory", "memory_s"),
     ("tolerance", "tolerance"),
-    ("min_retune", "min_retune_s"),
+    ("retune_interval", "min_retune_s"),
     ("samples_per_period", "samples_per_period"),
 )
 

@@ -181,6 +181,7 @@ mgw_real mgw_wavelet_bandwidth(mgw_real cycles);
 
 double mgw_config_spp_min(void);
 double mgw_config_spp_max(void);
+double mgw_config_retune_interval_memories(void);
 
 int mgw_tracker_init(mgw_tracker *t, const mgw_mode_config *cfg);
 size_t mgw_tracker_max_estimates(const mgw_tracker *t, size_t n);
@@ -489,7 +490,9 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
               '#include "mgw_pair.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
-              "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n")
+              "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n"
+              "static double mgw_config_retune_interval_memories(void) "
+              "{ return (double)MGW_RETUNE_INTERVAL_MEMORIES; }\n")
     if frames is not None:
         ffi.include(frames)
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))

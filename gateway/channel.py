@@ -66,7 +66,7 @@ def out_rows(rows, n: int, fs: float) -> np.ndarray:
 
 def _fill_mode_config(c, config: TrackerConfig) -> None:
     c.fs, c.f0, c.cycles, c.memory_s = config.fs, config.f0, config.cycles, config.memory
-    c.tolerance, c.min_retune_s = config.tolerance, config.min_retune
+    c.tolerance, c.min_retune_s = config.tolerance, config.retune_interval
     c.samples_per_period = config.samples_per_period
     c.estimator = lib.MGW_EST_LS if config.estimator == "ls" else lib.MGW_EST_RIV
     c.adapt = 1 if config.adapt else 0

@@ -16,6 +16,8 @@ ESTIMATORS = {"riv": _c.MGW_EST_RIV, "ls": _c.MGW_EST_LS}
 
 #: Decimated samples per period allowed (the kernel's MGW_SPP_MIN / MGW_SPP_MAX).
 SPP_MIN, SPP_MAX = _c.mgw_config_spp_min(), _c.mgw_config_spp_max()
+#: Default minimum time between two retunes, in memories (MGW_RETUNE_INTERVAL_MEMORIES).
+RETUNE_INTERVAL_MEMORIES = _c.mgw_config_retune_interval_memories()
 
 
 def _plain(value) -> str:
@@ -34,7 +36,7 @@ class TrackerConfig:
     cycles: float = 3.0
     memory: float = 20.0
     tolerance: float = 0.02
-    min_retune: float = 1.0
+    min_retune: float | None = None  # None: RETUNE_INTERVAL_MEMORIES of the memory
     samples_per_period: float = 8.0
     estimator: str = "riv"
     adapt: bool = True
@@ -54,7 +56,8 @@ class TrackerConfig:
         finite_positive("memory", self.memory)
         if not 0 < self.tolerance < 1:
             raise UsageError(f"tolerance must be in (0, 1), got {_plain(self.tolerance)}")
-        if not (math.isfinite(self.min_retune) and self.min_retune >= 0):
+        if self.min_retune is not None and not (
+                isinstance(self.min_retune, (int, float)) and math.isfinite(self.min_retune) and self.min_retune >= 0):
             raise UsageError(f"minimum retune interval must be >= 0 s, got {_plain(self.min_retune)}")
         if not SPP_MIN <= self.samples_per_period <= SPP_MAX:
             raise UsageError(
@@ -77,6 +80,12 @@ class TrackerConfig:
     def decimation(self) -> int:
         """Decimation factor D (fixed for the life of the tracker)."""
         return max(1, int(math.floor(self.fs / (self.samples_per_period * self.f0) + 0.5)))
+
+    @property
+    def retune_interval(self) -> float:
+        """Minimum time between two retunes, s: ``min_retune``, or by default
+        RETUNE_INTERVAL_MEMORIES of the memory."""
+        return RETUNE_INTERVAL_MEMORIES * self.memory if self.min_retune is None else float(self.min_retune)
 
     @property
     def forgetting(self) -> float:

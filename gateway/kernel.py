@@ -57,7 +57,7 @@ def _fill_config(ffi, lib, cfg: TrackerConfig):
     c.cycles = cfg.cycles
     c.memory_s = cfg.memory
     c.tolerance = cfg.tolerance
-    c.min_retune_s = cfg.min_retune
+    c.min_retune_s = cfg.retune_interval
     c.samples_per_period = cfg.samples_per_period
     c.estimator = ESTIMATORS[cfg.estimator]
     c.adapt = 1 if cfg.adapt else 0

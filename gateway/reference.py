@@ -37,6 +37,16 @@ TINY = 1e-200
 SILENCE_RATIO = 1e-4
 FAST_MEMORY_FACTOR = 8.0
 HUGE = 1e60
+GUIDE_SHORT_FACTOR = 4.0  # the short guide forgets this many times faster than the estimator
+RETUNE_FLOOR_K = 7.0  # a retune needs a drift of this many noise floors (see Mode._maybe_start_retune)
+REACQUIRE_K = 7.0  # a re-acquisition: the short guide this many of its floors outside the band ...
+REACQUIRE_PERSIST = 0.125  # ... for this many memories in a row
+REACQUIRE_KEEP = 0.125  # a re-acquisition keeps this many memories' weight of the old statistics
+FOLLOW_UPS = 3  # then up to this many retunes ...
+FOLLOW_UP_K = 3.0  # ... need only this many floors, until the guide is inside the tolerance
+DAMPING_MEMORIES = 16.0  # the noise floor's damping is the mean over this many memories ...
+DAMPING_MIN = 0.01  # ... and at least this
+DAMPING_PRIOR = 0.02  # a typical structural damping ratio, until the mean has its data
 DRIFT_MEMORY_FRACTION = 0.5  # memory while the mode drifts (one memory after each retune)
 
 ST = STATUS_BITS
@@ -109,6 +119,7 @@ class AR2:
     def __init__(self, method: int, lam: float, q: int, theta0):
         self.method, self.lam, self.q = method, lam, q
         self.fast_lam = math.exp(math.log(lam) * FAST_MEMORY_FACTOR)
+        self.short_lam = math.exp(math.log(lam) * GUIDE_SHORT_FACTOR)
         self.hist: list[float] = []  # previous samples, oldest first
         self.theta = [float(theta0[0]), float(theta0[1])]
         self.cov = [0.0, 0.0, 0.0]  # (11, 12, 22)
@@ -121,6 +132,11 @@ class AR2:
         self.g1 = [0.0, 0.0, 0.0, 0.0]  # sum w s u^T, u = sum of the q previous scores
         self.yy = self.ee = self.w1 = self.w2 = 0.0
         self.fast = 0.0  # short-term power of y (memory / FAST_MEMORY_FACTOR)
+        self.G = [0.0, 0.0, 0.0]  # least-squares guide: sum w phi phi^T (11, 12, 22)
+        self.gr = [0.0, 0.0]  # sum w phi y
+        self.Gs = [0.0, 0.0, 0.0]  # the same with the short guide's forgetting
+        self.grs = [0.0, 0.0]
+        self.guide = self.guide_short = None  # cos of each guide's pole angle, or None
         self.scores: list[tuple[float, float]] = []
         self.updates = 0
 
@@ -148,6 +164,17 @@ class AR2:
         R[3] = lam * R[3] + z[1] * phi[1]
         r[0] = lam * r[0] + z[0] * y
         r[1] = lam * r[1] + z[1] * y
+        G, gr, Gs, grs, ls = self.G, self.gr, self.Gs, self.grs, self.short_lam
+        G[0] = lam * G[0] + phi[0] * phi[0]
+        G[1] = lam * G[1] + phi[0] * phi[1]
+        G[2] = lam * G[2] + phi[1] * phi[1]
+        gr[0] = lam * gr[0] + phi[0] * y
+        gr[1] = lam * gr[1] + phi[1] * y
+        Gs[0] = ls * Gs[0] + phi[0] * phi[0]
+        Gs[1] = ls * Gs[1] + phi[0] * phi[1]
+        Gs[2] = ls * Gs[2] + phi[1] * phi[1]
+        grs[0] = ls * grs[0] + phi[0] * y
+        grs[1] = ls * grs[1] + phi[1] * y
         self.yy = lam * self.yy + y * y
         self.fast = self.fast_lam * self.fast + (1.0 - self.fast_lam) * (y * y)
         self.w1 = lam * self.w1 + 1.0
@@ -196,8 +223,19 @@ class AR2:
             del self.scores[:-MAX_HIST]
         if not status & ST["no_excitation"]:
             status |= self._covariance(inv)
+        self.guide, self.guide_short = _guide_cos(self.G, self.gr), _guide_cos(self.Gs, self.grs)
         self._push(y)
         return status
+
+    def discount(self, keep: float) -> None:
+        """Scale the statistics down to ``keep`` of their weight sum (theta is unchanged)."""
+        if not self.w1 > keep:
+            return
+        a = keep / self.w1
+        for v in (self.R, self.r, self.g0, self.g1, self.G, self.gr):
+            for i in range(len(v)):
+                v[i] = a * v[i]
+        self.yy, self.ee, self.w1, self.w2 = a * self.yy, a * self.ee, a * self.w1, a * a * self.w2
 
     def _covariance(self, inv) -> int:
         scale = self.w2 / self.w1
@@ -220,6 +258,34 @@ class AR2:
         self.cov = [scale * (a * inv[0] + b * inv[1]), scale * (a * inv[2] + b * inv[3]),
                     scale * (c * inv[2] + d * inv[3])]
         return status
+
+
+def _guide_cos(G, gr):
+    """cos of the pole angle of the least-squares AR(2) fit in ``G``, ``gr``; None when the fit
+    is singular or has no complex pole pair."""
+    det = G[0] * G[2] - G[1] * G[1]
+    if not det > SINGULAR_EPS * (G[0] * G[0] + G[2] * G[2]):
+        return None
+    th1 = (G[2] * gr[0] - G[1] * gr[1]) / det
+    th2 = (G[0] * gr[1] - G[1] * gr[0]) / det
+    if not -th2 > 0.0:
+        return None
+    c = th1 / (2.0 * math.sqrt(-th2))
+    return c if abs(c) < 1.0 else None
+
+
+def _cos_at(f: float, td: float) -> float:
+    """cos of the pole angle of a mode at ``f``; 1 at or below 0, -1 at or above the decimated
+    Nyquist frequency (a band edge beyond either then never excludes a guide)."""
+    if not f > 0.0:
+        return 1.0
+    if not f * td < 0.5:
+        return -1.0
+    return math.cos(2.0 * math.pi * f * td)
+
+
+def _freq_of_cos(c: float, td: float) -> float:
+    return math.atan2(math.sqrt(1.0 - c * c), c) / (2.0 * math.pi * td)
 
 
 # ----------------------------------------------------------------------------- modal
@@ -310,7 +376,7 @@ class Mode:
         self.memory_steps = int(math.ceil(cfg.memory / self.td))
         self.drift_steps = 0
         self.est = AR2(self.method, self.lambda_steady, self.ma_order(cfg.f0), theta0)
-        self.min_retune_steps = int(math.ceil(cfg.min_retune / self.td))
+        self.min_retune_steps = int(math.ceil(cfg.retune_interval / self.td))
         self.pending = False
         self.fw_pending = 0.0
         self.q_pending = 0
@@ -319,6 +385,23 @@ class Mode:
         self.carry = 0
         self.last = None
         self.retunes = 0
+        self.reacquiring = False
+        self.follow_ups = 0  # retunes left at FOLLOW_UP_K floors after a re-acquisition
+        self.outside = 0  # consecutive estimates with the short guide outside the band
+        self.reacquire_steps = int(math.ceil(REACQUIRE_PERSIST * cfg.memory / self.td))
+        self.lambda_damping = math.exp(-self.td / (DAMPING_MEMORIES * cfg.memory))
+        self.zeta_sum = self.zeta_w = 0.0  # running mean of the valid damping estimates
+        self._centre()
+
+    def _centre(self) -> None:
+        """Guide values (cos of the pole angle) at the edges of the retune tolerance and of the
+        filter's band, and Hz per unit of cos at the centre."""
+        fw, td, tol, band = self.fw, self.td, self.cfg.tolerance, 0.5 / self.cfg.cycles
+        a = 2.0 * math.pi * fw * td
+        self.c_tol = (_cos_at(fw * (1.0 + tol), td), _cos_at(fw * (1.0 - tol), td))
+        self.c_band = (_cos_at(fw * (1.0 + band), td), _cos_at(fw * (1.0 - band), td))
+        self.c_centre = math.cos(a)
+        self.hz_per_cos = 1.0 / (math.sin(a) * 2.0 * math.pi * td)
 
     def ma_order(self, fw: float) -> int:
         return ma_order(self.cfg.fs, fw, self.cfg.cycles, self.decim)
@@ -354,7 +437,7 @@ class Mode:
         action = 0
         if self.pending and y_pending is not None:
             if not (math.isfinite(y_pending) and abs(y_pending) <= HUGE):
-                self.pending, self.phist = False, []
+                self.pending, self.phist, self.reacquiring = False, [], False
                 status |= ST["bad_input"]
             else:
                 self.phist.append(y_pending)
@@ -362,6 +445,12 @@ class Mode:
                 if len(self.phist) >= history_needed(self.method, self.q_pending):
                     self.est.set_history(self.phist, self.q_pending)
                     self.fw = self.fw_pending
+                    self._centre()
+                    if self.reacquiring:
+                        self.est.discount(REACQUIRE_KEEP * self.cfg.memory / self.td)
+                        self.reacquiring, self.follow_ups = False, FOLLOW_UPS
+                    elif self.follow_ups > 0:
+                        self.follow_ups -= 1
                     self.pending, self.phist = False, []
                     self.since_retune = 0
                     self.drift_steps = self.memory_steps
@@ -378,27 +467,56 @@ class Mode:
             return action, self._held(status)
         if not status & ST["warmup"]:
             self.last = mod
+            if not status & INVALID_MASK:
+                self.zeta_sum = self.lambda_damping * self.zeta_sum + mod[1]
+                self.zeta_w = self.lambda_damping * self.zeta_w + 1.0
         if action == 0:
             action, status = self._maybe_start_retune(mod, status)
         return action, (*mod, self.fw, status)
 
     def _maybe_start_retune(self, mod, status: int):
-        f, sf = mod[0], mod[2]
+        """Retune when the least-squares guide (light-tailed, unlike RIV's frequency) has left
+        the tolerance and lies more than RETUNE_FLOOR_K noise floors from the centre, at most
+        once per minimum interval; re-acquire at once (and forget the old filter's data at the
+        swap) when the short guide has left the filter's band by REACQUIRE_K floors. The floor
+        is the frequency's efficient standard deviation at this memory, zeta f / (4 pi tau)."""
         if not self.cfg.adapt or self.pending or status & INVALID_MASK:
             return 0, status
-        if self.since_retune < self.min_retune_steps:
+        # the damping's running mean; until its window has filled, the prior fills the rest
+        full = 1.0 / (1.0 - self.lambda_damping)
+        zeta = (self.zeta_sum + DAMPING_PRIOR * (full - self.zeta_w)) / full
+        # over the estimator's effective span W1^2 / W2 samples (2 memories once warmed up)
+        e = self.est
+        floor2 = max(abs(zeta), DAMPING_MIN) * mod[0] * e.w2 / (2.0 * math.pi * e.w1 * e.w1 * self.td)
+        g, gs, target, reacquire = self.est.guide, self.est.guide_short, None, False
+        c_centre = self.c_centre
+        if gs is not None and not self.c_band[0] <= gs <= self.c_band[1]:
+            drift = (gs - c_centre) * self.hz_per_cos
+            if drift * drift > REACQUIRE_K * REACQUIRE_K * GUIDE_SHORT_FACTOR * floor2:
+                self.outside += 1
+                if self.outside >= self.reacquire_steps:
+                    target, reacquire = _freq_of_cos(gs, self.td), True
+            else:
+                self.outside = 0
+        else:
+            self.outside = 0
+        if target is None and self.since_retune >= self.min_retune_steps and g is not None:
+            if not self.c_tol[0] <= g <= self.c_tol[1]:
+                k = FOLLOW_UP_K if self.follow_ups > 0 else RETUNE_FLOOR_K
+                drift = (g - c_centre) * self.hz_per_cos
+                if drift * drift > k * k * floor2:
+                    target = _freq_of_cos(g, self.td)
+            else:
+                self.follow_ups = 0
+        if target is None:
             return 0, status
-        drift = abs(f - self.fw)
-        if not (drift > self.cfg.tolerance * self.fw and drift > 3.0 * sf):
-            return 0, status
-        target = f
         if target < self.fw_min:
             target, status = self.fw_min, status | ST["clamped"]
         elif target > self.fw_max:
             target, status = self.fw_max, status | ST["clamped"]
         if not abs(target - self.fw) > 0.5 * self.cfg.tolerance * self.fw:
             return 0, status
-        self.pending, self.fw_pending = True, target
+        self.pending, self.fw_pending, self.reacquiring = True, target, reacquire
         self.q_pending, self.phist = self.ma_order(target), []
         return self.START, status
 

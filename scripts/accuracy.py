@@ -175,13 +175,20 @@ def flutter(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> l
 
 def jumps(seeds: int, memory: float = 0.25) -> list[dict]:
     """``rig-jumps`` (5 kHz, a 30-60 % jump every 1-2 s within 20..50 Hz), memory 0.25 s, the
-    default --min-retune of 1 s and 0.25 s. Per dwell after a jump: re-locked when, from some
-    instant on, every valid estimate to the next jump is within 1 % of the truth; that instant
-    (from the jump, in memories) is the re-lock time, and the RMS error after it the dwell's
-    error. Also: retunes of a stationary 26 Hz rig over 400 s with the same settings."""
+    default minimum retune interval (half a memory) and 1 s. Per dwell after a jump:
+
+    - re-centred: from some instant on, the filter centre stays within 5 % of the mode to the
+      next jump (a 3-cycle filter attenuates a mode 5 % off by under 1 %); that instant, from
+      the jump, in memories, is the re-centring time;
+    - the median error of the valid estimates from two memories after the jump on, and the
+      share of them within 2 %;
+    - re-locked in the strict sense: from some instant on, every valid estimate is within 1 %
+      (at this memory the frequency's Cramer-Rao bound alone is 1.1-1.8 %).
+
+    Also the retunes of a stationary 26 Hz rig over 400 s with the same settings, per seed."""
     out = []
-    for min_retune in (1.0, 0.25):
-        locked, times, errs, n_dwells = 0, [], [], 0
+    for min_retune in (None, 1.0):
+        locked, recentred, errs, share, n_dwells = 0, [], [], [], 0
         for seed in range(seeds):
             sim = simulate("rig-jumps", seed=seed, schedule_seed=seed)
             rows = run(sim, [26.0], memory=memory, min_retune=min_retune)[0]
@@ -189,27 +196,37 @@ def jumps(seeds: int, memory: float = 0.25) -> list[dict]:
             t = rows["time_s"]
             f_t, _ = truth_at(sim, rows, 0)
             rel = np.abs(rows["freq_hz"] - f_t) / f_t
+            off = np.abs(rows["wavelet_freq_hz"] - f_t) / f_t
             edges = list(sim.meta["jump_times_s"]) + [t[-1] + 1e-9]
             for a, b in zip(edges[:-1], edges[1:]):
                 n_dwells += 1
-                sel = np.flatnonzero((t >= a) & (t < b) & ok)
-                if not sel.size:
-                    continue
-                bad = np.flatnonzero(rel[sel] > 0.01)
+                dwell = np.flatnonzero((t >= a) & (t < b))
+                bad = np.flatnonzero(off[dwell] > 0.05)
                 start = 0 if not bad.size else bad[-1] + 1
-                if start >= sel.size:
-                    continue
-                locked += 1
-                times.append((t[sel[start]] - a) / memory)
-                errs.append(np.sqrt(np.mean(rel[sel[start:]] ** 2)))
-        still = simulate("rig", fs=5000.0, duration=400.0, seed=1, f0=26.0)
-        rows = run(still, [26.0], memory=memory, min_retune=min_retune)[0]
+                recentred.append((t[dwell[start]] - a) / memory if start < dwell.size else np.inf)
+                late = dwell[ok[dwell] & (t[dwell] >= a + 2 * memory)]
+                if late.size:
+                    errs.append(np.median(rel[late]))
+                    share.append(np.mean(rel[late] <= 0.02))
+                sel = dwell[ok[dwell]]
+                bad = np.flatnonzero(rel[sel] > 0.01)
+                if sel.size and (not bad.size or bad[-1] + 1 < sel.size):
+                    locked += 1
+        recentred = np.array(recentred)
+        done = recentred[np.isfinite(recentred)]
+        still = []
+        for seed in range(1, seeds + 1):
+            sim = simulate("rig", fs=5000.0, duration=400.0, seed=seed, f0=26.0)
+            rows = run(sim, [26.0], memory=memory, min_retune=min_retune)[0]
+            still.append(int(np.sum((rows["status"] & 0x20) != 0)))
         out.append(dict(min_retune=min_retune, dwells=n_dwells, locked=locked,
-                        lock_median=float(np.median(times)) if times else float("nan"),
-                        lock_p90=float(np.percentile(times, 90)) if times else float("nan"),
-                        within_2=sum(1 for x in times if x <= 2.0),
-                        dwell_rms=100 * float(np.sqrt(np.mean(np.square(errs)))) if errs else float("nan"),
-                        stationary_retunes=int(np.sum((rows["status"] & 0x20) != 0))))
+                        recentred=int(done.size),
+                        recentre_median=float(np.median(done)) if done.size else float("nan"),
+                        recentre_p90=float(np.percentile(recentred, 90, method="higher")),
+                        within_2=int(np.sum(recentred <= 2.0)),
+                        err_median=100 * float(np.median(errs)), err_p90=100 * float(np.percentile(errs, 90)),
+                        share_2pct=100 * float(np.mean(share)),
+                        stationary_retunes=still))
     return out
 
 
@@ -252,13 +269,20 @@ def main(argv=None) -> int:
               f"{100 * r['cover_f_during']:.1f} % / {100 * r['cover_z_during']:.1f} % |")
 
     print(f"\n## rig-jumps (5 kHz, a 30-60 % jump every 1-2 s), memory 0.25 s, {args.seeds} seeds\n")
-    print("| --min-retune | dwells re-locked (within 1 % to the next jump) | re-lock time, median / 90 % "
-          "(memories) | re-locked within 2 memories | freq RMS after re-lock | retunes of a stationary "
-          "rig in 400 s |")
-    print("|---|---|---|---|---|---|")
+    print("| --min-retune | filter re-centred (within 5 % to the next jump) | re-centring time, median / 90 % "
+          "(memories) | re-centred within 2 memories | dwell's median error after 2 memories, median / 90 % "
+          "| estimates within 2 % | every estimate within 1 % from some instant | retunes of a stationary "
+          "rig in 400 s, per seed |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in jumps(args.seeds):
-        print(f"| {r['min_retune']:g} s | {r['locked']}/{r['dwells']} | {r['lock_median']:.1f} / "
-              f"{r['lock_p90']:.1f} | {r['within_2']} | {r['dwell_rms']:.2f} % | {r['stationary_retunes']} |")
+        name = "default (half a memory)" if r["min_retune"] is None else f"{r['min_retune']:g} s"
+        p90 = f"{r['recentre_p90']:.1f}" if np.isfinite(r["recentre_p90"]) else "never"
+        print(f"| {name} | {r['recentred']}/{r['dwells']} | {r['recentre_median']:.1f} / {p90} "
+              f"| {r['within_2']}/{r['dwells']} | {r['err_median']:.2f} / {r['err_p90']:.2f} % "
+              f"| {r['share_2pct']:.0f} % | {r['locked']}/{r['dwells']} "
+              f"| {' '.join(str(n) for n in r['stationary_retunes'])} |")
+    lo, hi = (mode_crb(f, 0.02, 5000.0, 2 * 0.25 * 5000.0)[0] / f for f in (50.0, 20.0))
+    print(f"\nThe frequency's Cramer-Rao bound at this memory: {100 * lo:.1f} % (50 Hz) to {100 * hi:.1f} % (20 Hz).")
 
     print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory "
           f"{args.flutter_memory:g} s, {args.flutter_cycles:g} cycles\n")

@@ -163,6 +163,19 @@ MUTATIONS = [
     M("output-mode-bits", "a rewritten output loses its permission bits",
       (("gateway/output.py", "            os.fchmod(fd, target.mode)\n", "            pass\n"),),
       ("tests/test_bad_paths.py", "tests/test_sinks.py", "-x")),
+    # --- the adaptation (issue 12) ------------------------------------------------------------
+    M("retune-floor-lowered", "a retune needs 3 noise floors instead of 7, in C and in the reference",
+      (("csrc/mgw_config.h", "#define MGW_RETUNE_FLOOR_K MGW_C(7.0)", "#define MGW_RETUNE_FLOOR_K MGW_C(3.0)"),
+       ("gateway/reference.py", "RETUNE_FLOOR_K = 7.0", "RETUNE_FLOOR_K = 3.0")),
+      ("tests/test_adaptation.py", "-k", "stationary")),
+    M("discount-w2-linear", "a re-acquisition's discount scales the squared weights' sum by a, not a^2",
+      (("csrc/mgw_ar2.c", "e->w2 = a * a * e->w2;", "e->w2 = a * e->w2;"),
+       ("gateway/reference.py", "a * self.w1, a * a * self.w2", "a * self.w1, a * self.w2")),
+      ("tests/test_adaptation.py", "-k", "discount")),
+    M("short-guide-as-long", "the short guide forgets at the estimator's rate, in C and in the reference",
+      (("csrc/mgw_ar2.c", "MGW_LOG(lambda) * MGW_GUIDE_SHORT_FACTOR", "MGW_LOG(lambda)"),
+       ("gateway/reference.py", "math.log(lam) * GUIDE_SHORT_FACTOR", "math.log(lam)")),
+      ("tests/test_adaptation.py", "-k", "guides")),
 ]
 
 

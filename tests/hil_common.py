@@ -4,7 +4,10 @@ Tolerance of loop vs offline: the filtered samples cross the bus as float32 (rel
 rounding 6e-8) and a retune's centre frequency as a multiple of 1e-4 Hz. The estimator
 averages over its memory, so the estimates move by about 1e-7 relative; we allow 1e-5 on the
 frequency, 1e-5 absolute on the damping ratio, 1e-3 relative on the sigmas, 1e-4 Hz on the
-wavelet centre, and require the same status on every row.
+wavelet centre, and require the same status on every row. Where a fit is poorly determined
+(just after a re-acquisition has discounted the old statistics, the sigmas are large) the
+rounding is amplified as much as the noise is: there we allow also 1e-3 of the estimate's own
+sigma, a thousandth of its uncertainty.
 """
 
 from __future__ import annotations
@@ -33,8 +36,11 @@ def assert_loop_matches_offline(loop, offline):
     np.testing.assert_array_equal(loop["mode"], offline["mode"])
     np.testing.assert_allclose(loop["time_s"], offline["time_s"], atol=1e-9)
     np.testing.assert_array_equal(loop["status"], offline["status"])
-    np.testing.assert_allclose(loop["freq_hz"], offline["freq_hz"], rtol=1e-5)
-    np.testing.assert_allclose(loop["damping"], offline["damping"], rtol=0, atol=1e-5)
+    for name, rel, sigma in (("freq_hz", 1e-5, "freq_sigma_hz"), ("damping", 0.0, "damping_sigma")):
+        a, b = loop[name], offline[name]
+        allowed = rel * np.abs(b) + np.where(rel > 0, 0.0, 1e-5) + 1e-3 * np.nan_to_num(offline[sigma])
+        bad = np.flatnonzero(~(np.abs(a - b) <= allowed) & ~(np.isnan(a) & np.isnan(b)))
+        assert not bad.size, f"{name} differs at rows {bad[:5]}: {a[bad[:5]]} vs {b[bad[:5]]}"
     np.testing.assert_allclose(loop["freq_sigma_hz"], offline["freq_sigma_hz"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["damping_sigma"], offline["damping_sigma"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["wavelet_freq_hz"], offline["wavelet_freq_hz"], rtol=0, atol=1e-4)

@@ -114,3 +114,20 @@ def test_float_build_close_to_double():
     assert np.max(np.abs(a["freq_sigma_hz"][ok] / b["freq_sigma_hz"][ok] - 1)) < 1e-3
     assert np.max(np.abs(a["damping_sigma"][ok] / b["damping_sigma"][ok] - 1)) < 1e-3
     np.testing.assert_allclose(b["wavelet_freq_hz"], a["wavelet_freq_hz"], rtol=1e-6)
+
+
+def test_agree_through_jumps_reacquisitions_and_follow_ups(monkeypatch):
+    """rig-jumps at a short memory: re-acquisitions (with their discount of the statistics)
+    and the follow-up retunes after them run, and kernel and reference still agree."""
+    from firmware_sim.plants import simulate
+    import gateway.reference as reference
+
+    discounts = []
+    original = reference.AR2.discount
+    monkeypatch.setattr(reference.AR2, "discount", lambda e, keep: (discounts.append(keep), original(e, keep)))
+    x = simulate("rig-jumps", duration=8.0, seed=2, schedule_seed=2).signal
+    cfg = TrackerConfig(fs=5000.0, f0=26.0, memory=0.25)
+    c, ref = Tracker(cfg), ReferenceTracker(cfg)
+    assert_agree(run_blocks(c, x), ref.process(x))
+    assert len(discounts) >= 2  # re-acquisitions ran
+    assert c.retunes == ref.retunes > len(discounts)  # and retunes that were not re-acquisitions

@@ -53,9 +53,11 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
     p.add_argument("--cycles", type=float, default=3.0, metavar="N",
                    help="wavelet bandwidth in Morlet cycles (default 3)")
     p.add_argument("--tolerance", type=float, default=0.02, metavar="FRAC",
-                   help="retune when the estimate leaves fw by more than FRAC*fw (default 0.02)")
-    p.add_argument("--min-retune", type=float, default=1.0, metavar="SECONDS",
-                   help="minimum time between two retunes (default 1 s)")
+                   help="retune when the estimate leaves fw by more than FRAC*fw and by more than "
+                        "its noise (default 0.02)")
+    p.add_argument("--min-retune", type=float, default=None, metavar="SECONDS",
+                   help="minimum time between two retunes (default half the memory); a mode that "
+                        "jumps out of its filter's band is re-acquired without waiting")
     p.add_argument("--samples-per-period", type=float, default=8.0, metavar="N",
                    help="decimated samples per period at F0 (default 8)")
     p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
