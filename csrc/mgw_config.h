@@ -80,7 +80,11 @@ typedef double mgw_real;
  * The decision is made on a least-squares AR(2) fit of the same filtered samples (the guide):
  * its frequency is light-tailed where RIV's has rare wild excursions at short memories, and
  * its damping bias does not matter here. A retune needs the guide outside the tolerance and
- * more than MGW_RETUNE_FLOOR_K noise floors from the centre, the floor being the frequency's
+ * more than MGW_RETUNE_FLOOR_K noise floors from the centre, and the estimate moved from the
+ * centre the same way by more than half the tolerance; the filter then moves by the smaller of
+ * the two steps. A heavily damped neighbour leaking into the filter pulls the guide towards it,
+ * not the estimate: on the guide alone a retune fed that pull and ran away towards the
+ * neighbour. The floor is the frequency's
  * efficient standard deviation over the estimator's span, sqrt(zeta f / (2 pi T)), T =
  * W1^2 / W2 decimated periods (two memories once warmed up), zeta the mean damping. So a
  * stationary mode is not retuned by noise at any memory, and the rate follows the memory.

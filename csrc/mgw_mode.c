@@ -236,9 +236,18 @@ static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *st
     if (!found && m->since_retune >= m->min_retune_steps && e->guide_ok) {
         if (!(m->c_tol[0] <= e->guide && e->guide <= m->c_tol[1])) {
             mgw_real k = (m->follow_ups > 0u) ? MGW_FOLLOW_UP_K : MGW_RETUNE_FLOOR_K;
+            mgw_real moved = est->freq_hz - m->fw;
             drift = (e->guide - m->c_centre) * m->hz_per_cos;
-            if (drift * drift > k * k * floor2) {
+            /* the estimate must have moved half the tolerance the same way (drift is in cos,
+               which falls as the frequency rises), and the filter moves by the smaller of the
+               two steps: a neighbouring mode leaking into the filter pulls the guide, not RIV */
+            if (drift * drift > k * k * floor2 &&
+                MGW_FABS(moved) > MGW_C(0.5) * m->cfg.tolerance * m->fw &&
+                (moved > MGW_C(0.0)) == (drift < MGW_C(0.0))) {
                 target = freq_of_cos(e->guide, m->td);
+                if (MGW_FABS(moved) < MGW_FABS(target - m->fw)) {
+                    target = est->freq_hz;
+                }
                 found = 1;
             }
         } else {

@@ -503,9 +503,16 @@ class Mode:
         if target is None and self.since_retune >= self.min_retune_steps and g is not None:
             if not self.c_tol[0] <= g <= self.c_tol[1]:
                 k = FOLLOW_UP_K if self.follow_ups > 0 else RETUNE_FLOOR_K
+                moved = mod[0] - self.fw
                 drift = (g - c_centre) * self.hz_per_cos
-                if drift * drift > k * k * floor2:
+                # the estimate must have moved half the tolerance the same way, and the filter
+                # moves by the smaller step: a neighbouring mode leaking into the filter pulls
+                # the guide, not RIV
+                if drift * drift > k * k * floor2 and abs(moved) > 0.5 * self.cfg.tolerance * self.fw \
+                        and (moved > 0.0) == (drift < 0.0):  # drift is in cos, falling with f
                     target = _freq_of_cos(g, self.td)
+                    if abs(moved) < abs(target - self.fw):  # the smaller of the two steps
+                        target = mod[0]
             else:
                 self.follow_ups = 0
         if target is None:

@@ -176,6 +176,16 @@ MUTATIONS = [
       (("csrc/mgw_ar2.c", "MGW_LOG(lambda) * MGW_GUIDE_SHORT_FACTOR", "MGW_LOG(lambda)"),
        ("gateway/reference.py", "math.log(lam) * GUIDE_SHORT_FACTOR", "math.log(lam)")),
       ("tests/test_adaptation.py", "-k", "guides")),
+    M("retune-to-guide-step", "a retune moves the filter to the guide even where the estimate moved less",
+      (("csrc/mgw_mode.c", "if (MGW_FABS(moved) < MGW_FABS(target - m->fw)) {", "if (0) {"),
+       ("gateway/reference.py", "if abs(moved) < abs(target - self.fw):", "if False:")),
+      ("tests/test_adaptation.py", "-k", "leaking")),
+    M("retune-without-agreement", "a retune needs the guide only, not the estimate's move the same way",
+      (("csrc/mgw_mode.c", "MGW_FABS(moved) > MGW_C(0.5) * m->cfg.tolerance * m->fw &&", ""),
+       ("csrc/mgw_mode.c", "(moved > MGW_C(0.0)) == (drift < MGW_C(0.0))", "drift == drift"),
+       ("gateway/reference.py", "abs(moved) > 0.5 * self.cfg.tolerance * self.fw", "True"),
+       ("gateway/reference.py", "and (moved > 0.0) == (drift < 0.0)", "and drift == drift")),
+      ("tests/test_adaptation.py", "-k", "leaking")),
 ]
 
 

@@ -5,6 +5,7 @@ followed within a few memories."""
 import numpy as np
 import pytest
 
+from firmware_sim import scenarios
 from firmware_sim.plants import simulate
 from gateway.config import INVALID_MASK, STATUS_BITS, TrackerConfig
 from gateway.kernel import Tracker
@@ -124,8 +125,8 @@ def test_jumps_are_followed_by_the_filter():
     is within 5 % of the new frequency three memories after the jump and by the dwell's end,
     and the median error of the estimates from two memories on is near the frequency's
     Cramer-Rao bound (1.1-1.8 % at this memory), under 6 % in nine dwells of ten; with the filter
-    held at its start (doing nothing) several dwells are off by a third. Today, this seed: 18
-    and 22 of 27 dwells, median 2.1 %, 90th percentile 4 %; fixed: 6 dwells off by a third. 8 seeds in the
+    held at its start (doing nothing) several dwells are off by a third. Today, this seed: 17
+    and 24 of 27 dwells, median 2.2 %, 90th percentile 5 %; fixed: 6 dwells off by a third. 8 seeds in the
     README's table."""
     memory = 0.25
     sim = simulate("rig-jumps", duration=40.0, seed=0, schedule_seed=0)
@@ -138,3 +139,21 @@ def test_jumps_are_followed_by_the_filter():
     assert np.median(errs) < 0.03 and np.percentile(errs, 90) < 0.06, errs
     fixed = Tracker(TrackerConfig(fs=5000.0, f0=26.0, memory=memory, adapt=False)).process(sim.signal)
     assert np.sum(dwell_figures(sim, fixed, memory)[2] > 0.2) >= 3  # the scenario needs adaptation
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_leaking_neighbour_does_not_pull_the_filter_off_its_mode(seed):
+    """The demo's wing (flutter-steps), pitch mode at 9.46 Hz falling to 9.04 Hz, memory 20 s,
+    4 cycles: the flap mode at 5.1 Hz with 11-18 % damping leaks into the filter and pulls the
+    least-squares guide down. A retune on the guide alone ran away from the mode towards the flap
+    mode (8.7, 8.0 and 5.1 Hz at the end on these seeds); with the estimate's agreement and the
+    smaller of the two steps the centre stays within 3 % of the truth (today: at most 1.8 %)
+    and follows it test point by test point."""
+    sc, sim, f0s = scenarios.simulate("flutter-steps", seed=seed)
+    est = Tracker(TrackerConfig(fs=sim.fs, f0=f0s[0], memory=sc.memory, cycles=sc.cycles)).process(sim.signal)
+    truth = sim.truth_freq[est["index"], 1]
+    assert abs(sim.truth_freq[0, 1] - f0s[0]) < 1e-9  # the pitch mode is column 1
+    off = np.abs(est["wavelet_freq_hz"] - truth) / truth
+    assert off.max() < 0.03, f"filter centre {100 * off.max():.1f} % off the pitch mode"
+    assert np.count_nonzero(est["status"] & RETUNED) >= 2  # it followed the mode down
+    assert off[-1] < 0.02
