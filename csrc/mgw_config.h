@@ -115,6 +115,17 @@ typedef double mgw_real;
 #define MGW_RETUNE_INTERVAL_MEMORIES MGW_C(0.5)
 /**@}*/
 
+/* Bounds while drifting (mgw_mode.c): an estimate with forgetting factor lambda lags a mode
+ * that drifts at a constant rate by the rate times the mean age of its weights, A = lambda /
+ * (1 - lambda) periods, which its covariance does not describe. The two guides' mean ages
+ * differ (A and As, the short guide's), so their difference in frequency is the rate times
+ * A - As, and the estimate's lag is that difference times A / (A - As) (4/3 at the configured
+ * memory, 2 at the shorter one used while drifting). It is smoothed over the short guide's
+ * memory, and the frequency's sigma is the larger of the covariance's and the lag's: the
+ * smoothed difference of a stationary mode's guides is mostly under the estimate's own sigma,
+ * so at rest the bound is left as it was (its mean grows by 0-12 %, its median not at all). The
+ * damping's bound is left to its covariance. */
+
 /** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
 #define MGW_SPP_MIN MGW_C(2.5)
 #define MGW_SPP_MAX MGW_C(32.0)

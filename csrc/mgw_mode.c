@@ -63,6 +63,20 @@ static void centre(mgw_mode *m)
     m->hz_per_cos = MGW_C(1.0) / (MGW_SIN(a) * MGW_C(2.0) * MGW_PI * td);
 }
 
+/* How far an estimate with forgetting factor lambda lags behind a linearly drifting mode, per
+   Hz between the guides with lambda and short_lambda: the ratio of the mean ages of their
+   weights, A / (A - As), A = lambda / (1 - lambda) (0 when a memory is too long to tell). */
+static mgw_real lag_gain(mgw_real lambda, mgw_real short_lambda)
+{
+    mgw_real a, as;
+    if (!(lambda < MGW_C(1.0)) || !(short_lambda < lambda)) {
+        return MGW_C(0.0);
+    }
+    a = lambda / (MGW_C(1.0) - lambda);
+    as = short_lambda / (MGW_C(1.0) - short_lambda);
+    return a / (a - as);
+}
+
 /* Frequency of the pole angle whose cos is c. */
 static mgw_real freq_of_cos(mgw_real c, mgw_real td)
 {
@@ -162,6 +176,9 @@ int mgw_mode_init(mgw_mode *m, const mgw_mode_config *cfg)
         m->reacquire_steps = (steps < MGW_C(4294967295.0)) ? (uint32_t)steps : 0xFFFFFFFFu;
     }
     m->lambda_damping = MGW_EXP(-m->td / (MGW_DAMPING_MEMORIES * cfg->memory_s));
+    m->lag_gain_steady = lag_gain(m->lambda_steady, m->est.short_lambda);
+    m->lag_gain_drift = lag_gain(m->lambda_drift, m->est.short_lambda);
+    m->lag = MGW_C(0.0);
     centre(m);
     return MGW_OK;
 }
@@ -291,6 +308,7 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
     uint32_t status = m->carry, st;
     int action = MGW_ACT_NONE;
     mgw_modal mod;
+    mgw_real gain;
 
     m->carry = 0u;
     if (m->since_retune < 0xFFFFFFFFu) {
@@ -302,11 +320,20 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
     }
     /* A shorter memory for one memory after each retune: the mode is drifting. */
     m->est.lambda = (m->drift_steps > 0u) ? m->lambda_drift : m->lambda_steady;
+    gain = (m->drift_steps > 0u) ? m->lag_gain_drift : m->lag_gain_steady;
     if (m->drift_steps > 0u) {
         --m->drift_steps;
     }
     st = mgw_ar2_update(&m->est, y);
     status |= st;
+    /* The lag: the short guide's lead over the long one (Hz, linearised at the centre, where
+       the frequency falls as the cos rises), scaled by the ratio of ages, smoothed over the
+       short guide's memory. */
+    if (m->est.guide_ok && m->est.guide_short_ok) {
+        mgw_real ls = m->est.short_lambda;
+        mgw_real b = gain * (m->est.guide - m->est.guide_short) * m->hz_per_cos;
+        m->lag = ls * m->lag + (MGW_C(1.0) - ls) * b;
+    }
     if (m->pending && has_pending) {
         if (!isfinite(y_pending) || MGW_FABS(y_pending) > MGW_HUGE) {
             mgw_mode_cancel_retune(m);
@@ -346,6 +373,10 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
     if (st & MGW_ST_REAL_POLES) {
         fill_held(m, status, out);
         return action;
+    }
+    /* the frequency's bound: the larger of the variance's and the lag's */
+    if (MGW_FABS(m->lag) > mod.freq_sigma_hz) {
+        mod.freq_sigma_hz = MGW_FABS(m->lag);
     }
     fill(m, &mod, status, out);
     if ((status & MGW_ST_WARMUP) == 0u) {

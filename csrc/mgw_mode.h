@@ -85,6 +85,10 @@ typedef struct {
     uint32_t reacquire_steps; /**< how many make a re-acquisition */
     mgw_real lambda_damping;  /**< forgetting of the damping's running mean */
     mgw_real zeta_sum, zeta_w; /**< its weighted sum and weight */
+    /* the lag term of the frequency's bound (see mgw_config.h, "Bounds while drifting") */
+    mgw_real lag_gain_steady; /**< lag per Hz between the two guides, configured memory */
+    mgw_real lag_gain_drift;  /**< the same with the shorter memory */
+    mgw_real lag;             /**< the estimate's lag behind the mode, Hz, smoothed */
 } mgw_mode;
 
 /**

@@ -14,7 +14,7 @@ host-double (C, double)  host double build  bit-exact
 =======================  =================  =================================================
 
 Why the firmware is not bit-exact with the host float build: newlib and glibc round a few
-percent of the arguments of expf, cosf, logf and atan2f differently (both within one ulp).
+percent of the arguments of expf, cosf, sinf, logf and atan2f differently (both within one ulp).
 Those differences in the filter taps and the forgetting factor are amplified by the recursive
 estimator to the level at which float and double differ. ``--identical A B`` checks the
 diagnostic pair built with refmath.c (the same math functions on both sides): byte-identical.

@@ -3,7 +3,7 @@
  * @brief Diagnostic only: the float functions of libm that the kernel calls, made identical on
  *        the target and the host.
  *
- * newlib (Cortex-M4F) and glibc (x86-64) implement expf, cosf, logf and atan2f differently;
+ * newlib (Cortex-M4F) and glibc (x86-64) implement expf, cosf, sinf, logf and atan2f differently;
  * both are within one ulp, but they round a few percent of the arguments differently. Those
  * one-ulp differences in the filter taps and the forgetting factor are amplified by the
  * recursive estimator, so the firmware and the host float build agree only to float precision.
@@ -30,6 +30,11 @@ float expf(float x)
 float cosf(float x)
 {
     return (float)cos((double)x);
+}
+
+float sinf(float x)
+{
+    return (float)sin((double)x);
 }
 
 float logf(float x)

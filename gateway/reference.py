@@ -284,6 +284,17 @@ def _cos_at(f: float, td: float) -> float:
     return math.cos(2.0 * math.pi * f * td)
 
 
+def _lag_gain(lam: float, short_lam: float) -> float:
+    """Lag of an estimate with forgetting factor lam behind a linearly drifting mode, per Hz
+    between the guides with lam and short_lam: the ratio A / (A - As) of their weights' mean
+    ages, A = lam / (1 - lam); 0 when a memory is too long to tell."""
+    if not (lam < 1.0 and short_lam < lam):
+        return 0.0
+    a = lam / (1.0 - lam)
+    a_s = short_lam / (1.0 - short_lam)
+    return a / (a - a_s)
+
+
 def _freq_of_cos(c: float, td: float) -> float:
     return math.atan2(math.sqrt(1.0 - c * c), c) / (2.0 * math.pi * td)
 
@@ -391,6 +402,9 @@ class Mode:
         self.reacquire_steps = int(math.ceil(REACQUIRE_PERSIST * cfg.memory / self.td))
         self.lambda_damping = math.exp(-self.td / (DAMPING_MEMORIES * cfg.memory))
         self.zeta_sum = self.zeta_w = 0.0  # running mean of the valid damping estimates
+        self.lag_gain_steady = _lag_gain(self.lambda_steady, self.est.short_lam)
+        self.lag_gain_drift = _lag_gain(self.lambda_drift, self.est.short_lam)
+        self.lag = 0.0  # the estimate's lag behind the mode (Hz), smoothed
         self._centre()
 
     def _centre(self) -> None:
@@ -430,10 +444,17 @@ class Mode:
             return 0, self._held(status | ST["bad_input"])
         # A shorter memory for one memory after each retune: the mode is drifting.
         self.est.lam = self.lambda_drift if self.drift_steps > 0 else self.lambda_steady
+        gain = self.lag_gain_drift if self.drift_steps > 0 else self.lag_gain_steady
         if self.drift_steps > 0:
             self.drift_steps -= 1
         st = self.est.update(y)
         status |= st
+        # the lag: the short guide's lead over the long one, scaled by the ratio of ages,
+        # smoothed over the short guide's memory
+        e = self.est
+        if e.guide is not None and e.guide_short is not None:
+            b = gain * (e.guide - e.guide_short) * self.hz_per_cos
+            self.lag = e.short_lam * self.lag + (1.0 - e.short_lam) * b
         action = 0
         if self.pending and y_pending is not None:
             if not (math.isfinite(y_pending) and abs(y_pending) <= HUGE):
@@ -465,6 +486,8 @@ class Mode:
         status |= st
         if st & ST["real_poles"]:
             return action, self._held(status)
+        if abs(self.lag) > mod[2]:  # the frequency's bound: the larger of the variance's and the lag's
+            mod = (mod[0], mod[1], abs(self.lag), mod[3])
         if not status & ST["warmup"]:
             self.last = mod
             if not status & INVALID_MASK:

@@ -159,6 +159,7 @@ def flutter(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> l
             damping_rms_pp=100 * np.sqrt(np.mean((z - z_t)[ok] ** 2)),
             damping_rms_near_pp=100 * np.sqrt(np.mean((z - z_t)[ok & (v >= 175.0)] ** 2)),
             damping_coverage=np.mean((np.abs(z - z_t) <= 3 * rows["damping_sigma"])[ok]),
+            freq_coverage=np.mean((np.abs(rows["freq_hz"] - f_t) <= 3 * rows["freq_sigma_hz"])[ok]),
             v_flutter=v_flutter,
             v_cross=v_cross,
         ))
@@ -287,12 +288,13 @@ def main(argv=None) -> int:
     print(f"\n## Binary wing through flutter (170 -> 185 m/s in 300 s), flutter mode, memory "
           f"{args.flutter_memory:g} s, {args.flutter_cycles:g} cycles\n")
     print("| seed | freq RMS error | freq max error | damping RMS error | ... from 175 m/s on "
-          "| truth inside 3-sigma (damping) | damping = 0 at | true flutter speed |")
+          "| truth inside 3-sigma: freq / damping | damping = 0 at | true flutter speed |")
     print("|---|---|---|---|---|---|---|---|")
     for r in flutter(args.flutter_memory, args.flutter_cycles, max(1, args.seeds // 2), plot_dir):
         print(f"| {r['seed']} | {r['freq_rms_pct']:.2f} % | {r['freq_max_pct']:.2f} % | {r['damping_rms_pp']:.3f} pp | "
               f"{r['damping_rms_near_pp']:.3f} pp | "
-              f"{100 * r['damping_coverage']:.1f} % | {r['v_cross']:.1f} m/s | {r['v_flutter']:.1f} m/s |")
+              f"{100 * r['freq_coverage']:.1f} % / {100 * r['damping_coverage']:.1f} % | {r['v_cross']:.1f} m/s | "
+              f"{r['v_flutter']:.1f} m/s |")
     return 0
 
 

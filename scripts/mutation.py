@@ -186,6 +186,14 @@ MUTATIONS = [
        ("gateway/reference.py", "abs(moved) > 0.5 * self.cfg.tolerance * self.fw", "True"),
        ("gateway/reference.py", "and (moved > 0.0) == (drift < 0.0)", "and drift == drift")),
       ("tests/test_adaptation.py", "-k", "leaking")),
+    M("lag-gain-one", "the lag is the guides' difference itself, not scaled by the ratio of their ages",
+      (("csrc/mgw_mode.c", "    return a / (a - as);", "    return (a - as) / (a - as);"),
+       ("gateway/reference.py", "    return a / (a - a_s)", "    return (a - a_s) / (a - a_s)")),
+      ("tests/test_lag_bounds.py", "-k", "drifts")),
+    M("lag-unsmoothed", "the lag term is not smoothed over the short guide's memory",
+      (("csrc/mgw_mode.c", "m->lag = ls * m->lag + (MGW_C(1.0) - ls) * b;", "m->lag = b;"),
+       ("gateway/reference.py", "self.lag = e.short_lam * self.lag + (1.0 - e.short_lam) * b", "self.lag = b")),
+      ("tests/test_lag_bounds.py", "-k", "stationary")),
 ]
 
 

@@ -103,7 +103,7 @@ def test_firmware_sized_limits_give_the_same_estimates(build):
 
 
 def test_bit_exact_with_the_same_libm(build):
-    """With expf/cosf/logf/atan2f made identical (refmath.c), the M4 output is the x86 output."""
+    """With expf/cosf/sinf/logf/atan2f made identical (refmath.c), the M4 output is the x86 output."""
     same, detail = compare.identical(read(build, "fw_refmath.out"), read(build, "host_refmath.out"))
     assert same, detail
 
