@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .config import INVALID_MASK, TrackerConfig
+from .config import INVALID_MASK
 from .errors import UsageError
 from .results import ROW_DTYPE
 
@@ -46,7 +46,7 @@ class Source:
 class Task:
     input: str
     output: str
-    configs: tuple  # TrackerConfig per mode
+    configs: tuple  # TrackerConfig per mode, or a gateway.pipeline.ModeFinder (--mode auto)
     engine: str = "c"
     source: Source | None = None
     channels: tuple = ()  # columns of a multi-column signal (track's --channel)
@@ -59,6 +59,7 @@ class Outcome:
     input: str
     output: str
     result: str  # done, skipped, failed
+    modes: int = 0  # modes tracked (with --mode auto, those found in this input)
     rows: int = 0
     samples: int = 0
     seconds: float = 0.0
@@ -73,10 +74,14 @@ def _one_line(exc: BaseException) -> str:
     return (text[0] if text else type(exc).__name__)[:300]
 
 
-def _summarise(out: Outcome, rows: np.ndarray, n_modes: int, channel: np.ndarray | None = None,
+def _summarise(out: Outcome, rows: np.ndarray, n_modes: int | None, channel: np.ndarray | None = None,
                n_channels: int = 1) -> Outcome:
-    """Per channel and mode (channel-major): the last valid (f, zeta) and the row counts."""
+    """Per channel and mode (channel-major): the last valid (f, zeta) and the row counts.
+    ``n_modes`` None: as many as the rows hold (the modes --mode auto found)."""
     out.rows = int(len(rows))
+    if n_modes is None:
+        n_modes = int(rows["mode"].max()) + 1 if len(rows) else 0
+    out.modes = n_modes
     for c in range(n_channels):
         for m in range(n_modes):
             sel = rows["mode"] == m
@@ -97,7 +102,8 @@ def run_task(task: Task) -> Outcome:
 
     start = time.monotonic()
     out = Outcome(task.input, task.output, "done")
-    n_modes = len(task.configs)
+    auto = not isinstance(task.configs, tuple)
+    n_modes = None if auto else len(task.configs)
     if os.path.exists(task.output):  # complete: files appear under their final name only
         out.result = "skipped"
         try:
@@ -107,7 +113,7 @@ def run_task(task: Task) -> Outcome:
             out.result, out.error = "failed", f"existing results unreadable: {_one_line(exc)}"
             return out
     try:
-        configs = list(task.configs)
+        configs = task.configs if auto else list(task.configs)
         target = output.resolve(task.output, "--out-dir", inputs=[task.input])
         if task.source is None:
             from .pipeline import track_input
@@ -116,14 +122,18 @@ def run_task(task: Task) -> Outcome:
             rows, out.samples = done.rows, done.samples
             with CsvSink(target, channels=done.channels) as sink:
                 sink.write_rows(rows, done.channel)
-            _summarise(out, rows, n_modes, done.channel, max(len(task.channels), 1))
+            _summarise(out, rows, len(done.configs), done.channel, max(len(task.channels), 1))
         else:
             from .daq import SignalTracker, load_dbc, replay_log, resolve_signal
 
             src = task.source
             db = load_dbc(src.dbc)
             signal = resolve_signal(db, src.signal, src.message, src.counter, dbc_name=os.path.basename(src.dbc))
-            tracker = SignalTracker(signal, configs, channel=src.channel, strict_channel=True)
+            if auto:
+                tracker = SignalTracker(signal, None, channel=src.channel, strict_channel=True, find_modes=configs,
+                                        find_samples=configs.samples, fs=configs.template.fs)
+            else:
+                tracker = SignalTracker(signal, configs, channel=src.channel, strict_channel=True)
             parts = []
             with CsvSink(target) as sink:
                 def keep(block):
@@ -133,7 +143,7 @@ def run_task(task: Task) -> Outcome:
                 replay_log(task.input, tracker, keep, channel=src.channel, counter=src.counter)
             rows = np.concatenate(parts) if parts else np.zeros(0, dtype=ROW_DTYPE)
             out.samples = tracker.stats.samples
-            _summarise(out, rows, n_modes)
+            _summarise(out, rows, len(tracker.configs) if tracker.configs is not None else 0)
     except (UsageError, OSError, ValueError, RuntimeError) as exc:
         out.result, out.error = "failed", _one_line(exc)
     except Exception as exc:  # a bug, reported per file: the other files go on
@@ -155,8 +165,17 @@ def _read_with_channels(path: str, channels: tuple) -> tuple:
     return rows, np.array([index[n] for n in names], dtype=np.int64)
 
 
-def settings_record(configs: list[TrackerConfig], engine: str, source: Source | None) -> dict:
-    return {"configs": [asdict(c) for c in configs], "engine": engine,
+def settings_record(configs, engine: str, source: Source | None) -> dict:
+    """The settings that make a results directory: the modes' configurations, or with --mode
+    auto the acquisition's settings and the template the modes found are tracked with."""
+    if isinstance(configs, (list, tuple)):
+        modes = {"configs": [asdict(c) for c in configs]}
+    else:
+        template = {k: v for k, v in asdict(configs.template).items() if k != "f0"}
+        modes = {"auto": {"seconds": configs.seconds, "n_modes": configs.n_modes,
+                          "band": None if configs.band is None else list(configs.band),
+                          "separate": configs.separate, "template": template}}
+    return {**modes, "engine": engine,
             "source": None if source is None else {k: v for k, v in asdict(source).items() if k != "dbc"}}
 
 
@@ -190,6 +209,8 @@ def summary_header(n_modes: int, n_channels: int = 1) -> list[str]:
 
 
 def summary_fields(o: Outcome, n_modes: int, n_channels: int = 1) -> list[str]:
+    """The summary row of ``o`` under summary_header(n_modes, n_channels); an input with fewer
+    modes (--mode auto) leaves the others' fields empty."""
     def text(v):
         return '"' + v.replace('"', '""') + '"' if ("," in v or '"' in v) else v
 
@@ -197,8 +218,11 @@ def summary_fields(o: Outcome, n_modes: int, n_channels: int = 1) -> list[str]:
 
     real = CsvSink.FORMATS[2]  # the digits of the results files, so that a skipped input reads the same
     fields = [text(o.input), text(o.output), o.result, str(o.rows), str(o.samples), f"{o.seconds:.3f}", text(o.error)]
-    for k in range(n_modes * n_channels):
-        last = o.last[k] if k < len(o.last) else None
-        fields += ["" if last is None else real % last[0], "" if last is None else real % last[1],
-                   str(o.valid[k]) if k < len(o.valid) else "", str(o.invalid[k]) if k < len(o.invalid) else ""]
+    for c in range(n_channels):
+        for m in range(n_modes):
+            k = c * o.modes + m  # the outcome's own channel-major index
+            have = m < o.modes and k < len(o.valid)
+            last = o.last[k] if have else None
+            fields += ["" if last is None else real % last[0], "" if last is None else real % last[1],
+                       str(o.valid[k]) if have else "", str(o.invalid[k]) if have else ""]
     return fields

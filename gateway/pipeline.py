@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
@@ -101,6 +102,48 @@ class TrackedInput:
     channels: list[str] | None = None
     channel: np.ndarray | None = None
     configs: list | None = None  # the modes' configurations (found ones with --mode auto)
+
+
+@dataclass(frozen=True)
+class ModeFinder:
+    """``--mode auto`` as a value (it pickles, so batch's worker processes can take it): the
+    modes found in the first ``seconds`` of a signal (gateway.acquire), each tracked with the
+    settings of ``template`` at its own frequency and, with ``separate``, with the cycles that
+    keep the other lines found out of its filter (gateway.separation; the template's cycles
+    are then the least)."""
+
+    template: TrackerConfig
+    seconds: float = 120.0
+    n_modes: int | None = None
+    band: tuple | None = None
+    separate: bool = True
+
+    @property
+    def samples(self) -> int:
+        """How many samples the acquisition wants (fewer at the end of a short record)."""
+        return int(math.ceil(self.seconds * self.template.fs))
+
+    def find(self, signal: np.ndarray) -> tuple[list[TrackerConfig], list[str]]:
+        """(a configuration per mode found, the report's lines); UsageError when none is found."""
+        from .acquire import acquire
+
+        fs = self.template.fs
+        found = acquire(signal, fs, n_modes=self.n_modes, band=self.band, seconds=min(self.seconds, signal.size / fs))
+        lines = found.lines()
+        if not found.modes:
+            raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
+        if not self.separate:
+            return [self.template.with_f0(f) for f in found.frequencies], lines
+        from .separation import LEAK, LINE_LEAK, separating_configs
+
+        configs = separating_configs(self.template, found)
+        lines = lines + ["  tracked with " + ", ".join(f"{c.cycles:.1f}" for c in configs)
+                         + f" cycles (each mode's filter keeps the other modes below {100 * LEAK:g} % of its power, "
+                 f"harmonic lines below {100 * LINE_LEAK:g} %)"]
+        return configs, lines
+
+    def __call__(self, signal: np.ndarray) -> list[TrackerConfig]:
+        return self.find(signal)[0]
 
 
 def track_input(path: str, configs, engine: str = "c",

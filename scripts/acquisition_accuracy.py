@@ -5,8 +5,13 @@ For ``chain`` and ``chain-harmonic`` (the chain with a rotating machine's lines 
 and each seed, the first ``--seconds`` of the response are acquired with no user frequencies
 and compared with the plant's truth: every mode with damping under 5 % must be found (a
 reported mode within ``--tolerance`` of its frequency), no other mode reported, and every
-harmonic line flagged as a harmonic (within 0.5 %). Prints one row per run and a summary
-table; every number comes from this run.
+harmonic line flagged as a harmonic (within 0.5 %). Then the modes found are tracked over
+the same record as ``track --mode auto`` tracks them (gateway.pipeline.ModeFinder: each mode's
+cycles chosen to keep the other lines out, gateway/separation.py) and, for comparison, with 3
+cycles for every mode (``--cycles 3``): per true mode, the share of valid estimates within 2 %
+of the truth in the record's second half, the median damping error there, and the time to the
+first valid estimate. Prints one row per run and the summary tables; every number comes from
+this run.
 
     python scripts/acquisition_accuracy.py [--seeds 8] [--seconds 120] [--tolerance 0.02]
 """
@@ -24,6 +29,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.p
 
 from firmware_sim.plants import simulate  # noqa: E402
 from gateway.acquire import acquire  # noqa: E402
+from gateway.config import INVALID_MASK, TrackerConfig  # noqa: E402
+from gateway.pipeline import ModeFinder, track  # noqa: E402
 
 SCENARIOS = ("chain", "chain-harmonic")
 #: Modes damped less than this must be found.
@@ -63,12 +70,35 @@ def judge(sim, report, tolerance: float) -> dict:
             and not false_flags))
 
 
+def tracked(sim, seconds: float, separate: bool) -> dict:
+    """Per true mode k: (share within 2 % in the second half, median damping error there,
+    time of the first valid estimate) of the tracker seeded nearest to it."""
+    finder = ModeFinder(TrackerConfig(fs=sim.fs, f0=sim.fs / 4), seconds=seconds, separate=separate)
+    configs, _ = finder.find(sim.signal)
+    half = 0.5 * sim.signal.size / sim.fs
+    out = {}
+    for config, result in zip(configs, track(sim.signal, configs)):
+        e = result.estimates
+        k = int(np.argmin(np.abs(sim.truth_freq[0] - config.f0)))
+        valid = (e["status"] & INVALID_MASK) == 0
+        t = e["index"] / sim.fs
+        late = valid & (t > half)
+        f_true = sim.truth_freq[e["index"][late].astype(int), k]
+        z_true = sim.truth_damping[e["index"][late].astype(int), k]
+        within = float(np.mean(np.abs(e["freq_hz"][late] / f_true - 1) < 0.02)) if late.any() else 0.0
+        dz = float(np.median(e["damping"][late] - z_true)) if late.any() else float("nan")
+        first = float(t[valid][0]) if valid.any() else float("nan")
+        out[k] = (within, dz, first, config.cycles)
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", type=int, default=8)
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--seconds", type=float, default=120.0, help="seconds acquired (default 120)")
     p.add_argument("--tolerance", type=float, default=0.02, help="frequency match (default 2 %%)")
+    p.add_argument("--no-tracking", action="store_true", help="the acquisition alone")
     args = p.parse_args(argv)
 
     rows = []
@@ -79,7 +109,10 @@ def main(argv=None) -> int:
             report = acquire(sim.signal, sim.fs, seconds=args.seconds)
             elapsed = time.perf_counter() - t0
             r = judge(sim, report, args.tolerance)
-            r.update(name=name, seed=seed, seconds=elapsed)
+            r.update(name=name, seed=seed, seconds=elapsed, truth=sim.truth_freq[0], damping=sim.truth_damping[0])
+            if report.modes and not args.no_tracking:
+                r["separate"] = tracked(sim, args.seconds, True)
+                r["three"] = tracked(sim, args.seconds, False)
             rows.append(r)
             print(f"{name:15s} seed {seed:3d}: modes {r['found']}/{r['wanted']}, spurious "
                   f"{r['spurious']}{' ' + str(r['spurious_hz']) if r['spurious'] else ''}"
@@ -111,6 +144,27 @@ def main(argv=None) -> int:
               f"{100 * max(r['max_f'] for r in rs if np.isfinite(r['max_f'])):.2f} % | "
               f"{100 * np.sqrt(np.mean(np.square(ez))):.0f} % | "
               f"{1000 * np.median(t):.0f} / {1000 * max(t):.0f} ms |")
+    if not args.no_tracking:
+        print()
+        print("Tracking the modes found, record's second half (per true mode: valid estimates within "
+              "2 %, median over seeds and worst; median damping error over seeds; first valid "
+              "estimate, median; cycles, median):")
+        print()
+        print("| scenario | mode (truth) | cycles | within 2 %, chosen cycles | within 2 %, 3 cycles | "
+              "damping error, chosen | damping error, 3 cycles | first valid estimate |")
+        print("|---|---|---|---|---|---|---|---|")
+        for name in SCENARIOS:
+            rs = [r for r in rows if r["name"] == name and "separate" in r]
+            if not rs:
+                continue
+            for k in sorted(rs[0]["separate"]):
+                sep = np.array([r["separate"][k] for r in rs if k in r["separate"]])
+                three = np.array([r["three"][k] for r in rs if k in r["three"]])
+                print(f"| {name} | {rs[0]['truth'][k]:.2f} Hz, {100 * rs[0]['damping'][k]:.1f} % | "
+                      f"{np.median(sep[:, 3]):.1f} | {100 * np.median(sep[:, 0]):.0f} % (worst "
+                      f"{100 * sep[:, 0].min():.0f} %) | {100 * np.median(three[:, 0]):.0f} % (worst "
+                      f"{100 * three[:, 0].min():.0f} %) | {100 * np.nanmedian(sep[:, 1]):+.2f} pp | "
+                      f"{100 * np.nanmedian(three[:, 1]):+.2f} pp | {np.nanmedian(sep[:, 2]):.1f} s |")
     return 0 if all(r["ok"] for r in rows) else 1
 
 

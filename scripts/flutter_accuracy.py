@@ -19,7 +19,6 @@ import argparse
 import contextlib
 import csv
 import io
-import math
 import os
 import sys
 import tempfile

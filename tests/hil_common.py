@@ -50,6 +50,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CLI = [sys.executable, "-m", "gateway"]
 
 
+#: The accelerator waits for the gateway's result of every instant before the next, up to 30 s
+#: (with emulate's default second, a loaded machine lets it go on without a TuneRequest still
+#: on its way, and the retune lands later than offline).
+LOCKSTEP = ["--max-ahead", "0", "--ahead-timeout", "30"]
+
+
 def run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_first=False, stderr=None):
     """Start the emulator and the gateway as two processes; returns the gateway's stdout
     (and puts its stderr into the list ``stderr``, if given)."""
@@ -79,6 +85,8 @@ def run_pair(emulate_args, run_args, env=None, timeout=240.0, start_gateway_firs
         if stderr is not None:
             stderr.append(err)
         assert em.wait(timeout=60) == 0, em.stderr.read()
+        em_err = em.stderr.read()
+        assert "--max-ahead" not in emulate_args or " 0 flow stalls" in em_err, em_err
         return out
     finally:
         for p in procs:

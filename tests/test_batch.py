@@ -171,3 +171,74 @@ def test_bad_batches_are_one_line_and_exit_2(inputs, tmp_path, capsys, case, mes
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_mode_auto_finds_each_input_s_own_modes(tmp_path, capsys):
+    """--mode auto in a batch: every input's modes are found in that input (rigs at 8, 12 and
+    20 Hz, and a CAN log), each results file is byte for byte what `track --mode auto` (or
+    `replay --mode auto`) writes for it, the summary's last estimates are near each rig's truth,
+    and a rerun skips them all with the same summary."""
+    import can
+    import cantools
+
+    d = tmp_path / "in"
+    d.mkdir()
+    truth = {}
+    for k, f0 in enumerate((8.0, 12.0, 20.0)):
+        sim = simulate("rig", duration=60.0, seed=40 + k, f0=f0)
+        path = d / f"rig{k}.npy"
+        np.save(path, sim.signal)
+        truth[path.name] = float(sim.truth_freq[-1, 0])
+    np.save(d / "rig_chain.npy", simulate("chain", seed=3).signal)  # five modes, 3.5-30 Hz, 120 s
+    auto = ["--fs", "1000", "--mode", "auto", "--memory", "5"]
+    out = tmp_path / "out"
+    assert main(["batch", str(d / "rig*.npy"), *auto, "--out-dir", str(out), "--workers", "2"]) == 0
+    summary = read_summary(out)
+    for name, f_true in truth.items():
+        single = tmp_path / (name + ".track.csv")
+        assert main(["track", str(d / name), *auto, "--out", str(single)]) == 0
+        assert (out / (name[:-4] + ".results.csv")).read_text() == single.read_text(), name
+        row = summary[name]
+        assert row["result"] == "done"
+        assert abs(float(row["freq_hz_0"]) - f_true) < 0.02 * f_true, (name, row["freq_hz_0"], f_true)
+        assert row["freq_hz_1"] == "" and row["valid_rows_4"] == ""  # one mode: the others' fields empty
+    # the chain's five modes found: the summary's columns are for the input with the most modes,
+    # each mode's last valid estimate as its results file holds it
+    row, rows = summary["rig_chain.npy"], read_results(str(out / "rig_chain.results.csv"))
+    assert sorted(set(rows["mode"].tolist())) == [0, 1, 2, 3, 4] and "freq_hz_5" not in row
+    for m in range(5):
+        mine = rows[(rows["mode"] == m) & ((rows["status"] & INVALID_MASK) == 0)]
+        assert float(row[f"freq_hz_{m}"]) == mine["freq_hz"][-1] and int(row[f"valid_rows_{m}"]) == len(mine)
+    first = (out / "summary.csv").read_text()
+    assert main(["batch", str(d / "rig*.npy"), *auto, "--out-dir", str(out), "--workers", "1"]) == 0
+    again = read_summary(out)
+    assert {r["result"] for r in again.values()} == {"skipped"}
+
+    def same_fields(rows):
+        return {name: {k: v for k, v in r.items() if k not in ("seconds", "result", "samples")} for name, r in rows.items()}
+
+    assert same_fields(again) == same_fields(read_summary_text(first))
+    # the same settings but given frequencies: refused, not mixed
+    assert main(["batch", str(d / "rig*.npy"), "--fs", "1000", "--mode", "8", "--memory", "5",
+                 "--out-dir", str(out)]) == 2
+    assert "holds results of other settings" in capsys.readouterr().err
+
+    dbc = os.path.join(os.path.dirname(__file__), "data", "daq_rig.dbc")
+    msg = cantools.database.load_file(dbc).get_message_by_name("DAQ_Accel")
+    sim = simulate("rig", duration=60.0, seed=47, output="acceleration", f0=15.0)
+    log_path = tmp_path / "run.log"
+    with can.Logger(str(log_path)) as log:
+        for i, v in enumerate(sim.signal):
+            log.on_message_received(can.Message(timestamp=i / 1000.0, arbitration_id=msg.frame_id, is_extended_id=False,
+                                                data=msg.encode({"Counter": i % 256, "Range": 1, "Accel": float(v)})))
+    src = ["--dbc", dbc, "--signal", "Accel"]
+    logs_out = tmp_path / "logs"
+    assert main(["batch", str(log_path), *src, *auto, "--out-dir", str(logs_out), "--workers", "1"]) == 0
+    single = tmp_path / "run.replay.csv"
+    assert main(["replay", str(log_path), *src, *auto, "--out", str(single)]) == 0
+    assert (logs_out / "run.results.csv").read_text() == single.read_text()
+    assert abs(float(read_summary(logs_out)["run.log"]["freq_hz_0"]) - 15.0) < 0.3
+
+
+def read_summary_text(text):
+    return {os.path.basename(r["input"]): r for r in csv.DictReader(text.splitlines())}

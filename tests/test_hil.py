@@ -11,7 +11,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -20,17 +19,14 @@ from firmware_sim import scenarios
 from firmware_sim.hil_loop import run_loop
 from gateway.config import TrackerConfig
 from gateway.kernel import ModeEstimator
-from gateway.protocol import message_specs
+from gateway.protocol import Decoder, message_specs
+from gateway.results import merge, read_results
+
+from hil_common import LOCKSTEP, assert_loop_matches_offline, offline_rows, run_pair
 
 #: Resolution of TuneRequest.FreqHz (the DBC's factor).
 TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("FreqHz").scale
-from gateway.protocol import Decoder
-from gateway.results import merge, read_results
-
-from hil_common import assert_loop_matches_offline, offline_rows, run_pair
-
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-from hil_common import CLI  # noqa: E402,F811
 
 
 def scenario(name="rig-ramp", seconds=60.0):
@@ -108,7 +104,7 @@ def test_slcan_two_processes(tmp_path):
     out = tmp_path / "slcan.csv"
     err = []
     stdout = run_pair(
-        ["--serve-slcan", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
+        ["--serve-slcan", "--scenario", "rig-ramp", "--duration", "40", *LOCKSTEP],
         ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--out", str(out), "--progress"],
         stderr=err)
     _check_two_process_result(out, stdout)
@@ -126,7 +122,7 @@ def test_slcan_accelerator_configured_by_the_gateway(tmp_path):
     np.save(signal, sim.signal)
     out = tmp_path / "configured.csv"
     stdout = run_pair(
-        ["--serve-slcan", "--input", str(signal), "--fs", str(sim.fs), "--max-ahead", "0"],
+        ["--serve-slcan", "--input", str(signal), "--fs", str(sim.fs), *LOCKSTEP],
         ["--bus", "slcan:{PORT}", "--mode", "10", "--memory", "6", "--fs", str(sim.fs), "--out", str(out)])
     configs = [TrackerConfig(fs=sim.fs, f0=10.0, memory=6.0)]
     assert_loop_matches_offline(read_results(str(out)), offline_rows(sim.signal, sim.fs, configs))
@@ -162,13 +158,15 @@ ip route add 224.0.0.0/4 dev lo
 gw=$!
 sleep 2
 {sys.executable} -m gateway emulate --bus udp_multicast:{group} --scenario rig-ramp --duration 40 \
-    --max-ahead 0 2> {tmp_path}/emulate.err
+    {" ".join(LOCKSTEP)} 2> {tmp_path}/emulate.err
 wait $gw
 """
     proc = subprocess.run(["unshare", "-n", "sh", "-c", script], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)
     stdout = (tmp_path / "run.out").read_text() if (tmp_path / "run.out").exists() else ""
     assert proc.returncode == 0, (proc.stderr, (tmp_path / "run.err").read_text() if (tmp_path / "run.err").exists() else "")
+    emulated = (tmp_path / "emulate.err").read_text()
+    assert " 0 flow stalls" in emulated, emulated
     _check_two_process_result(out, stdout)
 
 
@@ -181,7 +179,7 @@ def _vcan_up() -> bool:
 def test_vcan_two_processes(tmp_path):
     out = tmp_path / "vcan.csv"
     stdout = run_pair(
-        ["--bus", "socketcan:vcan0", "--scenario", "rig-ramp", "--duration", "40", "--max-ahead", "0"],
+        ["--bus", "socketcan:vcan0", "--scenario", "rig-ramp", "--duration", "40", *LOCKSTEP],
         ["--bus", "socketcan:vcan0", "--mode", "10", "--memory", "6", "--out", str(out)],
         start_gateway_first=True)
     _check_two_process_result(out, stdout)

@@ -119,7 +119,7 @@ def test_run_pair_and_flutter_pair_against_emulate_in_two_processes(tmp_path):
     the monitor's updates on the pair: the same as the monitor over its results file and the
     airspeed the frames carried (the FlightCondition grid and steps; the results file holds 10
     significant digits, hence the tolerance)."""
-    from hil_common import assert_flutter_csv_matches, run_pair
+    from hil_common import LOCKSTEP, assert_flutter_csv_matches, run_pair
 
     from gateway.flutter import Monitor, replay
     from gateway.results import read_results
@@ -129,7 +129,7 @@ def test_run_pair_and_flutter_pair_against_emulate_in_two_processes(tmp_path):
     err = []
     stdout = run_pair(
         ["--serve-slcan", "--scenario", "flutter-steps", "--duration", "130", "--seed", "3",
-         "--mode", "9.46", "--max-ahead", "0", "--raw-out"],
+         "--mode", "9.46", *LOCKSTEP, "--raw-out"],
         ["--bus", "slcan:{PORT}", "--fs", "200", "--mode", "9.46", "--memory", "20", "--cycles", "4",
          "--pair", "5,9.2", "--out", str(out), "--flutter-pair", "1,2", "--flutter-dwell", "15",
          "--flutter-out", str(fl)],

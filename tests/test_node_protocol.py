@@ -8,7 +8,6 @@ import copy
 import random
 
 import can
-import numpy as np
 import pytest
 
 from gateway.config import TrackerConfig

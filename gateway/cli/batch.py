@@ -14,6 +14,10 @@ settings (``batch.json``) and refuses another configuration's rerun.
 Local runs use a pool of ``--workers`` processes (default: every core); ``--scheduler
 ADDRESS`` runs the same tasks on an existing Dask distributed cluster instead (its workers
 need this package installed).
+
+``--mode auto`` finds each input's modes in its own first seconds, as ``track --mode auto``
+(and ``replay``) do; the summary then has columns for as many modes as the input with the
+most, empty where an input has fewer.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from ..batch import SUMMARY_FILE, Source, Task, check_settings, run_task, settin
     summary_header
 from ..errors import UsageError
 from . import _checks
-from .track import add_tracker_options, tracker_configs
+from .track import add_tracker_options, auto_finder, tracker_configs
 
 
 def register(sub) -> None:
@@ -36,7 +40,7 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[0])
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="files or globs: CSV/.npy signals, or CAN logs")
     p.add_argument("--fs", type=float, required=True, metavar="HZ", help="sampling rate")
-    add_tracker_options(p)
+    add_tracker_options(p, auto=True)
     p.add_argument("--engine", choices=("c", "numpy"), default="c", help="c kernel (default) or numpy reference")
     p.add_argument("--dbc", metavar="FILE", help="the inputs are CAN logs: your DBC (with --signal)")
     p.add_argument("--signal", metavar="NAME", help="signal to track in the logs")
@@ -136,7 +140,8 @@ def run(args) -> int:
         raise UsageError(f"--workers must be at least 1, got {args.workers}")
     if (args.dbc is None) != (args.signal is None):
         raise UsageError("--dbc and --signal go together (the inputs are then CAN logs)")
-    configs = tracker_configs(args, args.fs)
+    finder = auto_finder(args, args.fs)  # --mode auto: each input's modes found in it
+    configs = finder if finder is not None else tracker_configs(args, args.fs)
     if args.dbc is not None and args.channel and len(args.channel) > 1:
         raise UsageError("--channel: one CAN channel for logs")
     source = None if args.dbc is None else Source(os.path.abspath(args.dbc), args.signal, args.message,
@@ -167,7 +172,8 @@ def run(args) -> int:
     record = settings_record(configs, args.engine, source)
     record["channels"] = list(channels)
     check_settings(directory, record)
-    tasks = [Task(path, os.path.join(directory, results_name(path)), tuple(configs), args.engine, source, channels)
+    modes = finder if finder is not None else tuple(configs)
+    tasks = [Task(path, os.path.join(directory, results_name(path)), modes, args.engine, source, channels)
              for path in inputs]
     progress = _Progress(len(tasks))
     outcomes = {}
@@ -180,7 +186,8 @@ def run(args) -> int:
         _run_dask(tasks, args.scheduler, done)
     else:
         _run_local(tasks, args.workers or os.cpu_count() or 1, done)
-    n, n_channels = len(configs), max(len(channels), 1)
+    n = len(configs) if finder is None else max([o.modes for o in outcomes.values()] + [0])
+    n_channels = max(len(channels), 1)
     with output.AtomicFile(summary_target) as fh:
         fh.write(",".join(summary_header(n, n_channels)) + "\n")
         for t in tasks:

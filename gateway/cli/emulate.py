@@ -70,6 +70,9 @@ def register(sub) -> None:
     p.add_argument("--max-ahead", type=int, metavar="N",
                    help="flow control: stay at most N decimated instants ahead of the gateway's results "
                         "(against run --publish-every M, use N >= M)")
+    p.add_argument("--ahead-timeout", type=float, default=1.0, metavar="S",
+                   help="with --max-ahead: seconds to wait for the gateway before counting a flow stall and "
+                        "going on (default 1; a test that compares the loop with offline results wants more)")
     p.add_argument("--open-timeout", type=float, default=60.0,
                    help="--serve-slcan: seconds to wait for the gateway to open the port")
     p.set_defaults(func=run)
@@ -125,6 +128,7 @@ def run(args) -> int:
     _checks.positive(args.cycles, "--cycles")
     _checks.positive(args.duration, "--duration")
     _checks.at_least(args.max_ahead, "--max-ahead", 0)
+    _checks.positive(args.ahead_timeout, "--ahead-timeout")
     for f0 in args.mode or ():
         _checks.positive(f0, "--mode")
         if args.fs is not None and not f0 < args.fs / 2:
@@ -149,7 +153,8 @@ def run(args) -> int:
 
     def node(bus):
         return AcceleratorNode(bus, accel, source, realtime=args.realtime, fd=args.fd,
-                               max_ahead=args.max_ahead, configure_timeout=args.configure_timeout,
+                               max_ahead=args.max_ahead, ahead_timeout=args.ahead_timeout,
+                               configure_timeout=args.configure_timeout,
                                airspeed=airspeed, raw_out=args.raw_out)
 
     if args.serve_slcan:
@@ -175,5 +180,6 @@ def run(args) -> int:
     configured = (f"{n} mode{'' if n == 1 else 's'} configured by the gateway, "
                   if stats.configured_modes else "")
     print(f"accelerator: {configured}{stats.samples} samples, {stats.outputs} filtered outputs, "
-          f"{stats.tunes_applied} tunes applied, {stats.tunes_rejected} rejected", file=sys.stderr)
+          f"{stats.tunes_applied} tunes applied, {stats.tunes_rejected} rejected, "
+          f"{stats.flow_stalls} flow stalls", file=sys.stderr)
     return 0

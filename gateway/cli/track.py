@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 
@@ -50,8 +49,9 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
                             "gives 5 samples per period of F_HI")
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
-    p.add_argument("--cycles", type=float, default=3.0, metavar="N",
-                   help="wavelet bandwidth in Morlet cycles (default 3)")
+    p.add_argument("--cycles", type=float, default=None, metavar="N",
+                   help="wavelet bandwidth in Morlet cycles (default 3; with --mode auto each mode "
+                        "gets at least 3 and as many more as keep the other lines found out of its filter)")
     p.add_argument("--tolerance", type=float, default=0.02, metavar="FRAC",
                    help="retune when the estimate leaves fw by more than FRAC*fw and by more than "
                         "its noise (default 0.02)")
@@ -75,12 +75,13 @@ def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
     """One checked configuration per --mode (or per frequency of ``modes``); errors name the
     options."""
     if modes is None and "auto" in args.mode:
-        raise UsageError("--mode auto finds the modes in raw samples (track, replay, daq): give this "
+        raise UsageError("--mode auto finds the modes in raw samples (track, replay, daq, batch): give this "
                          "command the frequencies, for example from `track --mode auto` on a recording")
     try:
         return [
             TrackerConfig(
-                fs=fs, f0=f0, cycles=args.cycles, memory=args.memory, tolerance=args.tolerance,
+                fs=fs, f0=f0, cycles=TrackerConfig.cycles if args.cycles is None else args.cycles,
+                memory=args.memory, tolerance=args.tolerance,
                 min_retune=args.min_retune, samples_per_period=args.samples_per_period,
                 estimator=args.estimator, adapt=not args.no_adapt,
             )
@@ -124,12 +125,10 @@ def modes_of(args, fs: float, report) -> tuple:
     return configs, pairs
 
 
-def mode_finder(args, fs: float, report):
-    """With --mode auto: a function of the first samples (``.samples`` of them are wanted; fewer
-    at the end of a short record) that finds the modes, prints what it found to ``report`` and
-    returns their configurations. None without --mode auto (after checking that its options
-    are not given alone)."""
-    from ..acquire import acquire
+def auto_finder(args, fs: float):
+    """With --mode auto: its options, checked, as a gateway.pipeline.ModeFinder; None without
+    it (after checking that its options are not given alone)."""
+    from ..pipeline import ModeFinder
 
     if "auto" not in (args.mode or []):
         if any(getattr(args, name, None) is not None for name in ("modes", "band", "acquire_seconds")):
@@ -148,20 +147,27 @@ def mode_finder(args, fs: float, report):
         _checks.at_least(args.modes, "--modes", 1)
     if args.acquire_seconds is not None:
         _checks.positive(args.acquire_seconds, "--acquire-seconds")
+    # the other options checked now, on a stand-in frequency; each mode found gets its own
+    template = tracker_configs(args, fs, modes=[fs / 4])[0]
+    return ModeFinder(template, 120.0 if args.acquire_seconds is None else args.acquire_seconds, args.modes, band,
+                      separate=args.cycles is None)
 
-    wanted = 120.0 if args.acquire_seconds is None else args.acquire_seconds
+
+def mode_finder(args, fs: float, report):
+    """With --mode auto: a function of the first samples (``.samples`` of them are wanted; fewer
+    at the end of a short record) that finds the modes, prints what it found to ``report`` and
+    returns their configurations. None without --mode auto."""
+    finder = auto_finder(args, fs)
+    if finder is None:
+        return None
 
     def configs_for(signal):
-        seconds = min(wanted, signal.size / fs)
-        found = acquire(signal, fs, n_modes=args.modes, band=band, seconds=seconds)
-        lines = found.lines()
-        if not found.modes:
-            raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
+        configs, lines = finder.find(signal)
         for line in lines:
             print(line, file=report, flush=True)
-        return tracker_configs(args, fs, modes=found.frequencies)
+        return configs
 
-    configs_for.samples = int(math.ceil(wanted * fs))
+    configs_for.samples = finder.samples
     return configs_for
 
 
