@@ -101,6 +101,10 @@ int mgw_frame_classify(uint32_t can_id, int is_extended, uint8_t *sub)
             msg = MGW_MSG_TUNE_REQUEST;
         } else if (can_id == MGW_ID_TUNE_ACK) {
             msg = MGW_MSG_TUNE_ACK;
+        } else if (can_id == MGW_ID_SCAN_REQUEST) {
+            msg = MGW_MSG_SCAN_REQUEST;
+        } else if (can_id == MGW_ID_SCAN_BIN) {
+            msg = MGW_MSG_SCAN_BIN;
         } else if (can_id == MGW_ID_RAW_SAMPLE) {
             msg = MGW_MSG_RAW_SAMPLE;
         } else if (can_id == MGW_ID_RAW_SAMPLE_FD) {
@@ -152,6 +156,16 @@ int mgw_frame_info_get(int msg, uint8_t sub, mgw_frame_info *info)
         can_id = MGW_ID_TUNE_ACK;
         cycle_ms = 0u;
         length = MGW_DBC_TUNE_ACK_LENGTH;
+        break;
+    case MGW_MSG_SCAN_REQUEST: /* event-driven: before the start-up configuration */
+        can_id = MGW_ID_SCAN_REQUEST;
+        cycle_ms = 0u;
+        length = MGW_DBC_SCAN_REQUEST_LENGTH;
+        break;
+    case MGW_MSG_SCAN_BIN: /* event-driven: one per bin, answering a ScanRequest */
+        can_id = MGW_ID_SCAN_BIN;
+        cycle_ms = 0u;
+        length = MGW_DBC_SCAN_BIN_LENGTH;
         break;
     case MGW_MSG_RAW_SAMPLE:
         can_id = MGW_ID_RAW_SAMPLE;
@@ -587,6 +601,95 @@ int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_hea
     msg->frames_sent = f.frames_sent;
     msg->e2e_errors = f.e2_e_errors;
     return p11_counter(f.counter, counter);
+}
+
+/* --- ScanRequest and ScanBin ------------------------------------------------------------------ */
+
+int mgw_pack_scan_request(const mgw_scan_request *msg, uint8_t counter, uint8_t out[8])
+{
+    struct mgw_dbc_scan_request_t f;
+    double lo, hi, seconds;
+    if (msg == NULL || out == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    lo = (double)msg->lo_hz;
+    hi = (double)msg->hi_hz;
+    seconds = (double)msg->seconds;
+    if (counter > P11_COUNTER_MAX || !scaled_ok(lo, MGW_SCAN_SCALE, MGW_SCAN_MAX) ||
+        !scaled_ok(hi, MGW_SCAN_SCALE, MGW_SCAN_MAX) || !scaled_ok(seconds, MGW_SCAN_SCALE, MGW_SCAN_MAX)) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    f.crc = 0u;
+    f.counter = counter;
+    f.scan_id = (uint8_t)(msg->scan_id & 0x0Fu); /* the Encoder's scan_id % 16 */
+    f.lo_hz = (uint16_t)scaled_to_raw(lo, MGW_SCAN_SCALE);
+    f.hi_hz = (uint16_t)scaled_to_raw(hi, MGW_SCAN_SCALE);
+    f.seconds = (uint16_t)scaled_to_raw(seconds, MGW_SCAN_SCALE);
+    (void)mgw_dbc_scan_request_pack(out, &f, MGW_DBC_SCAN_REQUEST_LENGTH);
+    mgw_e2e_p11_protect(out, MGW_DBC_SCAN_REQUEST_LENGTH, MGW_DATA_ID(MGW_ID_SCAN_REQUEST));
+    return MGW_FRAME_OK;
+}
+
+int mgw_unpack_scan_request(const uint8_t in[8], uint8_t dlc, mgw_scan_request *msg, uint8_t *counter)
+{
+    struct mgw_dbc_scan_request_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_SCAN_REQUEST_LENGTH, MGW_DATA_ID(MGW_ID_SCAN_REQUEST));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_scan_request_unpack(&f, in, MGW_DBC_SCAN_REQUEST_LENGTH);
+    msg->scan_id = f.scan_id;
+    msg->lo_hz = (mgw_real)mgw_dbc_scan_request_lo_hz_decode(f.lo_hz);
+    msg->hi_hz = (mgw_real)mgw_dbc_scan_request_hi_hz_decode(f.hi_hz);
+    msg->seconds = (mgw_real)mgw_dbc_scan_request_seconds_decode(f.seconds);
+    return p11_counter(f.counter, counter);
+}
+
+int mgw_pack_scan_bin(const mgw_scan_bin *msg, uint8_t counter, uint8_t out[8])
+{
+    struct mgw_dbc_scan_bin_t f;
+    double envelope;
+    if (msg == NULL || out == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    envelope = (double)msg->envelope;
+    if (counter > P11_COUNTER_MAX || !isfinite(msg->power) || msg->bin >= MGW_SCAN_BINS ||
+        !scaled_ok(envelope, MGW_ENVELOPE_SCALE, MGW_ENVELOPE_MAX)) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    f.crc = 0u;
+    f.counter = counter;
+    f.last = (msg->last != 0u) ? 1u : 0u;
+    f.bin = msg->bin;
+    f.envelope = (uint16_t)scaled_to_raw(envelope, MGW_ENVELOPE_SCALE);
+    f.power = msg->power;
+    (void)mgw_dbc_scan_bin_pack(out, &f, MGW_DBC_SCAN_BIN_LENGTH);
+    mgw_e2e_p11_protect(out, MGW_DBC_SCAN_BIN_LENGTH, MGW_DATA_ID(MGW_ID_SCAN_BIN));
+    return MGW_FRAME_OK;
+}
+
+int mgw_unpack_scan_bin(const uint8_t in[8], uint8_t dlc, mgw_scan_bin *msg, uint8_t *counter)
+{
+    struct mgw_dbc_scan_bin_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_SCAN_BIN_LENGTH, MGW_DATA_ID(MGW_ID_SCAN_BIN));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_scan_bin_unpack(&f, in, MGW_DBC_SCAN_BIN_LENGTH);
+    msg->last = f.last;
+    msg->bin = f.bin;
+    msg->envelope = (mgw_real)mgw_dbc_scan_bin_envelope_decode(f.envelope);
+    msg->power = f.power;
+    status = p11_counter(f.counter, counter);
+    return isfinite(msg->power) ? status : MGW_FRAME_BAD_VALUE;
 }
 
 /* --- FlightCondition ------------------------------------------------------------------------ */

@@ -113,12 +113,16 @@
 #define MGW_MSG_FLIGHT_CONDITION 10
 #define MGW_MSG_FLUTTER_WARNING 11
 #define MGW_MSG_FLUTTER_MARGIN 12
+#define MGW_MSG_SCAN_REQUEST 13
+#define MGW_MSG_SCAN_BIN 14
 /**@}*/
 
 /** @name CAN IDs (standard 11-bit; from the generated mgw_dbc.h), E2E Data IDs, lengths */
 /**@{*/
 #define MGW_ID_TUNE_REQUEST MGW_DBC_TUNE_REQUEST_FRAME_ID     /* 0x080 */
 #define MGW_ID_TUNE_ACK MGW_DBC_TUNE_ACK_FRAME_ID             /* 0x081 */
+#define MGW_ID_SCAN_REQUEST MGW_DBC_SCAN_REQUEST_FRAME_ID     /* 0x082 */
+#define MGW_ID_SCAN_BIN MGW_DBC_SCAN_BIN_FRAME_ID             /* 0x083 */
 #define MGW_ID_RAW_SAMPLE MGW_DBC_RAW_SAMPLE_FRAME_ID         /* 0x100 */
 #define MGW_ID_RAW_SAMPLE_FD MGW_DBC_RAW_SAMPLE_FD_FRAME_ID   /* 0x101 */
 /** 0x200 + mode: FilteredSample_M<mode> (scripts/generate_frames_c.py checks the DBC). */
@@ -158,6 +162,11 @@
 #define MGW_DAMPING_SIGMA_MAX 0.65535
 #define MGW_AIRSPEED_SCALE 0.01        /**< FlightCondition.Airspeed, m/s */
 #define MGW_AIRSPEED_MAX 655.35
+#define MGW_SCAN_SCALE 0.01            /**< ScanRequest.LoHz, HiHz (Hz) and Seconds (s) */
+#define MGW_SCAN_MAX 655.35
+#define MGW_ENVELOPE_SCALE 0.001       /**< ScanBin.Envelope */
+#define MGW_ENVELOPE_MAX 1.023
+#define MGW_SCAN_BINS 512u             /**< ScanBin.Bin: 0 .. 511 */
 #define MGW_FLUTTER_SPEED_SCALE 0.01   /**< FlutterWarning.FlutterSpeed, Lo, Hi, m/s */
 #define MGW_FLUTTER_SPEED_MAX 655.34   /**< raw 65535 is NotAvailable */
 #define MGW_SIGMA_RATIO_SCALE 0.001    /**< FlutterMargin.MarginSigmaRatio */
@@ -195,6 +204,23 @@ typedef struct {
     uint8_t request_id;       /**< RequestId being answered */
     uint8_t ack_status;       /**< MGW_ACK_*; pack accepts 0..2, unpack gives 0..15 */
 } mgw_tune_ack;
+
+/** ScanRequest (0x082, GATEWAY -> ACCEL): scan the first `seconds` of raw samples with the
+ *  accelerator's filter bank, bin k at lo_hz * 2^(k/48) up to hi_hz (gateway/scan.py). */
+typedef struct {
+    mgw_real lo_hz;   /**< 0 .. 655.35 Hz, 0.01 Hz steps */
+    mgw_real hi_hz;   /**< 0 .. 655.35 Hz, 0.01 Hz steps */
+    mgw_real seconds; /**< 0 .. 655.35 s, 0.01 s steps */
+    uint8_t scan_id;  /**< sent mod 16 */
+} mgw_scan_request;
+
+/** ScanBin (0x083, ACCEL -> GATEWAY): one filter of the scan bank. */
+typedef struct {
+    float power;       /**< mean square of the band's component, IEEE 754 float32, finite */
+    mgw_real envelope; /**< envelope statistic, 0 .. 1.023, 0.001 steps */
+    uint16_t bin;      /**< 0 .. 511 */
+    uint8_t last;      /**< nonzero on the scan's highest bin (sent as 1) */
+} mgw_scan_bin;
 
 /** RawSample (0x100, DAQ -> ACCEL): one raw sample. */
 typedef struct {
@@ -369,6 +395,11 @@ int mgw_pack_heartbeat(const mgw_heartbeat *msg, uint8_t counter, uint8_t out[8]
 /** `node` comes from the CAN ID; it selects the Data ID and is copied into msg->node. */
 int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_heartbeat *msg,
                          uint8_t *counter);
+
+int mgw_pack_scan_request(const mgw_scan_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_scan_request(const uint8_t in[8], uint8_t dlc, mgw_scan_request *msg, uint8_t *counter);
+int mgw_pack_scan_bin(const mgw_scan_bin *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_scan_bin(const uint8_t in[8], uint8_t dlc, mgw_scan_bin *msg, uint8_t *counter);
 
 int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,

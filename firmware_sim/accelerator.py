@@ -373,6 +373,8 @@ class NodeStats:
     configure_requests: int = 0  # start-up TuneRequests (RequestId 0) taken while unconfigured
     configured_modes: int = 0  # modes the gateway configured (0: given at construction)
     tunes_unchanged: int = 0  # RequestId-0 requests that matched the active filter: acknowledged only
+    scans: int = 0  # ScanRequests scanned (a repeated ScanId is answered again, not counted)
+    scans_refused: int = 0  # ScanRequests while streaming, or that this accelerator cannot scan
 
 
 class ConfigureTimeout(UsageError):
@@ -398,6 +400,13 @@ class AcceleratorNode:
     ``configure_timeout`` s, for the gateway's start-up TuneRequests and its
     Heartbeat_GATEWAY (module doc), and raises :class:`ConfigureTimeout` if they do not come.
     Raw samples the DAQ sends meanwhile are kept and filtered once streaming begins.
+
+    While it waits it also answers a ScanRequest (gateway/scan.py): it takes the first
+    ``Seconds`` of its raw samples (from ``source``, held back and streamed later from sample
+    0 all the same, or from ``record``; from the DAQ, as they come), runs the scan bank over them
+    (firmware_sim/scan_bank.py) and sends one ScanBin per bin. A repeated request with the same
+    ScanId is answered with the same bins. A request it cannot serve (a bin at or above fs/2,
+    more bins than ScanBin numbers) is counted in ``stats.scans_refused`` and not answered.
     """
 
     MAX_FRAMES_PER_SERVICE = 1000  # frames handled per look at the bus, then the node moves on
@@ -407,8 +416,11 @@ class AcceleratorNode:
                  max_ahead: Optional[int] = None, ahead_timeout: float = 1.0,
                  heartbeat_hz: float = 10.0, daq_timeout: float = 5.0,
                  configure_timeout: float = 60.0, airspeed=None, airspeed_hz: float = 10.0,
-                 raw_out: bool = False):
+                 raw_out: bool = False, record=None):
         self.bus = bus
+        #: the whole raw record when ``source`` streams one (a scan reads its first samples
+        #: there; without it a scan reads ahead in ``source`` and streams those blocks first)
+        self.record = None if record is None else np.asarray(record, dtype=float)
         self.accelerator = accelerator
         self.source = source
         self.realtime = realtime
@@ -440,6 +452,10 @@ class AcceleratorNode:
         self._next_raw = 0  # index of the next raw sample expected from the DAQ
         self._last_raw_time = 0.0  # when the last raw frame came (monotonic clock)
         self._daq_done = False
+        self._held: list[np.ndarray] = []  # source blocks read for a scan, streamed first
+        self._source_iter = None
+        self._scan_answer = None  # (ScanId, power, envelope) of the last scan
+        self._scanning = False
         self._next_heartbeat = self.heartbeat_period
         ids = node_ids()
         self._daq_node, self._gateway_node = ids["DAQ"], ids["GATEWAY"]
@@ -511,12 +527,74 @@ class AcceleratorNode:
             yield from self._daq_blocks()
             return
         start = time.monotonic()
-        for block in self.source:
+        for block in self._source_blocks():
             if self._stop.is_set():
                 return
             yield block
             if self.realtime:
                 self._serve_until(start + self.accelerator.index / self.accelerator.fs)
+
+    def _source_blocks(self) -> Iterator[np.ndarray]:
+        """The source's blocks: those a scan read ahead first, then the rest."""
+        while self._held:
+            yield self._held.pop(0)
+        if self._source_iter is None:
+            self._source_iter = iter(self.source)
+        yield from self._source_iter
+
+    def _first_samples(self, n: int) -> np.ndarray:
+        """The first ``n`` raw samples (fewer if the input ends before), kept for the stream."""
+        if self.record is not None:
+            return self.record[:n]
+        if self.source is not None:
+            if self._source_iter is None:
+                self._source_iter = iter(self.source)
+            have = sum(len(b) for b in self._held)
+            while have < n:
+                block = next(self._source_iter, None)
+                if block is None:
+                    break
+                block = np.asarray(block, dtype=float)
+                self._held.append(block)
+                have += len(block)
+            x = np.concatenate(self._held) if self._held else np.zeros(0)
+            return x[:n]
+        deadline = time.monotonic() + self.daq_timeout
+        while len(self._raw) < n and not self._daq_done and not self._stop.is_set():
+            before = len(self._raw)
+            self._service_bus(0.05)
+            if len(self._raw) > before:
+                deadline = time.monotonic() + self.daq_timeout
+            elif time.monotonic() > deadline:
+                break
+        return np.array(self._raw[:n], dtype=float)
+
+    def _on_scan_request(self, signals) -> None:
+        """A ScanRequest while waiting for the configuration (class doc)."""
+        from gateway.scan import ENVELOPE_MAX, MAX_BINS, bin_frequencies
+
+        from .scan_bank import scan
+
+        scan_id = int(signals["ScanId"])
+        lo, hi, seconds = (float(signals[k]) for k in ("LoHz", "HiHz", "Seconds"))
+        fs = self.accelerator.fs
+        if self._scanning or not (0 < lo < hi < fs / 2) or len(bin_frequencies(lo, hi)) > MAX_BINS:
+            self.stats.scans_refused += 1
+            return
+        if self._scan_answer is None or self._scan_answer[0] != scan_id:
+            self._scanning = True  # the bus is served while the DAQ's samples come in
+            try:
+                x = self._first_samples(int(round(seconds * fs)))
+            finally:
+                self._scanning = False
+            power, envelope = scan(x, fs, bin_frequencies(lo, hi))
+            self._scan_answer = (scan_id, power, envelope)
+            self.stats.scans += 1
+        _, power, envelope = self._scan_answer
+        for k in range(len(power)):
+            p = float(power[k]) if np.isfinite(power[k]) else 0.0  # 0: not measured (record too short)
+            e = min(max(float(envelope[k]), 0.0), ENVELOPE_MAX) if np.isfinite(envelope[k]) else 0.0
+            self.bus.send(self.encoder.scan_bin(k, p, e, last=k == len(power) - 1))
 
     def _serve_until(self, due: float) -> None:
         """Serve the bus until the monotonic time ``due`` (real-time pacing)."""
@@ -564,6 +642,12 @@ class AcceleratorNode:
     def _dispatch(self, msg: can.Message) -> None:
         frame = self.decoder.decode(msg)
         if not frame.ok:
+            return
+        if frame.name == "ScanRequest":
+            if self.accelerator.configured:
+                self.stats.scans_refused += 1
+            else:
+                self._on_scan_request(frame.signals)
             return
         if frame.name == "TuneRequest":
             if not self.accelerator.configured:

@@ -132,15 +132,20 @@ class ModeFinder:
         lines = found.lines()
         if not found.modes:
             raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
+        configs, more = self.configs(found)
+        return configs, lines + more
+
+    def configs(self, found) -> tuple[list[TrackerConfig], list[str]]:
+        """The modes of ``found`` (a gateway.acquire.AcquisitionReport, from the raw samples or
+        from an accelerator's scan) as configurations, and the report's line on their cycles."""
         if not self.separate:
-            return [self.template.with_f0(f) for f in found.frequencies], lines
+            return [self.template.with_f0(f) for f in found.frequencies], []
         from .separation import LEAK, LINE_LEAK, separating_configs
 
         configs = separating_configs(self.template, found)
-        lines = lines + ["  tracked with " + ", ".join(f"{c.cycles:.1f}" for c in configs)
+        return configs, ["  tracked with " + ", ".join(f"{c.cycles:.1f}" for c in configs)
                          + f" cycles (each mode's filter keeps the other modes below {100 * LEAK:g} % of its power, "
-                 f"harmonic lines below {100 * LINE_LEAK:g} %)"]
-        return configs, lines
+                         f"harmonic lines below {100 * LINE_LEAK:g} %)"]
 
     def __call__(self, signal: np.ndarray) -> list[TrackerConfig]:
         return self.find(signal)[0]

@@ -10,8 +10,9 @@ the same record as ``track --mode auto`` tracks them (gateway.pipeline.ModeFinde
 cycles chosen to keep the other lines out, gateway/separation.py) and, for comparison, with 3
 cycles for every mode (``--cycles 3``): per true mode, the share of valid estimates within 2 %
 of the truth in the record's second half, the median damping error there, and the time to the
-first valid estimate. Prints one row per run and the summary tables; every number comes from
-this run.
+first valid estimate. ``--scan`` also judges the accelerator's scan (``run --mode auto``: the
+emulator's filter bank, firmware_sim/scan_bank.py, and the peaks of gateway/scan.py) on the same
+records. Prints one row per run and the summary tables; every number comes from this run.
 
     python scripts/acquisition_accuracy.py [--seeds 8] [--seconds 120] [--tolerance 0.02]
 """
@@ -99,6 +100,7 @@ def main(argv=None) -> int:
     p.add_argument("--seconds", type=float, default=120.0, help="seconds acquired (default 120)")
     p.add_argument("--tolerance", type=float, default=0.02, help="frequency match (default 2 %%)")
     p.add_argument("--no-tracking", action="store_true", help="the acquisition alone")
+    p.add_argument("--scan", action="store_true", help="also the accelerator's scan (run --mode auto)")
     args = p.parse_args(argv)
 
     rows = []
@@ -110,6 +112,20 @@ def main(argv=None) -> int:
             elapsed = time.perf_counter() - t0
             r = judge(sim, report, args.tolerance)
             r.update(name=name, seed=seed, seconds=elapsed, truth=sim.truth_freq[0], damping=sim.truth_damping[0])
+            if args.scan:
+                from firmware_sim.scan_bank import scan
+                from gateway.scan import ScanRequest, modes_from_scan
+
+                request = ScanRequest.checked(sim.fs, args.seconds, None)
+                t1 = time.perf_counter()
+                scanned = modes_from_scan(request, sim.fs, *scan(sim.signal[:int(round(args.seconds * sim.fs))],
+                                                                 sim.fs, request.frequencies))
+                rs = judge(sim, scanned, args.tolerance)
+                rs.update(name=name + " (scan)", seed=seed, seconds=time.perf_counter() - t1)
+                rows.append(rs)
+                print(f"{name + ' (scan)':15s} seed {seed:3d}: modes {rs['found']}/{rs['wanted']}, spurious "
+                      f"{rs['spurious']}, harmonics flagged {rs['flagged']}/{rs['lines']} (false "
+                      f"{rs['false_flags']}), freq error max {100 * rs['max_f']:.2f} %  {'ok' if rs['ok'] else 'FAIL'}")
             if report.modes and not args.no_tracking:
                 r["separate"] = tracked(sim, args.seconds, True)
                 r["three"] = tracked(sim, args.seconds, False)
@@ -129,8 +145,10 @@ def main(argv=None) -> int:
           "harmonics flagged | false harmonic flags | freq error RMS / max | damping error RMS "
           "(relative) | time per acquisition (median / max) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for name in SCENARIOS:
+    for name in [n + s for n in SCENARIOS for s in ("", " (scan)")]:
         rs = [r for r in rows if r["name"] == name]
+        if not rs:
+            continue
         lines = sum(r["lines"] for r in rs)
         ef = [r["rms_f"] for r in rs if np.isfinite(r["rms_f"])]
         ez = [r["rms_z"] for r in rs if np.isfinite(r["rms_z"])]
@@ -142,7 +160,7 @@ def main(argv=None) -> int:
               f"{sum(r['false_flags'] for r in rs)} | "
               f"{100 * np.sqrt(np.mean(np.square(ef))):.2f} % / "
               f"{100 * max(r['max_f'] for r in rs if np.isfinite(r['max_f'])):.2f} % | "
-              f"{100 * np.sqrt(np.mean(np.square(ez))):.0f} % | "
+              f"{(format(100 * np.sqrt(np.mean(np.square(ez))), '.0f') + ' %') if ez else '-'} | "
               f"{1000 * np.median(t):.0f} / {1000 * max(t):.0f} ms |")
     if not args.no_tracking:
         print()

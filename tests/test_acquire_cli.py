@@ -81,14 +81,6 @@ def test_auto_refuses_bad_options(tmp_path, capsys, argv, message):
     assert not out.exists()
 
 
-def test_commands_that_need_frequencies_refuse_auto(tmp_path, capsys):
-    """`run` sees the accelerator's filtered samples only: it cannot acquire."""
-    assert main(["run", "--bus", "virtual:auto-refused", "--fs", "500", "--mode", "auto",
-                 "--out", str(tmp_path / "r.csv")]) == 2
-    assert "give this command the frequencies" in capsys.readouterr().err
-    assert not (tmp_path / "r.csv").exists()
-
-
 def test_batch_auto_on_noise_fails_that_input_and_writes_no_results(tmp_path, capsys):
     sig = tmp_path / "s.npy"
     np.save(sig, np.random.default_rng(0).standard_normal(20000))

@@ -264,6 +264,13 @@ CASES = [
     (f"{R} --rotate 0.5s --out r.csv", 2, r"--rotate 0.5s: parts of at least 1 s", set()),
     (f"{R} --rotate 1h --out -", 2, r"--rotate needs a file for --out", set()),
     ("run --bus nope:x --mode 10 --out r.csv", 2, r"unknown CAN interface 'nope'", set()),
+    # run --mode auto: a scan that cannot be done is refused before the bus is opened
+    ("run --bus nope:x --mode auto --band 0.2:40 --acquire-seconds 60 --out r.csv", 2,
+     r"--band: the scan of 60 s reaches down to 1.91 Hz, not 0.2 Hz", set()),
+    ("run --bus nope:x --mode auto --band 5:450 --out r.csv", 2, r"--band: the scan covers up to 400 Hz", set()),
+    ("run --bus nope:x --mode auto --acquire-seconds 900 --out r.csv", 2, r"--acquire-seconds must be in", set()),
+    ("run --bus nope:x --mode auto --mode 10 --out r.csv", 2, r"--mode auto finds every mode itself", set()),
+    ("run --bus nope:x --mode 10 --band 1:40 --out r.csv", 2, r"--modes, --band and --acquire-seconds go with", set()),
     (f"{R} --idle-timeout 1 --out prev.csv", 2, r"nothing was written \(prev.csv unchanged\)", set()),
     # daq
     (f"{D} --idle-timeout nan --out r.csv", 2, r"--idle-timeout must be a positive finite number, got nan$", set()),

@@ -17,7 +17,8 @@ def test_bench_prints_every_peer_with_a_rate(capsys):
     assert main(["bench", "--seconds", "5", "--repeats", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
     engines = ("C kernel (full tracker)", "C kernel, 3 modes x 4 ch", "numpy reference", "padasip FilterRLS", "padasip FilterRLS, decimated",
-               "scipy.signal.lfilter", "scipy.signal.upfirdn")
+               "scipy.signal.lfilter", "scipy.signal.upfirdn", "acquisition (track --mode auto)",
+               "scan bank (run --mode auto)")
     for name in engines:
         row = next(x for x in lines if x.startswith(name + " ") or x.startswith(name + "  "))
         rate = float(row[len(name):].split()[0])

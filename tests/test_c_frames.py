@@ -91,6 +91,8 @@ typedef struct { mgw_real freq_hz; mgw_real freq_sigma; mgw_real damping; mgw_re
 typedef struct { uint32_t frames_sent; uint32_t e2e_errors; uint8_t node; uint8_t end_of_stream; }
     mgw_heartbeat;
 typedef struct { mgw_real airspeed; uint32_t sample_index; } mgw_flight_condition;
+typedef struct { mgw_real lo_hz; mgw_real hi_hz; mgw_real seconds; uint8_t scan_id; } mgw_scan_request;
+typedef struct { float power; mgw_real envelope; uint16_t bin; uint8_t last; } mgw_scan_bin;
 typedef struct { mgw_real margin; mgw_real margin_sigma; mgw_real speed; mgw_real speed_lo;
                  mgw_real speed_hi; uint8_t method; uint8_t level; } mgw_flutter_report;
 typedef struct { mgw_real speed, speed_lo, speed_hi; uint8_t method, level; } mgw_flutter_warning;
@@ -132,6 +134,10 @@ int mgw_pack_modal_result(const mgw_modal_result *msg, uint8_t counter_a, uint8_
 int mgw_pack_heartbeat(const mgw_heartbeat *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_heartbeat(const uint8_t in[8], uint8_t dlc, uint8_t node, mgw_heartbeat *msg,
                          uint8_t *counter);
+int mgw_pack_scan_request(const mgw_scan_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_scan_request(const uint8_t in[8], uint8_t dlc, mgw_scan_request *msg, uint8_t *counter);
+int mgw_pack_scan_bin(const mgw_scan_bin *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_scan_bin(const uint8_t in[8], uint8_t dlc, mgw_scan_bin *msg, uint8_t *counter);
 int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,
                                 uint8_t *counter);
@@ -172,7 +178,7 @@ uint32_t frames_vector_digest(int kind, uint32_t n, uint32_t seed);
 
 STRUCTS = ["mgw_tune_request", "mgw_tune_ack", "mgw_raw_sample", "mgw_filtered_sample",
            "mgw_modal_result_a", "mgw_modal_result_b", "mgw_modal_result", "mgw_heartbeat",
-           "mgw_flight_condition", "mgw_flutter_report", "mgw_flutter_warning",
+           "mgw_flight_condition", "mgw_scan_request", "mgw_scan_bin", "mgw_flutter_report", "mgw_flutter_warning",
            "mgw_flutter_margin_msg", "mgw_raw_sample_fd", "mgw_filtered_sample_fd",
            "mgw_frame_info", "mgw_e2e_counters", "mgw_e2e_checker"]
 
@@ -249,6 +255,8 @@ def test_cdef_layout_matches_the_compiler(c):
 
 FAMILY_KIND = {("TuneRequest", False): "MGW_MSG_TUNE_REQUEST",
                ("TuneAck", False): "MGW_MSG_TUNE_ACK",
+               ("ScanRequest", False): "MGW_MSG_SCAN_REQUEST",
+               ("ScanBin", False): "MGW_MSG_SCAN_BIN",
                ("RawSample", False): "MGW_MSG_RAW_SAMPLE",
                ("RawSample", True): "MGW_MSG_RAW_SAMPLE_FD",
                ("FilteredSample", False): "MGW_MSG_FILTERED_SAMPLE",
@@ -300,7 +308,8 @@ SCALED = {"FreqHz": "MGW_FREQ_HZ", "Cycles": "MGW_CYCLES", "FreqSigma": "MGW_FRE
           "Damping": "MGW_DAMPING", "DampingSigma": "MGW_DAMPING_SIGMA",
           "Airspeed": "MGW_AIRSPEED", "FlutterSpeed": "MGW_FLUTTER_SPEED",
           "FlutterSpeedLo": "MGW_FLUTTER_SPEED", "FlutterSpeedHi": "MGW_FLUTTER_SPEED",
-          "MarginSigmaRatio": "MGW_SIGMA_RATIO"}
+          "MarginSigmaRatio": "MGW_SIGMA_RATIO", "LoHz": "MGW_SCAN", "HiHz": "MGW_SCAN",
+          "Seconds": "MGW_SCAN", "Envelope": "MGW_ENVELOPE"}
 # Scaled signals whose raw 65535 is NotAvailable (DBC value table; beyond the DBC maximum): the
 # Decoder gives raw * scale, the C unpack this value.
 NOT_AVAILABLE = {"FlutterSpeed": math.nan, "FlutterSpeedLo": math.nan,
@@ -314,7 +323,7 @@ def test_dbc_layout_is_what_the_c_assumes():
             assert sig.byte_order == "little_endian", f"{msg.name}.{sig.name}: Motorola signal"
             assert sig.offset == 0, f"{msg.name}.{sig.name}"
             if sig.is_float:
-                assert sig.length == 32 and (sig.name in ("Value", "Margin")
+                assert sig.length == 32 and (sig.name in ("Value", "Margin", "Power")
                                              or sig.name.startswith("Sample"))
             elif sig.scale != 1:
                 prefix = SCALED[sig.name]
@@ -398,6 +407,25 @@ def scaled_value(rng: random.Random, prefix: str) -> float:
     return rng.choice([0.0, -0.0, top, top + scale * 1e-6, top + scale * 1.1e-6, top + scale,
                        -scale * 1e-6, -scale * 1.1e-6, -scale * 0.4, -1.0, 1e-300, top * 2,
                        1e30, -1e30, math.inf, -math.inf, math.nan, scale * 0.5, scale * 1.5])
+
+
+def scan_request_values(rng: random.Random) -> dict:
+    """Three scaled fields: one of them (at random) with edge values, the others in range."""
+    values = {"scan_id": rng.randrange(256)}
+    edge = rng.choice(["lo_hz", "hi_hz", "seconds"])
+    for name in ("lo_hz", "hi_hz", "seconds"):
+        values[name] = scaled_value(rng, "MGW_SCAN") if name == edge else rng.uniform(0.0, K["MGW_SCAN_MAX"])
+    return values
+
+
+def scan_bin_values(rng: random.Random) -> dict:
+    """One field (at random) with edge values, the others ordinary."""
+    values = {"bin": rng.randrange(512), "last": rng.choice([0, 1]), "envelope": rng.uniform(0.0, K["MGW_ENVELOPE_MAX"]),
+              "power": f32(abs(rng.gauss(0.0, 10.0 ** rng.randint(-9, 3))))}
+    edge = rng.choice(["bin", "last", "envelope", "power"])
+    values[edge] = {"bin": lambda: rng.choice([0, 511, 512, 65535]), "last": lambda: rng.randrange(256),
+                    "envelope": lambda: scaled_value(rng, "MGW_ENVELOPE"), "power": lambda: random_float32(rng)}[edge]()
+    return values
 
 
 def mode_value(rng: random.Random) -> int:
@@ -626,6 +654,22 @@ MESSAGES = [
         lambda s: [(heartbeat_name(s.node), None)],
         lambda c, d, n, name, s, k: c.lib.mgw_unpack_heartbeat(
             d, n, {"Heartbeat_DAQ": 1, "Heartbeat_ACCEL": 2, "Heartbeat_GATEWAY": 3}[name], s, k)),
+    Message(
+        "ScanRequest", "mgw_scan_request", 8,
+        {"ScanId": "scan_id", "LoHz": "lo_hz", "HiHz": "hi_hz", "Seconds": "seconds"},
+        scan_request_values,
+        single("mgw_pack_scan_request"),
+        lambda e, s: [e.scan_request(s.scan_id, s.lo_hz, s.hi_hz, s.seconds)],
+        lambda s: [("ScanRequest", None)],
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_scan_request(d, n, s, k)),
+    Message(
+        "ScanBin", "mgw_scan_bin", 8,
+        {"Bin": "bin", "Last": "last", "Envelope": "envelope", "Power": "power"},
+        scan_bin_values,
+        single("mgw_pack_scan_bin"),
+        lambda e, s: [e.scan_bin(s.bin, s.power, s.envelope, s.last)],
+        lambda s: [("ScanBin", None)],
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_scan_bin(d, n, s, k)),
     Message(
         "FlightCondition", "mgw_flight_condition", 8,
         {"Airspeed": "airspeed", "SampleIndex": "sample_index"},

@@ -111,6 +111,22 @@ def measure(fs: float, f0: float, seconds: float, repeats: int,
                  f"same {len(taps)} taps, every sample"))
     rows.append(("scipy.signal.upfirdn", n_c / _best(lambda: scipy.signal.upfirdn(taps, x, down=d), repeats),
                  f"same {len(taps)} taps, evaluated at every {d}th sample only (the filter alone)"))
+
+    # --mode auto: the cost of finding the modes, once per record, per sample of what it reads
+    from firmware_sim.scan_bank import scan
+
+    from ..acquire import acquire
+    from ..scan import ScanRequest
+
+    x_acq = x[: min(n_c, int(120 * fs))]
+    seconds_acq = len(x_acq) / fs
+    rows.append(("acquisition (track --mode auto)",
+                 len(x_acq) / _best(lambda: acquire(x_acq, fs, seconds=seconds_acq), max(1, repeats // 2)),
+                 f"subspace fit of the first {seconds_acq:g} s, once per record"))
+    request = ScanRequest.checked(fs, seconds_acq, None)
+    rows.append(("scan bank (run --mode auto)",
+                 len(x_acq) / _best(lambda: scan(x_acq, fs, request.frequencies), 1),
+                 f"the emulated accelerator's {len(request.frequencies)} bins over {seconds_acq:g} s, once"))
     return rows
 
 

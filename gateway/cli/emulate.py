@@ -155,7 +155,7 @@ def run(args) -> int:
         return AcceleratorNode(bus, accel, source, realtime=args.realtime, fd=args.fd,
                                max_ahead=args.max_ahead, ahead_timeout=args.ahead_timeout,
                                configure_timeout=args.configure_timeout,
-                               airspeed=airspeed, raw_out=args.raw_out)
+                               airspeed=airspeed, raw_out=args.raw_out, record=signal)
 
     if args.serve_slcan:
         from firmware_sim.slcan_device import SlcanDevice

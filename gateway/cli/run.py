@@ -10,12 +10,20 @@ also runs the pair estimator (two close modes, one possibly heavily damped: a fl
 on the raw samples the DAQ sends the accelerator (RawSample / RawSampleFD, overheard); its two
 modes come after the --mode ones (the accelerator numbers its filters 0 .. N-1), e.g.
 ``--mode 9.4 --pair 5,9.2 --flutter-pair 1,2``.
+
+``--mode auto`` first asks the accelerator for a scan of its first ``--acquire-seconds`` of
+raw samples (ScanRequest / ScanBin: a constant-Q filter bank's powers and envelope
+statistics, gateway/scan.py), prints the modes and harmonic lines found in it, and then
+configures and tracks those modes, each with the cycles that keep the others out of its
+filter (as ``track --mode auto``). The accelerator must be waiting for its configuration
+with the raw samples at hand (``emulate --input FILE`` or ``--from-bus``, without --mode).
 """
 
 from __future__ import annotations
 
 import gc
 import sys
+from dataclasses import replace
 
 from ..errors import UsageError
 from ..sinks import CsvSink
@@ -23,7 +31,7 @@ from ..status_line import LiveStatus
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, pair_configs, tracker_configs
+from .track import add_tracker_options, auto_finder, pair_configs, tracker_configs
 
 
 def register(sub) -> None:
@@ -31,7 +39,7 @@ def register(sub) -> None:
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. slcan:/dev/pts/3")
     p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
                    help="the accelerator's input sampling rate (default 1000 Hz)")
-    add_tracker_options(p, pair=True)
+    add_tracker_options(p, pair=True, auto=True)
     add_live_output_options(p)
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
     p.add_argument("--publish-every", type=int, default=1, metavar="N",
@@ -58,6 +66,25 @@ def error_frames_of(interface: str) -> str | None:
     return "socketcan" if interface in SOCKETCAN_ERROR_FRAMES else None
 
 
+def _scanned_configs(bus, finder, request, idle_timeout: float, report) -> list:
+    """--mode auto: the accelerator's scan, the modes in it (printed), their configurations."""
+    from ..scan import modes_from_scan, scan_lines, scan_over_bus
+
+    power, envelope = scan_over_bus(bus, request, timeout=request.seconds + idle_timeout)
+    found = modes_from_scan(request, finder.template.fs, power, envelope, n_modes=finder.n_modes)
+    lines = scan_lines(found, len(power))
+    if not found.modes:
+        raise UsageError("--mode auto: the accelerator's scan found no mode: " + "; ".join(x.strip() for x in lines))
+    configs, _ = finder.configs(found)
+    # on the wire's steps (TuneRequest: 1e-4 Hz, 1e-3 cycles), so that the accelerator's
+    # filters and the gateway's estimators are built on the same values
+    configs = [replace(c, f0=round(c.f0, 4), cycles=round(c.cycles, 3)) for c in configs]
+    lines.append("  tracked with " + ", ".join(f"{c.f0:.4f} Hz / {c.cycles:.3f}" for c in configs) + " cycles")
+    for line in lines:
+        print(line, file=report, flush=True)
+    return configs
+
+
 def run(args) -> int:
     import can
 
@@ -65,16 +92,35 @@ def run(args) -> int:
     from ..node import BusLost, BusSilent, GatewayNode
 
     if not args.mode:
-        raise UsageError("give the accelerator's modes: --mode F0 ... (a --pair comes after them)")
-    configs = tracker_configs(args, args.fs)
+        raise UsageError("give the accelerator's modes: --mode F0 ... (a --pair comes after them), or --mode auto")
+    finder = auto_finder(args, args.fs)
+    request = None
+    if finder is not None:
+        from ..scan import ScanRequest
+
+        if args.pair:
+            raise UsageError("--pair with --mode auto: the pair's frequencies are given, give the others too")
+        request = ScanRequest.checked(args.fs, finder.seconds, finder.band)
+        configs = []
+    else:
+        configs = tracker_configs(args, args.fs)
     pairs = pair_configs(args, args.fs)
     _checks.at_least(args.publish_every, "--publish-every", 1)
     _checks.positive(args.idle_timeout, "--idle-timeout")
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
     _checks.positive(args.bitrate, "--bitrate")
     target, rotation = live_target(args)
-    flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,))
+    report = sys.stderr if target.kind == "stdout" else sys.stdout
+    if finder is None:
+        flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,))
     bus = open_bus(args.bus, bitrate=args.bitrate)
+    if finder is not None:
+        try:
+            configs = _scanned_configs(bus, finder, request, args.idle_timeout, report)
+            flutter, flutter_out = _live_flutter.settings(args, len(configs), taken=(target,))
+        except BaseException:
+            bus.shutdown()
+            raise
     failure = None
     sink = CsvSink(target, live=True, rotation=rotation)
     live = LiveStatus(sys.stderr) if args.progress else None
@@ -119,7 +165,6 @@ def run(args) -> int:
         where = written(sink) if sink.rows else f"nothing was written ({target} unchanged)"
         raise UsageError(f"bus {args.bus}: {failure}; {where}")
     sink.commit()
-    report = sys.stderr if target.kind == "stdout" else sys.stdout
     if stats.stopped:
         print(f"gateway: stopped by {stop.name}; " + written(sink), file=report)
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())

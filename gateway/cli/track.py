@@ -75,7 +75,7 @@ def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
     """One checked configuration per --mode (or per frequency of ``modes``); errors name the
     options."""
     if modes is None and "auto" in args.mode:
-        raise UsageError("--mode auto finds the modes in raw samples (track, replay, daq, batch): give this "
+        raise UsageError("--mode auto finds the modes in raw samples (track, replay, daq, batch) or in an accelerator's scan (run): give this "
                          "command the frequencies, for example from `track --mode auto` on a recording")
     try:
         return [

@@ -273,6 +273,26 @@ class Encoder:
             "Cycles": _finite("cycles", cycles),
         })
 
+    def scan_request(self, scan_id: int, lo_hz: float, hi_hz: float, seconds: float) -> can.Message:
+        """ScanRequest: scan the first ``seconds`` of raw samples with the bank's filters from
+        ``lo_hz`` up to ``hi_hz`` (0.01 Hz and 0.01 s steps); ``scan_id`` is sent modulo 16."""
+        return self._build("ScanRequest", None, {
+            "ScanId": scan_id % 16,
+            "LoHz": _finite("lo_hz", lo_hz),
+            "HiHz": _finite("hi_hz", hi_hz),
+            "Seconds": _finite("seconds", seconds),
+        })
+
+    def scan_bin(self, index: int, power: float, envelope: float, last: bool) -> can.Message:
+        """ScanBin: filter ``index`` (0..511) of the scan bank, its mean power (float32) and
+        envelope statistic (0..1.023, 0.001 steps: the sender clips it)."""
+        return self._build("ScanBin", None, {
+            "Bin": index,
+            "Last": 1 if last else 0,
+            "Envelope": _finite("envelope", envelope),
+            "Power": _float32("power", power),
+        })
+
     def tune_ack(
         self,
         mode: int,

@@ -1,0 +1,235 @@
+"""Finding the modes in the HIL loop, where the gateway sees no raw samples: the accelerator's
+scan (ScanRequest / ScanBin, docs/protocol.md) and the modes read from it.
+
+The scan is what an FPGA does cheaply: a constant-Q bank of complex Morlet filters,
+``BINS_PER_OCTAVE`` per octave with ``SCAN_CYCLES`` cycles each (an FPGA runs one octave's
+filters on every level of a half-band decimation pyramid), run over the first seconds of the
+raw samples, and per filter two accumulators, the mean of ``|c|^2`` and of ``|c|^4`` of its
+output ``c``. ScanBin carries the first (as the band's mean square) and the envelope
+statistic ``mean|c|^4 / (mean|c|^2)^2 - 1``: about 1 for a random-excited mode (its complex
+envelope is Gaussian), about 0 for a sinusoid (a machine's line, whose envelope is constant).
+firmware_sim/scan_bank.py emulates the bank; this module holds what both sides must agree on
+(the bins' frequencies) and the gateway's part:
+
+* :func:`modes_from_scan`: the peaks of the bins' powers that stand out of the bank's own
+  estimation noise (at least ``MIN_AVERAGES`` independent averages behind the bin, a valley
+  to either side deeper than ``PROMINENCE_SIGMAS`` standard deviations of its estimate, and ``CONTRAST`` times the median of the octave
+  around), their frequencies interpolated (a parabola through the log powers of three bins),
+  each a mode or, with an envelope statistic under ``LINE_ENVELOPE``, a harmonic line. The
+  result is a gateway.acquire.AcquisitionReport, so the modes found are tracked as ``track
+  --mode auto`` tracks its own (gateway.separation). No damping comes from the scan: the
+  trackers estimate it.
+* :func:`scan_over_bus`: send the request, collect the bins (a repeated request with the same
+  ScanId while bins are missing), time out with one line.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .acquire import AcquisitionReport, Candidate
+from .errors import UsageError
+
+#: Filters per octave: bin k is centred on lo * 2^(k / BINS_PER_OCTAVE).
+BINS_PER_OCTAVE = 48
+#: Cycles of each filter's Morlet envelope (its response: a Gaussian of std f / SCAN_CYCLES).
+SCAN_CYCLES = 60.0
+#: Largest number of bins (ScanBin's 9-bit Bin) and largest envelope statistic it carries.
+MAX_BINS = 512
+ENVELOPE_MAX = 1.023
+#: A filter spans at most this fraction of the scanned record (so that its edges, which are
+#: not used, leave most of the record): the lowest bin's frequency for a record length.
+MAX_SPAN = 0.5
+#: Envelope half-width of the filters in standard deviations (csrc/mgw_wavelet.c's support).
+SUPPORT = 3.0
+#: Peaks: valley depth in standard deviations of a bin's power estimate; power over the
+#: median of the octave around; envelope statistic under which a peak is a line.
+PROMINENCE_SIGMAS = 4.0
+CONTRAST = 4.0
+#: Least number of independent averages behind a peak's bin (the record's used length times
+#: the filter's noise bandwidth): with fewer, a bin's estimate is too skewed (a Gamma
+#: distribution of that shape) for the standard deviations above to bound its noise.
+MIN_AVERAGES = 4.0
+LINE_ENVELOPE = 0.35
+#: Highest bin as a fraction of the sampling rate.
+MAX_FREQ_FRACTION = 0.4
+
+
+def bin_frequencies(lo_hz: float, hi_hz: float) -> np.ndarray:
+    """Centre frequencies of the scan's bins from ``lo_hz`` up to at most ``hi_hz``."""
+    n = int(math.floor(BINS_PER_OCTAVE * math.log2(hi_hz / lo_hz) + 1e-9)) + 1
+    return lo_hz * 2.0 ** (np.arange(n) / BINS_PER_OCTAVE)
+
+
+def filter_span_s(f_hz: float) -> float:
+    """Length of one filter's taps at ``f_hz``, s (2 SUPPORT envelope sigmas)."""
+    return 2 * SUPPORT * SCAN_CYCLES / (2 * math.pi * f_hz)
+
+
+def lowest_frequency(seconds: float) -> float:
+    """The lowest bin a record of ``seconds`` allows (its filter spans MAX_SPAN of it)."""
+    return filter_span_s(1.0) / (MAX_SPAN * seconds)
+
+
+def averages(f_hz: float, seconds: float) -> float:
+    """Independent averages behind a bin's mean power over ``seconds`` of a random process:
+    the record's used length (its ends, where the filter hangs over, are not) times the
+    filter's noise bandwidth (sqrt(pi) f / SCAN_CYCLES for its Gaussian response)."""
+    return max(seconds - filter_span_s(f_hz), 0.0) * math.sqrt(math.pi) * f_hz / SCAN_CYCLES
+
+
+def relative_sigma(f_hz: float, seconds: float) -> float:
+    """Relative standard deviation of a bin's mean power over ``seconds`` of a random process."""
+    return 1.0 / math.sqrt(max(averages(f_hz, seconds), 1e-9))
+
+
+@dataclass(frozen=True)
+class ScanRequest:
+    """What the gateway asks for, as it goes on the wire (0.01 Hz and 0.01 s steps)."""
+
+    lo_hz: float
+    hi_hz: float
+    seconds: float
+
+    @classmethod
+    def checked(cls, fs: float, seconds: float, band: tuple | None) -> "ScanRequest":
+        """The request for ``seconds`` of a record at ``fs`` over ``band`` (default: from the
+        lowest bin the record allows to MAX_FREQ_FRACTION of fs); UsageError naming the
+        options when it cannot be scanned."""
+        seconds = math.floor(seconds * 100 + 0.5) / 100
+        if not 0 < seconds <= 655.35:
+            raise UsageError(f"--acquire-seconds must be in (0, 655.35] for the accelerator's scan, got {seconds:g}")
+        lowest = math.ceil(lowest_frequency(seconds) * 100) / 100
+        top = MAX_FREQ_FRACTION * fs
+        lo, hi = (lowest, min(top, 655.35)) if band is None else band
+        lo, hi = math.floor(lo * 100 + 0.5) / 100, math.floor(hi * 100 + 0.5) / 100
+        if lo < lowest:
+            raise UsageError(f"--band: the scan of {seconds:g} s reaches down to {lowest:g} Hz, not {lo:g} Hz "
+                             f"(raise --acquire-seconds or the band's low end)")
+        if not lo < hi <= min(top, 655.35):
+            raise UsageError(f"--band: the scan covers up to {min(top, 655.35):g} Hz "
+                             f"({MAX_FREQ_FRACTION:g} of fs), and its low end must be below its high end; "
+                             f"got {lo:g}:{hi:g}")
+        n = len(bin_frequencies(lo, hi))
+        if n > MAX_BINS:
+            raise UsageError(f"--band {lo:g}:{hi:g} is {n} scan bins, more than the {MAX_BINS} a scan holds "
+                             f"({MAX_BINS / BINS_PER_OCTAVE:.1f} octaves)")
+        return cls(lo, hi, seconds)
+
+    @property
+    def frequencies(self) -> np.ndarray:
+        return bin_frequencies(self.lo_hz, self.hi_hz)
+
+
+def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: int | None = None) -> AcquisitionReport:
+    """The modes and harmonic lines in a scan's bins (module doc)."""
+    freqs = request.frequencies
+    power = np.asarray(power, dtype=float)
+    envelope = np.asarray(envelope, dtype=float)
+    if power.shape != freqs.shape or envelope.shape != freqs.shape:
+        raise ValueError(f"a scan of {request} has {len(freqs)} bins, got {power.shape} and {envelope.shape}")
+    found = []
+    usable = np.isfinite(power) & (power > 0)
+    logp = np.log(np.where(usable, power, 1.0))
+    half = BINS_PER_OCTAVE // 2
+    for k in range(1, len(freqs) - 1):
+        if not (usable[k - 1:k + 2].all() and power[k] > power[k - 1] and power[k] >= power[k + 1]):
+            continue
+        if averages(freqs[k], request.seconds) < MIN_AVERAGES:
+            continue
+        valley = max(_valley(power, k, -1), _valley(power, k, +1))
+        if power[k] / valley < 1 + PROMINENCE_SIGMAS * relative_sigma(freqs[k], request.seconds):
+            continue
+        around = power[max(0, k - half):k + half + 1]
+        contrast = power[k] / np.median(around[np.isfinite(around)])
+        if contrast < CONTRAST:
+            continue
+        curvature = logp[k - 1] - 2 * logp[k] + logp[k + 1]
+        shift = 0.5 * (logp[k - 1] - logp[k + 1]) / curvature if curvature < 0 else 0.0
+        f = request.lo_hz * 2.0 ** ((k + shift) / BINS_PER_OCTAVE)
+        line = envelope[k] < LINE_ENVELOPE
+        found.append(Candidate(float(f), math.nan, math.nan, float(contrast), float(envelope[k]), float(power[k]),
+                               "harmonic" if line else "mode",
+                               f"envelope {envelope[k]:.2f} (a random-excited mode has about 1)" if line else ""))
+    modes = [c for c in found if c.kind == "mode"]
+    rejected = [c for c in found if c.kind != "mode"]
+    if n_modes is not None and len(modes) > n_modes:
+        keep = sorted(sorted(modes, key=lambda c: -c.power)[:n_modes], key=lambda c: c.freq_hz)
+        rejected += [Candidate(c.freq_hz, c.damping, c.clarity, c.contrast, c.envelope, c.power, "limit",
+                               f"not among the {n_modes} strongest") for c in modes if c not in keep]
+        modes = keep
+    return AcquisitionReport(fs, request.seconds, (request.lo_hz, request.hi_hz), tuple(modes),
+                             tuple(sorted(rejected, key=lambda c: c.freq_hz)))
+
+
+def _valley(power: np.ndarray, k: int, step: int) -> float:
+    """The lowest power between bin k and the next higher bin (or the band's edge) that way."""
+    low, j = power[k], k
+    while 0 <= j + step < len(power) and not power[j + step] > power[k]:
+        j += step
+        low = min(low, power[j])
+    return low
+
+
+def scan_lines(report: AcquisitionReport, bins: int) -> list[str]:
+    """What the gateway prints of a scan (as track prints an acquisition)."""
+    out = [f"scan: {report.seconds:g} s, {report.band[0]:g}..{report.band[1]:g} Hz in {bins} bins: "
+           f"{len(report.modes)} mode{'' if len(report.modes) == 1 else 's'}, {len(report.harmonics)} harmonic"]
+    for k, m in enumerate(report.modes):
+        out.append(f"  mode {k}: {m.freq_hz:.4f} Hz, contrast {m.contrast:.1f}, envelope {m.envelope:.2f}")
+    for c in report.rejected:
+        out.append(f"  {c.kind}: {c.freq_hz:.4f} Hz, contrast {c.contrast:.1f}, envelope {c.envelope:.2f}: {c.reason}")
+    return out
+
+
+def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0, scan_id: int = 1,
+                  clock=time.monotonic) -> tuple[np.ndarray, np.ndarray]:
+    """Ask the accelerator on ``bus`` for ``request`` and return (power, envelope) per bin.
+    The request is repeated (same ScanId: no new scan, the same bins again) after ``retry``
+    seconds without a new bin while bins are missing, the wait doubling (an accelerator
+    that scans in software takes seconds; a repeat it reads after answering only sends the
+    bins again, which the gateway then ignores); UsageError after ``timeout`` seconds."""
+    import can
+
+    from .protocol import Decoder, Encoder
+
+    n = len(request.frequencies)
+    power, envelope = np.full(n, np.nan), np.full(n, np.nan)
+    have = np.zeros(n, dtype=bool)
+    encoder, decoder = Encoder(), Decoder(clock=clock)
+    start = clock()
+    asked = None
+    last_bin = start
+    wait = retry
+    while not have.all():
+        now = clock()
+        if now - start > timeout:
+            got = int(have.sum())
+            what = ("no ScanBin came" if got == 0 else f"{got} of {n} bins came")
+            raise UsageError(f"the accelerator's scan: {what} within {timeout:g} s (the accelerator must "
+                             "wait for its configuration with its raw samples at hand: `emulate --input FILE` "
+                             "or `--from-bus` without --mode)")
+        if asked is None or (now - max(asked, last_bin) > wait):
+            try:
+                bus.send(encoder.scan_request(scan_id, request.lo_hz, request.hi_hz, request.seconds))
+            except can.CanError:
+                pass  # the next try repeats it
+            if asked is not None:
+                wait *= 2
+            asked = now
+        msg = bus.recv(0.05)
+        if msg is None:
+            continue
+        frame = decoder.decode(msg)
+        if not frame.ok or frame.name != "ScanBin":
+            continue
+        k = int(frame.signals["Bin"])
+        if k < n:
+            power[k], envelope[k] = float(frame.signals["Power"]), float(frame.signals["Envelope"])
+            have[k] = True
+            last_bin = clock()
+    return power, envelope
