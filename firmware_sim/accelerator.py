@@ -404,9 +404,12 @@ class AcceleratorNode:
     While it waits it also answers a ScanRequest (gateway/scan.py): it takes the first
     ``Seconds`` of its raw samples (from ``source``, held back and streamed later from sample
     0 all the same, or from ``record``; from the DAQ, as they come), runs the scan bank over them
-    (firmware_sim/scan_bank.py) and sends one ScanBin per bin. A repeated request with the same
-    ScanId is answered with the same bins. A request it cannot serve (a bin at or above fs/2,
-    more bins than ScanBin numbers) is counted in ``stats.scans_refused`` and not answered.
+    (firmware_sim/scan_bank.py) and sends one ScanBin per bin; the configuration timeout starts
+    again after that. A repeated request (the same ScanId and band) is answered with the same
+    bins; one that comes while the DAQ's samples are still collected is dropped (the answer
+    follows). A request it cannot serve (a bin at or above fs/2, more bins than ScanBin
+    numbers, a record shorter than asked) is counted in ``stats.scans_refused`` and not
+    answered. While it computes it reads no frame: a DAQ's frames wait in the bus's queue.
     """
 
     MAX_FRAMES_PER_SERVICE = 1000  # frames handled per look at the bus, then the node moves on
@@ -454,7 +457,8 @@ class AcceleratorNode:
         self._daq_done = False
         self._held: list[np.ndarray] = []  # source blocks read for a scan, streamed first
         self._source_iter = None
-        self._scan_answer = None  # (ScanId, power, envelope) of the last scan
+        self._scan_answer = None  # (request, power, envelope) of the last scan
+        self._configure_deadline = 0.0
         self._scanning = False
         self._next_heartbeat = self.heartbeat_period
         ids = node_ids()
@@ -496,11 +500,11 @@ class AcceleratorNode:
         Heartbeat_GATEWAY has come after the last start-up request; then install the filters.
         False if stopped meanwhile; raises :class:`ConfigureTimeout` after ``configure_timeout`` s."""
         accel = self.accelerator
-        deadline = time.monotonic() + self.configure_timeout
+        self._configure_deadline = time.monotonic() + self.configure_timeout
         while not (self._gateway_heartbeat and accel.staged_modes()):
             if self._stop.is_set():
                 return False
-            left = deadline - time.monotonic()
+            left = self._configure_deadline - time.monotonic()
             if left <= 0:
                 raise ConfigureTimeout(self._configure_timeout_message())
             self._service_bus(min(left, 0.05))
@@ -513,8 +517,9 @@ class AcceleratorNode:
         staged = sorted(self.accelerator._staged)
         waited = f"no gateway configured the accelerator within {self.configure_timeout:g} s"
         if not staged:
-            return (f"{waited}: no start-up TuneRequest came (run the gateway, `modal-gateway run "
-                    f"--mode F0 ...`, on the same bus, or give emulate --mode F0)")
+            after = " after its scan" if self.stats.scans else ""
+            return (f"{waited}: no start-up TuneRequest came{after} (run the gateway, `modal-gateway run "
+                    f"--mode F0 ...` or `--mode auto`, on the same bus, or give emulate --mode F0)")
         modes = ", ".join(map(str, staged))
         if not self.accelerator.staged_modes():
             return f"{waited}: modes {modes} were configured, which are not 0 .. n-1"
@@ -575,26 +580,46 @@ class AcceleratorNode:
 
         from .scan_bank import scan
 
-        scan_id = int(signals["ScanId"])
-        lo, hi, seconds = (float(signals[k]) for k in ("LoHz", "HiHz", "Seconds"))
+        key = (int(signals["ScanId"]),) + tuple(float(signals[k]) for k in ("LoHz", "HiHz", "Seconds"))
+        _, lo, hi, seconds = key
         fs = self.accelerator.fs
-        if self._scanning or not (0 < lo < hi < fs / 2) or len(bin_frequencies(lo, hi)) > MAX_BINS:
+        if self._scanning:
+            return  # a repeat while the samples are collected: the answer follows
+        if not (0 < lo < hi < fs / 2) or len(bin_frequencies(lo, hi)) > MAX_BINS or not seconds > 0:
             self.stats.scans_refused += 1
             return
-        if self._scan_answer is None or self._scan_answer[0] != scan_id:
+        if self._scan_answer is None or self._scan_answer[0] != key:
+            n = int(round(seconds * fs))
             self._scanning = True  # the bus is served while the DAQ's samples come in
             try:
-                x = self._first_samples(int(round(seconds * fs)))
+                x = self._first_samples(n)
             finally:
                 self._scanning = False
+            if len(x) < n:  # a shorter record: its bins would not be what was asked for
+                self.stats.scans_refused += 1
+                return
             power, envelope = scan(x, fs, bin_frequencies(lo, hi))
-            self._scan_answer = (scan_id, power, envelope)
+            self._scan_answer = (key, power, envelope)
             self.stats.scans += 1
         _, power, envelope = self._scan_answer
         for k in range(len(power)):
-            p = float(power[k]) if np.isfinite(power[k]) else 0.0  # 0: not measured (record too short)
+            p = float(power[k]) if np.isfinite(power[k]) else 0.0  # 0: not measured
             e = min(max(float(envelope[k]), 0.0), ENVELOPE_MAX) if np.isfinite(envelope[k]) else 0.0
-            self.bus.send(self.encoder.scan_bin(k, p, e, last=k == len(power) - 1))
+            self._send_paced(self.encoder.scan_bin(k, p, e, last=k == len(power) - 1))
+        # the gateway's start-up requests come after its reading of the bins
+        self._configure_deadline = time.monotonic() + self.configure_timeout
+
+    def _send_paced(self, msg, tries: int = 200, pause: float = 0.005) -> None:
+        """Send one frame of a burst, waiting for room in a full transmit queue (socketcan's
+        ENOBUFS) up to ``tries`` times ``pause`` seconds before giving up with the error."""
+        for attempt in range(tries):
+            try:
+                self.bus.send(msg)
+                return
+            except can.CanError:
+                if attempt == tries - 1:
+                    raise
+                time.sleep(pause)
 
     def _serve_until(self, due: float) -> None:
         """Serve the bus until the monotonic time ``due`` (real-time pacing)."""

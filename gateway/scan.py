@@ -100,21 +100,33 @@ class ScanRequest:
         """The request for ``seconds`` of a record at ``fs`` over ``band`` (default: from the
         lowest bin the record allows to MAX_FREQ_FRACTION of fs); UsageError naming the
         options when it cannot be scanned."""
-        seconds = math.floor(seconds * 100 + 0.5) / 100
-        if not 0 < seconds <= 655.35:
+        if not (math.isfinite(seconds) and 0 < seconds <= 655.35):
             raise UsageError(f"--acquire-seconds must be in (0, 655.35] for the accelerator's scan, got {seconds:g}")
+        seconds = math.floor(seconds * 100 + 0.5) / 100
         lowest = math.ceil(lowest_frequency(seconds) * 100) / 100
-        top = MAX_FREQ_FRACTION * fs
-        lo, hi = (lowest, min(top, 655.35)) if band is None else band
-        lo, hi = math.floor(lo * 100 + 0.5) / 100, math.floor(hi * 100 + 0.5) / 100
+        top = math.floor(min(MAX_FREQ_FRACTION * fs, 655.35) * 100) / 100  # on the wire's grid, not above
+        if band is None:
+            lo, hi = lowest, top
+            if not lo < hi:
+                raise UsageError(f"--acquire-seconds {seconds:g}: its scan reaches down to {lowest:g} Hz only, "
+                                 f"above the highest bin at {fs:g} Hz ({top:g} Hz): scan a longer record")
+            # at most MAX_BINS bins: the band's top ones
+            lo = max(lo, math.ceil(hi / 2.0 ** ((MAX_BINS - 1) / BINS_PER_OCTAVE) * 100) / 100)
+            return cls(lo, hi, seconds)
+        if not all(math.isfinite(v) for v in band):
+            raise UsageError(f"--band must be two finite frequencies, got {band[0]:g}:{band[1]:g}")
+        lo, hi = (math.floor(v * 100 + 0.5) / 100 for v in band)
         if lo < lowest:
             raise UsageError(f"--band: the scan of {seconds:g} s reaches down to {lowest:g} Hz, not {lo:g} Hz "
                              f"(raise --acquire-seconds or the band's low end)")
-        if not lo < hi <= min(top, 655.35):
-            raise UsageError(f"--band: the scan covers up to {min(top, 655.35):g} Hz "
+        if not lo < hi <= top:
+            raise UsageError(f"--band: the scan covers up to {top:g} Hz "
                              f"({MAX_FREQ_FRACTION:g} of fs), and its low end must be below its high end; "
                              f"got {lo:g}:{hi:g}")
         n = len(bin_frequencies(lo, hi))
+        if n < 3:
+            raise UsageError(f"--band {lo:g}:{hi:g} is {n} scan bin{'' if n == 1 else 's'}: a peak needs three "
+                             f"(the bins are 2^(1/{BINS_PER_OCTAVE}) apart)")
         if n > MAX_BINS:
             raise UsageError(f"--band {lo:g}:{hi:g} is {n} scan bins, more than the {MAX_BINS} a scan holds "
                              f"({MAX_BINS / BINS_PER_OCTAVE:.1f} octaves)")
@@ -134,6 +146,7 @@ def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: i
         raise ValueError(f"a scan of {request} has {len(freqs)} bins, got {power.shape} and {envelope.shape}")
     found = []
     usable = np.isfinite(power) & (power > 0)
+    power = np.where(usable, power, np.nan)  # not measured: in no valley and no median
     logp = np.log(np.where(usable, power, 1.0))
     half = BINS_PER_OCTAVE // 2
     for k in range(1, len(freqs) - 1):
@@ -167,7 +180,8 @@ def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: i
 
 
 def _valley(power: np.ndarray, k: int, step: int) -> float:
-    """The lowest power between bin k and the next higher bin (or the band's edge) that way."""
+    """The lowest power between bin k and the next higher bin (or the band's edge) that way
+    (bins not measured, NaN, are passed over)."""
     low, j = power[k], k
     while 0 <= j + step < len(power) and not power[j + step] > power[k]:
         j += step
@@ -186,21 +200,33 @@ def scan_lines(report: AcquisitionReport, bins: int) -> list[str]:
     return out
 
 
-def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0, scan_id: int = 1,
-                  clock=time.monotonic) -> tuple[np.ndarray, np.ndarray]:
+def compute_allowance(request: ScanRequest) -> float:
+    """Seconds a software accelerator may take to compute a scan (the emulator: 4-12 s for
+    418 bins over 120 s at 1 kHz), beyond collecting its samples."""
+    return 5.0 + 0.2 * request.seconds
+
+
+def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0, scan_id: int | None = None,
+                  clock=time.monotonic, encoder=None) -> tuple[np.ndarray, np.ndarray]:
     """Ask the accelerator on ``bus`` for ``request`` and return (power, envelope) per bin.
     The request is repeated (same ScanId: no new scan, the same bins again) after ``retry``
     seconds without a new bin while bins are missing, the wait doubling (an accelerator
     that scans in software takes seconds; a repeat it reads after answering only sends the
-    bins again, which the gateway then ignores); UsageError after ``timeout`` seconds."""
+    bins again, which the gateway then ignores); UsageError after ``timeout`` seconds, and for
+    a bus that fails. ``scan_id`` None: a fresh one (an accelerator answers a ScanId it has
+    answered before only for the same request). ``encoder`` (gateway.protocol.Encoder): the
+    sender's, whose alive counters go on (a new one starts at 0, which an accelerator that
+    has seen 0 last takes as a repeat and drops: the next try gets through)."""
     import can
 
     from .protocol import Decoder, Encoder
 
+    if scan_id is None:
+        scan_id = int(time.monotonic_ns() // 1000) % 16
     n = len(request.frequencies)
     power, envelope = np.full(n, np.nan), np.full(n, np.nan)
     have = np.zeros(n, dtype=bool)
-    encoder, decoder = Encoder(), Decoder(clock=clock)
+    encoder, decoder = encoder or Encoder(), Decoder(clock=clock)
     start = clock()
     asked = None
     last_bin = start
@@ -211,17 +237,21 @@ def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0,
             got = int(have.sum())
             what = ("no ScanBin came" if got == 0 else f"{got} of {n} bins came")
             raise UsageError(f"the accelerator's scan: {what} within {timeout:g} s (the accelerator must "
-                             "wait for its configuration with its raw samples at hand: `emulate --input FILE` "
-                             "or `--from-bus` without --mode)")
+                             "wait for its configuration with the requested seconds of raw samples at hand, "
+                             "`emulate --input FILE` or `--from-bus` without --mode, and run at the gateway's "
+                             "--fs: it ignores a request with a bin at or above its fs/2)")
         if asked is None or (now - max(asked, last_bin) > wait):
             try:
                 bus.send(encoder.scan_request(scan_id, request.lo_hz, request.hi_hz, request.seconds))
             except can.CanError:
-                pass  # the next try repeats it
+                pass  # the next try repeats it (a bus that is gone fails in recv below)
             if asked is not None:
                 wait *= 2
             asked = now
-        msg = bus.recv(0.05)
+        try:
+            msg = bus.recv(0.05)
+        except (can.CanError, OSError) as exc:
+            raise UsageError(f"the bus failed during the accelerator's scan: {exc}") from None
         if msg is None:
             continue
         frame = decoder.decode(msg)

@@ -140,8 +140,9 @@ def test_a_repeated_request_is_answered_again_without_a_new_scan(chain_harmonic)
         thread = threading.Thread(target=node.await_configuration, daemon=True)
         thread.start()
         request = ScanRequest.checked(FS, 30.0, (4.0, 40.0))
-        first = scan_over_bus(g, request, timeout=30.0, scan_id=3)
-        second = scan_over_bus(g, request, timeout=30.0, scan_id=3)
+        enc = Encoder()
+        first = scan_over_bus(g, request, timeout=30.0, scan_id=3, encoder=enc)
+        second = scan_over_bus(g, request, timeout=30.0, scan_id=3, encoder=enc)
         node.stop()
         thread.join(10)
     a_bus.shutdown()
@@ -202,7 +203,7 @@ def test_run_mode_auto_without_a_scanning_accelerator_is_one_line_and_exit_2(tmp
                "--idle-timeout", "0.5", "--out", str(out)])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no ScanBin came within 10.5 s" in err[0], err
+    assert len(err) == 1 and "no ScanBin came within 17.5 s" in err[0], err
     assert not out.exists()
     rc = main(["run", "--bus", "virtual:scan-nobody", "--mode", "auto", "--pair", "5,9", "--out", str(out)])
     assert rc == 2 and "--pair with --mode auto" in capsys.readouterr().err
@@ -241,3 +242,73 @@ def test_from_bus_the_scan_waits_for_the_daq_s_samples_and_loses_none():
     outs = [f.samples[0] for f in frames if f.name == "FilteredSample"]
     expected = Accelerator(FS, [40.0]).push(x)
     assert [i for i, _ in outs] == [e.index for e in expected]
+
+
+def test_default_bands_fit_the_wire_and_the_bin_count():
+    for fs in (1234.5678, 1000.04, 999.99, 200.0):
+        r = ScanRequest.checked(fs, 120.0, None)
+        assert r.hi_hz <= 0.4 * fs and round(r.hi_hz * 100) == r.hi_hz * 100
+    wide = ScanRequest.checked(10000.0, 600.0, None)  # 0.19 .. 655 Hz would be 563 bins: the top 512
+    assert len(wide.frequencies) <= MAX_BINS and wide.hi_hz == 655.35
+    with pytest.raises(UsageError, match="--acquire-seconds 2: its scan reaches down to"):
+        ScanRequest.checked(100.0, 2.0, None)
+    with pytest.raises(UsageError, match="two finite"):
+        ScanRequest.checked(FS, 60.0, (float("nan"), 40.0))
+    with pytest.raises(UsageError, match="a peak needs three"):
+        ScanRequest.checked(FS, 60.0, (20.0, 20.3))
+
+
+@pytest.mark.virtual
+def test_another_band_under_the_same_scan_id_is_scanned_again_and_a_short_record_is_refused(chain_harmonic):
+    x = chain_harmonic[0].signal  # 60 s
+    a_bus, node = _accelerator("scan-rescan", x, record=x)
+    with can.Bus(interface="virtual", channel="scan-rescan") as g:
+        thread = threading.Thread(target=node.await_configuration, daemon=True)
+        thread.start()
+        first = ScanRequest.checked(FS, 30.0, (4.0, 40.0))
+        other = ScanRequest.checked(FS, 30.0, (20.0, 80.0))
+        enc = Encoder()  # one gateway: its alive counter goes on
+        p1, _ = scan_over_bus(g, first, timeout=30.0, scan_id=5, encoder=enc)
+        p2, _ = scan_over_bus(g, other, timeout=30.0, scan_id=5, encoder=enc)
+        assert len(p2) == len(other.frequencies) != len(p1)
+        assert np.array_equal(p2, np.float32(scan(x[:30000], FS, other.frequencies)[0]).astype(float))
+        with pytest.raises(UsageError, match="no ScanBin came"):
+            scan_over_bus(g, ScanRequest.checked(FS, 90.0, (4.0, 40.0)), timeout=3.0, encoder=enc)  # 90 s of 60
+        node.stop()
+        thread.join(10)
+    a_bus.shutdown()
+    assert node.stats.scans == 2 and node.stats.scans_refused == 1
+
+
+@pytest.mark.virtual
+def test_the_configuration_timeout_starts_again_after_a_scan(chain_harmonic):
+    """An accelerator waits ``configure_timeout`` for the gateway's start-up requests from
+    its answer to the scan on, not from its start."""
+    x = chain_harmonic[0].signal
+    a_bus, node = _accelerator("scan-deadline", x, record=x, configure_timeout=1.5)
+    result = {}
+    thread = threading.Thread(target=lambda: result.setdefault("ok", node.await_configuration()), daemon=True)
+    with can.Bus(interface="virtual", channel="scan-deadline") as g:
+        thread.start()
+        time.sleep(1.0)
+        scan_over_bus(g, ScanRequest.checked(FS, 30.0, (4.0, 40.0)), timeout=30.0)
+        time.sleep(1.0)  # 2 s and more after the accelerator started, less than 1.5 s after its answer
+        enc = Encoder()
+        g.send(enc.tune_request(0, 10.0, 3.0, request_id=0))
+        g.send(enc.status("GATEWAY", 1, 0))
+        thread.join(10)
+    a_bus.shutdown()
+    assert result.get("ok") is True and node.stats.configured_modes == 1
+
+
+class _FailingBus:
+    def send(self, msg):
+        pass
+
+    def recv(self, timeout=None):
+        raise can.CanOperationError("adapter unplugged")
+
+
+def test_a_bus_that_fails_during_the_scan_is_one_line():
+    with pytest.raises(UsageError, match="the bus failed during the accelerator's scan: adapter unplugged"):
+        scan_over_bus(_FailingBus(), ScanRequest.checked(FS, 30.0, (4.0, 40.0)), timeout=5.0)

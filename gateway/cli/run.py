@@ -68,9 +68,9 @@ def error_frames_of(interface: str) -> str | None:
 
 def _scanned_configs(bus, finder, request, idle_timeout: float, report) -> list:
     """--mode auto: the accelerator's scan, the modes in it (printed), their configurations."""
-    from ..scan import modes_from_scan, scan_lines, scan_over_bus
+    from ..scan import compute_allowance, modes_from_scan, scan_lines, scan_over_bus
 
-    power, envelope = scan_over_bus(bus, request, timeout=request.seconds + idle_timeout)
+    power, envelope = scan_over_bus(bus, request, timeout=request.seconds + compute_allowance(request) + idle_timeout)
     found = modes_from_scan(request, finder.template.fs, power, envelope, n_modes=finder.n_modes)
     lines = scan_lines(found, len(power))
     if not found.modes:
@@ -130,6 +130,7 @@ def run(args) -> int:
         if live is not None:
             live(node)
 
+    node = None
     try:
         node = GatewayNode(bus, configs, sink=sink, publish=not args.no_publish,
                            publish_every=args.publish_every,
@@ -158,6 +159,11 @@ def run(args) -> int:
                     pass
     except BaseException:
         sink.abort()  # a live file keeps the rows it has; none: an existing file stays as it was
+        if node is None:  # the node refused its configuration: nobody else closes the bus
+            try:
+                bus.shutdown()
+            except (can.CanError, OSError):
+                pass
         raise
     _live_flutter.write(flutter_out, node.flutter_updates)  # the updates so far, also after a failure
     if failure is not None:
