@@ -285,14 +285,14 @@ def test_the_configuration_timeout_starts_again_after_a_scan(chain_harmonic):
     """An accelerator waits ``configure_timeout`` for the gateway's start-up requests from
     its answer to the scan on, not from its start."""
     x = chain_harmonic[0].signal
-    a_bus, node = _accelerator("scan-deadline", x, record=x, configure_timeout=1.5)
+    a_bus, node = _accelerator("scan-deadline", x, record=x, configure_timeout=3.0)
     result = {}
     thread = threading.Thread(target=lambda: result.setdefault("ok", node.await_configuration()), daemon=True)
     with can.Bus(interface="virtual", channel="scan-deadline") as g:
         thread.start()
-        time.sleep(1.0)
+        time.sleep(2.0)
         scan_over_bus(g, ScanRequest.checked(FS, 30.0, (4.0, 40.0)), timeout=30.0)
-        time.sleep(1.0)  # 2 s and more after the accelerator started, less than 1.5 s after its answer
+        time.sleep(1.5)  # 3.5 s and more after the accelerator started, 1.5 s after its answer
         enc = Encoder()
         g.send(enc.tune_request(0, 10.0, 3.0, request_id=0))
         g.send(enc.status("GATEWAY", 1, 0))
