@@ -402,8 +402,8 @@ class AcceleratorNode:
     Raw samples the DAQ sends meanwhile are kept and filtered once streaming begins.
 
     While it waits it also answers a ScanRequest (gateway/scan.py): it takes the first
-    ``Seconds`` of its raw samples (from ``source``, held back and streamed later from sample
-    0 all the same, or from ``record``; from the DAQ, as they come), runs the scan bank over them
+    ``Seconds`` of its raw samples (from ``record``, the record ``source`` streams; from the
+    DAQ, as they come, kept for the stream from sample 0), runs the scan bank over them
     (firmware_sim/scan_bank.py) and sends one ScanBin per bin; the configuration timeout starts
     again after that. A repeated request (the same ScanId and band) is answered with the same
     bins; one that comes while the DAQ's samples are still collected is dropped (the answer
@@ -421,8 +421,8 @@ class AcceleratorNode:
                  configure_timeout: float = 60.0, airspeed=None, airspeed_hz: float = 10.0,
                  raw_out: bool = False, record=None):
         self.bus = bus
-        #: the whole raw record when ``source`` streams one (a scan reads its first samples
-        #: there; without it a scan reads ahead in ``source`` and streams those blocks first)
+        #: the whole raw record when ``source`` streams one: a scan reads its first samples
+        #: there (a ``source`` without it cannot be scanned: its requests are refused)
         self.record = None if record is None else np.asarray(record, dtype=float)
         self.accelerator = accelerator
         self.source = source
@@ -455,8 +455,6 @@ class AcceleratorNode:
         self._next_raw = 0  # index of the next raw sample expected from the DAQ
         self._last_raw_time = 0.0  # when the last raw frame came (monotonic clock)
         self._daq_done = False
-        self._held: list[np.ndarray] = []  # source blocks read for a scan, streamed first
-        self._source_iter = None
         self._scan_answer = None  # (request, power, envelope) of the last scan
         self._configure_deadline = 0.0
         self._scanning = False
@@ -532,38 +530,18 @@ class AcceleratorNode:
             yield from self._daq_blocks()
             return
         start = time.monotonic()
-        for block in self._source_blocks():
+        for block in self.source:
             if self._stop.is_set():
                 return
             yield block
             if self.realtime:
                 self._serve_until(start + self.accelerator.index / self.accelerator.fs)
 
-    def _source_blocks(self) -> Iterator[np.ndarray]:
-        """The source's blocks: those a scan read ahead first, then the rest."""
-        while self._held:
-            yield self._held.pop(0)
-        if self._source_iter is None:
-            self._source_iter = iter(self.source)
-        yield from self._source_iter
-
     def _first_samples(self, n: int) -> np.ndarray:
-        """The first ``n`` raw samples (fewer if the input ends before), kept for the stream."""
-        if self.record is not None:
-            return self.record[:n]
+        """The first ``n`` raw samples (fewer if the input ends before; none from a ``source``
+        without ``record``); the DAQ's stay in the buffer the stream takes them from."""
         if self.source is not None:
-            if self._source_iter is None:
-                self._source_iter = iter(self.source)
-            have = sum(len(b) for b in self._held)
-            while have < n:
-                block = next(self._source_iter, None)
-                if block is None:
-                    break
-                block = np.asarray(block, dtype=float)
-                self._held.append(block)
-                have += len(block)
-            x = np.concatenate(self._held) if self._held else np.zeros(0)
-            return x[:n]
+            return np.zeros(0) if self.record is None else self.record[:n]
         deadline = time.monotonic() + self.daq_timeout
         while len(self._raw) < n and not self._daq_done and not self._stop.is_set():
             before = len(self._raw)
