@@ -121,10 +121,17 @@ typedef double mgw_real;
  * differ (A and As, the short guide's), so their difference in frequency is the rate times
  * A - As, and the estimate's lag is that difference times A / (A - As) (4/3 at the configured
  * memory, 2 at the shorter one used while drifting). It is smoothed over the short guide's
- * memory, and the frequency's sigma is the larger of the covariance's and the lag's: the
- * smoothed difference of a stationary mode's guides is mostly under the estimate's own sigma,
- * so at rest the bound is left as it was (its mean grows by 0-12 %, its median not at all). The
- * damping's bound is left to its covariance. */
+ * memory. Where the lag exceeds the covariance's sigma, the frequency's sigma is
+ * sigma + MGW_LAG_ONSET (|lag| - sigma): at a ramp's onset the difference of the guides, two
+ * exponential averages, grows as the square of the time since the onset while the lag grows
+ * linearly, so the lag read from them under-reads it for about a short guide's memory; the
+ * allowance covers that onset (rig-ramp coverage 93.9 -> 95.5 %, held-out seeds 92.7 -> 95.1 %
+ * and 96.2 -> 97.7 %). The smoothed difference of a stationary mode's guides is mostly under
+ * the estimate's own sigma, so at rest the bound stays near the covariance's (on the rig at rest,
+ * 4 seeds: median 1-7 % and mean 1-23 % above it at a 60 s memory, 5-15 % and 12-33 % at 6 s).
+ * The damping's bound is left to its covariance. */
+/** Slope of the frequency's sigma in the lag beyond the covariance's sigma (1: the larger of the two). */
+#define MGW_LAG_ONSET MGW_C(2.0)
 
 /** Decimated samples per period allowed after a retune (the decimation factor is fixed at init). */
 #define MGW_SPP_MIN MGW_C(2.5)

@@ -374,9 +374,10 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
         fill_held(m, status, out);
         return action;
     }
-    /* the frequency's bound: the larger of the variance's and the lag's */
+    /* the frequency's bound: the variance's, widened where the lag exceeds it (mgw_config.h) */
     if (MGW_FABS(m->lag) > mod.freq_sigma_hz) {
-        mod.freq_sigma_hz = MGW_FABS(m->lag);
+        mod.freq_sigma_hz =
+            MGW_LAG_ONSET * MGW_FABS(m->lag) - (MGW_LAG_ONSET - MGW_C(1.0)) * mod.freq_sigma_hz;
     }
     fill(m, &mod, status, out);
     if ((status & MGW_ST_WARMUP) == 0u) {

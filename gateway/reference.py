@@ -48,6 +48,7 @@ DAMPING_MEMORIES = 16.0  # the noise floor's damping is the mean over this many 
 DAMPING_MIN = 0.01  # ... and at least this
 DAMPING_PRIOR = 0.02  # a typical structural damping ratio, until the mean has its data
 DRIFT_MEMORY_FRACTION = 0.5  # memory while the mode drifts (one memory after each retune)
+LAG_ONSET = 2.0  # slope of the frequency's sigma in the lag beyond the covariance's sigma (MGW_LAG_ONSET)
 
 ST = STATUS_BITS
 RIV, LS = ESTIMATORS["riv"], ESTIMATORS["ls"]
@@ -486,8 +487,8 @@ class Mode:
         status |= st
         if st & ST["real_poles"]:
             return action, self._held(status)
-        if abs(self.lag) > mod[2]:  # the frequency's bound: the larger of the variance's and the lag's
-            mod = (mod[0], mod[1], abs(self.lag), mod[3])
+        if abs(self.lag) > mod[2]:  # the frequency's bound, widened where the lag exceeds the variance's
+            mod = (mod[0], mod[1], LAG_ONSET * abs(self.lag) - (LAG_ONSET - 1.0) * mod[2], mod[3])
         if not status & ST["warmup"]:
             self.last = mod
             if not status & INVALID_MASK:

@@ -194,6 +194,10 @@ MUTATIONS = [
       (("csrc/mgw_mode.c", "m->lag = ls * m->lag + (MGW_C(1.0) - ls) * b;", "m->lag = b;"),
        ("gateway/reference.py", "self.lag = e.short_lam * self.lag + (1.0 - e.short_lam) * b", "self.lag = b")),
       ("tests/test_lag_bounds.py", "-k", "stationary")),
+    M("lag-onset-one", "the frequency's bound is the larger of the variance's and the lag's, no onset allowance",
+      (("csrc/mgw_config.h", "#define MGW_LAG_ONSET MGW_C(2.0)", "#define MGW_LAG_ONSET MGW_C(1.0)"),
+       ("gateway/reference.py", "LAG_ONSET = 2.0", "LAG_ONSET = 1.0")),
+      ("tests/test_lag_bounds.py", "-k", "95_percent")),
 ]
 
 
