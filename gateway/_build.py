@@ -575,8 +575,15 @@ def make_frames_builder() -> FFI:
 
 
 ffibuilder_frames = make_frames_builder()
-ffibuilder = make_builder("gateway._mgw_kernel", "double", [("MGW_FIR_CLONES", None)], frames=ffibuilder_frames)
-ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float", [("MGW_USE_FLOAT", None), ("MGW_FIR_CLONES", None)])
+#: The host's limits: twice csrc/mgw_config.h's default estimator history (an embedded default,
+#: 4.3 kB per mode in float), so that a host can separate close modes with filters of up to
+#: about 64 cycles at 32 decimated samples per period (a close pair such as simulate chain's
+#: 11.3 / 12.1 Hz needs 35 at 12 Hz; gateway/separation.py). The numpy reference mirrors it.
+HOST_LIMITS = [("MGW_MAX_HIST", "512u")]
+ffibuilder = make_builder("gateway._mgw_kernel", "double", [("MGW_FIR_CLONES", None), *HOST_LIMITS],
+                          frames=ffibuilder_frames)
+ffibuilder_f32 = make_builder("gateway._mgw_kernel_f32", "float",
+                              [("MGW_USE_FLOAT", None), ("MGW_FIR_CLONES", None), *HOST_LIMITS])
 
 if __name__ == "__main__":  # pragma: no cover
     ffibuilder.compile(verbose=True)

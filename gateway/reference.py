@@ -29,7 +29,7 @@ from .config import ESTIMATORS, INVALID_MASK, SPP_MAX, SPP_MIN, STATUS_BITS, Tra
 from .estimates import ESTIMATE_DTYPE
 
 MAX_TAPS = 4096  # the kernel's MGW_MAX_TAPS
-MAX_HIST = 256  # the kernel's MGW_MAX_HIST
+MAX_HIST = 512  # the extension's MGW_MAX_HIST (gateway/_build.py's HOST_LIMITS)
 SUPPORT = 3.0
 WARMUP_FRACTION = 0.25
 SINGULAR_EPS = 1e-10

@@ -51,7 +51,21 @@ CASES = {
     "riv-fixed": dict(f0=10.5, memory=5.0, adapt=False),
     "riv-narrow": dict(f0=11.0, memory=2.0, cycles=5.0, samples_per_period=4.0, tolerance=0.05),
     "riv-wide-fast": dict(f0=9.0, memory=1.0, cycles=2.0, samples_per_period=12.0, min_retune=0.2),
+    # a history beyond csrc/mgw_config.h's default MGW_MAX_HIST (256), within the host's 512
+    "riv-long-history": dict(f0=10.5, memory=5.0, cycles=40.0, adapt=False),
 }
+
+
+def test_reference_has_the_extensions_limits():
+    """The reference's MAX_TAPS / MAX_HIST are the ones both extensions were built with
+    (gateway/_build.py's HOST_LIMITS), and the long-history case needs more than the C default."""
+    from gateway import _mgw_kernel, _mgw_kernel_f32, reference
+    from gateway.kernel import ModeEstimator
+
+    for mod in (_mgw_kernel, _mgw_kernel_f32):
+        assert (mod.lib.MGW_MAX_TAPS, mod.lib.MGW_MAX_HIST) == (reference.MAX_TAPS, reference.MAX_HIST)
+    cfg = TrackerConfig(fs=1000.0, **CASES["riv-long-history"])
+    assert 256 < reference.history_needed(reference.RIV, ModeEstimator(cfg).ma_order(cfg.f0)) <= reference.MAX_HIST
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
