@@ -23,6 +23,8 @@ typedef float mgw_real;
 #define MGW_FABS fabsf
 #define MGW_CEIL ceilf
 #define MGW_FLOOR floorf
+#define MGW_POW powf
+#define MGW_LOG2 log2f
 /** |det R| below this fraction of ||R||_F^2 means "no usable excitation". */
 #define MGW_SINGULAR_EPS ((mgw_real)1e-5)
 /** Signal power below which the estimator state is flushed (keeps floats out of denormals). */
@@ -40,6 +42,8 @@ typedef double mgw_real;
 #define MGW_FABS fabs
 #define MGW_CEIL ceil
 #define MGW_FLOOR floor
+#define MGW_POW pow
+#define MGW_LOG2 log2
 #define MGW_SINGULAR_EPS ((mgw_real)1e-10)
 #define MGW_TINY ((mgw_real)1e-200)
 #define MGW_HUGE ((mgw_real)1e60)

@@ -38,9 +38,10 @@ DRIVER := run_vectors report
 # frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway mgw_scan
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The flutter margin and monitor and the pair estimator are the gateway node's (FRAMES above).
+# The flutter margin and monitor, the pair estimator and the scan decision are the gateway
+# node's (FRAMES above).
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.
@@ -99,13 +100,13 @@ CH_OUTPUTS := $(BUILD)/fw_channel.out $(BUILD)/fw_channel_refmath.out \
 # RAM per mode (size_table.py): the default limits and a firmware-sized filter.
 PROBES := $(BUILD)/probe/default.o $(BUILD)/probe/taps1024.o $(BUILD)/probe/taps1024_hist128.o
 
-.PHONY: all image run channel monitor size stack sanitize lint callgrind clean
+.PHONY: all image run channel monitor scan size stack sanitize lint callgrind clean
 .DELETE_ON_ERROR:
 
 all: image $(HOST_BINS)
 
 image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf $(BUILD)/fw_channel.elf \
-	$(BUILD)/fw_channel_refmath.elf $(BUILD)/fw_monitor.elf
+	$(BUILD)/fw_channel_refmath.elf $(BUILD)/fw_monitor.elf $(BUILD)/fw_scan.elf
 
 # --- test vectors ------------------------------------------------------------------------------
 
@@ -116,6 +117,10 @@ $(BUILD)/vectors_data.c $(BUILD)/vectors.npz &: make_vectors.py
 $(BUILD)/monitor_data.c $(BUILD)/monitor_vectors.npz &: make_monitor_vectors.py
 	@mkdir -p $(BUILD)
 	$(PY) make_monitor_vectors.py --out $(BUILD)
+
+$(BUILD)/scan_data.c $(BUILD)/scan_vectors.npz &: make_scan_vectors.py
+	@mkdir -p $(BUILD)
+	$(PY) make_scan_vectors.py --out $(BUILD)
 
 $(BUILD)/channel_data.c $(BUILD)/channel_vectors.npz &: make_channel_vectors.py make_vectors.py
 	@mkdir -p $(BUILD)
@@ -146,6 +151,16 @@ MON_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,mgw_flutter mgw_flutter_monitor repo
 
 $(BUILD)/fw_monitor.elf: $(MON_ARM_OBJS) mps2_an386.ld
 	$(ARM_CC) $(ARM_LDFLAGS) $(MON_ARM_OBJS) -lm -o $@
+
+$(ARM_OBJ)/scan_data.o: $(BUILD)/scan_data.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
+
+# The scan decision image (main_scan_fw.c): the gateway's reading of recorded scans.
+SCAN_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,mgw_scan report startup semihost main_scan_fw scan_data)
+
+$(BUILD)/fw_scan.elf: $(SCAN_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(SCAN_ARM_OBJS) -lm -o $@
 
 $(ARM_OBJ)/channel_data.o: $(BUILD)/channel_data.c
 	@mkdir -p $(@D)
@@ -181,7 +196,7 @@ $(BUILD)/%.out: $(BUILD)/%.elf
 
 RUN_OUTPUTS := $(BUILD)/fw.out $(BUILD)/fw_small.out $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
 
-run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz channel monitor
+run: $(RUN_OUTPUTS) $(BUILD)/vectors.npz channel monitor scan
 	$(PY) compare.py --vectors $(BUILD)/vectors.npz firmware $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_small.out $(BUILD)/fw.out \
 		--identical $(BUILD)/fw_refmath.out $(BUILD)/host_refmath.out
@@ -199,6 +214,10 @@ channel: $(CH_OUTPUTS) $(BUILD)/channel_vectors.npz
 # The flutter monitor: M4 (float) against the double build through the Python binding.
 monitor: $(BUILD)/fw_monitor.out $(BUILD)/monitor_vectors.npz
 	$(PY) compare_monitor.py --vectors $(BUILD)/monitor_vectors.npz $(BUILD)/fw_monitor.out
+
+# The scan decision: M4 (float) against the double build through the Python binding.
+scan: $(BUILD)/fw_scan.out $(BUILD)/scan_vectors.npz
+	$(PY) compare_scan.py --vectors $(BUILD)/scan_vectors.npz $(BUILD)/fw_scan.out
 
 # --- sizes -------------------------------------------------------------------------------------
 

@@ -15,7 +15,7 @@ from cffi import FFI
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
 SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c", "mgw_flutter_monitor.c",
-           "mgw_pair.c"]
+           "mgw_pair.c", "mgw_scan.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
 FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
@@ -216,6 +216,30 @@ typedef struct {
     mgw_real chi2;
 } mgw_flutter_prediction;
 int mgw_flutter_extrapolate(const mgw_flutter_point *pts, uint32_t n, mgw_flutter_prediction *out);
+
+#define MGW_SCAN_BINS_PER_OCTAVE ...
+#define MGW_SCAN_MAX_BINS ...
+#define MGW_SCAN_ERR_REQUEST ...
+#define MGW_SCAN_ERR_BINS ...
+typedef struct {
+    mgw_real lo_hz;
+    mgw_real hi_hz;
+    mgw_real seconds;
+} mgw_scan_band;
+typedef struct {
+    mgw_real freq_hz;
+    mgw_real contrast;
+    mgw_real envelope;
+    mgw_real power;
+    uint32_t bin;
+    int line;
+} mgw_scan_peak;
+uint32_t mgw_scan_bin_count(mgw_real lo_hz, mgw_real hi_hz);
+mgw_real mgw_scan_bin_freq(mgw_real lo_hz, mgw_real k);
+mgw_real mgw_scan_averages(mgw_real f_hz, mgw_real seconds);
+int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_real *envelope, uint32_t n,
+                   mgw_scan_peak *out, uint32_t cap, uint32_t *found);
+double mgw_scan_constant(int which);
 #define MGW_MONITOR_ZW ...
 #define MGW_MONITOR_DAMPING ...
 #define MGW_LEVEL_NONE ...
@@ -488,11 +512,19 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
               '#include "mgw_flutter.h"\n'
               '#include "mgw_flutter_monitor.h"\n'
               '#include "mgw_pair.h"\n'
+              '#include "mgw_scan.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
               "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n"
               "static double mgw_config_retune_interval_memories(void) "
-              "{ return (double)MGW_RETUNE_INTERVAL_MEMORIES; }\n")
+              "{ return (double)MGW_RETUNE_INTERVAL_MEMORIES; }\n"
+              # mgw_scan.h's float constants, 0..5: cycles, support, prominence, contrast,
+              # least averages, line envelope
+              "static double mgw_scan_constant(int which) { switch (which) {"
+              " case 0: return (double)MGW_SCAN_CYCLES; case 1: return (double)MGW_SCAN_SUPPORT;"
+              " case 2: return (double)MGW_SCAN_PROMINENCE_SIGMAS; case 3: return (double)MGW_SCAN_CONTRAST;"
+              " case 4: return (double)MGW_SCAN_MIN_AVERAGES; case 5: return (double)MGW_SCAN_LINE_ENVELOPE;"
+              " default: return 0.0; } }\n")
     if frames is not None:
         ffi.include(frames)
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))

@@ -11,7 +11,8 @@ envelope is Gaussian), about 0 for a sinusoid (a machine's line, whose envelope 
 firmware_sim/scan_bank.py emulates the bank; this module holds what both sides must agree on
 (the bins' frequencies) and the gateway's part:
 
-* :func:`modes_from_scan`: the peaks of the bins' powers that stand out of the bank's own
+* :func:`modes_from_scan`: csrc/mgw_scan.c's peaks (the gateway node's decision, in C as the
+  firmware runs it; tests/scan_oracle.py is its numpy oracle): the bins' powers that stand out of the bank's own
   estimation noise (at least ``MIN_AVERAGES`` independent averages behind the bin, a valley
   to either side deeper than ``PROMINENCE_SIGMAS`` standard deviations of its estimate, and ``CONTRAST`` times the median of the octave
   around), their frequencies interpolated (a parabola through the log powers of three bins),
@@ -34,6 +35,13 @@ import numpy as np
 from .acquire import AcquisitionReport, Candidate
 from .errors import UsageError
 
+try:
+    from ._mgw_kernel import ffi, lib
+except ImportError:  # pragma: no cover - only without the compiled kernel
+    ffi = lib = None
+
+# The bank and the peak rules: csrc/mgw_scan.h's MGW_SCAN_* (tests/test_scan_peaks.py checks
+# that they agree).
 #: Filters per octave: bin k is centred on lo * 2^(k / BINS_PER_OCTAVE).
 BINS_PER_OCTAVE = 48
 #: Cycles of each filter's Morlet envelope (its response: a Gaussian of std f / SCAN_CYCLES).
@@ -60,9 +68,12 @@ MAX_FREQ_FRACTION = 0.4
 
 
 def bin_frequencies(lo_hz: float, hi_hz: float) -> np.ndarray:
-    """Centre frequencies of the scan's bins from ``lo_hz`` up to at most ``hi_hz``."""
-    n = int(math.floor(BINS_PER_OCTAVE * math.log2(hi_hz / lo_hz) + 1e-9)) + 1
-    return lo_hz * 2.0 ** (np.arange(n) / BINS_PER_OCTAVE)
+    """Centre frequencies of the scan's bins from ``lo_hz`` up to at most ``hi_hz`` (the C's
+    grid, csrc/mgw_scan.c, which the gateway's decision uses)."""
+    if lib is None:  # pragma: no cover
+        raise RuntimeError("the C kernel is not built")
+    n = int(lib.mgw_scan_bin_count(lo_hz, hi_hz))
+    return np.array([lib.mgw_scan_bin_freq(lo_hz, float(k)) for k in range(n)])
 
 
 def filter_span_s(f_hz: float) -> float:
@@ -73,18 +84,6 @@ def filter_span_s(f_hz: float) -> float:
 def lowest_frequency(seconds: float) -> float:
     """The lowest bin a record of ``seconds`` allows (its filter spans MAX_SPAN of it)."""
     return filter_span_s(1.0) / (MAX_SPAN * seconds)
-
-
-def averages(f_hz: float, seconds: float) -> float:
-    """Independent averages behind a bin's mean power over ``seconds`` of a random process:
-    the record's used length (its ends, where the filter hangs over, are not) times the
-    filter's noise bandwidth (sqrt(pi) f / SCAN_CYCLES for its Gaussian response)."""
-    return max(seconds - filter_span_s(f_hz), 0.0) * math.sqrt(math.pi) * f_hz / SCAN_CYCLES
-
-
-def relative_sigma(f_hz: float, seconds: float) -> float:
-    """Relative standard deviation of a bin's mean power over ``seconds`` of a random process."""
-    return 1.0 / math.sqrt(max(averages(f_hz, seconds), 1e-9))
 
 
 @dataclass(frozen=True)
@@ -138,38 +137,31 @@ class ScanRequest:
 
 
 def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: int | None = None) -> AcquisitionReport:
-    """The modes and harmonic lines in a scan's bins (module doc)."""
-    freqs = request.frequencies
-    power = np.asarray(power, dtype=float)
-    envelope = np.asarray(envelope, dtype=float)
-    if power.shape != freqs.shape or envelope.shape != freqs.shape:
-        raise ValueError(f"a scan of {request} has {len(freqs)} bins, got {power.shape} and {envelope.shape}")
-    found = []
-    usable = np.isfinite(power) & (power > 0)
-    power = np.where(usable, power, np.nan)  # not measured: in no valley and no median
-    logp = np.log(np.where(usable, power, 1.0))
-    half = BINS_PER_OCTAVE // 2
-    for k in range(1, len(freqs) - 1):
-        if not (usable[k - 1:k + 2].all() and power[k] > power[k - 1] and power[k] >= power[k + 1]):
-            continue
-        if averages(freqs[k], request.seconds) < MIN_AVERAGES:
-            continue
-        valley = max(_valley(power, k, -1), _valley(power, k, +1))
-        if power[k] / valley < 1 + PROMINENCE_SIGMAS * relative_sigma(freqs[k], request.seconds):
-            continue
-        around = power[max(0, k - half):k + half + 1]
-        contrast = power[k] / np.median(around[np.isfinite(around)])
-        if contrast < CONTRAST:
-            continue
-        curvature = logp[k - 1] - 2 * logp[k] + logp[k + 1]
-        shift = 0.5 * (logp[k - 1] - logp[k + 1]) / curvature if curvature < 0 else 0.0
-        f = request.lo_hz * 2.0 ** ((k + shift) / BINS_PER_OCTAVE)
-        line = envelope[k] < LINE_ENVELOPE
-        found.append(Candidate(float(f), math.nan, math.nan, float(contrast), float(envelope[k]), float(power[k]),
-                               "harmonic" if line else "mode",
-                               f"envelope {envelope[k]:.2f} (a random-excited mode has about 1)" if line else ""))
-    modes = [c for c in found if c.kind == "mode"]
-    rejected = [c for c in found if c.kind != "mode"]
+    """The modes and harmonic lines in a scan's bins: the peaks csrc/mgw_scan.c finds (module
+    doc), each a mode or a harmonic line; with ``n_modes``, the strongest that many modes,
+    the others reported as left out."""
+    if lib is None:  # pragma: no cover
+        raise RuntimeError("the C kernel is not built")
+    n = len(request.frequencies)
+    power = np.ascontiguousarray(power, dtype=float)
+    envelope = np.ascontiguousarray(envelope, dtype=float)
+    if power.shape != (n,) or envelope.shape != (n,):
+        raise ValueError(f"a scan of {request} has {n} bins, got {power.shape} and {envelope.shape}")
+    band = ffi.new("mgw_scan_band *", (request.lo_hz, request.hi_hz, request.seconds))
+    out = ffi.new("mgw_scan_peak[]", max(n, 1))
+    found = ffi.new("uint32_t *")
+    rc = lib.mgw_scan_peaks(band, ffi.cast("const mgw_real *", ffi.from_buffer(power)),
+                            ffi.cast("const mgw_real *", ffi.from_buffer(envelope)), n, out, n, found)
+    if rc != 0:
+        raise ValueError(f"the scan of {request} cannot be read (mgw_scan_peaks: {rc})")
+    found_ = []
+    for p in out[0:found[0]]:
+        line = bool(p.line)
+        found_.append(Candidate(float(p.freq_hz), math.nan, math.nan, float(p.contrast), float(p.envelope),
+                                float(p.power), "harmonic" if line else "mode",
+                                f"envelope {p.envelope:.2f} (a random-excited mode has about 1)" if line else ""))
+    modes = [c for c in found_ if c.kind == "mode"]
+    rejected = [c for c in found_ if c.kind != "mode"]
     if n_modes is not None and len(modes) > n_modes:
         keep = sorted(sorted(modes, key=lambda c: -c.power)[:n_modes], key=lambda c: c.freq_hz)
         rejected += [Candidate(c.freq_hz, c.damping, c.clarity, c.contrast, c.envelope, c.power, "limit",
@@ -177,16 +169,6 @@ def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: i
         modes = keep
     return AcquisitionReport(fs, request.seconds, (request.lo_hz, request.hi_hz), tuple(modes),
                              tuple(sorted(rejected, key=lambda c: c.freq_hz)))
-
-
-def _valley(power: np.ndarray, k: int, step: int) -> float:
-    """The lowest power between bin k and the next higher bin (or the band's edge) that way
-    (bins not measured, NaN, are passed over)."""
-    low, j = power[k], k
-    while 0 <= j + step < len(power) and not power[j + step] > power[k]:
-        j += step
-        low = min(low, power[j])
-    return low
 
 
 def scan_lines(report: AcquisitionReport, bins: int) -> list[str]:

@@ -49,13 +49,14 @@ OUTPUTS = ("fw.out", "fw_small.out", "fw_refmath.out", "host_refmath.out")
 CHANNEL_OUTPUTS = ("fw_channel.out", "fw_channel_refmath.out", "channel_host_refmath.out",
                    "channel_host_double.out")
 MONITOR_OUTPUTS = ("fw_monitor.out", "monitor_vectors.npz")
+SCAN_OUTPUTS = ("fw_scan.out", "scan_vectors.npz")
 
 
 @pytest.fixture(scope="module")
 def build(tmp_path_factory) -> str:
     """Build every image and run it under QEMU (a non-zero exit status fails the make)."""
     out = str(tmp_path_factory.mktemp("firmware"))
-    targets = [os.path.join(out, name) for name in (*OUTPUTS, *CHANNEL_OUTPUTS, *MONITOR_OUTPUTS)]
+    targets = [os.path.join(out, name) for name in (*OUTPUTS, *CHANNEL_OUTPUTS, *MONITOR_OUTPUTS, *SCAN_OUTPUTS)]
     run = subprocess.run(["make", "-C", FIRMWARE, "-j2", f"BUILD={out}", f"PY={sys.executable}", *targets],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, f"firmware build or QEMU run failed:\n{run.stdout[-3000:]}\n{run.stderr[-3000:]}"
@@ -200,4 +201,25 @@ def test_flutter_monitor_on_the_m4_matches_the_double_build(build):
     assert len(expected) == 12 and {int(m) for m in expected[:, 1]} == {0, 1}
     assert any(np.isfinite(expected[:, 7]))  # some predictions, to compare
     problems = compare_monitor.compare(expected, got)
+    assert not problems, "\n".join(problems)
+
+
+# ----------------------------------------------------------------------------- the scan decision
+def test_scan_decision_on_the_m4_matches_the_double_build(build):
+    """csrc/mgw_scan.c in the float build on the M4 (main_scan_fw.c) over the emulated
+    accelerator's scans of chain-harmonic and chain and synthetic bins: the double build's peaks
+    (make_scan_vectors.py, the Python binding), bin for bin, lines as lines, frequencies and
+    contrasts within float tolerances (firmware/compare_scan.py)."""
+    import numpy as np
+
+    import compare_scan  # noqa: E402  (firmware/compare_scan.py)
+
+    vec = np.load(os.path.join(build, "scan_vectors.npz"))
+    expected = vec["expected"]
+    cases, peaks, done = compare_scan.parse(read(build, "fw_scan.out"))
+    assert done == len(vec["bins"]) == 14
+    # chain-harmonic seed 0: five modes and its two machine lines; chain seed 1: five modes
+    assert [int(np.sum((expected[:, 0] == c) & (expected[:, 2] == line))) for c in (0, 1) for line in (0, 1)] == \
+        [5, 2, 5, 0]
+    problems = compare_scan.compare(expected, len(vec["bins"]), cases, peaks)
     assert not problems, "\n".join(problems)
