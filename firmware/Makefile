@@ -38,10 +38,11 @@ DRIVER := run_vectors report
 # frame API, its E2E half, the bit layout generated from the DBC (mgw_dbc.c,
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
-FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway mgw_scan
+FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway mgw_scan \
+	mgw_separation
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
-# The flutter margin and monitor, the pair estimator and the scan decision are the gateway
-# node's (FRAMES above).
+# The flutter margin and monitor, the pair estimator, the scan decision and the separation
+# rule (cycles per mode found) are the gateway node's (FRAMES above).
 FW_ONLY := startup semihost main_fw
 
 # The warnings csrc/ must be clean under, on both compilers.

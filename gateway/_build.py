@@ -15,7 +15,7 @@ from cffi import FFI
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
 SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c", "mgw_flutter_monitor.c",
-           "mgw_pair.c", "mgw_scan.c"]
+           "mgw_pair.c", "mgw_scan.c", "mgw_separation.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
 FRAMES_SOURCES = ["mgw_frames.c", "mgw_e2e.c", "mgw_dbc.c"]
@@ -240,6 +240,17 @@ mgw_real mgw_scan_averages(mgw_real f_hz, mgw_real seconds);
 int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_real *envelope, uint32_t n,
                    mgw_scan_peak *out, uint32_t cap, uint32_t *found);
 double mgw_scan_constant(int which);
+typedef struct {
+    mgw_real freq_hz;
+    mgw_real power;
+} mgw_line;
+mgw_real mgw_separation_needed(mgw_real f_hz, mgw_real power, const mgw_line *others, uint32_t n,
+                               mgw_real leak);
+mgw_real mgw_separation_largest(const mgw_mode_config *cfg, mgw_real upto, mgw_mode *scratch);
+mgw_real mgw_separation_cycles(const mgw_mode_config *cfg, mgw_real power, const mgw_line *lines,
+                               uint32_t n_lines, const mgw_line *harmonics, uint32_t n_harmonics,
+                               mgw_mode *scratch);
+double mgw_separation_constant(int which);
 #define MGW_MONITOR_ZW ...
 #define MGW_MONITOR_DAMPING ...
 #define MGW_LEVEL_NONE ...
@@ -513,6 +524,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
               '#include "mgw_flutter_monitor.h"\n'
               '#include "mgw_pair.h"\n'
               '#include "mgw_scan.h"\n'
+              '#include "mgw_separation.h"\n'
               # the float limits of mgw_config.h, which cffi cannot read as constants
               "static double mgw_config_spp_min(void) { return (double)MGW_SPP_MIN; }\n"
               "static double mgw_config_spp_max(void) { return (double)MGW_SPP_MAX; }\n"
@@ -524,7 +536,11 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
               " case 0: return (double)MGW_SCAN_CYCLES; case 1: return (double)MGW_SCAN_SUPPORT;"
               " case 2: return (double)MGW_SCAN_PROMINENCE_SIGMAS; case 3: return (double)MGW_SCAN_CONTRAST;"
               " case 4: return (double)MGW_SCAN_MIN_AVERAGES; case 5: return (double)MGW_SCAN_LINE_ENVELOPE;"
-              " default: return 0.0; } }\n")
+              " default: return 0.0; } }\n"
+              # mgw_separation.h's: 0 leak, 1 line leak, 2 room
+              "static double mgw_separation_constant(int which) { switch (which) {"
+              " case 0: return (double)MGW_SEPARATION_LEAK; case 1: return (double)MGW_SEPARATION_LINE_LEAK;"
+              " case 2: return (double)MGW_SEPARATION_ROOM; default: return 0.0; } }\n")
     if frames is not None:
         ffi.include(frames)
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))

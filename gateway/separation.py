@@ -15,75 +15,71 @@ second half with 1 % leaks, 90 % with 0.1 %, seeds 0-7):
     n >= f / |f_j - f| * sqrt(ln(P_j / (leak P)))   for every line j with P_j > leak P,
 
 at least the template's cycles and at most ``ROOM`` of the most the kernel's filter holds at
-the mode's frequency (so that it can still be retuned down to ``ROOM`` of it).
+the mode's frequency (so that it can still be retuned down to ``ROOM`` of it). The rule runs
+in C (csrc/mgw_separation.c, for a gateway's firmware as for the host); this module hands it
+the acquisition's lines.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 from .config import TrackerConfig
-from .errors import UsageError
 
-#: Largest power of another line, relative to the mode's, at the mode's filter output.
-LEAK = 0.01
+try:
+    from ._mgw_kernel import ffi, lib
+except ImportError:  # pragma: no cover - only without the compiled kernel
+    ffi = lib = None
+
+#: Largest power of another line, relative to the mode's, at the mode's filter output
+#: (MGW_SEPARATION_LEAK).
+LEAK = lib.mgw_separation_constant(0) if lib is not None else 0.01
+#: The same for a harmonic line (kind "harmonic" of gateway.acquire; MGW_SEPARATION_LINE_LEAK).
+LINE_LEAK = lib.mgw_separation_constant(1) if lib is not None else 0.001
 #: Fraction of the kernel's largest cycles at the mode's frequency used at most (the filter
-#: then still fits when retuned down to this fraction of the frequency).
-ROOM = 0.8
-#: The same for a harmonic line (kind "harmonic" of gateway.acquire).
-LINE_LEAK = 0.001
+#: then still fits when retuned down to this fraction of the frequency; MGW_SEPARATION_ROOM).
+ROOM = lib.mgw_separation_constant(2) if lib is not None else 0.8
 #: Kinds of rejected lines that leak into a filter as modes do (gateway.acquire.KINDS).
 LEAKING_KINDS = ("limit", "damping")
+
+
+def _lines(pairs):
+    pairs = list(pairs)
+    return ffi.new("mgw_line[]", pairs or [(0.0, 0.0)]), len(pairs)
+
+
+def _config(config: TrackerConfig):
+    from .kernel import _fill_config
+
+    return _fill_config(ffi, lib, config)
 
 
 def needed_cycles(f: float, power: float, others, leak: float = LEAK) -> float:
     """Cycles for a mode at ``f`` (Hz) of modal ``power`` to keep each ``(freq, power)`` of
     ``others`` below ``leak`` of its power; 0 when none needs it."""
-    need = 0.0
-    for f_j, p_j in others:
-        ratio = p_j / (leak * power) if power > 0 else math.inf
-        if f_j == f or ratio <= 1.0:
-            continue
-        need = max(need, f / abs(f_j - f) * math.sqrt(math.log(ratio)))
-    return need
+    lines, n = _lines(others)
+    return float(lib.mgw_separation_needed(f, power, lines, n, leak))
 
 
 def largest_cycles(config: TrackerConfig, upto: float) -> float:
     """The most cycles (at most ``upto``) with which the kernel accepts ``config``'s mode,
     found by bisection on the kernel's own check (filter taps and estimator history)."""
-    from .kernel import ModeEstimator
-
-    def fits(n: float) -> bool:
-        try:
-            ModeEstimator(replace(config, cycles=n))
-        except UsageError:
-            return False
-        return True
-
-    if fits(upto):
-        return upto
-    lo, hi = config.cycles, upto
-    if not fits(lo):
-        return lo  # the template itself does not fit: its own error comes when it is used
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
-    return lo
+    return float(lib.mgw_separation_largest(_config(config), upto, ffi.new("mgw_mode *")))
 
 
 def separating_configs(template: TrackerConfig, report) -> list[TrackerConfig]:
     """A configuration per mode of ``report`` (gateway.acquire.AcquisitionReport): the
     template's settings at the mode's frequency, with the cycles that separate it."""
-    lines = [(c.freq_hz, c.power) for c in report.modes]
-    lines += [(c.freq_hz, c.power) for c in report.rejected if c.kind in LEAKING_KINDS]
-    harmonics = [(c.freq_hz, c.power) for c in report.harmonics]
+    if lib is None:  # pragma: no cover
+        raise RuntimeError("the C kernel is not built")
+    lines, n_lines = _lines([(c.freq_hz, c.power) for c in report.modes]
+                            + [(c.freq_hz, c.power) for c in report.rejected if c.kind in LEAKING_KINDS])
+    harmonics, n_harmonics = _lines([(c.freq_hz, c.power) for c in report.harmonics])
+    scratch = ffi.new("mgw_mode *")
     out = []
     for m in report.modes:
         config = template.with_f0(m.freq_hz)
-        need = max(needed_cycles(m.freq_hz, m.power, lines), needed_cycles(m.freq_hz, m.power, harmonics, LINE_LEAK))
-        if need > config.cycles:
-            cap = ROOM * largest_cycles(config, need / ROOM)
-            config = replace(config, cycles=max(config.cycles, min(need, cap)))
-        out.append(config)
+        cycles = float(lib.mgw_separation_cycles(_config(config), m.power, lines, n_lines, harmonics, n_harmonics,
+                                                 scratch))
+        out.append(config if cycles == config.cycles else replace(config, cycles=cycles))
     return out

@@ -125,3 +125,42 @@ def test_auto_on_the_chain_keeps_every_mode_on_its_own(chain, tmp_path, capsys):
     for m in (3, 4):
         r = _second_half(sim, fixed)[m]
         assert np.median(np.abs(r["freq_hz"] / truth_f[m] - 1)) > 0.1
+
+
+def test_the_c_rule_equals_its_oracle_on_random_reports():
+    """csrc/mgw_separation.c (what separating_configs runs) against tests/separation_oracle.py
+    on random sets of lines: the same cycles to the bit, for modes alone, crowded, beside lines,
+    with leaking rejected lines, at the kernel's limit and for modes of zero power."""
+    import separation_oracle
+
+    from gateway.separation import ROOM
+
+    rng = np.random.default_rng(8)
+    capped = widened = 0
+    for trial in range(120):
+        fs = float(rng.choice([200.0, 1000.0, 5000.0]))
+        template = TrackerConfig(fs=fs, f0=10.0, cycles=float(rng.choice([2.0, 3.0, 4.0])),
+                                 memory=float(rng.choice([5.0, 20.0])))
+        n = int(rng.integers(1, 6))
+        freqs = np.sort(rng.uniform(0.01 * fs, 0.3 * fs, n))
+        if n > 1 and rng.random() < 0.5:
+            freqs[1] = freqs[0] * rng.uniform(1.005, 1.1)  # a close pair
+        powers = 10.0 ** rng.uniform(-3, 3, n)
+        if rng.random() < 0.1:
+            powers[0] = 0.0
+        modes = tuple(_mode(float(f), float(p)) for f, p in zip(freqs, powers))
+        rejected = []
+        for _ in range(int(rng.integers(0, 3))):
+            kind = str(rng.choice(["harmonic", "limit", "damping", "weak"]))
+            rejected.append(_mode(float(rng.uniform(0.01 * fs, 0.3 * fs)), float(10.0 ** rng.uniform(-2, 3)), kind))
+        report = AcquisitionReport(fs, 60.0, (0.5, 0.4 * fs), tuple(sorted(modes, key=lambda c: c.freq_hz)),
+                                   tuple(sorted(rejected, key=lambda c: c.freq_hz)))
+        got = separating_configs(template, report)
+        want = separation_oracle.separating_configs(template, report)
+        assert [c.cycles for c in got] == [c.cycles for c in want], f"trial {trial}"
+        assert [c.f0 for c in got] == [c.f0 for c in want]
+        for c in want:
+            widened += c.cycles > template.cycles
+            capped += c.cycles > template.cycles and c.cycles < separation_oracle.needed_cycles(
+                c.f0, 1.0, [(m.freq_hz, m.power) for m in report.modes]) and ROOM > 0
+    assert widened > 50 and capped > 0  # both branches of the rule were exercised
