@@ -117,22 +117,22 @@ int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_r
         return MGW_SCAN_ERR_BINS;
     }
     for (k = 1u; k + 1u < n; ++k) {
-        mgw_real f, deep, lo_side, hi_side, rel, contrast, curvature, shift, l0, l1, l2;
+        mgw_real f, avg, deep, lo_side, hi_side, contrast, curvature, shift, l0, l1, l2;
         uint32_t first, last;
         if (!measured(power[k - 1u]) || !measured(power[k]) || !measured(power[k + 1u]) ||
             !(power[k] > power[k - 1u]) || !(power[k] >= power[k + 1u])) {
             continue;
         }
         f = mgw_scan_bin_freq(band->lo_hz, (mgw_real)k);
-        rel = mgw_scan_averages(f, band->seconds);
-        if (rel < MGW_SCAN_MIN_AVERAGES) {
+        avg = mgw_scan_averages(f, band->seconds);
+        if (avg < MGW_SCAN_MIN_AVERAGES) {
             continue;
         }
-        rel = MGW_C(1.0) / MGW_SQRT(rel);
         lo_side = valley(power, n, k, -1);
         hi_side = valley(power, n, k, +1);
         deep = (lo_side > hi_side) ? lo_side : hi_side;
-        if (power[k] / deep < MGW_C(1.0) + MGW_SCAN_PROMINENCE_SIGMAS * rel) {
+        /* the bin estimate's relative standard deviation is 1 / sqrt(avg) */
+        if (power[k] / deep < MGW_C(1.0) + MGW_SCAN_PROMINENCE_SIGMAS / MGW_SQRT(avg)) {
             continue;
         }
         first = (k > HALF_OCTAVE) ? k - HALF_OCTAVE : 0u;

@@ -236,7 +236,6 @@ typedef struct {
 } mgw_scan_peak;
 uint32_t mgw_scan_bin_count(mgw_real lo_hz, mgw_real hi_hz);
 mgw_real mgw_scan_bin_freq(mgw_real lo_hz, mgw_real k);
-mgw_real mgw_scan_averages(mgw_real f_hz, mgw_real seconds);
 int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_real *envelope, uint32_t n,
                    mgw_scan_peak *out, uint32_t cap, uint32_t *found);
 double mgw_scan_constant(int which);

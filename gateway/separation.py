@@ -26,19 +26,16 @@ from dataclasses import replace
 
 from .config import TrackerConfig
 
-try:
-    from ._mgw_kernel import ffi, lib
-except ImportError:  # pragma: no cover - only without the compiled kernel
-    ffi = lib = None
+from ._mgw_kernel import ffi, lib  # config needs the kernel too; its constants are never copied
 
 #: Largest power of another line, relative to the mode's, at the mode's filter output
 #: (MGW_SEPARATION_LEAK).
-LEAK = lib.mgw_separation_constant(0) if lib is not None else 0.01
+LEAK = lib.mgw_separation_constant(0)
 #: The same for a harmonic line (kind "harmonic" of gateway.acquire; MGW_SEPARATION_LINE_LEAK).
-LINE_LEAK = lib.mgw_separation_constant(1) if lib is not None else 0.001
+LINE_LEAK = lib.mgw_separation_constant(1)
 #: Fraction of the kernel's largest cycles at the mode's frequency used at most (the filter
 #: then still fits when retuned down to this fraction of the frequency; MGW_SEPARATION_ROOM).
-ROOM = lib.mgw_separation_constant(2) if lib is not None else 0.8
+ROOM = lib.mgw_separation_constant(2)
 #: Kinds of rejected lines that leak into a filter as modes do (gateway.acquire.KINDS).
 LEAKING_KINDS = ("limit", "damping")
 
@@ -70,8 +67,6 @@ def largest_cycles(config: TrackerConfig, upto: float) -> float:
 def separating_configs(template: TrackerConfig, report) -> list[TrackerConfig]:
     """A configuration per mode of ``report`` (gateway.acquire.AcquisitionReport): the
     template's settings at the mode's frequency, with the cycles that separate it."""
-    if lib is None:  # pragma: no cover
-        raise RuntimeError("the C kernel is not built")
     lines, n_lines = _lines([(c.freq_hz, c.power) for c in report.modes]
                             + [(c.freq_hz, c.power) for c in report.rejected if c.kind in LEAKING_KINDS])
     harmonics, n_harmonics = _lines([(c.freq_hz, c.power) for c in report.harmonics])
