@@ -339,6 +339,76 @@ static int on_raw(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t 
     return MGW_CHANNEL_OK;
 }
 
+static int begin_configure(mgw_gateway *gw, uint32_t now);
+
+/** The scanner's request of its last call, if it made one, as a frame to send. */
+static void scan_request_out(mgw_gateway *gw)
+{
+    mgw_channel_frame *f;
+    if (!gw->scanner->send || gw->out.n_frames >= gw->out.frames_cap) {
+        return;
+    }
+    f = &gw->out.frames[gw->out.n_frames++];
+    memcpy(f->data, gw->scanner->request, 8u);
+    f->can_id = (uint16_t)MGW_ID_SCAN_REQUEST;
+    f->len = 8u;
+    f->mode = (uint8_t)MGW_FRAME_NO_MODE;
+}
+
+/** On the grid of @p step (the TuneRequest's), as the channel rounds a retune. */
+static mgw_real on_grid(mgw_real x, double step)
+{
+    return (mgw_real)(rint((double)x / step) * step);
+}
+
+/** The scan is complete: its modes become the channels (file doc), then the start-up
+ *  handshake begins. */
+static int configure_from_scan(mgw_gateway *gw, uint32_t now)
+{
+    mgw_scanner *sc = gw->scanner;
+    const mgw_line *harmonics = sc->lines + sc->n_mode_lines;
+    uint32_t k, m = 0u, n, n_harmonics = sc->n_peaks - sc->n_mode_lines;
+    gw->acquiring = 0u;
+    n = mgw_scan_choose(sc->peaks, sc->n_peaks, gw->max_modes);
+    if (n == 0u) {
+        return MGW_GATEWAY_ERR_NO_MODES;
+    }
+    if (gw->cfg.flutter && (gw->cfg.flutter_pair[0] >= n || gw->cfg.flutter_pair[1] >= n)) {
+        return MGW_GATEWAY_ERR_FEW_MODES;
+    }
+    for (k = 0u; k < sc->n_peaks; ++k) {
+        mgw_channel_config c = gw->template_cfg;
+        int rc;
+        if (!sc->peaks[k].chosen) {
+            continue;
+        }
+        c.mode = (uint8_t)m;
+        c.request_ids = &gw->request_ids;
+        c.mode_cfg.f0 = sc->peaks[k].freq_hz; /* its own line, which the rule passes over */
+        if (gw->cfg.separate) {
+            /* channel m's estimator is the scratch of the fit checks: it is initialised next */
+            c.mode_cfg.cycles = mgw_separation_cycles(&c.mode_cfg, sc->peaks[k].power, sc->lines,
+                                                      sc->n_mode_lines, harmonics, n_harmonics,
+                                                      &gw->channels[m].est);
+        }
+        /* the accelerator's filter and the estimator are built on the same values */
+        c.mode_cfg.f0 = on_grid(c.mode_cfg.f0, MGW_FREQ_HZ_SCALE);
+        c.mode_cfg.cycles = on_grid(c.mode_cfg.cycles, MGW_CYCLES_SCALE);
+        rc = mgw_channel_init(&gw->channels[m], &c, gw->out.rows, gw->out.rows_cap, gw->out.frames,
+                              gw->out.frames_cap);
+        if (rc != MGW_CHANNEL_OK) {
+            gw->fail_mode = (int)m;
+            gw->fail_code = rc;
+            return MGW_GATEWAY_ERR_MODE;
+        }
+        gw->mode_peak[m] = (uint16_t)k;
+        ++m;
+    }
+    gw->cfg.n_modes = n;
+    gw->stats.acquired = 1u;
+    return begin_configure(gw, now);
+}
+
 /* ----------------------------------------------------------------------------- API */
 
 void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes)
@@ -363,16 +433,17 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
                      const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
                      mgw_channel_frame *frames, uint32_t frames_cap)
 {
-    uint32_t m, bridge = 0u;
+    uint32_t m, given, bridge = 0u;
     if (gw == NULL || cfg == NULL || channels == NULL || channel_cfgs == NULL || rows == NULL || frames == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
     if (cfg->n_modes < 1u || n_channels(cfg) > MGW_NUM_MODES || cfg->configure_retry == 0u ||
         cfg->configure_retry_max < cfg->configure_retry || cfg->configure_timeout == 0u ||
-        cfg->heartbeat_repeat == 0u) {
+        cfg->heartbeat_repeat == 0u || (cfg->acquire && (cfg->pair || !cfg->configure))) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    for (m = 0u; m < n_channels(cfg); ++m) {
+    given = cfg->acquire ? 1u : n_channels(cfg); /* with acquire: the template only */
+    for (m = 0u; m < given; ++m) {
         if (channel_cfgs[m].mode != m) {
             return MGW_CHANNEL_ERR_CONFIG;
         }
@@ -396,7 +467,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     gw->channels = channels;
     gw->request_ids = 1u;
     gw->fail_mode = -1;
-    for (m = 0u; m < n_channels(cfg); ++m) {
+    for (m = 0u; m < given; ++m) { /* with acquire: the template checked, as mode 0 */
         mgw_channel_config c = channel_cfgs[m];
         int rc;
         c.request_ids = &gw->request_ids;
@@ -405,12 +476,17 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
             return rc;
         }
     }
+    if (cfg->acquire) {
+        gw->template_cfg = channel_cfgs[0];
+        gw->max_modes = cfg->n_modes;
+        gw->cfg.n_modes = 0u; /* no channel in use until the scan's modes are configured */
+    }
     if (mgw_e2e_init_msg(&gw->crc_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&gw->crc_ack, MGW_MSG_TUNE_ACK, 0u, 0u) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&gw->chk_fc, MGW_MSG_FLIGHT_CONDITION, 0u, 0u) != MGW_FRAME_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    gw->fs = channel_cfgs[cfg->flutter ? cfg->flutter_pair[0] : 0u].mode_cfg.fs;
+    gw->fs = channel_cfgs[cfg->flutter && !cfg->acquire ? cfg->flutter_pair[0] : 0u].mode_cfg.fs;
     if (cfg->pair && (mgw_pair_init(&gw->pair, &cfg->pair_cfg) != MGW_OK ||
                       mgw_e2e_init_msg(&gw->chk_raw, MGW_MSG_RAW_SAMPLE, 0u, 0u) != MGW_FRAME_OK ||
                       mgw_e2e_init_msg(&gw->chk_raw_fd, MGW_MSG_RAW_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK)) {
@@ -426,9 +502,20 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     return MGW_CHANNEL_OK;
 }
 
+int mgw_gateway_init_scan(mgw_gateway *gw, mgw_scanner *scanner)
+{
+    if (gw == NULL || scanner == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    if (!gw->cfg.acquire || gw->acquiring || gw->stats.acquired) {
+        return MGW_CHANNEL_ERR_CONFIG;
+    }
+    gw->scanner = scanner;
+    return MGW_CHANNEL_OK;
+}
+
 int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
 {
-    uint32_t m;
     if (gw == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
@@ -436,6 +523,21 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
     if (!gw->cfg.configure) {
         return MGW_CHANNEL_OK;
     }
+    if (gw->cfg.acquire && !gw->stats.acquired) {
+        if (gw->scanner == NULL || gw->acquiring) {
+            return MGW_CHANNEL_ERR_CONFIG;
+        }
+        gw->acquiring = 1u;
+        (void)mgw_scanner_start(gw->scanner, now);
+        scan_request_out(gw);
+        return MGW_CHANNEL_OK;
+    }
+    return begin_configure(gw, now);
+}
+
+static int begin_configure(mgw_gateway *gw, uint32_t now)
+{
+    uint32_t m;
     gw->starting = 1u;
     gw->heartbeat_sent = 0u;
     gw->streaming = 0u;
@@ -465,6 +567,13 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
         return MGW_CHANNEL_ERR_NULL;
     }
     begin_call(gw);
+    if (can_id == MGW_ID_SCAN_BIN && gw->acquiring) {
+        rc = mgw_scanner_bin(gw->scanner, data, len, now);
+        if (rc == MGW_SCANNER_IGNORED) {
+            gw->stats.rejected_frames++;
+        }
+        return rc == MGW_SCANNER_COMPLETE ? configure_from_scan(gw, now) : MGW_CHANNEL_OK;
+    }
     if (can_id >= MGW_ID_FILTERED_SAMPLE(0u) && can_id < MGW_ID_FILTERED_SAMPLE(gw->cfg.n_modes)) {
         ch = use(gw, can_id - MGW_ID_FILTERED_SAMPLE(0u));
         rc = mgw_channel_filtered(ch, data, len, now);
@@ -534,6 +643,15 @@ int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
         return MGW_CHANNEL_ERR_NULL;
     }
     begin_call(gw);
+    if (gw->acquiring) {
+        int rc = mgw_scanner_tick(gw->scanner, now);
+        scan_request_out(gw);
+        if (rc == MGW_SCANNER_ERR_TIMEOUT) {
+            gw->acquiring = 0u;
+            return MGW_GATEWAY_ERR_NO_SCAN;
+        }
+        return MGW_CHANNEL_OK;
+    }
     for (m = 0u; m < gw->cfg.n_modes; ++m) {
         if (mgw_channel_stale_due(&gw->channels[m], now)) {
             mark_stale(gw, m, 1, now);

@@ -29,11 +29,26 @@
  * The caller then gives n_modes + 2 channels and channel settings. Without cfg.pair,
  * RawSample and RawSampleFD are not routed.
  *
+ * With cfg.acquire the node first finds its modes itself (run --mode auto): mgw_gateway_start
+ * sends the ScanRequest of the scanner given to mgw_gateway_init_scan (mgw_scanner.h; repeats
+ * and bound on the ticks), the ScanBin answers go to it, and once every bin has come the node
+ * keeps the cfg.n_modes strongest modes of the scan (all of them, up to cfg.n_modes;
+ * mgw_scan_choose), in frequency order as modes 0 .. n - 1, each configured as channel_cfgs[0]
+ * (the template, whose f0 is only a stand-in) at the peak's frequency on the TuneRequest's
+ * 1e-4 Hz grid, with, with cfg.separate, the cycles of mgw_separation_cycles against the
+ * scan's other lines (the template's are the least) on its 1e-3 grid; then it runs the
+ * start-up handshake in the same call. Until then cfg.n_modes reads 0 (no channel is in use)
+ * and max_modes holds the limit; mode_peak[m] is the peak of mode m. A scan with no mode,
+ * fewer modes than the flutter pair needs, a mode the template cannot be configured at, or no
+ * complete scan within the scanner's bound fails the start-up (MGW_GATEWAY_ERR_NO_MODES,
+ * _FEW_MODES, _MODE, _NO_SCAN). Not with cfg.pair (its frequencies are given).
+ *
  * Lifecycle (the caller owns every buffer):
  *
  *     mgw_gateway gw; mgw_gateway_config gcfg; mgw_channel ch[N]; mgw_channel_config cc[N];
  *     mgw_gateway_config_default(&gcfg, N);           // and mgw_channel_config_default per mode
  *     mgw_gateway_init(&gw, &gcfg, ch, cc, rows, n_rows, frames, n_frames);
+ *     with gcfg.acquire: mgw_scanner_init(&sc, ...); mgw_gateway_init_scan(&gw, &sc);
  *     mgw_gateway_start(&gw, now);                    // the start-up handshake (if gcfg.configure)
  *     per received standard-ID data frame: mgw_gateway_receive(&gw, id, data, len, now)
  *         (MGW_GATEWAY_NOT_ROUTED: not the channels'; the host decodes it, if it wants)
@@ -59,6 +74,7 @@
 #include "mgw_channel.h"
 #include "mgw_flutter_monitor.h"
 #include "mgw_pair.h"
+#include "mgw_scanner.h"
 
 /** The longest run of missing raw samples the pair estimator is given as NaN (flagged bad
  *  input); a longer one restarts it. */
@@ -84,6 +100,13 @@
                                            sample, within configure_timeout */
 #define MGW_GATEWAY_ERR_NO_STREAM -7  /**< every mode acknowledged, but no filtered sample within
                                            configure_timeout after the heartbeat */
+#define MGW_GATEWAY_ERR_NO_SCAN -8    /**< (cfg.acquire) the scan was not complete within the
+                                           scanner's bound (scanner->stats.bins of its n_bins) */
+#define MGW_GATEWAY_ERR_NO_MODES -9   /**< (cfg.acquire) the scan holds no mode */
+#define MGW_GATEWAY_ERR_FEW_MODES -10 /**< (cfg.acquire) fewer modes than the flutter pair needs */
+#define MGW_GATEWAY_ERR_MODE -11      /**< (cfg.acquire) the template cannot be configured at mode
+                                           fail_mode's frequency (its channel's init code in
+                                           fail_code) */
 /**@}*/
 
 /** Settings of the node (ticks of the caller's clock). */
@@ -101,6 +124,9 @@ typedef struct {
     uint8_t pair;                 /**< nonzero: the pair estimator on the RawSample(FD) frames the
                                        node overhears, its two modes n_modes and n_modes + 1 */
     mgw_pair_config pair_cfg;
+    uint8_t acquire;              /**< nonzero: find the modes in a scan first (file doc);
+                                       n_modes is then the most modes kept */
+    uint8_t separate;             /**< with acquire: each mode's cycles by the separation rule */
 } mgw_gateway_config;
 
 /** Counters of the node itself (the channels count theirs). */
@@ -118,6 +144,7 @@ typedef struct {
     uint32_t raw_gaps;            /**< runs of missing raw samples filled with NaN */
     uint32_t raw_restarts;        /**< longer gaps or jumps back: the pair estimator restarted */
     uint32_t raw_late;            /**< raw samples older than the newest one, dropped */
+    uint8_t acquired;             /**< (cfg.acquire) the modes were configured from the scan */
 } mgw_gateway_stats;
 
 /** What one call produced (points into the caller's buffers). */
@@ -153,7 +180,13 @@ typedef struct {
     uint32_t sends;               /**< times each unacknowledged start-up request was sent */
     uint32_t acked;               /**< bit m: mode m acknowledged its start-up request */
     uint32_t unacked;             /**< bit m: mode m unacknowledged (MGW_GATEWAY_ERR_SILENT) */
-    int fail_mode;                /**< the mode of ERR_REQUEST / ERR_REJECTED */
+    mgw_scanner *scanner;         /**< (cfg.acquire) mgw_gateway_init_scan's */
+    mgw_channel_config template_cfg; /**< (cfg.acquire) channel_cfgs[0] */
+    uint32_t max_modes;           /**< (cfg.acquire) the most modes kept (cfg.n_modes at init) */
+    uint16_t mode_peak[MGW_NUM_MODES]; /**< (cfg.acquire) mode m's peak in scanner->peaks */
+    uint8_t acquiring;            /**< the scan is in progress */
+    int fail_code;                /**< the channel's init code of ERR_MODE */
+    int fail_mode;                /**< the mode of ERR_REQUEST / ERR_REJECTED / ERR_MODE */
     uint8_t fail_status;          /**< its AckStatus (ERR_REJECTED) */
     uint8_t request_ids;          /**< the RequestId counter of all channels (1..255) */
     uint8_t starting;             /**< the start-up handshake is in progress */
@@ -186,22 +219,34 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
                      const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
                      mgw_channel_frame *frames, uint32_t frames_cap);
 
-/** @brief Send every mode's start-up TuneRequest (nothing if cfg.configure is 0).
- *  @return MGW_CHANNEL_OK or MGW_GATEWAY_ERR_REQUEST */
+/**
+ * @brief With cfg.acquire: the scanner whose scan gives the modes (initialised, not started;
+ *        caller-owned, used until the modes are configured).
+ * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (no cfg.acquire, or the scan already begun),
+ *         MGW_CHANNEL_ERR_NULL
+ */
+int mgw_gateway_init_scan(mgw_gateway *gw, mgw_scanner *scanner);
+
+/** @brief Send every mode's start-up TuneRequest (nothing if cfg.configure is 0); with
+ *         cfg.acquire, the scan's first ScanRequest instead (the requests follow the scan).
+ *  @return MGW_CHANNEL_OK, MGW_GATEWAY_ERR_REQUEST, MGW_CHANNEL_ERR_CONFIG (cfg.acquire
+ *          without a scanner) */
 int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
 
 /**
  * @brief One received standard-ID data frame (classic or FD; the caller drops extended,
  *        remote and error frames, and decodes controller errors itself).
- * @return MGW_CHANNEL_OK (a channel took it, as data or as a rejected frame),
+ * @return MGW_CHANNEL_OK (a channel or the scanner took it, as data or as a rejected frame),
  *         MGW_GATEWAY_NOT_ROUTED (no byte of the node or its channels changed), or a start-up
- *         failure (MGW_GATEWAY_ERR_REJECTED)
+ *         failure (MGW_GATEWAY_ERR_REJECTED; after the scan's last bin _NO_MODES, _FEW_MODES,
+ *         _MODE, _REQUEST)
  */
 int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
 
 /** @brief The periodic check: stale marks (published), the E2E polls after a mark, the
- *         start-up handshake's resends, heartbeats and bounds.
- *  @return MGW_CHANNEL_OK or a start-up failure (MGW_GATEWAY_ERR_SILENT, _ERR_NO_STREAM) */
+ *         scan's repeats and bound, the start-up handshake's resends, heartbeats and bounds.
+ *  @return MGW_CHANNEL_OK or a start-up failure (MGW_GATEWAY_ERR_SILENT, _ERR_NO_STREAM,
+ *          _ERR_NO_SCAN) */
 int mgw_gateway_tick(mgw_gateway *gw, uint32_t now);
 
 /** @brief The controller is bus-off: every mode that has had samples and is not stale is

@@ -154,9 +154,38 @@ int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_r
             p->power = power[k];
             p->bin = k;
             p->line = envelope[k] < MGW_SCAN_LINE_ENVELOPE;
+            p->chosen = 0;
         }
         ++count;
     }
     *found = count;
     return MGW_OK;
+}
+
+uint32_t mgw_scan_choose(mgw_scan_peak *peaks, uint32_t n, uint32_t most)
+{
+    uint32_t k, chosen = 0u;
+    if (peaks == NULL) {
+        return 0u;
+    }
+    for (k = 0u; k < n; ++k) {
+        peaks[k].chosen = 0;
+    }
+    for (;;) {
+        uint32_t best = n;
+        if (most != 0u && chosen == most) {
+            break;
+        }
+        for (k = 0u; k < n; ++k) { /* the strongest not yet chosen; the lower bin of equals */
+            if (!peaks[k].line && !peaks[k].chosen && (best == n || peaks[k].power > peaks[best].power)) {
+                best = k;
+            }
+        }
+        if (best == n) {
+            break;
+        }
+        peaks[best].chosen = 1;
+        ++chosen;
+    }
+    return chosen;
 }

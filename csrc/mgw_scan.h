@@ -56,6 +56,7 @@ typedef struct {
     mgw_real power;    /**< the bin's power */
     uint32_t bin;      /**< the bin */
     int line;          /**< 1: a harmonic line (envelope under MGW_SCAN_LINE_ENVELOPE), 0: a mode */
+    int chosen;        /**< 1: a mode among those kept (mgw_scan_choose; 0 from mgw_scan_peaks) */
 } mgw_scan_peak;
 
 /** @name Return codes (besides MGW_OK and MGW_ERR_NULL) */
@@ -94,5 +95,14 @@ mgw_real mgw_scan_averages(mgw_real f_hz, mgw_real seconds);
  */
 int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_real *envelope, uint32_t n,
                    mgw_scan_peak *out, uint32_t cap, uint32_t *found);
+
+/**
+ * @brief Keep the @p most strongest modes of a scan's peaks (all of them when @p most is 0):
+ *        their chosen is set to 1, every other peak's to 0. The strongest is the highest
+ *        power; of equal powers the lower bin. Harmonic lines are never chosen.
+ * @param peaks the peaks of mgw_scan_peaks (n of them; NULL only when n is 0)
+ * @return the number of modes chosen
+ */
+uint32_t mgw_scan_choose(mgw_scan_peak *peaks, uint32_t n, uint32_t most);
 
 #endif /* MGW_SCAN_H */

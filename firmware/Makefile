@@ -39,7 +39,7 @@ DRIVER := run_vectors report
 # scripts/generate_frames_c.py) and the gateway channel. An image that uses it links with --gc-sections (as ARM_LDFLAGS
 # do) and compiles with -ffunction-sections, so that the generated functions nothing calls go.
 FRAMES := mgw_frames mgw_e2e mgw_dbc mgw_channel mgw_flutter mgw_flutter_monitor mgw_pair mgw_gateway mgw_scan \
-	mgw_separation
+	mgw_separation mgw_scanner
 FRAMES_SRC := $(FRAMES:%=$(CSRC)/%.c)
 # The flutter margin and monitor, the pair estimator, the scan decision and the separation
 # rule (cycles per mode found) are the gateway node's (FRAMES above).
@@ -107,7 +107,7 @@ PROBES := $(BUILD)/probe/default.o $(BUILD)/probe/taps1024.o $(BUILD)/probe/taps
 all: image $(HOST_BINS)
 
 image: $(BUILD)/fw.elf $(BUILD)/fw_refmath.elf $(BUILD)/fw_small.elf $(BUILD)/fw_channel.elf \
-	$(BUILD)/fw_channel_refmath.elf $(BUILD)/fw_monitor.elf $(BUILD)/fw_scan.elf
+	$(BUILD)/fw_channel_refmath.elf $(BUILD)/fw_monitor.elf $(BUILD)/fw_scan.elf $(BUILD)/fw_acquire.elf
 
 # --- test vectors ------------------------------------------------------------------------------
 
@@ -163,6 +163,25 @@ SCAN_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,mgw_scan report startup semihost ma
 $(BUILD)/fw_scan.elf: $(SCAN_ARM_OBJS) mps2_an386.ld
 	$(ARM_CC) $(ARM_LDFLAGS) $(SCAN_ARM_OBJS) -lm -o $@
 
+# The gateway node's acquisition image (main_acquire_fw.c, run_acquire.c): the node configures
+# its modes from the recorded scans' ScanBin frames; host_acquire_double is its reference (the
+# same driver in double with the extension's optimisation, the C default limits).
+ACQ_DRIVER := run_acquire report
+ACQ_ARM_OBJS := $(patsubst %,$(ARM_OBJ)/%.o,$(KERNEL) $(FRAMES) $(ACQ_DRIVER) startup semihost \
+	main_acquire_fw scan_data)
+ACQ_HOST_DEPS := $(KERNEL_SRC) $(FRAMES_SRC) $(ACQ_DRIVER:%=%.c) host_acquire.c $(BUILD)/scan_data.c \
+	$(wildcard $(CSRC)/*.h) $(wildcard *.h)
+
+$(BUILD)/fw_acquire.elf: $(ACQ_ARM_OBJS) mps2_an386.ld
+	$(ARM_CC) $(ARM_LDFLAGS) $(ACQ_ARM_OBJS) -lm -o $@
+
+$(BUILD)/host_acquire_double: $(ACQ_HOST_DEPS)
+	$(HOST_CC) $(HOST_CFLAGS) $(EXT_FLAGS) $(filter %.c,$^) -lm -o $@
+
+$(BUILD)/acquire_host_double.out: $(BUILD)/host_acquire_double
+	$< > $@.part
+	mv $@.part $@
+
 $(ARM_OBJ)/channel_data.o: $(BUILD)/channel_data.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) -c $< -o $@
@@ -216,9 +235,11 @@ channel: $(CH_OUTPUTS) $(BUILD)/channel_vectors.npz
 monitor: $(BUILD)/fw_monitor.out $(BUILD)/monitor_vectors.npz
 	$(PY) compare_monitor.py --vectors $(BUILD)/monitor_vectors.npz $(BUILD)/fw_monitor.out
 
-# The scan decision: M4 (float) against the double build through the Python binding.
-scan: $(BUILD)/fw_scan.out $(BUILD)/scan_vectors.npz
-	$(PY) compare_scan.py --vectors $(BUILD)/scan_vectors.npz $(BUILD)/fw_scan.out
+# The scan decision: M4 (float) against the double build through the Python binding; the
+# node's acquisition: M4 (float) against the host double build.
+scan: $(BUILD)/fw_scan.out $(BUILD)/scan_vectors.npz $(BUILD)/fw_acquire.out $(BUILD)/acquire_host_double.out
+	$(PY) compare_scan.py --vectors $(BUILD)/scan_vectors.npz $(BUILD)/fw_scan.out \
+		--acquire $(BUILD)/fw_acquire.out $(BUILD)/acquire_host_double.out
 
 # --- sizes -------------------------------------------------------------------------------------
 

@@ -7,6 +7,8 @@ Writes into ``--out`` (default ``build``):
                      ``simulate chain-harmonic`` (seed 0: five modes and two machine lines) and
                      ``simulate chain`` (seed 1), and synthetic bins made to hit the rules'
                      edges (plateaus, bins not measured, peaks at the band's ends, short records);
+                     and the two recorded scans as ScanBin frames (Python Encoder) for the
+                     gateway node's acquisition (run_acquire.c);
 ``scan_vectors.npz`` the same bins as the float build holds them, and the peaks the double build
                      (csrc/mgw_scan.c through the Python binding) finds in them.
 """
@@ -30,10 +32,14 @@ from gateway.scan import ScanRequest, bin_frequencies  # noqa: E402
 SECONDS = 120.0
 
 
+#: The recorded scans (the first cases), and their records' sampling rate.
+RECORDED = (("chain-harmonic", 0), ("chain", 1))
+
+
 def cases() -> list[tuple[float, float, float, np.ndarray, np.ndarray]]:
     """(lo_hz, hi_hz, seconds, power, envelope), the bins rounded to float32."""
     out = []
-    for name, seed in (("chain-harmonic", 0), ("chain", 1)):
+    for name, seed in RECORDED:
         sim = simulate(name, seed=seed)
         req = ScanRequest.checked(sim.fs, SECONDS, None)
         power, envelope = scan(sim.signal[:int(SECONDS * sim.fs)], sim.fs, req.frequencies)
@@ -76,6 +82,51 @@ def expected(cs) -> list[tuple]:
     return rows
 
 
+def exchange_frames(power, envelope, seed: int) -> list[bytes]:
+    """A recorded scan's bins as a gateway receives them, packed by the Python Encoder: out of
+    order, ten of them twice (the answers to a repeated request), one corrupt frame; the last
+    frame is the last bin to come."""
+    from gateway.protocol import Encoder
+
+    rng = np.random.default_rng(seed)
+    n = len(power)
+    order = [int(k) for k in rng.permutation(n)]
+    order = order[:-1] + [int(k) for k in rng.choice(order[:-1], 10, replace=False)] + order[-1:]
+    enc = Encoder()
+    out = []
+    for i, k in enumerate(order):
+        data = bytearray(enc.scan_bin(k, float(power[k]), min(float(envelope[k]), 1.023), last=k == n - 1).data)
+        if i == n // 3:  # a corrupt copy first: its CRC fails
+            bad = bytearray(enc.scan_bin(k, float(power[k]), min(float(envelope[k]), 1.023), last=False).data)
+            bad[3] ^= 0x40
+            out.append(bytes(bad))
+        out.append(bytes(data))
+    return out
+
+
+def exchanges() -> list[tuple[int, float, list[bytes]]]:
+    """(case, fs, frames) of each recorded scan."""
+    out = []
+    cs = cases()
+    for c, (name, seed) in enumerate(RECORDED):
+        _, _, _, power, envelope = cs[c]
+        out.append((c, simulate(name, seed=seed).fs, exchange_frames(power, envelope, c)))
+    return out
+
+
+def render_exchanges(xs) -> str:
+    lines = [f"const uint32_t fw_scan_n_exchanges = {len(xs)}u;", "const fw_scan_exchange fw_scan_exchanges[] = {"]
+    first = 0
+    for c, fs, frames in xs:
+        lines.append(f"    {{{c}u, MGW_C({float(fs)!r}), {first}u, {len(frames)}u}},")
+        first += len(frames)
+    lines += ["};", "const uint8_t fw_scan_frames[] = {"]
+    for _, _, frames in xs:
+        lines += ["    " + ", ".join(f"0x{b:02x}" for b in f) + "," for f in frames]
+    lines.append("};")
+    return "\n".join(lines) + "\n"
+
+
 def _f32(x) -> float:
     """The float32 value's own value as the literal's (a float32 widened is exact)."""
     return float(np.float32(x))
@@ -110,6 +161,7 @@ def main() -> int:
     cs = [(_f32(lo), _f32(hi), _f32(s), pw, en) for lo, hi, s, pw, en in cs]
     with open(os.path.join(args.out, "scan_data.c"), "w") as fh:
         fh.write(render_c(cs))
+        fh.write(render_exchanges(exchanges()))
     np.savez(os.path.join(args.out, "scan_vectors.npz"), expected=np.array(expected(cs), dtype=float),
              bins=np.array([len(c[3]) for c in cs]))
     return 0

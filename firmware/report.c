@@ -56,6 +56,17 @@ void rpt_hex(rpt_line *l, uint64_t v, unsigned digits)
     }
 }
 
+void rpt_bytes(rpt_line *l, const uint8_t *data, unsigned n)
+{
+    static const char hex[] = "0123456789abcdef";
+    unsigned i;
+    put(l, ' ');
+    for (i = 0u; i < n; ++i) {
+        put(l, hex[data[i] >> 4]);
+        put(l, hex[data[i] & 0xFu]);
+    }
+}
+
 /* An unsigned integer as wide as the real type, to carry its IEEE 754 bit pattern. */
 #ifdef MGW_USE_FLOAT
 typedef uint32_t rpt_bits;

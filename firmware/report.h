@@ -29,6 +29,8 @@ void rpt_str(rpt_line *l, const char *s);
 void rpt_u32(rpt_line *l, uint32_t v);
 /** Append a space and @p digits hexadecimal digits of @p v (1..16). */
 void rpt_hex(rpt_line *l, uint64_t v, unsigned digits);
+/** Append " " and @p n bytes as hex, two digits each, in order. */
+void rpt_bytes(rpt_line *l, const uint8_t *data, unsigned n);
 /** Append a space and the bit pattern of a real, in hex. */
 void rpt_real(rpt_line *l, mgw_real v);
 /** Terminate the line with '\n' and NUL; returns the text. */

@@ -117,7 +117,7 @@ static uint32_t seq_checksum(const fw_ch_seq *s)
 static void collect(fw_emit_fn emit)
 {
     const mgw_gateway_out *out = &node.out;
-    uint32_t k, b;
+    uint32_t k;
     rpt_line l;
     for (k = 0u; k < out->n_rows; ++k) {
         const mgw_channel_row *r = &out->rows[k];
@@ -134,19 +134,12 @@ static void collect(fw_emit_fn emit)
         emit(rpt_end(&l));
     }
     for (k = 0u; k < out->n_frames; ++k) {
-        static const char hex[] = "0123456789abcdef";
         const mgw_channel_frame *f = &out->frames[k];
-        char word[2u * 8u + 1u];
-        for (b = 0u; b < f->len && b < 8u; ++b) {
-            word[2u * b] = hex[f->data[b] >> 4];
-            word[2u * b + 1u] = hex[f->data[b] & 0xFu];
-        }
-        word[2u * b] = '\0';
         rpt_begin(&l, "F");
         rpt_u32(&l, f->mode);
         rpt_hex(&l, f->can_id, 3u);
         rpt_u32(&l, f->len);
-        rpt_str(&l, word);
+        rpt_bytes(&l, f->data, f->len < 8u ? f->len : 8u);
         emit(rpt_end(&l));
     }
     rows_out += out->n_rows;

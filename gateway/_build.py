@@ -233,12 +233,14 @@ typedef struct {
     mgw_real power;
     uint32_t bin;
     int line;
+    int chosen;
 } mgw_scan_peak;
 uint32_t mgw_scan_bin_count(mgw_real lo_hz, mgw_real hi_hz);
 mgw_real mgw_scan_bin_freq(mgw_real lo_hz, mgw_real k);
 int mgw_scan_peaks(const mgw_scan_band *band, const mgw_real *power, const mgw_real *envelope, uint32_t n,
                    mgw_scan_peak *out, uint32_t cap, uint32_t *found);
 double mgw_scan_constant(int which);
+uint32_t mgw_scan_choose(mgw_scan_peak *peaks, uint32_t n, uint32_t most);
 typedef struct {
     mgw_real freq_hz;
     mgw_real power;
@@ -432,11 +434,61 @@ int mgw_channel_bus_failed(mgw_channel *ch);
 int mgw_channel_finish(mgw_channel *ch);
 void mgw_channel_poll(mgw_channel *ch, uint32_t now);
 void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total);
+#define MGW_NUM_MODES ...
+#define MGW_SCANNER_OK ...
+#define MGW_SCANNER_COMPLETE ...
+#define MGW_SCANNER_IGNORED ...
+#define MGW_SCANNER_ERR_NULL ...
+#define MGW_SCANNER_ERR_CONFIG ...
+#define MGW_SCANNER_ERR_TIMEOUT ...
+#define MGW_ID_SCAN_REQUEST ...
+#define MGW_ID_SCAN_BIN ...
+typedef struct {
+    mgw_scan_band band;
+    uint8_t scan_id;
+    uint32_t retry;
+    uint32_t timeout;
+} mgw_scanner_config;
+typedef struct {
+    uint32_t requests;
+    uint32_t bins;
+    uint32_t repeats;
+    uint32_t rejected;
+} mgw_scanner_stats;
+typedef struct {
+    mgw_scanner_config cfg;
+    mgw_real *power;
+    mgw_real *envelope;
+    uint32_t n_bins;
+    mgw_scan_peak *peaks;
+    mgw_line *lines;
+    uint32_t cap;
+    uint32_t n_peaks;
+    uint32_t n_mode_lines;
+    mgw_scanner_stats stats;
+    uint8_t request[8];
+    uint8_t send;
+    uint8_t counter;
+    uint8_t active;
+    uint8_t complete;
+    ...;
+} mgw_scanner;
+uint32_t mgw_scanner_peaks_for(uint32_t n);
+void mgw_scanner_config_default(mgw_scanner_config *cfg, mgw_real lo_hz, mgw_real hi_hz, mgw_real seconds);
+int mgw_scanner_init(mgw_scanner *sc, const mgw_scanner_config *cfg, mgw_real *power, mgw_real *envelope,
+                     uint32_t n_bins, mgw_scan_peak *peaks, mgw_line *lines, uint32_t cap);
+int mgw_scanner_start(mgw_scanner *sc, uint32_t now);
+int mgw_scanner_bin(mgw_scanner *sc, const uint8_t *data, size_t len, uint32_t now);
+int mgw_scanner_tick(mgw_scanner *sc, uint32_t now);
 #define MGW_GATEWAY_NOT_ROUTED ...
 #define MGW_GATEWAY_ERR_REQUEST ...
 #define MGW_GATEWAY_ERR_REJECTED ...
 #define MGW_GATEWAY_ERR_SILENT ...
 #define MGW_GATEWAY_ERR_NO_STREAM ...
+#define MGW_GATEWAY_ERR_NO_SCAN ...
+#define MGW_GATEWAY_ERR_NO_MODES ...
+#define MGW_GATEWAY_ERR_FEW_MODES ...
+#define MGW_GATEWAY_ERR_MODE ...
 typedef struct {
     uint32_t n_modes;
     uint8_t configure;
@@ -449,6 +501,8 @@ typedef struct {
     mgw_flutter_monitor_config flutter_cfg;
     uint8_t pair;
     mgw_pair_config pair_cfg;
+    uint8_t acquire;
+    uint8_t separate;
 } mgw_gateway_config;
 typedef struct {
     uint32_t rejected_frames;
@@ -464,6 +518,7 @@ typedef struct {
     uint32_t raw_gaps;
     uint32_t raw_restarts;
     uint32_t raw_late;
+    uint8_t acquired;
 } mgw_gateway_stats;
 typedef struct {
     mgw_channel_row *rows;
@@ -488,6 +543,11 @@ typedef struct {
     uint32_t host_errors;
     uint32_t sends;
     uint32_t unacked;
+    mgw_scanner *scanner;
+    uint32_t max_modes;
+    uint16_t mode_peak[16];
+    uint8_t acquiring;
+    int fail_code;
     int fail_mode;
     uint8_t fail_status;
     uint8_t starting;
@@ -499,6 +559,7 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
 int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
                      const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
                      mgw_channel_frame *frames, uint32_t frames_cap);
+int mgw_gateway_init_scan(mgw_gateway *gw, mgw_scanner *scanner);
 int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
 int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
 int mgw_gateway_tick(mgw_gateway *gw, uint32_t now);
@@ -545,10 +606,11 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi.cdef(CDEF.replace("typedef REAL mgw_real;", f"typedef {real} mgw_real;"))
     if frames is not None:
         ffi.cdef(CHANNEL_CDEF)
-        sources += [*FRAMES_SOURCES, "mgw_channel.c", "mgw_gateway.c"]
+        sources += [*FRAMES_SOURCES, "mgw_channel.c", "mgw_scanner.c", "mgw_gateway.c"]
         header += ('#include "mgw_gateway.h"\n'
                    "static uint32_t mgw_channel_rows_per_call(uint32_t b) { return MGW_CHANNEL_ROWS_PER_CALL(b); }\n"
                    "static uint32_t mgw_channel_frames_per_call(uint32_t b) { return MGW_CHANNEL_FRAMES_PER_CALL(b); }\n"
+                   "static uint32_t mgw_scanner_peaks_for(uint32_t n) { return MGW_SCANNER_PEAKS(n); }\n"
                    "static uint32_t mgw_gateway_rows_per_call(uint32_t b, uint32_t n) "
                    "{ return MGW_GATEWAY_ROWS_PER_CALL(b, n); }\n"
                    "static uint32_t mgw_gateway_frames_per_call(uint32_t b, uint32_t n) "

@@ -25,6 +25,8 @@ try:
 except ImportError:  # pragma: no cover - only without the compiled kernel
     ffi = lib = None
 
+#: Modes one bus carries (FilteredSample_M00 .. M15): the most a gateway node tracks.
+MAX_MODES = lib.MGW_NUM_MODES if lib is not None else None
 _SPECS = message_specs()  # CAN IDs and Data IDs from the DBC, never copied
 FILTERED_BASE = _SPECS["FilteredSample_M00"].message.frame_id  # + mode: FilteredSample_Mxx
 FILTERED_FD = _SPECS["FilteredSampleFD"].message.frame_id

@@ -75,7 +75,7 @@ from dataclasses import dataclass, field
 import can
 import numpy as np
 
-from .channel import Channel, channel_config, e2e_counters, ffi, lib
+from .channel import MAX_MODES, Channel, channel_config, e2e_counters, ffi, lib
 from .config import TrackerConfig
 from .protocol import AckStatus, Decoder
 from .protocol.controller import controller_error
@@ -151,7 +151,7 @@ class GatewayNode:
                  keep_rows: bool = True, error_frames: str | None = "socketcan",
                  configure: bool = True, configure_timeout: float | None = None,
                  configure_retry: float = 0.2, clock=time.monotonic, flutter=None, on_flutter=None,
-                 pair=None):
+                 pair=None, acquire=None, on_scan=None):
         """``reopen()``, if given, opens the bus again after it failed (an unplugged serial
         adapter, a bus interface gone): the node keeps its channels and retries for
         ``reconnect_timeout`` seconds before giving up with BusLost.
@@ -177,7 +177,15 @@ class GatewayNode:
 
         ``pair`` (a :class:`gateway.pair.PairConfig`): the C node also runs the pair estimator
         on the RawSample / RawSampleFD frames it overhears (the DAQ's to the accelerator); its
-        two modes are len(configs) and len(configs) + 1, after the accelerator's."""
+        two modes are len(configs) and len(configs) + 1, after the accelerator's.
+
+        ``acquire`` (a :class:`gateway.scan.ScanPlan`): the C node first asks the accelerator
+        for that scan and tracks the modes it finds (csrc/mgw_gateway.h, cfg.acquire), each
+        as ``configs[0]`` (the template, its f0 a stand-in) at its own frequency and cycles;
+        :attr:`configs` and :attr:`channels` are theirs once the scan is complete, when
+        ``on_scan(report, configs)`` is called (a gateway.acquire.AcquisitionReport of the
+        scan and the configurations). While the scan runs, the idle timeout is the scan's
+        own bound (:attr:`waiting`)."""
         if error_frames not in ("socketcan", None):
             raise ValueError(f"error_frames must be 'socketcan' or None, got {error_frames!r}")
         if isinstance(publish_every, bool) or not isinstance(publish_every, int) or publish_every < 1:
@@ -202,9 +210,15 @@ class GatewayNode:
             raise ValueError(f"configure_retry and configure_timeout must be positive, got "
                              f"{configure_retry!r}, {configure_timeout!r}")
         self.configure_retry = configure_retry
-        n = len(configs)
+        if acquire is not None and (len(configs) != 1 or pair is not None or not configure):
+            raise ValueError("acquire takes one template configuration, no pair, and configure=True")
+        self.acquire, self.on_scan, self.scanner = acquire, on_scan, None
+        n = len(configs) if acquire is None else (acquire.max_modes or MAX_MODES)
         gcfg = ffi.new("mgw_gateway_config *")
         lib.mgw_gateway_config_default(gcfg, n)
+        if acquire is not None:
+            gcfg.acquire = 1
+            gcfg.separate = 1 if acquire.separate else 0
         gcfg.configure = 1 if configure else 0
         retry = min(configure_retry, _MAX_C_INTERVAL)
         gcfg.configure_retry = max(1, round(retry * 1e6))
@@ -228,7 +242,7 @@ class GatewayNode:
         self.pair_configs = [] if pair is None else [TrackerConfig(fs=pair.fs, f0=f, memory=20.0)
                                                      for f in (pair.f_lo, pair.f_hi)]
         ccfgs = ffi.new("mgw_channel_config[]", n_all)
-        for m, c in enumerate([*configs, *self.pair_configs]):
+        for m, c in enumerate([*configs, *self.pair_configs]):  # with acquire: the template only
             channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
                            max_retries=max_retries, max_bridge=max_bridge, stale_after=stale_after,
                            cfg=ccfgs + m)
@@ -243,8 +257,15 @@ class GatewayNode:
         if rc != lib.MGW_CHANNEL_OK:
             raise ValueError(f"the gateway node refused its configuration (code {rc}): "
                              f"{n} modes, max_bridge {max_bridge}")
-        self.channels = [Channel.of(self._c_channels + m, c, m, self)
-                         for m, c in enumerate([*configs, *self.pair_configs])]
+        if acquire is None:
+            self.channels = [Channel.of(self._c_channels + m, c, m, self)
+                             for m, c in enumerate([*configs, *self.pair_configs])]
+        else:
+            from .scan import CScanner
+
+            self.template, self.configs, self.channels = configs[0], [], []
+            self.scanner = CScanner(acquire.request, acquire.scan_id, acquire.retry, acquire.timeout)
+            lib.mgw_gateway_init_scan(self.gw, self.scanner.c)
         self.decoder = Decoder(clock=clock)  # the frames that are no channel's
         self._stats = GatewayStats()
         self._node_rejected = 0  # frames the decoder did not pass as new intact data
@@ -324,6 +345,11 @@ class GatewayNode:
     def done(self) -> bool:
         return self._stats.end_of_stream
 
+    @property
+    def waiting(self) -> bool:
+        """The scan is in progress: the C scanner's bound, not the idle timeout, applies."""
+        return bool(self.gw.acquiring)
+
     def frame(self, msg: can.Message) -> bool:
         self.handle(msg)
         return True  # any frame is activity
@@ -357,9 +383,38 @@ class GatewayNode:
         self.gw.cfg.configure = 1
         self._after(lib.mgw_gateway_start(self.gw, c_ticks(now)), now)
 
+    def _acquired(self) -> None:
+        """The C node configured the scan's modes: their configurations and channels here."""
+        from dataclasses import replace
+
+        gw = self.gw
+        configs = []
+        for m in range(gw.cfg.n_modes):
+            mc = self._c_channels[m].cfg.mode_cfg
+            configs.append(replace(self.template, f0=float(mc.f0), cycles=float(mc.cycles)))
+        self.configs = configs
+        self.channels = [Channel.of(self._c_channels + m, c, m, self) for m, c in enumerate(configs)]
+        if self.on_scan is not None:
+            self.on_scan(self.scanner.report(self.fs), configs)
+
     def _failure(self, rc: int) -> "ConfigureError":
         """The start-up failure the C node reported, said for the user."""
         gw = self.gw
+        if rc == lib.MGW_GATEWAY_ERR_NO_SCAN:
+            return ConfigureError(self.scanner.failure())
+        if rc in (lib.MGW_GATEWAY_ERR_NO_MODES, lib.MGW_GATEWAY_ERR_FEW_MODES, lib.MGW_GATEWAY_ERR_MODE):
+            from .scan import scan_lines
+
+            report = self.scanner.report(self.fs)
+            found = "; ".join(x.strip() for x in scan_lines(report, self.scanner.n_bins))
+            if rc == lib.MGW_GATEWAY_ERR_NO_MODES:
+                return ConfigureError(f"the accelerator's scan found no mode: {found}")
+            if rc == lib.MGW_GATEWAY_ERR_FEW_MODES:
+                a, b = gw.cfg.flutter_pair
+                return ConfigureError(f"the flutter pair {a},{b} needs {max(a, b) + 1} modes, the accelerator's "
+                                      f"scan found {len(report.modes)}: {found}")
+            return ConfigureError(f"mode {gw.fail_mode} of the scan, at {report.modes[gw.fail_mode].freq_hz:.4f} Hz: "
+                                  f"the tracker's settings do not fit there (code {gw.fail_code}): {found}")
         if rc == lib.MGW_GATEWAY_ERR_REQUEST:
             cfg = self.configs[gw.fail_mode]
             return ConfigureError(f"mode {gw.fail_mode}: {cfg.f0:g} Hz, {cfg.cycles:g} cycles do not fit a "
@@ -416,6 +471,8 @@ class GatewayNode:
         """The rows and frames of the C node's last call: to the rows, the sink, the bus; the
         decoder's supervision polled after a stale mark; a start-up failure raised."""
         out = self.gw.out
+        if self.scanner is not None and not self.channels and self.gw.stats.acquired:
+            self._acquired()
         n = out.n_rows
         if n:
             rows, fs, sink, keep = out.rows, self.fs, self.sink, self._rows

@@ -15,7 +15,10 @@ Handler interface (duck-typed):
 * ``done`` (attribute): True once the stream has ended (end-of-stream heartbeat);
 * ``bus_failed(exc)``: the bus raised; called before it is reopened;
 * ``drained()``: the frames that were waiting have been handled (up to ``burst`` at a time):
-  the moment to process what they brought in one go.
+  the moment to process what they brought in one go;
+* ``waiting`` (attribute, optional): True while the handler waits under a bound of its own
+  (the gateway node's scan, which a software accelerator may answer after a silence longer
+  than the idle timeout): no idle timeout meanwhile.
 """
 
 from __future__ import annotations
@@ -63,6 +66,8 @@ def serve(handler, idle_timeout: float, max_seconds: float | None = None,
             ticked = now
             if handler.done:
                 continue
+        if now - last > idle_timeout and getattr(handler, "waiting", False):
+            last = now  # the handler's bound applies; the idle time counts from its end
         if now - last > idle_timeout:
             handler.tick(now)  # the handler's own timers first (a start-up handshake's bound)
             if handler.done:

@@ -20,8 +20,10 @@ firmware_sim/scan_bank.py emulates the bank; this module holds what both sides m
   result is a gateway.acquire.AcquisitionReport, so the modes found are tracked as ``track
   --mode auto`` tracks its own (gateway.separation). No damping comes from the scan: the
   trackers estimate it.
-* :func:`scan_over_bus`: send the request, collect the bins (a repeated request with the same
-  ScanId while bins are missing), time out with one line.
+* The exchange, the gateway's side: csrc/mgw_scanner.c (the request, its repeats with the
+  same ScanId while bins are missing, the bins, the bound), which the C gateway node runs
+  before its configuration (:class:`ScanPlan`, ``run --mode auto``) and :func:`scan_over_bus`
+  drives over a bus by itself.
 """
 
 from __future__ import annotations
@@ -138,8 +140,8 @@ class ScanRequest:
 
 def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: int | None = None) -> AcquisitionReport:
     """The modes and harmonic lines in a scan's bins: the peaks csrc/mgw_scan.c finds (module
-    doc), each a mode or a harmonic line; with ``n_modes``, the strongest that many modes,
-    the others reported as left out."""
+    doc), each a mode or a harmonic line; with ``n_modes``, the strongest that many modes
+    (mgw_scan_choose, as the gateway node keeps them), the others reported as left out."""
     if lib is None:  # pragma: no cover
         raise RuntimeError("the C kernel is not built")
     n = len(request.frequencies)
@@ -154,20 +156,26 @@ def modes_from_scan(request: ScanRequest, fs: float, power, envelope, n_modes: i
                             ffi.cast("const mgw_real *", ffi.from_buffer(envelope)), n, out, n, found)
     if rc != 0:
         raise ValueError(f"the scan of {request} cannot be read (mgw_scan_peaks: {rc})")
-    found_ = []
-    for p in out[0:found[0]]:
-        line = bool(p.line)
-        found_.append(Candidate(float(p.freq_hz), math.nan, math.nan, float(p.contrast), float(p.envelope),
-                                float(p.power), "harmonic" if line else "mode",
-                                f"envelope {p.envelope:.2f} (a random-excited mode has about 1)" if line else ""))
-    modes = [c for c in found_ if c.kind == "mode"]
-    rejected = [c for c in found_ if c.kind != "mode"]
-    if n_modes is not None and len(modes) > n_modes:
-        keep = sorted(sorted(modes, key=lambda c: -c.power)[:n_modes], key=lambda c: c.freq_hz)
-        rejected += [Candidate(c.freq_hz, c.damping, c.clarity, c.contrast, c.envelope, c.power, "limit",
-                               f"not among the {n_modes} strongest") for c in modes if c not in keep]
-        modes = keep
-    return AcquisitionReport(fs, request.seconds, (request.lo_hz, request.hi_hz), tuple(modes),
+    lib.mgw_scan_choose(out, found[0], 0 if n_modes is None else n_modes)
+    return report_of_peaks(request, fs, out, found[0])
+
+
+def report_of_peaks(request: ScanRequest, fs: float, peaks, n: int) -> AcquisitionReport:
+    """The first ``n`` of ``peaks`` (``mgw_scan_peak``, after mgw_scan_choose) as a report:
+    the chosen modes, the modes not chosen (kind "limit") and the harmonic lines."""
+    modes, rejected = [], []
+    for p in peaks[0:n]:
+        if p.line:
+            rejected.append(Candidate(float(p.freq_hz), math.nan, math.nan, float(p.contrast), float(p.envelope),
+                                      float(p.power), "harmonic",
+                                      f"envelope {p.envelope:.2f} (a random-excited mode has about 1)"))
+        else:
+            modes.append((bool(p.chosen), Candidate(float(p.freq_hz), math.nan, math.nan, float(p.contrast),
+                                                    float(p.envelope), float(p.power), "mode", "")))
+    kept = [c for chosen, c in modes if chosen]
+    rejected += [Candidate(c.freq_hz, c.damping, c.clarity, c.contrast, c.envelope, c.power, "limit",
+                           f"not among the {len(kept)} strongest") for chosen, c in modes if not chosen]
+    return AcquisitionReport(fs, request.seconds, (request.lo_hz, request.hi_hz), tuple(kept),
                              tuple(sorted(rejected, key=lambda c: c.freq_hz)))
 
 
@@ -188,60 +196,116 @@ def compute_allowance(request: ScanRequest) -> float:
     return 5.0 + 0.2 * request.seconds
 
 
+def timeout_message(got: int, n: int, timeout: float) -> str:
+    """Why a scan did not complete: ``got`` of its ``n`` bins within ``timeout`` s."""
+    what = "no ScanBin came" if got == 0 else f"{got} of {n} bins came"
+    return (f"the accelerator's scan: {what} within {timeout:g} s (the accelerator must "
+            "wait for its configuration with the requested seconds of raw samples at hand, "
+            "`emulate --input FILE` or `--from-bus` without --mode, and run at the gateway's "
+            "--fs: it ignores a request with a bin at or above its fs/2)")
+
+
+@dataclass(frozen=True)
+class ScanPlan:
+    """A scan the gateway node runs before its configuration (``run --mode auto``; the C node's
+    cfg.acquire): the request, the most modes kept (None: every one found, up to the 16 a bus
+    carries), the separation rule's cycles or the template's for all, and the scanner's
+    timers (s: a repeat after ``retry`` without a new bin, doubling; the bound ``timeout``)."""
+
+    request: ScanRequest
+    max_modes: int | None = None
+    separate: bool = True
+    scan_id: int = 0
+    retry: float = 5.0
+    timeout: float = 60.0
+
+
+#: The C timers compare clock readings less than 2^31 us apart.
+_MAX_C_SECONDS = 2000.0
+
+
+class CScanner:
+    """A C scanner (csrc/mgw_scanner.h: the gateway's side of a scan) and the buffers it
+    fills; ``counter``: the first ScanRequest's alive counter."""
+
+    def __init__(self, request: ScanRequest, scan_id: int, retry: float, timeout: float, counter: int = 0):
+        if lib is None:  # pragma: no cover
+            raise RuntimeError("the C kernel is not built")
+        n = len(request.frequencies)
+        cap = lib.mgw_scanner_peaks_for(n)
+        self.request, self.n_bins, self.timeout = request, n, timeout
+        self.power = ffi.new("mgw_real[]", max(n, 1))
+        self.envelope = ffi.new("mgw_real[]", max(n, 1))
+        self.peaks = ffi.new("mgw_scan_peak[]", cap)
+        self.lines = ffi.new("mgw_line[]", cap)
+        cfg = ffi.new("mgw_scanner_config *")
+        lib.mgw_scanner_config_default(cfg, request.lo_hz, request.hi_hz, request.seconds)
+        cfg.scan_id = scan_id % 16
+        cfg.retry = max(1, round(min(retry, _MAX_C_SECONDS) * 1e6))
+        cfg.timeout = max(1, round(min(timeout, _MAX_C_SECONDS) * 1e6))
+        self.c = ffi.new("mgw_scanner *")
+        rc = lib.mgw_scanner_init(self.c, cfg, self.power, self.envelope, n, self.peaks, self.lines, cap)
+        if rc != lib.MGW_SCANNER_OK:
+            raise ValueError(f"the scanner refused {request} (code {rc})")
+        self.c.counter = counter % 15  # P11's alive counter: 0 .. 14
+
+    @property
+    def bins(self) -> tuple[np.ndarray, np.ndarray]:
+        """(power, envelope) per bin; NaN where a bin has not come."""
+        n = self.n_bins
+        return (np.array(ffi.unpack(self.power, n), dtype=float),
+                np.array(ffi.unpack(self.envelope, n), dtype=float))
+
+    def report(self, fs: float) -> AcquisitionReport:
+        """The complete scan's peaks (chosen as the last mgw_scan_choose over them left them)."""
+        return report_of_peaks(self.request, fs, self.peaks, self.c.n_peaks)
+
+    def failure(self) -> str:
+        return timeout_message(int(self.c.stats.bins), self.n_bins, self.timeout)
+
+
 def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0, scan_id: int | None = None,
-                  clock=time.monotonic, encoder=None) -> tuple[np.ndarray, np.ndarray]:
-    """Ask the accelerator on ``bus`` for ``request`` and return (power, envelope) per bin.
-    The request is repeated (same ScanId: no new scan, the same bins again) after ``retry``
-    seconds without a new bin while bins are missing, the wait doubling (an accelerator
-    that scans in software takes seconds; a repeat it reads after answering only sends the
-    bins again, which the gateway then ignores); UsageError after ``timeout`` seconds, and for
-    a bus that fails. ``scan_id`` None: a fresh one (an accelerator answers a ScanId it has
-    answered before only for the same request). ``encoder`` (gateway.protocol.Encoder): the
-    sender's, whose alive counters go on (a new one starts at 0, which an accelerator that
-    has seen 0 last takes as a repeat and drops: the next try gets through)."""
+                  clock=time.monotonic, counter: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
+    """Ask the accelerator on ``bus`` for ``request``: (power, envelope) per bin and the next
+    ScanRequest alive counter. The exchange is the C scanner's (csrc/mgw_scanner.c, the one
+    the gateway node runs for ``run --mode auto``): the request is repeated (same ScanId: no
+    new scan, the same bins again) after ``retry`` seconds without a new bin while bins are
+    missing, the wait doubling; UsageError after ``timeout`` seconds, and for a bus that
+    fails. ``scan_id`` None: a fresh one (an accelerator answers a ScanId it has answered
+    before only for the same request). ``counter``: the first request's alive counter (one
+    sender's count goes on: an accelerator that has seen the same counter last takes the
+    request as a repeat and drops it, and only the next try gets through)."""
     import can
 
-    from .protocol import Decoder, Encoder
+    from .protocol.e2e import c_ticks
+    from .protocol.frame import Frame
 
     if scan_id is None:
         scan_id = int(time.monotonic_ns() // 1000) % 16
-    n = len(request.frequencies)
-    power, envelope = np.full(n, np.nan), np.full(n, np.nan)
-    have = np.zeros(n, dtype=bool)
-    encoder, decoder = encoder or Encoder(), Decoder(clock=clock)
-    start = clock()
-    asked = None
-    last_bin = start
-    wait = retry
-    while not have.all():
-        now = clock()
-        if now - start > timeout:
-            got = int(have.sum())
-            what = ("no ScanBin came" if got == 0 else f"{got} of {n} bins came")
-            raise UsageError(f"the accelerator's scan: {what} within {timeout:g} s (the accelerator must "
-                             "wait for its configuration with the requested seconds of raw samples at hand, "
-                             "`emulate --input FILE` or `--from-bus` without --mode, and run at the gateway's "
-                             "--fs: it ignores a request with a bin at or above its fs/2)")
-        if asked is None or (now - max(asked, last_bin) > wait):
+    sc = CScanner(request, scan_id, retry, timeout, counter)
+    c = sc.c
+
+    def send():
+        if c.send:
             try:
-                bus.send(encoder.scan_request(scan_id, request.lo_hz, request.hi_hz, request.seconds))
+                bus.send(Frame.classic(lib.MGW_ID_SCAN_REQUEST, bytes(ffi.buffer(c.request, 8))))
             except can.CanError:
                 pass  # the next try repeats it (a bus that is gone fails in recv below)
-            if asked is not None:
-                wait *= 2
-            asked = now
+
+    lib.mgw_scanner_start(c, c_ticks(clock()))
+    send()
+    while True:
+        if lib.mgw_scanner_tick(c, c_ticks(clock())) == lib.MGW_SCANNER_ERR_TIMEOUT:
+            raise UsageError(sc.failure())
+        send()
         try:
             msg = bus.recv(0.05)
         except (can.CanError, OSError) as exc:
             raise UsageError(f"the bus failed during the accelerator's scan: {exc}") from None
-        if msg is None:
+        if msg is None or msg.arbitration_id != lib.MGW_ID_SCAN_BIN or msg.is_extended_id or msg.is_remote_frame \
+                or msg.is_error_frame:
             continue
-        frame = decoder.decode(msg)
-        if not frame.ok or frame.name != "ScanBin":
-            continue
-        k = int(frame.signals["Bin"])
-        if k < n:
-            power[k], envelope[k] = float(frame.signals["Power"]), float(frame.signals["Envelope"])
-            have[k] = True
-            last_bin = clock()
-    return power, envelope
+        data = bytes(msg.data)
+        if lib.mgw_scanner_bin(c, data, len(data), c_ticks(clock())) == lib.MGW_SCANNER_COMPLETE:
+            power, envelope = sc.bins
+            return power, envelope, int(c.counter)

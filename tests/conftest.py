@@ -47,6 +47,30 @@ class RecordingBus(can.BusABC):
         return None, False
 
 
+class TurnedClock:
+    """A clock in seconds that the test turns (``clock.t``), for the nodes' timers."""
+
+    def __init__(self, t: float = 100.0):
+        self.t = t
+
+    def __call__(self):
+        return self.t
+
+
+@pytest.fixture
+def recording_buses():
+    """A factory of RecordingBus objects, each shut down after the test."""
+    made: list[RecordingBus] = []
+
+    def make() -> RecordingBus:
+        made.append(RecordingBus())
+        return made[-1]
+
+    yield make
+    for bus in made:
+        bus.shutdown()
+
+
 def assert_result_frames_carry_row(a, b, row) -> None:
     """ModalResultA and B (signals decoded by cantools) carry ``row``: every scaled field within
     half its DBC scale step of the row's value (clamped to the signal's range), IndexTag, and

@@ -49,7 +49,7 @@ OUTPUTS = ("fw.out", "fw_small.out", "fw_refmath.out", "host_refmath.out")
 CHANNEL_OUTPUTS = ("fw_channel.out", "fw_channel_refmath.out", "channel_host_refmath.out",
                    "channel_host_double.out")
 MONITOR_OUTPUTS = ("fw_monitor.out", "monitor_vectors.npz")
-SCAN_OUTPUTS = ("fw_scan.out", "scan_vectors.npz")
+SCAN_OUTPUTS = ("fw_scan.out", "scan_vectors.npz", "fw_acquire.out", "acquire_host_double.out")
 
 
 @pytest.fixture(scope="module")
@@ -223,3 +223,22 @@ def test_scan_decision_on_the_m4_matches_the_double_build(build):
         [5, 2, 5, 0]
     problems = compare_scan.compare(expected, len(vec["bins"]), cases, peaks)
     assert not problems, "\n".join(problems)
+
+
+def test_the_node_acquires_on_the_m4_as_the_host_double_build(build):
+    """The gateway node with cfg.acquire (csrc/mgw_scanner.c, csrc/mgw_gateway.c) in the float
+    build on the M4 (main_acquire_fw.c) over the two recorded scans as ScanBin frames packed
+    by the Python Encoder (out of order, ten twice, one corrupt): every bin taken once, the
+    repeats and the corrupt frame counted, the chain's five modes configured each time, with
+    the TuneRequests that carry them, as the host double build within a grid step
+    (firmware/compare_scan.py)."""
+    import compare_scan  # noqa: E402  (firmware/compare_scan.py)
+
+    m4, host = read(build, "fw_acquire.out"), read(build, "acquire_host_double.out")
+    bits, counts, modes, _, done = compare_scan.parse_acquire(m4)
+    assert bits == 32 and done == 0
+    # (rc, modes, requests, bins, repeats, rejected): 418 bins each, the five modes
+    assert counts == {0: (0, 5, 1, 418, 10, 1), 1: (0, 5, 1, 418, 10, 1)}
+    assert all(c > 5.0 for x in modes for _, c in modes[x][1:3])  # the close pair, narrowed
+    problems, n = compare_scan.compare_acquire(m4, host)
+    assert n == 10 and not problems, "\n".join(problems)

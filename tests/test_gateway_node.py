@@ -14,21 +14,13 @@ import pytest
 from gateway.config import TrackerConfig
 from gateway.protocol import AckStatus, Decoder, Encoder
 
-from conftest import RecordingBus
+from conftest import RecordingBus, TurnedClock
 
 kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
 from gateway.channel import channel_config, ffi, lib  # noqa: E402
 from gateway.node import ConfigureError, GatewayNode  # noqa: E402
 
 FS = 1000.0
-
-
-class Clock:
-    def __init__(self):
-        self.t = 100.0
-
-    def __call__(self):
-        return self.t
 
 
 _BUSES: list[RecordingBus] = []
@@ -42,7 +34,7 @@ def _shut_buses():
 
 
 def make_node(n_modes=2, **kw):
-    bus, clock = RecordingBus(), Clock()
+    bus, clock = RecordingBus(), TurnedClock()
     _BUSES.append(bus)
     configs = [TrackerConfig(fs=FS, f0=10.0 + 7.0 * m) for m in range(n_modes)]
     kw.setdefault("configure_timeout", 10.0)

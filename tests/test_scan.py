@@ -140,9 +140,8 @@ def test_a_repeated_request_is_answered_again_without_a_new_scan(chain_harmonic)
         thread = threading.Thread(target=node.await_configuration, daemon=True)
         thread.start()
         request = ScanRequest.checked(FS, 30.0, (4.0, 40.0))
-        enc = Encoder()
-        first = scan_over_bus(g, request, timeout=30.0, scan_id=3, encoder=enc)
-        second = scan_over_bus(g, request, timeout=30.0, scan_id=3, encoder=enc)
+        first = scan_over_bus(g, request, timeout=30.0, scan_id=3)
+        second = scan_over_bus(g, request, timeout=30.0, scan_id=3, counter=first[2])  # one sender's count
         node.stop()
         thread.join(10)
     a_bus.shutdown()
@@ -267,13 +266,12 @@ def test_another_band_under_the_same_scan_id_is_scanned_again_and_a_short_record
         thread.start()
         first = ScanRequest.checked(FS, 30.0, (4.0, 40.0))
         other = ScanRequest.checked(FS, 30.0, (20.0, 80.0))
-        enc = Encoder()  # one gateway: its alive counter goes on
-        p1, _ = scan_over_bus(g, first, timeout=30.0, scan_id=5, encoder=enc)
-        p2, _ = scan_over_bus(g, other, timeout=30.0, scan_id=5, encoder=enc)
+        p1, _, counter = scan_over_bus(g, first, timeout=30.0, scan_id=5)  # one gateway: its count goes on
+        p2, _, counter = scan_over_bus(g, other, timeout=30.0, scan_id=5, counter=counter)
         assert len(p2) == len(other.frequencies) != len(p1)
         assert np.array_equal(p2, np.float32(scan(x[:30000], FS, other.frequencies)[0]).astype(float))
         with pytest.raises(UsageError, match="no ScanBin came"):
-            scan_over_bus(g, ScanRequest.checked(FS, 90.0, (4.0, 40.0)), timeout=3.0, encoder=enc)  # 90 s of 60
+            scan_over_bus(g, ScanRequest.checked(FS, 90.0, (4.0, 40.0)), timeout=3.0, counter=counter)  # 90 s of 60
         node.stop()
         thread.join(10)
     a_bus.shutdown()

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import gc
 import sys
-from dataclasses import replace
 
 from ..errors import UsageError
 from ..sinks import CsvSink
@@ -66,23 +65,28 @@ def error_frames_of(interface: str) -> str | None:
     return "socketcan" if interface in SOCKETCAN_ERROR_FRAMES else None
 
 
-def _scanned_configs(bus, finder, request, idle_timeout: float, report) -> list:
-    """--mode auto: the accelerator's scan, the modes in it (printed), their configurations."""
-    from ..scan import compute_allowance, modes_from_scan, scan_lines, scan_over_bus
+def _scan_plan(finder, request, idle_timeout: float):
+    """--mode auto: the scan the C node runs before its configuration (a fresh ScanId)."""
+    import time
 
-    power, envelope = scan_over_bus(bus, request, timeout=request.seconds + compute_allowance(request) + idle_timeout)
-    found = modes_from_scan(request, finder.template.fs, power, envelope, n_modes=finder.n_modes)
-    lines = scan_lines(found, len(power))
-    if not found.modes:
-        raise UsageError("--mode auto: the accelerator's scan found no mode: " + "; ".join(x.strip() for x in lines))
-    configs, _ = finder.configs(found)
-    # on the wire's steps (TuneRequest: 1e-4 Hz, 1e-3 cycles), so that the accelerator's
-    # filters and the gateway's estimators are built on the same values
-    configs = [replace(c, f0=round(c.f0, 4), cycles=round(c.cycles, 3)) for c in configs]
-    lines.append("  tracked with " + ", ".join(f"{c.f0:.4f} Hz / {c.cycles:.3f}" for c in configs) + " cycles")
-    for line in lines:
-        print(line, file=report, flush=True)
-    return configs
+    from ..scan import ScanPlan, compute_allowance
+
+    return ScanPlan(request, max_modes=finder.n_modes, separate=finder.separate,
+                    scan_id=int(time.monotonic_ns() // 1000) % 16,
+                    timeout=request.seconds + compute_allowance(request) + idle_timeout)
+
+
+def _scan_report(report_to, bins: int):
+    """--mode auto: what the node found in the scan, printed as ``track`` prints an acquisition."""
+    from ..scan import scan_lines
+
+    def on_scan(report, configs):
+        lines = scan_lines(report, bins)
+        lines.append("  tracked with " + ", ".join(f"{c.f0:.4f} Hz / {c.cycles:.3f}" for c in configs) + " cycles")
+        for line in lines:
+            print(line, file=report_to, flush=True)
+
+    return on_scan
 
 
 def run(args) -> int:
@@ -111,16 +115,16 @@ def run(args) -> int:
     _checks.positive(args.bitrate, "--bitrate")
     target, rotation = live_target(args)
     report = sys.stderr if target.kind == "stdout" else sys.stdout
+    plan = None
     if finder is None:
         flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,))
+    else:  # the node finds the modes: a pair beyond those found fails once the scan is in
+        from ..channel import MAX_MODES
+
+        flutter, flutter_out = _live_flutter.settings(args, finder.n_modes or MAX_MODES, taken=(target,))
+        plan = _scan_plan(finder, request, args.idle_timeout)
+        configs = [finder.template]
     bus = open_bus(args.bus, bitrate=args.bitrate)
-    if finder is not None:
-        try:
-            configs = _scanned_configs(bus, finder, request, args.idle_timeout, report)
-            flutter, flutter_out = _live_flutter.settings(args, len(configs), taken=(target,))
-        except BaseException:
-            bus.shutdown()
-            raise
     failure = None
     sink = CsvSink(target, live=True, rotation=rotation)
     live = LiveStatus(sys.stderr) if args.progress else None
@@ -140,7 +144,9 @@ def run(args) -> int:
                            keep_rows=False,  # every row is in the CSV; a run may last for days
                            error_frames=error_frames_of(parse_spec(args.bus)[0]),
                            flutter=flutter, on_flutter=_live_flutter.report,
-                           pair=pairs[0] if pairs else None)
+                           pair=pairs[0] if pairs else None,
+                           acquire=plan,
+                           on_scan=_scan_report(report, len(request.frequencies)) if plan is not None else None)
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
         gc.collect()
@@ -170,6 +176,9 @@ def run(args) -> int:
         sink.abort()
         where = written(sink) if sink.rows else f"nothing was written ({target} unchanged)"
         raise UsageError(f"bus {args.bus}: {failure}; {where}")
+    if plan is not None and not node.configs:
+        raise UsageError(f"bus {args.bus}: the stream ended before the accelerator's scan was complete; "
+                         f"nothing was written ({target} unchanged)")
     sink.commit()
     if stats.stopped:
         print(f"gateway: stopped by {stop.name}; " + written(sink), file=report)
