@@ -37,6 +37,7 @@ build() {  # target -> binary path, or empty
     frames) $CC $CFLAGS fuzz/fuzz_frames.c $FRAMES_SRC -lm -o "$bin" ;;
     channel) $CC $CFLAGS fuzz/fuzz_channel.c csrc/mgw_channel.c $FRAMES_SRC $KERNEL_SRC -lm -o "$bin" ;;
     gateway) $CC $CFLAGS fuzz/fuzz_gateway.c csrc/mgw_gateway.c csrc/mgw_channel.c csrc/mgw_flutter.c \
+        csrc/mgw_scanner.c csrc/mgw_scan.c csrc/mgw_separation.c \
         csrc/mgw_flutter_monitor.c csrc/mgw_pair.c $FRAMES_SRC $KERNEL_SRC -lm \
                -o "$bin" ;;
   esac
