@@ -21,6 +21,24 @@ void mgw_flutter_monitor_config_default(mgw_flutter_monitor_config *cfg)
     cfg->steady_fraction = MGW_C(0.002);
     cfg->steady_abs = MGW_C(0.2);
     cfg->methods = (uint8_t)((1u << MGW_MONITOR_ZW) | (1u << MGW_MONITOR_DAMPING));
+    cfg->sensors = 1u;
+}
+
+/** The input streams in use: both modes of every sensor. */
+static uint32_t n_slots(const mgw_flutter_monitor *mon)
+{
+    return 2u * mon->cfg.sensors;
+}
+
+static int all_done(const mgw_flutter_monitor *mon)
+{
+    uint32_t s;
+    for (s = 0u; s < n_slots(mon); ++s) {
+        if (!mon->p_done[s]) {
+            return 0;
+        }
+    }
+    return 1;
 }
 
 int mgw_flutter_monitor_init(mgw_flutter_monitor *mon, const mgw_flutter_monitor_config *cfg)
@@ -33,7 +51,8 @@ int mgw_flutter_monitor_init(mgw_flutter_monitor *mon, const mgw_flutter_monitor
     if (!(cfg->dwell_s > MGW_C(0.0)) || !isfinite(cfg->dwell_s) || !(cfg->density > MGW_C(0.0)) ||
         !isfinite(cfg->density) || !(cfg->steady_fraction >= MGW_C(0.0)) || !isfinite(cfg->steady_fraction) ||
         !(cfg->steady_abs >= MGW_C(0.0)) || !isfinite(cfg->steady_abs) || cfg->methods == 0u ||
-        (cfg->methods & ~MGW_MONITOR_METHODS_ALL) != 0u) {
+        (cfg->methods & ~MGW_MONITOR_METHODS_ALL) != 0u || cfg->sensors < 1u ||
+        cfg->sensors > MGW_MONITOR_MAX_SENSORS) {
         return MGW_MONITOR_ERR_CONFIG;
     }
     p = (unsigned char *)mon;
@@ -153,8 +172,9 @@ static void update_damping(mgw_flutter_monitor *mon, const mgw_flutter_test_poin
     u->level = level_of(tp->airspeed, u->margin, u->margin_sigma, u->speed_lo);
 }
 
-/** Mode j's candidate for the waiting dwell: its last valid estimate up to the dwell's end
- *  (from the mode's recent estimates; the oldest of them, late, if all are beyond the end). */
+/** Slot j's (a mode from a sensor) candidate for the waiting dwell: its last valid estimate
+ *  up to the dwell's end (from its recent estimates; the oldest of them, late, if all are
+ *  beyond the end). */
 static void settle(mgw_flutter_monitor *mon, uint32_t j)
 {
     mgw_real half = mon->p_start + MGW_C(0.5) * (mon->p_end - mon->p_start);
@@ -176,14 +196,19 @@ static void settle(mgw_flutter_monitor *mon, uint32_t j)
 static void take_pending(mgw_flutter_monitor *mon, mgw_real t_end)
 {
     mgw_flutter_test_point *tp;
-    uint32_t j;
+    int best[2] = {-1, -1};
+    uint32_t s;
     mon->pending = 0u;
-    for (j = 0u; j < 2u; ++j) {
-        if (!mon->p_done[j]) { /* no later row came: every row of the mode is in */
-            settle(mon, j);
+    for (s = 0u; s < n_slots(mon); ++s) {
+        uint32_t j = s % 2u;
+        if (!mon->p_done[s]) { /* no later row came: every row of the stream is in */
+            settle(mon, s);
+        }
+        if (mon->p_has[s] && (best[j] < 0 || mon->p_cand[s].var_z < mon->p_cand[best[j]].var_z)) {
+            best[j] = (int)s; /* of equal variances the lower sensor */
         }
     }
-    if (!(mon->p_has[0] && mon->p_has[1])) {
+    if (best[0] < 0 || best[1] < 0) {
         ++mon->stats.skipped;
         return;
     }
@@ -198,8 +223,8 @@ static void take_pending(mgw_flutter_monitor *mon, mgw_real t_end)
     mon->stats.late += mon->p_late;
     tp->time_s = mon->p_end < t_end ? mon->p_end : t_end;
     tp->airspeed = mon->p_v;
-    tp->modes[0] = mon->p_cand[0];
-    tp->modes[1] = mon->p_cand[1];
+    tp->modes[0] = mon->p_cand[best[0]];
+    tp->modes[1] = mon->p_cand[best[1]];
     if (mon->cfg.methods & (1u << MGW_MONITOR_ZW)) {
         update_zw(mon, tp);
     }
@@ -225,13 +250,13 @@ static void end_dwell(mgw_flutter_monitor *mon, mgw_real t_end)
     mon->p_end = mon->d_end;
     mon->p_v = mon->d_vsum / (mgw_real)mon->d_n;
     mon->p_late = 0u;
-    for (j = 0u; j < 2u; ++j) {
+    for (j = 0u; j < n_slots(mon); ++j) {
         mon->p_done[j] = 0u;
         if (mon->has_row[j] && mon->row_t[j] > mon->p_end) { /* every row up to the end is in */
             settle(mon, j);
         }
     }
-    if (mon->p_done[0] && mon->p_done[1]) {
+    if (all_done(mon)) {
         take_pending(mon, t_end);
     }
 }
@@ -239,12 +264,20 @@ static void end_dwell(mgw_flutter_monitor *mon, mgw_real t_end)
 int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_real time_s,
                                  const mgw_flutter_mode *est)
 {
+    return mgw_flutter_monitor_estimate_sensor(mon, which, 0u, time_s, est);
+}
+
+int mgw_flutter_monitor_estimate_sensor(mgw_flutter_monitor *mon, uint32_t mode, uint32_t sensor,
+                                        mgw_real time_s, const mgw_flutter_mode *est)
+{
     int rc = MGW_MONITOR_OK;
+    uint32_t which = mode + 2u * sensor;
     if (mon == NULL) {
         return MGW_MONITOR_ERR_NULL;
     }
     mon->n_out = 0u;
-    if (which > 1u || !isfinite(time_s) || (mon->has_row[which] && !(time_s > mon->row_t[which]))) {
+    if (mode > 1u || sensor >= mon->cfg.sensors || !isfinite(time_s) ||
+        (mon->has_row[which] && !(time_s > mon->row_t[which]))) {
         ++mon->stats.rejected;
         return MGW_MONITOR_ERR_INPUT;
     }
@@ -265,7 +298,7 @@ int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_r
         mon->hist_next[which] = (at + 1u) % MGW_MONITOR_HISTORY;
         mon->n_hist[which] += mon->n_hist[which] < MGW_MONITOR_HISTORY ? 1u : 0u;
     }
-    if (mon->pending && mon->p_done[0] && mon->p_done[1]) {
+    if (mon->pending && all_done(mon)) {
         take_pending(mon, time_s);
     }
     return rc;

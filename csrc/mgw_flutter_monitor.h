@@ -22,6 +22,14 @@
  * bound is within MGW_MONITOR_WARNING_FRACTION of the test point's airspeed; advisory within
  * MGW_MONITOR_ADVISORY_FRACTION; else none.
  *
+ * Sensors. With cfg.sensors = S > 1 each mode is estimated from S sensors (e.g. a leading-
+ * and a trailing-edge accelerometer, each tracked on its own): the estimates come per (mode,
+ * sensor), mgw_flutter_monitor_estimate_sensor, and a test point's mode is, of its sensors'
+ * candidates (each as above), the one with the smallest damping variance (the margin's and
+ * the damping fit's largest term): the better-placed sensor for each mode, with its own
+ * covariance (no assumption on how the sensors' errors correlate). A test point waits for
+ * every sensor of both modes; a mode with no candidate from any sensor skips it.
+ *
  * Order of the inputs. Each mode's estimates come in time order, the airspeed samples in time
  * order, and the two streams may be interleaved in any way within bounds: a dwell's end is
  * only known at the next airspeed sample; a mode whose estimates have gone beyond the end by
@@ -74,6 +82,10 @@
 #define MGW_MONITOR_MAX_POINTS 32u
 /** Valid estimates kept per mode: how far a mode's estimates may run ahead of the airspeed. */
 #define MGW_MONITOR_HISTORY 8u
+/** Sensors per mode a monitor takes at most (cfg.sensors). */
+#define MGW_MONITOR_MAX_SENSORS 4u
+/** Input streams: (mode, sensor) pairs, slot = mode + 2 sensor. */
+#define MGW_MONITOR_SLOTS (2u * MGW_MONITOR_MAX_SENSORS)
 /** Updates one call can make: two test points (finish), one per method each. */
 #define MGW_MONITOR_MAX_OUT 4u
 
@@ -83,7 +95,8 @@
 #define MGW_MONITOR_ERR_NULL -1
 #define MGW_MONITOR_ERR_CONFIG -2
 #define MGW_MONITOR_ERR_INPUT -3 /**< a time not finite or going back, an airspeed not finite
-                                      or negative, a mode not 0 or 1: the input is ignored */
+                                      or negative, a mode not 0 or 1, a sensor not below
+                                      cfg.sensors: the input is ignored */
 /**@}*/
 
 /** Settings. */
@@ -93,6 +106,7 @@ typedef struct {
     mgw_real steady_fraction; /**< airspeed band of a dwell, a fraction of its first sample (>= 0) */
     mgw_real steady_abs;      /**< ... or this many m/s, whichever is larger (>= 0) */
     uint8_t methods;          /**< bits (1 << MGW_MONITOR_ZW), (1 << MGW_MONITOR_DAMPING); not 0 */
+    uint8_t sensors;          /**< sensors each mode is estimated from, 1 .. MGW_MONITOR_MAX_SENSORS */
 } mgw_flutter_monitor_config;
 
 /** One update: a method's margin and prediction after a test point. NaN: no value. */
@@ -136,14 +150,15 @@ typedef struct {
     uint8_t in_dwell;
     /* a dwell that has ended, waiting for each mode's estimates up to its end */
     mgw_real p_start, p_end, p_v;
-    uint8_t pending, p_done[2];
-    mgw_flutter_mode p_cand[2];
-    uint8_t p_has[2], p_late;
-    /* each mode's last MGW_MONITOR_HISTORY valid estimates (a ring), its newest row's time */
-    mgw_flutter_mode hist[2][MGW_MONITOR_HISTORY];
-    mgw_real hist_t[2][MGW_MONITOR_HISTORY], row_t[2];
-    uint32_t hist_next[2], n_hist[2];
-    uint8_t has_row[2];
+    uint8_t pending, p_done[MGW_MONITOR_SLOTS];
+    mgw_flutter_mode p_cand[MGW_MONITOR_SLOTS];
+    uint8_t p_has[MGW_MONITOR_SLOTS], p_late;
+    /* each (mode, sensor)'s last MGW_MONITOR_HISTORY valid estimates (a ring), its newest
+       row's time */
+    mgw_flutter_mode hist[MGW_MONITOR_SLOTS][MGW_MONITOR_HISTORY];
+    mgw_real hist_t[MGW_MONITOR_SLOTS][MGW_MONITOR_HISTORY], row_t[MGW_MONITOR_SLOTS];
+    uint32_t hist_next[MGW_MONITOR_SLOTS], n_hist[MGW_MONITOR_SLOTS];
+    uint8_t has_row[MGW_MONITOR_SLOTS];
     mgw_real air_t;
     uint8_t has_air;
     mgw_flutter_update out[MGW_MONITOR_MAX_OUT];
@@ -152,7 +167,7 @@ typedef struct {
 } mgw_flutter_monitor;
 
 /** @brief Default settings: 20 s dwells, sea-level density 1.225 kg/m^3, a band of 0.2 % or
- *         0.2 m/s, both methods. */
+ *         0.2 m/s, both methods, one sensor. */
 void mgw_flutter_monitor_config_default(mgw_flutter_monitor_config *cfg);
 
 /** @brief Start a monitor (no test point yet).
@@ -168,6 +183,11 @@ int mgw_flutter_monitor_init(mgw_flutter_monitor *mon, const mgw_flutter_monitor
  */
 int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_real time_s,
                                  const mgw_flutter_mode *est);
+
+/** @brief One estimate row of pair mode @p which from sensor @p sensor (below cfg.sensors);
+ *         mgw_flutter_monitor_estimate is sensor 0. @return as mgw_flutter_monitor_estimate */
+int mgw_flutter_monitor_estimate_sensor(mgw_flutter_monitor *mon, uint32_t which, uint32_t sensor,
+                                        mgw_real time_s, const mgw_flutter_mode *est);
 
 /** @brief One airspeed sample (m/s). @return as mgw_flutter_monitor_estimate */
 int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_real airspeed);

@@ -387,9 +387,14 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
         c.mode_cfg.f0 = sc->peaks[k].freq_hz; /* its own line, which the rule passes over */
         if (gw->cfg.separate) {
             /* channel m's estimator is the scratch of the fit checks: it is initialised next */
+            mgw_real most = gw->template_cfg.mode_cfg.cycles > (mgw_real)MGW_CYCLES_MAX
+                                ? gw->template_cfg.mode_cfg.cycles : (mgw_real)MGW_CYCLES_MAX;
             c.mode_cfg.cycles = mgw_separation_cycles(&c.mode_cfg, sc->peaks[k].power, sc->lines,
                                                       sc->n_mode_lines, harmonics, n_harmonics,
                                                       &gw->channels[m].est);
+            if (c.mode_cfg.cycles > most) { /* no more than a TuneRequest carries */
+                c.mode_cfg.cycles = most;
+            }
         }
         /* the accelerator's filter and the estimator are built on the same values */
         c.mode_cfg.f0 = on_grid(c.mode_cfg.f0, MGW_FREQ_HZ_SCALE);

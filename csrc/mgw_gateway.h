@@ -36,7 +36,8 @@
  * mgw_scan_choose), in frequency order as modes 0 .. n - 1, each configured as channel_cfgs[0]
  * (the template, whose f0 is only a stand-in) at the peak's frequency on the TuneRequest's
  * 1e-4 Hz grid, with, with cfg.separate, the cycles of mgw_separation_cycles against the
- * scan's other lines (the template's are the least) on its 1e-3 grid; then it runs the
+ * scan's other lines (the template's are the least; at most the TuneRequest's 65.535, unless
+ * the template's are more) on its 1e-3 grid; then it runs the
  * start-up handshake in the same call. Until then cfg.n_modes reads 0 (no channel is in use)
  * and max_modes holds the limit; mode_peak[m] is the peak of mode m. A scan with no mode,
  * fewer modes than the flutter pair needs, a mode the template cannot be configured at, or no

@@ -212,6 +212,40 @@ def gateway_seeds():
     write("gateway", "bad-cycles", out + rec(TICK, dt=11000) + rec(FINISH))
 
 
+def acquire_seeds():
+    # fuzz_acquire: band low end and record byte, width byte, modes/separation/flutter/cycles/
+    # estimator byte, then 8-byte records (kind, 6 bytes, time step in ms): a scan completed
+    # at once with three resonances (a line among them) and its handshake, the same bin by bin
+    # out of order with repeats and a corrupt one, a flat scan (no mode), too few modes for
+    # the flutter pair, a template of more cycles than a TuneRequest carries, an accelerator
+    # that never answers (the bound).
+    BIN, BAD_BIN, ALL_BINS, RANDOM, TICK, ACK, FILTERED, FINISH = range(8)
+
+    def head(lo_sel, seconds_sel, width, most, separate=True, flutter=False, cycles_sel=0, ls=False):
+        return bytes([lo_sel | seconds_sel << 6, width,
+                      (most - 1) | (8 if separate else 0) | (16 if flutter else 0) | cycles_sel << 5
+                      | (0x80 if ls else 0)])
+
+    def rec(kind, b1=0, b2=0, b3=0, b4=0, b5=0, b6=0, dt=1):
+        return bytes([kind, b1, b2, b3, b4, b5, b6, dt])
+
+    def handshake(n):
+        out = b"".join(rec(ACK, m, 0) for m in range(n))
+        return out + b"".join(rec(FILTERED, m % n, 100 + m) for m in range(60)) + rec(TICK, 2) + rec(FINISH)
+
+    # 8 Hz .. 40 Hz over 60 s: resonances at bins (n/256) x 60, 100, 180, the first a line
+    write("acquire", "complete-3", head(15, 1, 112, 8) + rec(ALL_BINS, 60, 100, 180, 1) + handshake(2))
+    write("acquire", "complete-1", head(15, 1, 112, 1, separate=False) + rec(ALL_BINS, 60, 100, 180, 0)
+          + handshake(1))
+    bins = b"".join(rec(BIN, k & 255, k >> 8, 120 + (k % 7), k % 200, 250) for k in range(111, -1, -3))
+    write("acquire", "bin-by-bin", head(15, 1, 112, 4) + bins + rec(BAD_BIN, 3, 0, 120, 0, 250, 0x45)
+          + rec(BIN, 10, 0, 121, 0, 250, 0, 5) + rec(TICK, 60) + rec(ALL_BINS, 90, 30, 200, 0) + handshake(3))
+    write("acquire", "flat", head(15, 1, 112, 4) + rec(ALL_BINS, 0, 0, 0, 0) + rec(TICK, 5))
+    write("acquire", "few-for-flutter", head(15, 1, 112, 4, flutter=True) + rec(ALL_BINS, 60, 250, 250, 1))
+    write("acquire", "cycles-66", head(40, 2, 48, 3, cycles_sel=3) + rec(ALL_BINS, 50, 120, 200, 0) + handshake(3))
+    write("acquire", "silent", head(4, 0, 30, 2) + b"".join(rec(TICK, 250) for _ in range(12)))
+
+
 if __name__ == "__main__":
     kernel_seeds()
     pair_seeds()
@@ -219,3 +253,4 @@ if __name__ == "__main__":
     signal_seeds()
     channel_seeds()
     gateway_seeds()
+    acquire_seeds()

@@ -3,13 +3,14 @@
 #
 #   fuzz/run.sh                 all targets
 #   fuzz/run.sh kernel protocol some of them (kernel kernel_f32 pair frames channel gateway
-#                               protocol signal_io)
+#                               acquire protocol signal_io)
 #
 # libFuzzer targets (clang, -fsanitize=fuzzer,address,undefined): kernel (double build),
 # kernel_f32 (MGW_USE_FLOAT), pair (csrc/mgw_pair.c, the AR(4) pair estimator), frames (csrc/mgw_frames.c over mgw_e2e.c and the generated
 # mgw_dbc.c, if present), channel (csrc/mgw_channel.c: one mode's whole gateway logic over
 # the kernel and the frames), gateway (csrc/mgw_gateway.c: the node, 1..4 channels behind one
-# bus, its start-up handshake and heartbeat, over the channel). atheris targets
+# bus, its start-up handshake and heartbeat, over the channel), acquire (the node finding its
+# modes in an accelerator's scan: mgw_scanner, mgw_scan, mgw_separation). atheris targets
 # (pip install atheris, in the .venv): protocol, signal_io. The seed corpora are
 # fuzz/corpus/<target>/ (read only); new inputs go to $FUZZ_OUT/corpus/<target>/ and
 # findings (crash-*, timeout-*, oom-*) to $FUZZ_OUT/findings/<target>/. A summary line per
@@ -23,7 +24,7 @@ CC=${FUZZ_CC:-clang}
 CFLAGS="-g -O1 -std=c99 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -Icsrc"
 KERNEL_SRC="csrc/mgw_ar2.c csrc/mgw_modal.c csrc/mgw_mode.c csrc/mgw_tracker.c csrc/mgw_wavelet.c"
 FRAMES_SRC="csrc/mgw_frames.c csrc/mgw_e2e.c csrc/mgw_dbc.c"
-TARGETS=${*:-kernel kernel_f32 pair frames channel gateway protocol signal_io}
+TARGETS=${*:-kernel kernel_f32 pair frames channel gateway acquire protocol signal_io}
 mkdir -p "$FUZZ_OUT"
 status=0
 summary=()
@@ -40,6 +41,9 @@ build() {  # target -> binary path, or empty
         csrc/mgw_scanner.c csrc/mgw_scan.c csrc/mgw_separation.c \
         csrc/mgw_flutter_monitor.c csrc/mgw_pair.c $FRAMES_SRC $KERNEL_SRC -lm \
                -o "$bin" ;;
+    acquire) $CC $CFLAGS fuzz/fuzz_acquire.c csrc/mgw_gateway.c csrc/mgw_channel.c csrc/mgw_flutter.c \
+        csrc/mgw_scanner.c csrc/mgw_scan.c csrc/mgw_separation.c \
+        csrc/mgw_flutter_monitor.c csrc/mgw_pair.c $FRAMES_SRC $KERNEL_SRC -lm -o "$bin" ;;
   esac
 }
 

@@ -259,6 +259,7 @@ double mgw_separation_constant(int which);
 #define MGW_LEVEL_WARNING ...
 #define MGW_MONITOR_MAX_POINTS ...
 #define MGW_MONITOR_MAX_OUT ...
+#define MGW_MONITOR_MAX_SENSORS ...
 #define MGW_MONITOR_OK ...
 #define MGW_MONITOR_ERR_NULL ...
 #define MGW_MONITOR_ERR_CONFIG ...
@@ -269,6 +270,7 @@ typedef struct {
     mgw_real steady_fraction;
     mgw_real steady_abs;
     uint8_t methods;
+    uint8_t sensors;
 } mgw_flutter_monitor_config;
 typedef struct {
     mgw_real time_s;
@@ -309,6 +311,8 @@ void mgw_flutter_monitor_config_default(mgw_flutter_monitor_config *cfg);
 int mgw_flutter_monitor_init(mgw_flutter_monitor *mon, const mgw_flutter_monitor_config *cfg);
 int mgw_flutter_monitor_estimate(mgw_flutter_monitor *mon, uint32_t which, mgw_real time_s,
                                  const mgw_flutter_mode *est);
+int mgw_flutter_monitor_estimate_sensor(mgw_flutter_monitor *mon, uint32_t which, uint32_t sensor,
+                                        mgw_real time_s, const mgw_flutter_mode *est);
 int mgw_flutter_monitor_airspeed(mgw_flutter_monitor *mon, mgw_real time_s, mgw_real airspeed);
 int mgw_flutter_monitor_finish(mgw_flutter_monitor *mon, mgw_real t_end);
 """

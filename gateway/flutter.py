@@ -215,12 +215,16 @@ class Monitor:
     pair mode's rows and the airspeed samples (each stream in time order; the airspeed may lead
     the estimates, as on a bus), and collect the test points and the updates after each one."""
 
-    def __init__(self, dwell_s: float, density: float = DEFAULT_DENSITY, methods=METHODS):
+    def __init__(self, dwell_s: float, density: float = DEFAULT_DENSITY, methods=METHODS, sensors: int = 1):
         if lib is None:  # pragma: no cover
             raise RuntimeError("the C kernel is not built")
+        if not 1 <= sensors <= lib.MGW_MONITOR_MAX_SENSORS:
+            raise UsageError(f"flutter monitor: {sensors} sensors (channels); it takes 1 .. "
+                             f"{lib.MGW_MONITOR_MAX_SENSORS}")
         cfg = ffi.new("mgw_flutter_monitor_config *")
         lib.mgw_flutter_monitor_config_default(cfg)
         FlutterSettings((0, 1), dwell_s, density, tuple(methods)).fill(cfg)
+        cfg.sensors = sensors
         self._mon = ffi.new("mgw_flutter_monitor *")
         if lib.mgw_flutter_monitor_init(self._mon, cfg) != lib.MGW_MONITOR_OK:
             raise UsageError(f"flutter monitor: dwell {dwell_s!r} s and density {density!r} kg/m^3 "
@@ -234,11 +238,13 @@ class Monitor:
     def stats(self):
         return self._mon.stats
 
-    def estimate(self, which: int, time_s: float, est: ModeEstimate | None) -> None:
-        """One row of the pair's mode ``which`` (0 or 1); ``est`` None: no valid estimate."""
+    def estimate(self, which: int, time_s: float, est: ModeEstimate | None, sensor: int = 0) -> None:
+        """One row of the pair's mode ``which`` (0 or 1) from ``sensor``; ``est`` None: no
+        valid estimate."""
         if est is not None:
             _fill(self._est, est)
-        lib.mgw_flutter_monitor_estimate(self._mon, which, time_s, self._est if est is not None else ffi.NULL)
+        lib.mgw_flutter_monitor_estimate_sensor(self._mon, which, sensor, time_s,
+                                                self._est if est is not None else ffi.NULL)
         self._collect()
 
     def airspeed(self, time_s: float, airspeed_m_s: float) -> None:
@@ -283,12 +289,16 @@ def update_of(u) -> Update:
 
 
 def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int], dwell: float,
-            methods=METHODS, density: float = DEFAULT_DENSITY) -> Monitor:
+            methods=METHODS, density: float = DEFAULT_DENSITY, channels=None) -> Monitor:
     """The monitor over a tracked run (results ``rows``) and its airspeed record: the rows of
     the pair's modes and the airspeed samples fed as a bus would bring them (each airspeed
     sample before the estimates later than the sample before it), then the end of the stream
     at the results' last time. Its ``points``, ``updates`` and ``stats.skipped`` (dwells
-    without a valid estimate of both modes in their second half) are the result."""
+    without a valid estimate of both modes in their second half) are the result.
+
+    ``channels`` (one name per row, gateway.results.read_channels): the pair tracked on
+    several sensors; each is a sensor of the monitor, in order of first appearance, and each
+    test point takes, per mode, the sensor's estimate with the smallest damping variance."""
     if not len(rows):
         raise UsageError("the results file has no rows")
     modes = sorted(set(int(m) for m in np.unique(rows["mode"])))
@@ -300,20 +310,36 @@ def monitor(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[
     if t_air[0] > t0 or t_air[-1] < t1:
         raise UsageError(f"--airspeed covers {t_air[0]:g} .. {t_air[-1]:g} s, the results "
                          f"{t0:g} .. {t1:g} s")
-    return replay(rows, t_air, v_air, pair, Monitor(dwell, density, methods))
+    sensors = None
+    if channels is not None:
+        names = list(dict.fromkeys(channels))
+        if len(names) > lib.MGW_MONITOR_MAX_SENSORS:
+            raise UsageError(f"the results have {len(names)} channels; the flutter monitor takes at most "
+                             f"{lib.MGW_MONITOR_MAX_SENSORS}")
+        index = {name: k for k, name in enumerate(names)}
+        sensors = np.array([index[c] for c in channels], dtype=int)
+        for name in names:
+            for m in pair:
+                if not np.any((sensors == index[name]) & (rows["mode"] == m)):
+                    raise UsageError(f"--pair: mode {m} was not tracked on channel {name}")
+    mon = Monitor(dwell, density, methods, sensors=1 if sensors is None else int(sensors.max()) + 1)
+    return replay(rows, t_air, v_air, pair, mon, sensors)
 
 
-def replay(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int], mon: Monitor) -> Monitor:
-    """Feed ``mon`` the rows of the pair's modes and the airspeed samples as a bus brings them
-    (each airspeed sample before the estimates later than the sample before it), then the end
-    of the stream at the results' last time; no checks (see :func:`monitor`)."""
+def replay(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int], mon: Monitor,
+           sensors: np.ndarray | None = None) -> Monitor:
+    """Feed ``mon`` the rows of the pair's modes (each row's sensor from ``sensors``, else 0)
+    and the airspeed samples as a bus brings them (each airspeed sample before the estimates
+    later than the sample before it), then the end of the stream at the results' last time;
+    no checks (see :func:`monitor`)."""
     from .config import INVALID_MASK
 
     sel = np.flatnonzero(np.isin(rows["mode"], pair))
     sel = sel[np.argsort(rows["time_s"][sel], kind="stable")]
     keys = np.concatenate(([-np.inf], np.asarray(t_air[:-1], dtype=float)))
     fed = 0
-    for r in rows[sel]:
+    for i in sel:
+        r = rows[i]
         t = float(r["time_s"])
         due = int(np.searchsorted(keys, t, side="left"))
         while fed < due:
@@ -322,7 +348,8 @@ def replay(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[i
         valid = (int(r["status"]) & INVALID_MASK) == 0
         mon.estimate(pair.index(int(r["mode"])), t,
                      ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
-                                  float(r["damping_sigma"])) if valid else None)
+                                  float(r["damping_sigma"])) if valid else None,
+                     0 if sensors is None else int(sensors[i]))
     while fed < len(t_air):
         mon.airspeed(float(t_air[fed]), float(v_air[fed]))
         fed += 1

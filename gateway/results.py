@@ -48,6 +48,20 @@ def merge(per_mode: list[np.ndarray]) -> np.ndarray:
     return rows[merge_order(rows)]
 
 
+def read_channels(path: str) -> np.ndarray | None:
+    """The ``channel`` column of a results CSV (one name per row, as read_results' rows), or
+    None when the file has none (one channel tracked)."""
+    import csv
+
+    with open(path, "r", encoding="utf-8", newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, [])
+        if "channel" not in header:
+            return None
+        at = header.index("channel")
+        return np.array([row[at] for row in reader if row], dtype=object)
+
+
 def read_results(path: str) -> np.ndarray:
     """Rows of a results CSV written by a CsvSink."""
     with open(path, "r", encoding="utf-8") as fh:

@@ -1,13 +1,16 @@
 """Flutter monitor accuracy on tracked estimates: predicted flutter speed, its interval, warnings.
 
-Per wing variant (the default binary wing, V_F = 182.4 m/s, and the strip-theory one,
-``pitch_stiffness_factor=0.5``, V_F = 154.4 m/s, a hump mode) and seed: ``simulate
-flutter-steps`` with the sensor at 60 % chord and test points at 0.60, 0.70, 0.78, 0.85, 0.90
-and 0.95 V_F (40 s each, then a ramp to 1.02 V_F); ``track --pair`` (the flap and pitch modes
-together, csrc/mgw_pair.c); ``flutter`` (both methods). The same commands a user runs, in a
+Per sensor layout (one sensor at 60 % chord; or a leading- and a trailing-edge sensor,
+``--param second_sensor_chord``, each tracked on its own with ``track --channel``, the monitor
+taking each mode from the better one), wing variant (the default binary wing, V_F = 182.4 m/s,
+and the strip-theory one, ``pitch_stiffness_factor=0.5``, V_F = 154.4 m/s, a hump mode) and
+seed: ``simulate flutter-steps`` with test points at 0.60, 0.70, 0.78, 0.85, 0.90 and 0.95 V_F
+(40 s each, then a ramp to 1.02 V_F); ``track --pair`` (the flap and pitch modes together,
+csrc/mgw_pair.c); ``flutter`` (both methods). The same commands a user runs, in a
 temporary directory. Reported per method: the prediction made after the last test point at or
 below 0.85, 0.90 and 0.95 V_F (error, and whether its 95 % interval covers V_F), the airspeed of
-the first warning, and warnings below 0.85 V_F. A second table: the pair's tracking accuracy
+the first warning, and warnings below 0.85 V_F; then how honest the margin's sigma is at the
+test points (against the wing model's exact margin there). A second table: the pair's tracking accuracy
 (frequency and damping error, 3-sigma coverage) on the standard ``flutter-steps`` run.
 
     python scripts/flutter_accuracy.py [--seeds 8] [--memory 20]
@@ -30,6 +33,7 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from firmware_sim.plants import wing  # noqa: E402
 from gateway.cli import main as cli  # noqa: E402
+from gateway.flutter import ModeEstimate, margin  # noqa: E402
 
 FRACTIONS = (0.60, 0.70, 0.78, 0.85, 0.90, 0.95)
 CUTOFFS = (0.85, 0.90, 0.95)
@@ -43,22 +47,38 @@ def _quiet(argv):
         raise SystemExit(f"{' '.join(argv)}: exit {rc}")
 
 
-def one_run(tmp: str, factor: float, pair: str, seed: int, memory: float) -> tuple[float, list[dict]]:
+#: Sensor layouts (chord fractions): one sensor at 60 % chord, or a leading- and a trailing-edge
+#: sensor, each tracked on its own and the monitor taking each mode from the better one.
+LAYOUTS = {"60 % chord": (0.6,), "leading + trailing edge": (0.0, 1.0)}
+
+
+def one_run(tmp: str, factor: float, pair: str, seed: int, memory: float,
+            dwell: float = 40.0, chords=(0.6,)) -> tuple[float, list[dict]]:
     vf = wing.flutter_point(pitch_stiffness_factor=factor)[0]
     points = tuple(round(f * vf, 2) for f in FRACTIONS)
-    sim = wing.flutter_steps(seed=seed, sensor_chord=0.6, pitch_stiffness_factor=factor,
-                             test_points=points, v_end=round(1.02 * vf, 2))
+    second = {"second_sensor_chord": chords[1]} if len(chords) > 1 else {}
+    sim = wing.flutter_steps(seed=seed, sensor_chord=chords[0], pitch_stiffness_factor=factor,
+                             test_points=points, v_end=round(1.02 * vf, 2), duration=dwell * (len(points) + 1),
+                             **second)
     sig, truth = os.path.join(tmp, "sig.csv"), os.path.join(tmp, "sig.truth.csv")
-    np.savetxt(sig, sim.signal)
+    names = ["response", *sim.sensors]
+    np.savetxt(sig, np.column_stack([sim.signal, *sim.sensors.values()]), delimiter=",", header=",".join(names),
+               comments="")
+    channels = [a for name in names for a in ("--channel", name)] if len(names) > 1 else []
     with open(truth, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["time_s", "airspeed_m_s"])
         w.writerows(zip(sim.time(), sim.extra["airspeed_m_s"]))
     res, out = os.path.join(tmp, "res.csv"), os.path.join(tmp, "fl.csv")
-    _quiet(["track", sig, "--fs", str(sim.fs), "--pair", pair, "--memory", str(memory), "--out", res])
+    _quiet(["track", sig, "--fs", str(sim.fs), "--pair", pair, "--memory", str(memory), *channels, "--out", res])
     _quiet(["flutter", res, "--airspeed", truth, "--out", out])
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
+    for r in rows:  # the wing model's exact margin at the test point, to judge the margin's sigma
+        if r["method"] == "zw":
+            i = min(int(round(float(r["time_s"]) * sim.fs)), len(sim.signal) - 1)
+            exact = margin(*(ModeEstimate(sim.truth_freq[i, m], sim.truth_damping[i, m]) for m in range(2)))
+            r["margin_true"] = exact.value if exact is not None else None
     return vf, rows
 
 
@@ -79,17 +99,19 @@ def summarise(vf: float, rows: list[dict], method: str) -> dict:
             lo, hi = _num(last["flutter_speed_lo_m_s"]), _num(last["flutter_speed_hi_m_s"])
             out[c] = (100.0 * (speed - vf) / vf, lo <= vf <= hi)
     warn = [float(r["airspeed_m_s"]) / vf for r in mine if r["level"] == "warning"]
+    out["z"] = [(float(r["margin"]) - r["margin_true"]) / float(r["margin_sigma"]) for r in mine
+                if r.get("margin_true") is not None and r["margin"] != "" and _num(r["margin_sigma"])]
     out["first_warning"] = warn[0] if warn else None
     out["false_warnings"] = sum(1 for w in warn if w < 0.85 - 1e-9)
     return out
 
 
 def table(results: dict, seeds: int) -> None:
-    print(f"Flutter monitor on tracked estimates (track --pair, flutter), {seeds} seeds, sensor at 60 % chord")
-    print("| wing (V_F) | method | points up to | predicted: error median (range) | 95 % interval covers | "
+    print(f"Flutter monitor on tracked estimates (track --pair, flutter), {seeds} seeds")
+    print("| sensors | wing (V_F) | method | points up to | predicted: error median (range) | 95 % interval covers | "
           "first warning (V/V_F) | warnings below 0.85 V_F |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
-    for (name, vf), per_method in results.items():
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for (layout, name, vf), per_method in results.items():
         for method, runs in per_method.items():
             firsts = [r["first_warning"] for r in runs if r["first_warning"] is not None]
             late = sum(1 for r in runs if r["first_warning"] is None or r["first_warning"] >= 1.0)
@@ -103,8 +125,17 @@ def table(results: dict, seeds: int) -> None:
                     pred += f", {len(runs) - len(got)} without"
                 warn = (f"{min(firsts):.2f} .. {max(firsts):.2f}" if firsts else "none") + \
                        (f", {late} not before V_F" if late else "")
-                print(f"| {name} ({vf:.1f}) | {method} | {c:.2f} V_F | {pred} | {covered}/{len(got)} | "
+                print(f"| {layout} | {name} ({vf:.1f}) | {method} | {c:.2f} V_F | {pred} | {covered}/{len(got)} | "
                       f"{warn if c == CUTOFFS[0] else ''} | {false if c == CUTOFFS[0] else ''} |")
+
+
+def calibration(results: dict) -> None:
+    """How honest the margin's sigma is: (F - F_true) / sigma over every zw test point."""
+    print("\n| sensors | wing | test points | (F - F_true) / sigma: rms | beyond 3 |")
+    print("| --- | --- | --- | --- | --- |")
+    for (layout, name, _), per_method in results.items():
+        z = np.array([v for r in per_method["zw"] for v in r["z"]])
+        print(f"| {layout} | {name} | {z.size} | {np.sqrt(np.mean(z ** 2)):.2f} | {int(np.sum(np.abs(z) > 3))} |")
 
 
 def tracking(seeds: int, memory: float) -> None:
@@ -149,15 +180,17 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, factor, pair in VARIANTS:
-            per = {"zw": [], "damping": []}
-            vf = None
-            for seed in range(1, args.seeds + 1):
-                vf, rows = one_run(tmp, factor, pair, seed, args.memory)
-                for method in per:
-                    per[method].append(summarise(vf, rows, method))
-            results[(name, vf)] = per
+        for layout, chords in LAYOUTS.items():
+            for name, factor, pair in VARIANTS:
+                per = {"zw": [], "damping": []}
+                vf = None
+                for seed in range(1, args.seeds + 1):
+                    vf, rows = one_run(tmp, factor, pair, seed, args.memory, chords=chords)
+                    for method in per:
+                        per[method].append(summarise(vf, rows, method))
+                results[(layout, name, vf)] = per
     table(results, args.seeds)
+    calibration(results)
     tracking(args.seeds, args.memory)
     return 0
 

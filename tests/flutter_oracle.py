@@ -31,23 +31,31 @@ def _dwells(t: np.ndarray, v: np.ndarray, dwell: float) -> list[tuple[int, int]]
 
 
 def test_points(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[int, int],
-                dwell: float) -> tuple[list[TestPoint], int]:
+                dwell: float, channels=None) -> tuple[list[TestPoint], int]:
     """The test points of a run (results ``rows``, the airspeed record): one per dwell of at
     least ``dwell`` s at constant airspeed, taken at its end, and the number of dwells
-    skipped because a mode of the pair has no valid estimate in the dwell's second half."""
+    skipped because a mode of the pair has no valid estimate in the dwell's second half.
+    ``channels`` (a name per row): per mode, each channel's last valid estimate there, and of
+    those the one with the smallest damping sigma (the first channel of equal ones)."""
 
     t1 = float(rows["time_s"].max())  # the caller checked the inputs (gateway.flutter.monitor does)
     valid = (rows["status"] & INVALID_MASK) == 0
+    names = [None] if channels is None else list(dict.fromkeys(channels))
     points, skipped = [], 0
     for a, b in _dwells(t_air, v_air, dwell):
         start, end = float(t_air[a]), float(t_air[b])
         half = start + 0.5 * (end - start)
         chosen = []
         for m in pair:
-            sel = np.flatnonzero(valid & (rows["mode"] == m) & (rows["time_s"] >= half) & (rows["time_s"] <= end))
-            if not sel.size:
+            candidates = []
+            for name in names:
+                mine = valid if name is None else valid & (np.asarray(channels) == name)
+                sel = np.flatnonzero(mine & (rows["mode"] == m) & (rows["time_s"] >= half) & (rows["time_s"] <= end))
+                if sel.size:
+                    candidates.append(rows[sel[-1]])
+            if not candidates:
                 break
-            r = rows[sel[-1]]
+            r = min(candidates, key=lambda c: float(c["damping_sigma"]))  # min keeps the first of equals
             chosen.append(ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
                                        float(r["damping_sigma"])))
         if len(chosen) < 2:

@@ -176,3 +176,27 @@ def test_the_plot_is_drawn_before_anything_is_written(tmp_path, wing_steps, caps
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], err
         assert not target.exists()
+
+
+def test_two_channels_give_each_mode_the_channel_with_the_smaller_damping_sigma(tmp_path, wing_steps, capsys):
+    """Results of two sensors (a ``channel`` column, as ``track --channel A --channel B`` writes
+    them): each channel has one mode exact (small sigmas) and the other 5 pp off with a large
+    damping sigma; the monitor takes the exact one of each, so its rows are those of the exact
+    single-channel run."""
+    exact, air = write_truth_run(wing_steps, tmp_path)
+    rows = read_rows(exact)
+    with open(tmp_path / "two.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(list(rows[0].keys()) + ["channel"])
+        for name, good in (("le", "0"), ("te", "1")):
+            for r in rows:
+                r = dict(r)
+                if r["mode"] != good:
+                    r["damping"] = repr(float(r["damping"]) + 0.05)
+                    r["damping_sigma"] = "0.1"
+                w.writerow(list(r.values()) + [name])
+    assert main(["flutter", str(exact), "--airspeed", str(air), "--out", str(tmp_path / "one.csv")]) == 0
+    assert main(["flutter", str(tmp_path / "two.csv"), "--airspeed", str(air), "--out", str(tmp_path / "fl.csv")]) == 0
+    capsys.readouterr()
+    assert read_rows(tmp_path / "fl.csv") == read_rows(tmp_path / "one.csv")
+    assert len(read_rows(tmp_path / "fl.csv")) == 12

@@ -17,7 +17,7 @@ pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not built")
 
 import flutter_oracle as oracle  # noqa: E402
 from gateway.flutter import METHODS, ModeEstimate, Monitor, monitor  # noqa: E402
-from gateway.flutter import lib  # noqa: E402
+from gateway.flutter import ffi, lib  # noqa: E402
 
 AIR_HZ, ROW_HZ = 10.0, 4.0
 
@@ -100,6 +100,62 @@ def test_the_live_monitor_gives_the_offline_monitors_points_and_updates(seed, pa
     if 1 in pair:  # the case exercises both ends and predictions
         assert {u.level for u in want} >= {"none", "warning"}
         assert any(u.speed is not None for u in want)
+
+
+def two_sensors(seed):
+    """Two sensors' rows of the same flight: each sensor's sigmas scaled so that each is the
+    better one for some modes and dwells, and the first sensor without a valid estimate of
+    mode 1 in dwell 2's second half (the second one has it), both without one of mode 0 in
+    dwell 5's."""
+    rows_a, t_air, v_air = flight(SPEEDS, seed=seed, hole=(2, 1))
+    rows_b, _, _ = flight(SPEEDS, seed=seed + 100)
+    rng = np.random.default_rng(seed)
+    for r in (rows_a, rows_b):
+        r["damping_sigma"] *= np.exp(rng.normal(0.0, 0.7, len(r)))
+    for r in (rows_a, rows_b):
+        a, b = 5 * (30.0 + 6.0) + 15.0, 5 * (30.0 + 6.0) + 31.0  # dwell 5's second half and beyond
+        r["status"][(r["mode"] == 0) & (r["time_s"] >= a - 3.0) & (r["time_s"] <= b)] = 0x02
+    rows = np.concatenate([rows_a, rows_b])
+    channels = np.array(["le"] * len(rows_a) + ["te"] * len(rows_b), dtype=object)
+    order = np.lexsort((rows["mode"], rows["time_s"]))
+    return rows[order], channels[order], t_air, v_air
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_two_sensors_give_each_mode_the_better_placed_sensor_s_estimate(seed):
+    rows, channels, t_air, v_air = two_sensors(seed)
+    want_points, skipped = oracle.test_points(rows, t_air, v_air, (0, 1), 20.0, channels)
+    got = monitor(rows, t_air, v_air, (0, 1), 20.0, channels=channels)
+    assert skipped == 1 and got.stats.skipped == 1  # dwell 5: mode 0 on neither sensor
+    assert_same_points(got.points, want_points)
+    assert_same_updates(got.updates, oracle.monitor(want_points, METHODS, 1.225))
+    # both sensors contributed, and dwell 2's mode 1 came from the second one
+    le = monitor(rows[channels == "le"], t_air, v_air, (0, 1), 20.0)
+    assert le.stats.skipped == 2 and len(le.points) == len(got.points) - 1
+    sources = {(round(p.time_s, 3), j): ("le" if any(same(e.damping, p.modes[j].damping) for e in
+                                                   [q.modes[j] for q in le.points if same(q.time_s, p.time_s)])
+                                         else "te") for p in got.points for j in range(2)}
+    assert set(sources.values()) == {"le", "te"}
+
+
+def test_more_sensors_than_the_monitor_takes_or_a_pair_missing_on_a_sensor_is_refused():
+    rows, channels, t_air, v_air = two_sensors(0)
+    five = np.array([f"s{k % 5}" for k in range(len(rows))], dtype=object)
+    with pytest.raises(UsageError, match="5 channels; the flutter monitor takes at most 4"):
+        monitor(rows, t_air, v_air, (0, 1), 20.0, channels=five)
+    keep = ~((channels == "te") & (rows["mode"] == 1))
+    with pytest.raises(UsageError, match="mode 1 was not tracked on channel te"):
+        monitor(rows[keep], t_air, v_air, (0, 1), 20.0, channels=channels[keep])
+    mon = ffi.new("mgw_flutter_monitor *")
+    cfg = ffi.new("mgw_flutter_monitor_config *")
+    lib.mgw_flutter_monitor_config_default(cfg)
+    for bad in (0, lib.MGW_MONITOR_MAX_SENSORS + 1):
+        cfg.sensors = bad
+        assert lib.mgw_flutter_monitor_init(mon, cfg) == lib.MGW_MONITOR_ERR_CONFIG
+    cfg.sensors = 2
+    assert lib.mgw_flutter_monitor_init(mon, cfg) == lib.MGW_MONITOR_OK
+    assert lib.mgw_flutter_monitor_estimate_sensor(mon, 0, 2, 1.0, ffi.NULL) == lib.MGW_MONITOR_ERR_INPUT
+    assert mon.stats.rejected == 1
 
 
 @pytest.mark.parametrize("lead_s", [-1.5, -0.3, 0.0, 0.7, 3.0, 19.0])

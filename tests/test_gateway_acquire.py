@@ -289,3 +289,21 @@ def test_the_strongest_are_chosen_as_numpy_sorts_them():
         want = set(sorted(modes, key=lambda k: (-power[k], k))[:most or len(modes)])
         assert got == len(want) and {k for k in range(n) if peaks[k].chosen} == want
     assert lib.mgw_scan_choose(ffi.NULL, 0, 1) == 0
+
+
+def test_cycles_beyond_what_a_tune_request_carries_are_capped_there(recording_buses):
+    """Two strong modes 2.7 % apart near 200 Hz: the separation rule asks more cycles than
+    TuneRequest.Cycles holds (65.535), and the filter still fits there; the node configures
+    them at 65.535, so that the accelerator can build the filter the estimator assumes."""
+    request = ScanRequest.checked(FS, 60.0, (150.0, 300.0))
+    n = len(request.frequencies)
+    power, envelope = scan_spectrum(n, [(20.0, 300.0, 0.4, None), (22.0, 200.0, 0.4, None)])
+    found = scan_oracle.peaks(request.lo_hz, request.seconds, power, envelope)
+    lines = [_Line(f, power[k], "mode") for k, f, _, line in found if not line]
+    want = separation_oracle.separating_configs(TEMPLATE, _Report(tuple(lines), (), ()))
+    assert len(want) == 2 and min(c.cycles for c in want) > 66.0
+    node, bus, clock, _ = make_node(recording_buses, ScanPlan(request, scan_id=1, timeout=40.0))
+    node.configure(clock())
+    feed_bins(node, clock, power, envelope)
+    assert [c.cycles for c in node.configs] == [65.535, 65.535]
+    assert [f.signals["Cycles"] for f in decoded(bus) if f.name == "TuneRequest"] == [65.535, 65.535]

@@ -296,6 +296,35 @@ def cli(monkeypatch):
     return main
 
 
+def test_a_second_sensor_sees_the_same_run_elsewhere_on_the_chord(tmp_path, capsys):
+    """The model's measurement is linear in the chord position (z = s kappa + (x - x_f)
+    theta): without noise a sensor at mid-chord reads the mean of a leading- and a
+    trailing-edge one of the same run. The first sensor's samples do not change when a second
+    is added (its noise is drawn after), and the second has its own noise."""
+    kw = dict(seed=3, duration=20.0)
+    le_te = simulate("flutter-steps", noise=0.0, sensor_chord=0.0, second_sensor_chord=1.0, **kw)
+    mid = simulate("flutter-steps", noise=0.0, sensor_chord=0.5, **kw)
+    np.testing.assert_allclose(mid.signal, 0.5 * (le_te.signal + le_te.sensors["response_2"]),
+                               rtol=1e-9, atol=1e-12 * np.abs(mid.signal).max())
+    assert mid.sensors == {} and le_te.meta["second_sensor_chord"] == 1.0
+    one = simulate("flutter-steps", sensor_chord=0.3, **kw)
+    two = simulate("flutter-steps", sensor_chord=0.3, second_sensor_chord=0.3, **kw)
+    np.testing.assert_array_equal(two.signal, one.signal)
+    diff = two.sensors["response_2"] - two.signal  # the two noises only
+    clean = simulate("flutter-steps", noise=0.0, sensor_chord=0.3, **kw).signal
+    assert np.std(diff) == pytest.approx(np.sqrt(2) * 0.05 * np.std(clean), rel=0.05)
+    with pytest.raises(UsageError, match="second_sensor_chord must be in"):
+        simulate("flutter", second_sensor_chord=1.5, duration=5.0)
+    out = tmp_path / "two.csv"
+    assert main(["simulate", "flutter-steps", "--duration", "14", "--param", "sensor_chord=0",
+                 "--param", "second_sensor_chord=1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0] == "response,response_2" and table.shape == (2800, 2)
+    again = simulate("flutter-steps", duration=14.0, sensor_chord=0.0, second_sensor_chord=1.0)
+    np.testing.assert_array_equal(table[:, 1], again.sensors["response_2"])
+
+
 def test_cli_writes_response_and_truth(cli, tmp_path, capsys):
     out = tmp_path / "x.csv"
     assert cli(["simulate", "rig", "--duration", "5", "--out", str(out)]) == 0

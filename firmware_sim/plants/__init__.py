@@ -38,6 +38,8 @@ class Simulation:
     eigenvalues, columns in the order of the initial (wind-off) frequencies and each column
     following one mode by continuity. ``extra`` holds further per-sample series (e.g.
     ``airspeed_m_s``); ``meta`` holds scalar facts about the run (e.g. ``flutter_speed_m_s``).
+    ``sensors`` holds further measured responses of the same run (name -> samples: another
+    sensor seeing the same excitation, with its own sensor noise); ``signal`` is the first.
     """
 
     name: str
@@ -47,6 +49,7 @@ class Simulation:
     truth_damping: np.ndarray
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, object] = field(default_factory=dict)
+    sensors: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_modes(self) -> int:
@@ -91,7 +94,7 @@ def check_common(*, fs, duration, seed, noise, output, psd) -> int:
     return n
 
 
-def finish(name, fs, signal, truth_freq, truth_damping, extra, meta) -> Simulation:
+def finish(name, fs, signal, truth_freq, truth_damping, extra, meta, sensors=None) -> Simulation:
     """Check a finished run (Nyquist, finite response) and package it."""
     f_max = float(np.max(truth_freq))
     if f_max >= fs / 2:
@@ -99,9 +102,9 @@ def finish(name, fs, signal, truth_freq, truth_damping, extra, meta) -> Simulati
             f"{name}: sampling rate {fs:g} Hz is below twice the highest natural frequency "
             f"({f_max:.3g} Hz)"
         )
-    if not np.all(np.isfinite(signal)):
+    if not all(np.all(np.isfinite(x)) for x in (signal, *(sensors or {}).values())):
         raise UsageError(f"{name}: the simulated response diverged (non-finite samples)")
-    return Simulation(name, float(fs), signal, truth_freq, truth_damping, extra, meta)
+    return Simulation(name, float(fs), signal, truth_freq, truth_damping, extra, meta, dict(sensors or {}))
 
 
 from . import chain, rig, wing  # noqa: E402  (the scenario modules use Simulation above)

@@ -122,23 +122,27 @@ def respond(A, B, which, sensor, *, fs, psd, noise, output, rng):
     ``sensor`` maps the generalised coordinates to the measured displacement; with
     ``output="acceleration"`` the same combination of ``q''`` (including the direct
     feed-through of the held excitation) is returned instead. Sensor noise is white with a
-    standard deviation of ``noise`` times that of the noise-free response.
+    standard deviation of ``noise`` times that of the noise-free response. A 2-D ``sensor``
+    (one row per sensor) gives one column per sensor, each with its own noise.
 
-    Random draws, in order: initial state, excitation, sensor noise.
+    Random draws, in order: initial state, excitation, sensor noise (sensor by sensor).
     """
     Ad, Bd = zoh(A, B, 1.0 / fs)
     variance = psd * fs / 2.0
     x0 = stationary_state(rng, Ad[which[0]], Bd[which[0]], variance)
     w = white_noise(rng, which.size, psd, fs)
     states = propagate(Ad, Bd, which, w, x0)
-    n = sensor.size
-    if output == "displacement":
-        clean = states[:, :n] @ sensor
-    else:
-        c_acc = sensor @ A[:, n:, :]
-        d_acc = B[:, n:, 0] @ sensor
-        clean = np.einsum("ki,ki->k", c_acc[which], states) + d_acc[which] * w
-    return clean + noise * np.std(clean) * rng.standard_normal(clean.size)
+    out = []
+    for row in np.atleast_2d(sensor):
+        n = row.size
+        if output == "displacement":
+            clean = states[:, :n] @ row
+        else:
+            c_acc = row @ A[:, n:, :]
+            d_acc = B[:, n:, 0] @ row
+            clean = np.einsum("ki,ki->k", c_acc[which], states) + d_acc[which] * w
+        out.append(clean + noise * np.std(clean) * rng.standard_normal(clean.size))
+    return out[0] if np.ndim(sensor) == 1 else np.column_stack(out)
 
 
 def track_modes(A):

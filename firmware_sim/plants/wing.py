@@ -38,7 +38,10 @@ angle of attack ``w_g / V`` to every strip; its lift and its moment about the fl
 give the right-hand side above.
 Measurement: the wing-tip displacement (or acceleration) at the chord position
 ``x = sensor_chord * c`` (default the trailing edge), ``z = s kappa + (x - x_f) theta``,
-plus white noise of ``noise`` times the noise-free rms.
+plus white noise of ``noise`` times the noise-free rms. ``second_sensor_chord`` adds a second
+sensor at that chord fraction (``sensors["response_2"]``, a second column of ``simulate``'s
+CSV): the same run seen elsewhere on the chord, with its own noise (a leading-edge sensor sees
+the flap mode, a trailing-edge one the pitch mode).
 
 Scenario ``flutter``: airspeed ramps linearly from 170 to 185 m/s over 300 s at 200 Hz
 (22 samples per period of the 9 Hz flutter mode). The pitch mode loses its damping and goes
@@ -145,11 +148,14 @@ def flutter_point(**model):
     return float(speed), float(freq), int(mode)
 
 
-def _check_wing(name, v_values, sensor_chord, structural_damping, pitch_stiffness_factor):
+def _check_wing(name, v_values, sensor_chord, structural_damping, pitch_stiffness_factor,
+                second_sensor_chord=None):
     if not all(v >= 0 for v in v_values):
         raise UsageError(f"{name}: airspeeds must be non-negative, got {v_values!r}")
     if not 0 <= sensor_chord <= 1:
         raise UsageError(f"{name}: sensor_chord must be in [0, 1], got {sensor_chord!r}")
+    if second_sensor_chord is not None and not 0 <= second_sensor_chord <= 1:
+        raise UsageError(f"{name}: second_sensor_chord must be in [0, 1], got {second_sensor_chord!r}")
     if not 0 <= structural_damping < 1:
         raise UsageError(
             f"{name}: structural_damping must be in [0, 1), got {structural_damping!r}")
@@ -158,9 +164,14 @@ def _check_wing(name, v_values, sensor_chord, structural_damping, pitch_stiffnes
             f"{name}: pitch_stiffness_factor must be positive, got {pitch_stiffness_factor!r}")
 
 
+#: The name of a second sensor's response (Simulation.sensors; a column of ``simulate``'s CSV).
+SECOND_SENSOR = "response_2"
+
+
 def _fly(name, fs, airspeed, seed, noise, output, gust_psd, sensor_chord, structural_damping,
-         pitch_stiffness_factor, meta_extra=None) -> Simulation:
-    """The wing flown along the per-sample ``airspeed`` (m/s), turbulence-excited."""
+         pitch_stiffness_factor, meta_extra=None, second_sensor_chord=None) -> Simulation:
+    """The wing flown along the per-sample ``airspeed`` (m/s), turbulence-excited; with
+    ``second_sensor_chord``, a second sensor at that chord fraction (same span) too."""
     model = {"pitch_stiffness_factor": pitch_stiffness_factor,
              "structural_damping": structural_damping}
     levels, which = _lti.quantise(airspeed, AIRSPEED_DECIMALS)
@@ -169,10 +180,14 @@ def _fly(name, fs, airspeed, seed, noise, output, gust_psd, sensor_chord, struct
     except ValueError as exc:
         raise UsageError(f"{name}: {exc}") from None
     A, B = system(levels, **model)
-    sensor = np.array([SEMI_SPAN_M, (sensor_chord - FLEXURAL_AXIS) * CHORD_M])
+    chords = [sensor_chord] + ([] if second_sensor_chord is None else [second_sensor_chord])
+    sensor = np.array([[SEMI_SPAN_M, (c - FLEXURAL_AXIS) * CHORD_M] for c in chords])
     rng = np.random.default_rng(seed)
-    signal = _lti.respond(A, B, which, sensor, fs=fs, psd=gust_psd, noise=noise,
-                          output=output, rng=rng)
+    signal = _lti.respond(A, B, which, sensor if len(chords) > 1 else sensor[0], fs=fs, psd=gust_psd,
+                          noise=noise, output=output, rng=rng)
+    sensors = {}
+    if len(chords) > 1:
+        signal, sensors = signal[:, 0], {SECOND_SENSOR: signal[:, 1]}
     speed, flutter_freq, mode = flutter_point(**model)
     wind_off, _ = _lti.modal_parameters(_tracked(np.zeros(1), **model)[0])
     meta = {
@@ -186,25 +201,28 @@ def _fly(name, fs, airspeed, seed, noise, output, gust_psd, sensor_chord, struct
         "pitch_stiffness_factor": pitch_stiffness_factor,
         "gust_psd_m2_s2_hz": gust_psd,
         "sensor_chord": sensor_chord,
+        "second_sensor_chord": second_sensor_chord,
         "noise": noise,
         "output": output,
         "seed": seed,
         **(meta_extra or {}),
     }
     return finish(name, fs, signal, freq[which], damping[which],
-                  {"airspeed_m_s": levels[which]}, meta)
+                  {"airspeed_m_s": levels[which]}, meta, sensors)
 
 
 def flutter(fs=200.0, duration=300.0, seed=0, noise=0.05, output="displacement",
             v_start=170.0, v_end=185.0, gust_psd=0.01, sensor_chord=1.0,
-            structural_damping=0.0, pitch_stiffness_factor=1 / 6) -> Simulation:
+            structural_damping=0.0, pitch_stiffness_factor=1 / 6, second_sensor_chord=None) -> Simulation:
     """Airspeed ramp ``v_start`` -> ``v_end`` (m/s) over ``duration``, turbulence-excited."""
     n = check_common(fs=fs, duration=duration, seed=seed, noise=noise, output=output,
                      psd=gust_psd)
-    _check_wing("flutter", (v_start, v_end), sensor_chord, structural_damping, pitch_stiffness_factor)
+    _check_wing("flutter", (v_start, v_end), sensor_chord, structural_damping, pitch_stiffness_factor,
+                second_sensor_chord)
     t = np.arange(n) / fs
     return _fly("flutter", fs, v_start + (v_end - v_start) * t / duration, seed, noise, output,
-                gust_psd, sensor_chord, structural_damping, pitch_stiffness_factor)
+                gust_psd, sensor_chord, structural_damping, pitch_stiffness_factor,
+                second_sensor_chord=second_sensor_chord)
 
 
 #: The test points of ``flutter-steps`` (m/s), each held for a dwell, then a ramp to V_END.
@@ -214,7 +232,8 @@ STEPS_V_END_M_S = 186.0
 
 def flutter_steps(fs=200.0, duration=280.0, seed=0, noise=0.05, output="displacement",
                   test_points=TEST_POINTS_M_S, v_end=STEPS_V_END_M_S, gust_psd=0.01,
-                  sensor_chord=1.0, structural_damping=0.0, pitch_stiffness_factor=1 / 6) -> Simulation:
+                  sensor_chord=1.0, structural_damping=0.0, pitch_stiffness_factor=1 / 6,
+                  second_sensor_chord=None) -> Simulation:
     """A flight-test sequence: each of ``test_points`` (m/s) held for an equal dwell, then a
     ramp from the last one to ``v_end`` in the time of one dwell (into flutter for the
     default wing). ``meta`` adds ``test_points_m_s`` and ``dwell_s``."""
@@ -223,7 +242,8 @@ def flutter_steps(fs=200.0, duration=280.0, seed=0, noise=0.05, output="displace
     points = tuple(float(v) for v in test_points)
     if not points:
         raise UsageError("flutter-steps: at least one test point is needed")
-    _check_wing("flutter-steps", (*points, v_end), sensor_chord, structural_damping, pitch_stiffness_factor)
+    _check_wing("flutter-steps", (*points, v_end), sensor_chord, structural_damping, pitch_stiffness_factor,
+                second_sensor_chord)
     dwell = duration / (len(points) + 1)
     t = np.arange(n) / fs
     k = np.minimum((t // dwell).astype(int), len(points))
@@ -231,4 +251,4 @@ def flutter_steps(fs=200.0, duration=280.0, seed=0, noise=0.05, output="displace
                         points[-1] + (v_end - points[-1]) * (t - len(points) * dwell) / dwell)
     return _fly("flutter-steps", fs, airspeed, seed, noise, output, gust_psd, sensor_chord,
                 structural_damping, pitch_stiffness_factor,
-                {"test_points_m_s": points, "dwell_s": dwell})
+                {"test_points_m_s": points, "dwell_s": dwell}, second_sensor_chord)

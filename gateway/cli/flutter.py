@@ -17,6 +17,11 @@ number). ``level``: ``warning`` when the predicted speed's lower bound is within
 current airspeed, or the margin's 3-sigma lower bound reaches 0; ``advisory`` within 10 %;
 else ``none``. The margin is in (rad/s)^4 (zw) or a damping ratio (damping).
 
+Results of several channels (``track --channel A --channel B``: the pair tracked on each
+sensor, a ``channel`` column) make one monitor with a sensor per channel: each test point
+takes, per mode, the estimate with the smallest damping variance among the channels (the
+better-placed sensor for each mode, with its own covariance).
+
 AIRSPEED.csv has a header naming ``time_s`` and ``airspeed_m_s`` (or ``dynamic_pressure_pa``,
 converted with ``--density``); a simulation's truth file (``simulate flutter-steps``) is one.
 """
@@ -52,7 +57,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..results import read_results
+    from ..results import read_channels, read_results
 
     _checks.positive(args.density, "--density")
     _checks.positive(args.dwell, "--dwell")
@@ -60,13 +65,14 @@ def run(args) -> int:
     out, plot = check_outputs(args, [args.results, args.airspeed])
     try:
         rows = read_results(args.results)
+        channels = read_channels(args.results)
     except OSError as exc:
         raise UsageError(f"{args.results}: {exc.strerror or exc}") from None
     except ValueError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     t_air, v_air = read_airspeed(args.airspeed, args.density)
     methods = METHODS if args.method == "both" else (args.method,)
-    run_ = monitor(rows, t_air, v_air, pair, args.dwell, methods, args.density)
+    run_ = monitor(rows, t_air, v_air, pair, args.dwell, methods, args.density, channels)
     points, updates, skipped = run_.points, run_.updates, run_.stats.skipped
     if len(points) < 3:
         raise UsageError(f"{len(points)} test points (dwells of at least {args.dwell:g} s at constant airspeed"

@@ -133,7 +133,9 @@ def run(args) -> int:
     kw.update(_params(args.param))
     sim = simulate(args.name, fs=args.fs, duration=args.duration, seed=args.seed, **kw)
     truth = truth_path(out)
-    _write_atomically({out: (["response"], sim.signal[:, None]), truth: truth_table(sim)})
+    names = ["response", *sim.sensors]  # a second sensor: one more column (track --channel)
+    data = np.column_stack([sim.signal, *sim.sensors.values()])
+    _write_atomically({out: (names, data), truth: truth_table(sim)})
     summary = (f"{sim.name}: fs {sim.fs:g} Hz, {sim.signal.size} samples, "
                f"{sim.n_modes} mode{'s' if sim.n_modes != 1 else ''}")
     if "flutter_speed_m_s" in sim.meta:
