@@ -114,12 +114,13 @@ def test_the_scan_request_is_repeated_on_a_doubling_schedule_then_bounded(record
     assert not node.waiting and node.channels == [] and node.gw.cfg.n_modes == 0
     node.configure(clock())
     assert node.waiting
-    node.tick(clock.t + 5.0)  # 5 s without a bin: not yet more than the retry
-    node.tick(clock.t + 5.1)  # repeated
-    node.tick(clock.t + 15.0)  # the wait doubled: 10 s after the repeat is not more
-    node.tick(clock.t + 15.2)
-    node.tick(clock.t + 35.1)  # 20 s after it
-    node.tick(clock.t + 35.3)
+    sent = []
+    for dt in (5.0, 5.1, 10.2, 15.0, 15.2, 20.4, 35.1, 35.3):
+        node.tick(clock.t + dt)
+        sent.append(len(bus.sent))
+    # 5 s without a bin is not more than the retry; 5.1 s is: repeated; then the wait doubles:
+    # 5.1 s after the repeat nothing, 9.9 s nothing, 10.1 s the next; then 20.1 s after that
+    assert sent == [1, 2, 2, 2, 3, 3, 3, 4]
     frames = decoded(bus)
     assert [f.name for f in frames] == ["ScanRequest"] * 4
     for f in frames:
