@@ -54,7 +54,7 @@ for t in $TARGETS; do
   args=(-max_total_time="$FUZZ_SECONDS" -artifact_prefix="$findings/" -print_final_stats=1)
   if [ -n "${FUZZ_SEED:-}" ]; then args+=(-seed="$FUZZ_SEED"); fi  # a reproducible campaign
   case $t in
-    kernel|kernel_f32|pair|frames|channel|gateway)
+    kernel|kernel_f32|pair|frames|channel|gateway|acquire)
       if [ "$t" = frames ] && [ ! -f csrc/mgw_frames.h ]; then
         summary+=("$t: skipped (no csrc/mgw_frames.h)"); continue
       fi
