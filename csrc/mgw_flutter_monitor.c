@@ -181,12 +181,13 @@ static void settle(mgw_flutter_monitor *mon, uint32_t j)
     uint32_t k, n = mon->n_hist[j];
     mon->p_done[j] = 1u;
     mon->p_has[j] = 0u;
+    mon->p_late_s[j] = 0u;
     for (k = 0u; k < n; ++k) { /* newest first */
         uint32_t at = (mon->hist_next[j] + MGW_MONITOR_HISTORY - 1u - k) % MGW_MONITOR_HISTORY;
         if (mon->hist_t[j][at] <= mon->p_end || (k + 1u == n && n == MGW_MONITOR_HISTORY)) {
             mon->p_has[j] = (uint8_t)(mon->hist_t[j][at] >= half);
             mon->p_cand[j] = mon->hist[j][at];
-            mon->p_late = (uint8_t)(mon->p_late | (mon->p_has[j] && mon->hist_t[j][at] > mon->p_end));
+            mon->p_late_s[j] = (uint8_t)(mon->p_has[j] && mon->hist_t[j][at] > mon->p_end);
             return;
         }
     }
@@ -220,7 +221,7 @@ static void take_pending(mgw_flutter_monitor *mon, mgw_real t_end)
     tp = &mon->points[(mon->first + mon->n_points) % MGW_MONITOR_MAX_POINTS];
     ++mon->n_points;
     ++mon->stats.points;
-    mon->stats.late += mon->p_late;
+    mon->stats.late += (uint32_t)(mon->p_late_s[best[0]] | mon->p_late_s[best[1]]); /* of the chosen */
     tp->time_s = mon->p_end < t_end ? mon->p_end : t_end;
     tp->airspeed = mon->p_v;
     tp->modes[0] = mon->p_cand[best[0]];
@@ -249,7 +250,6 @@ static void end_dwell(mgw_flutter_monitor *mon, mgw_real t_end)
     mon->p_start = mon->d_start;
     mon->p_end = mon->d_end;
     mon->p_v = mon->d_vsum / (mgw_real)mon->d_n;
-    mon->p_late = 0u;
     for (j = 0u; j < n_slots(mon); ++j) {
         mon->p_done[j] = 0u;
         if (mon->has_row[j] && mon->row_t[j] > mon->p_end) { /* every row up to the end is in */

@@ -152,7 +152,7 @@ typedef struct {
     mgw_real p_start, p_end, p_v;
     uint8_t pending, p_done[MGW_MONITOR_SLOTS];
     mgw_flutter_mode p_cand[MGW_MONITOR_SLOTS];
-    uint8_t p_has[MGW_MONITOR_SLOTS], p_late;
+    uint8_t p_has[MGW_MONITOR_SLOTS], p_late_s[MGW_MONITOR_SLOTS]; /* late: after the dwell's end */
     /* each (mode, sensor)'s last MGW_MONITOR_HISTORY valid estimates (a ring), its newest
        row's time */
     mgw_flutter_mode hist[MGW_MONITOR_SLOTS][MGW_MONITOR_HISTORY];

@@ -387,18 +387,25 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
         c.mode_cfg.f0 = sc->peaks[k].freq_hz; /* its own line, which the rule passes over */
         if (gw->cfg.separate) {
             /* channel m's estimator is the scratch of the fit checks: it is initialised next */
-            mgw_real most = gw->template_cfg.mode_cfg.cycles > (mgw_real)MGW_CYCLES_MAX
-                                ? gw->template_cfg.mode_cfg.cycles : (mgw_real)MGW_CYCLES_MAX;
             c.mode_cfg.cycles = mgw_separation_cycles(&c.mode_cfg, sc->peaks[k].power, sc->lines,
                                                       sc->n_mode_lines, harmonics, n_harmonics,
                                                       &gw->channels[m].est);
-            if (c.mode_cfg.cycles > most) { /* no more than a TuneRequest carries */
-                c.mode_cfg.cycles = most;
-            }
         }
         /* the accelerator's filter and the estimator are built on the same values */
         c.mode_cfg.f0 = on_grid(c.mode_cfg.f0, MGW_FREQ_HZ_SCALE);
         c.mode_cfg.cycles = on_grid(c.mode_cfg.cycles, MGW_CYCLES_SCALE);
+        if (gw->cfg.separate && !((double)gw->template_cfg.mode_cfg.cycles > MGW_CYCLES_MAX)) {
+            /* no more than a TuneRequest carries (the template's own are sent as they are): the
+               largest step on the grid that is, as this build's real holds it, at most the
+               field's maximum (65.535 in double; in float 65.535f is above it, so 65.534) */
+            mgw_real top = on_grid((mgw_real)MGW_CYCLES_MAX, MGW_CYCLES_SCALE);
+            if ((double)top > MGW_CYCLES_MAX) {
+                top = on_grid((mgw_real)(MGW_CYCLES_MAX - MGW_CYCLES_SCALE), MGW_CYCLES_SCALE);
+            }
+            if (c.mode_cfg.cycles > top) {
+                c.mode_cfg.cycles = top;
+            }
+        }
         rc = mgw_channel_init(&gw->channels[m], &c, gw->out.rows, gw->out.rows_cap, gw->out.frames,
                               gw->out.frames_cap);
         if (rc != MGW_CHANNEL_OK) {
@@ -497,7 +504,8 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
                       mgw_e2e_init_msg(&gw->chk_raw_fd, MGW_MSG_RAW_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK)) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    if (cfg->flutter && mgw_flutter_monitor_init(&gw->flutter, &cfg->flutter_cfg) != MGW_MONITOR_OK) {
+    if (cfg->flutter && (cfg->flutter_cfg.sensors != 1u || /* the node feeds sensor 0 only */
+                         mgw_flutter_monitor_init(&gw->flutter, &cfg->flutter_cfg) != MGW_MONITOR_OK)) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
     gw->out.rows = rows;
@@ -512,7 +520,8 @@ int mgw_gateway_init_scan(mgw_gateway *gw, mgw_scanner *scanner)
     if (gw == NULL || scanner == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
-    if (!gw->cfg.acquire || gw->acquiring || gw->stats.acquired) {
+    if (!gw->cfg.acquire || gw->acquiring || gw->stats.acquired || scanner->power == NULL ||
+        scanner->n_bins == 0u || scanner->active) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
     gw->scanner = scanner;
@@ -532,8 +541,10 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now)
         if (gw->scanner == NULL || gw->acquiring) {
             return MGW_CHANNEL_ERR_CONFIG;
         }
+        if (mgw_scanner_start(gw->scanner, now) != MGW_SCANNER_OK) {
+            return MGW_CHANNEL_ERR_CONFIG; /* not reached: init_scan checked the scanner */
+        }
         gw->acquiring = 1u;
-        (void)mgw_scanner_start(gw->scanner, now);
         scan_request_out(gw);
         return MGW_CHANNEL_OK;
     }
@@ -573,10 +584,7 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
     }
     begin_call(gw);
     if (can_id == MGW_ID_SCAN_BIN && gw->acquiring) {
-        rc = mgw_scanner_bin(gw->scanner, data, len, now);
-        if (rc == MGW_SCANNER_IGNORED) {
-            gw->stats.rejected_frames++;
-        }
+        rc = mgw_scanner_bin(gw->scanner, data, len, now); /* its own counts: scanner->stats */
         return rc == MGW_SCANNER_COMPLETE ? configure_from_scan(gw, now) : MGW_CHANNEL_OK;
     }
     if (can_id >= MGW_ID_FILTERED_SAMPLE(0u) && can_id < MGW_ID_FILTERED_SAMPLE(gw->cfg.n_modes)) {
@@ -775,6 +783,9 @@ void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
     mgw_e2e_counters_add(total, &gw->crc_fd.counters);
     mgw_e2e_counters_add(total, &gw->crc_ack.counters);
     mgw_e2e_counters_add(total, &gw->chk_fc.counters);
+    if (gw->scanner != NULL) { /* the scan's ScanBin stream */
+        mgw_e2e_counters_add(total, &gw->scanner->chk.counters);
+    }
 }
 
 uint32_t mgw_gateway_error_count(const mgw_gateway *gw)

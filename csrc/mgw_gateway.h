@@ -213,7 +213,8 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
  * @param rows, rows_cap, frames, frames_cap output buffers shared by all channels, at least
  *        MGW_GATEWAY_ROWS_PER_CALL / MGW_GATEWAY_FRAMES_PER_CALL(largest max_bridge, n_modes)
  * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (n_modes, a channel's settings, a zero time
- *         setting, the flutter pair or its monitor's settings), MGW_CHANNEL_ERR_BUFFER,
+ *         setting, the flutter pair or its monitor's settings, a monitor of more than one
+ *         sensor: the node feeds it its own rows), MGW_CHANNEL_ERR_BUFFER,
  *         MGW_CHANNEL_ERR_NULL
  */
 int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel *channels,
@@ -222,9 +223,10 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
 
 /**
  * @brief With cfg.acquire: the scanner whose scan gives the modes (initialised, not started;
- *        caller-owned, used until the modes are configured).
- * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (no cfg.acquire, or the scan already begun),
- *         MGW_CHANNEL_ERR_NULL
+ *        caller-owned, for the node's lifetime: its ScanBin stream's E2E counters are in
+ *        mgw_gateway_e2e_totals).
+ * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (no cfg.acquire, the scan already begun, a
+ *         scanner not initialised or already started), MGW_CHANNEL_ERR_NULL
  */
 int mgw_gateway_init_scan(mgw_gateway *gw, mgw_scanner *scanner);
 

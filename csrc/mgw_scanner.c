@@ -87,7 +87,8 @@ int mgw_scanner_init(mgw_scanner *sc, const mgw_scanner_config *cfg, mgw_real *p
     rq.hi_hz = cfg->band.hi_hz;
     rq.seconds = cfg->band.seconds;
     rq.scan_id = cfg->scan_id;
-    if (cfg->scan_id > 15u || cfg->retry == 0u || cfg->timeout == 0u || cfg->timeout >= 0x80000000u ||
+    if (cfg->scan_id > 15u || cfg->retry == 0u || cfg->retry >= 0x40000000u || cfg->timeout == 0u ||
+        cfg->timeout >= 0x80000000u ||
         mgw_pack_scan_request(&rq, 0u, data) != MGW_FRAME_OK ||
         mgw_unpack_scan_request(data, 8u, &rq, &counter) != MGW_FRAME_OK) {
         return MGW_SCANNER_ERR_CONFIG;
@@ -121,9 +122,19 @@ int mgw_scanner_init(mgw_scanner *sc, const mgw_scanner_config *cfg, mgw_real *p
 
 int mgw_scanner_start(mgw_scanner *sc, uint32_t now)
 {
-    if (sc == NULL) {
+    uint32_t k;
+    if (sc == NULL || sc->power == NULL || sc->envelope == NULL) {
         return MGW_SCANNER_ERR_NULL;
     }
+    /* a fresh scan: no bin held (a scan started again after an earlier one takes its bins anew) */
+    for (k = 0u; k < sc->n_bins; ++k) {
+        sc->power[k] = (mgw_real)NAN;
+        sc->envelope[k] = (mgw_real)NAN;
+    }
+    memset(sc->have, 0, sizeof sc->have);
+    sc->stats.bins = 0u;
+    sc->n_peaks = 0u;
+    sc->n_mode_lines = 0u;
     sc->send = 0u;
     sc->active = 1u;
     sc->complete = 0u;
@@ -139,7 +150,7 @@ int mgw_scanner_bin(mgw_scanner *sc, const uint8_t *data, size_t len, uint32_t n
     uint8_t counter = 0u, lost = 0u;
     int st, e2e;
     uint32_t k, bit;
-    if (sc == NULL || data == NULL) {
+    if (sc == NULL || (data == NULL && len > 0u)) {
         return MGW_SCANNER_ERR_NULL;
     }
     sc->send = 0u;

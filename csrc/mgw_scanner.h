@@ -54,7 +54,8 @@
 #define MGW_SCANNER_ERR_NULL -1
 #define MGW_SCANNER_ERR_CONFIG -2  /**< a band that is no scan (mgw_scan_bin_count), that does
                                         not fit ScanRequest, n not its bins, a buffer too small,
-                                        a zero retry or timeout, a timeout of 2^31 ticks or more */
+                                        a zero retry or timeout, a retry of 2^30 ticks or more, a
+                                        timeout of 2^31 ticks or more */
 #define MGW_SCANNER_ERR_TIMEOUT -3 /**< cfg.timeout passed without every bin */
 /**@}*/
 
@@ -62,8 +63,11 @@
 typedef struct {
     mgw_scan_band band; /**< LoHz, HiHz, Seconds of the request (0.01 steps on the wire) */
     uint8_t scan_id;    /**< 0 .. 15: a fresh one per run */
-    uint32_t retry;     /**< first wait without a new bin before the request is repeated */
-    uint32_t timeout;   /**< bound from the first request to the last bin */
+    uint32_t retry;     /**< first wait without a new bin before the request is repeated
+                             (below 2^30; it doubles up to 2^30) */
+    uint32_t timeout;   /**< bound from the first request to the last bin (checked on the
+                             ticks: a bin before the tick that finds the bound passed still
+                             counts) */
 } mgw_scanner_config;
 
 /** Counters of a scan. */
@@ -117,8 +121,9 @@ void mgw_scanner_config_default(mgw_scanner_config *cfg, mgw_real lo_hz, mgw_rea
 int mgw_scanner_init(mgw_scanner *sc, const mgw_scanner_config *cfg, mgw_real *power, mgw_real *envelope,
                      uint32_t n_bins, mgw_scan_peak *peaks, mgw_line *lines, uint32_t cap);
 
-/** @brief Make the first ScanRequest (sc.send) and start the timers.
- *  @return MGW_SCANNER_OK, MGW_SCANNER_ERR_NULL */
+/** @brief Make the first ScanRequest (sc.send) and start the timers; every bin is missing
+ *         (a scanner started again scans afresh, with the same ScanId and band).
+ *  @return MGW_SCANNER_OK, MGW_SCANNER_ERR_NULL (also for a scanner never initialised) */
 int mgw_scanner_start(mgw_scanner *sc, uint32_t now);
 
 /**

@@ -7,8 +7,9 @@ Writes into ``--out`` (default ``build``):
                      ``simulate chain-harmonic`` (seed 0: five modes and two machine lines) and
                      ``simulate chain`` (seed 1), and synthetic bins made to hit the rules'
                      edges (plateaus, bins not measured, peaks at the band's ends, short records);
-                     and the two recorded scans as ScanBin frames (Python Encoder) for the
-                     gateway node's acquisition (run_acquire.c);
+                     a scan whose two close modes need more cycles than a TuneRequest
+                     carries; and the two recorded scans and that one as ScanBin frames
+                     (Python Encoder) for the gateway node's acquisition (run_acquire.c);
 ``scan_vectors.npz`` the same bins as the float build holds them, and the peaks the double build
                      (csrc/mgw_scan.c through the Python binding) finds in them.
 """
@@ -64,6 +65,13 @@ def cases() -> list[tuple[float, float, float, np.ndarray, np.ndarray]]:
         power[j] = power[j - 1]  # a plateau
         assert len(bin_frequencies(lo, hi)) == n
         out.append((lo, hi, seconds, power, envelope))
+    # two strong modes 2.9 % apart near 330 Hz (1 kHz): the separation rule asks more cycles
+    # than TuneRequest.Cycles holds, so the node caps them (in float one step lower)
+    req = ScanRequest.checked(1000.0, 60.0, (250.0, 400.0))
+    k = np.arange(len(req.frequencies))
+    power = 1e-6 * (1.0 + 0.01 * ((k * 7) % 5) + 300.0 / (1.0 + ((k - 20.0) / 0.4) ** 2)
+                    + 200.0 / (1.0 + ((k - 22.0) / 0.4) ** 2))
+    out.append((req.lo_hz, req.hi_hz, req.seconds, power, np.ones(k.size)))
     return [(lo, hi, s, p.astype(np.float32), e.astype(np.float32)) for lo, hi, s, p, e in out]
 
 
@@ -104,13 +112,19 @@ def exchange_frames(power, envelope, seed: int) -> list[bytes]:
     return out
 
 
+#: The scan whose modes need more cycles than a TuneRequest carries (the last case), its fs.
+CAPPED_FS = 1000.0
+
+
 def exchanges() -> list[tuple[int, float, list[bytes]]]:
-    """(case, fs, frames) of each recorded scan."""
+    """(case, fs, frames) of each recorded scan, and of the last case (the cycles' cap)."""
     out = []
     cs = cases()
     for c, (name, seed) in enumerate(RECORDED):
         _, _, _, power, envelope = cs[c]
         out.append((c, simulate(name, seed=seed).fs, exchange_frames(power, envelope, c)))
+    last = len(cs) - 1
+    out.append((last, CAPPED_FS, exchange_frames(cs[last][3], cs[last][4], last)))
     return out
 
 

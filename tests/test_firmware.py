@@ -217,7 +217,7 @@ def test_scan_decision_on_the_m4_matches_the_double_build(build):
     vec = np.load(os.path.join(build, "scan_vectors.npz"))
     expected = vec["expected"]
     cases, peaks, done = compare_scan.parse(read(build, "fw_scan.out"))
-    assert done == len(vec["bins"]) == 14
+    assert done == len(vec["bins"]) == 15
     # chain-harmonic seed 0: five modes and its two machine lines; chain seed 1: five modes
     assert [int(np.sum((expected[:, 0] == c) & (expected[:, 2] == line))) for c in (0, 1) for line in (0, 1)] == \
         [5, 2, 5, 0]
@@ -227,18 +227,24 @@ def test_scan_decision_on_the_m4_matches_the_double_build(build):
 
 def test_the_node_acquires_on_the_m4_as_the_host_double_build(build):
     """The gateway node with cfg.acquire (csrc/mgw_scanner.c, csrc/mgw_gateway.c) in the float
-    build on the M4 (main_acquire_fw.c) over the two recorded scans as ScanBin frames packed
-    by the Python Encoder (out of order, ten twice, one corrupt): every bin taken once, the
-    repeats and the corrupt frame counted, the chain's five modes configured each time, with
-    the TuneRequests that carry them, as the host double build within a grid step
-    (firmware/compare_scan.py)."""
+    build on the M4 (main_acquire_fw.c) over the two recorded scans and a synthetic one as
+    ScanBin frames packed by the Python Encoder (out of order, ten twice, one corrupt): every
+    bin taken once, the repeats and the corrupt frame counted, the chain's five modes
+    configured each time, with the TuneRequests that carry them, as the host double build
+    within a grid step (firmware/compare_scan.py); cycles capped where a TuneRequest ends."""
+    import numpy as np
+
     import compare_scan  # noqa: E402  (firmware/compare_scan.py)
 
     m4, host = read(build, "fw_acquire.out"), read(build, "acquire_host_double.out")
     bits, counts, modes, _, done = compare_scan.parse_acquire(m4)
     assert bits == 32 and done == 0
-    # (rc, modes, requests, bins, repeats, rejected): 418 bins each, the five modes
-    assert counts == {0: (0, 5, 1, 418, 10, 1), 1: (0, 5, 1, 418, 10, 1)}
-    assert all(c > 5.0 for x in modes for _, c in modes[x][1:3])  # the close pair, narrowed
+    # (rc, modes, requests, bins, repeats, rejected): 418 bins each, the five modes; then the
+    # two close modes near 330 Hz whose cycles a TuneRequest caps
+    assert counts == {0: (0, 5, 1, 418, 10, 1), 1: (0, 5, 1, 418, 10, 1), 2: (0, 2, 1, 33, 10, 1)}
+    assert all(c > 5.0 for x in (0, 1) for _, c in modes[x][1:3])  # the chain's close pair, narrowed
+    # in float 65.535 is above the field's maximum: the cap is the step below, and it is sent
+    assert [c for _, c in modes[2]] == [np.float32(65.534)] * 2
+    assert [c for _, c in compare_scan.parse_acquire(host)[2][2]] == [65.535, 65.535]
     problems, n = compare_scan.compare_acquire(m4, host)
-    assert n == 10 and not problems, "\n".join(problems)
+    assert n == 12 and not problems, "\n".join(problems)
