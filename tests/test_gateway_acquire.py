@@ -11,6 +11,7 @@ strongest-first choice done with numpy, and the separation rule in Python
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -308,3 +309,56 @@ def test_cycles_beyond_what_a_tune_request_carries_are_capped_there(recording_bu
     feed_bins(node, clock, power, envelope)
     assert [c.cycles for c in node.configs] == [65.535, 65.535]
     assert [f.signals["Cycles"] for f in decoded(bus) if f.name == "TuneRequest"] == [65.535, 65.535]
+
+
+def test_a_scanner_started_again_scans_afresh_and_its_e2e_counts_reach_the_node(recording_buses):
+    node, bus, clock, _ = make_node(recording_buses)
+    node.configure(clock())
+    power, envelope = scan_spectrum(N, [(130.0, 500.0, 0.7, 0.05)])  # a line only: no mode
+    bad = Encoder().scan_bin(5, 1.0, 0.5, last=False)
+    bad.data[0] ^= 0xFF
+    node.handle(bad)
+    with pytest.raises(ConfigureError, match="found no mode"):
+        feed_bins(node, clock, power, envelope)
+    assert node.e2e_totals().wrong_crc == 1 and node.stats.rejected_frames == 0  # the scanner's, in the totals
+    c = node.scanner.c
+    assert c.complete and c.stats.bins == N
+    assert lib.mgw_scanner_start(c, 0) == lib.MGW_SCANNER_OK  # again: every bin missing, none held
+    assert not c.complete and c.stats.bins == 0 and all(math.isnan(v) for v in node.scanner.bins[0])
+    enc = Encoder()
+    for k in range(N):  # the same sender as feed_bins': its alive counter goes on
+        enc.scan_bin(k, 1.0, 0.5, last=False)
+    results = [lib.mgw_scanner_bin(c, bytes(enc.scan_bin(k, float(power[k]), float(envelope[k]), k == N - 1).data),
+                                   8, 1000 + k) for k in range(N)]
+    assert results == [lib.MGW_SCANNER_OK] * (N - 1) + [lib.MGW_SCANNER_COMPLETE]
+    # the scanner's own checks: a retry the doubling would overflow, a scanner never initialised
+    cfg = ffi.new("mgw_scanner_config *")
+    lib.mgw_scanner_config_default(cfg, REQUEST.lo_hz, REQUEST.hi_hz, REQUEST.seconds)
+    cfg.retry = 1 << 30
+    args = (ffi.new("mgw_real[]", N), ffi.new("mgw_real[]", N), N, ffi.new("mgw_scan_peak[]", N), ffi.new("mgw_line[]", N), N)
+    assert lib.mgw_scanner_init(ffi.new("mgw_scanner *"), cfg, *args) == lib.MGW_SCANNER_ERR_CONFIG
+    fresh = ffi.new("mgw_scanner *")
+    assert lib.mgw_scanner_start(fresh, 0) == lib.MGW_SCANNER_ERR_NULL
+
+
+def test_the_node_refuses_a_scanner_not_initialised_and_a_monitor_of_several_sensors(recording_buses):
+    node, _, _, _ = make_node(recording_buses)
+    gw = ffi.new("mgw_gateway *")
+    gw.cfg.acquire = 1
+    assert lib.mgw_gateway_init_scan(gw, ffi.new("mgw_scanner *")) == lib.MGW_CHANNEL_ERR_CONFIG
+    gcfg = ffi.new("mgw_gateway_config *")
+    lib.mgw_gateway_config_default(gcfg, 2)
+    gcfg.flutter = 1
+    gcfg.flutter_cfg.sensors = 2
+    ch = ffi.new("mgw_channel[]", 2)
+    from gateway.channel import channel_config
+
+    cc = ffi.new("mgw_channel_config[]", 2)
+    for m in range(2):
+        channel_config(TEMPLATE.with_f0(10.0 + 5 * m), m, cfg=cc + m)
+    rows = ffi.new("mgw_channel_row[]", lib.mgw_gateway_rows_per_call(64, 2))
+    frames = ffi.new("mgw_channel_frame[]", lib.mgw_gateway_frames_per_call(64, 2))
+    args = (ffi.new("mgw_gateway *"), gcfg, ch, cc, rows, len(rows), frames, len(frames))
+    assert lib.mgw_gateway_init(*args) == lib.MGW_CHANNEL_ERR_CONFIG
+    gcfg.flutter_cfg.sensors = 1
+    assert lib.mgw_gateway_init(*args) == lib.MGW_CHANNEL_OK
