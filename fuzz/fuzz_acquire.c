@@ -27,8 +27,8 @@
  * has, is complete only with every bin, finds at most its capacity of peaks, and its lines are
  * the mode peaks in order then the harmonic ones; once acquired, 1 .. most modes in increasing
  * frequency, each on the TuneRequest's grid (f0 to 1e-4 Hz, cycles to 1e-3), at least the
- * template's cycles, from a chosen mode peak, and one start-up TuneRequest (RequestId 0) per
- * mode in the same call.
+ * template's cycles and at most TuneRequest's 65.535 (unless the template's are more), from a
+ * chosen mode peak, and one start-up TuneRequest (RequestId 0) per mode in the same call.
  */
 #include <math.h>
 #include <stdint.h>
@@ -126,7 +126,9 @@ static void check_acquired(uint32_t most, mgw_real template_cycles, uint32_t tun
         CHECK(on_grid((double)c->f0, 1e-4) && on_grid((double)c->cycles, 1e-3));
         CHECK(fabs((double)c->f0 - (double)p->freq_hz) <= 0.51e-4);
         CHECK((double)c->cycles >= (double)template_cycles - 0.51e-3);
-        CHECK(c->cycles <= (mgw_real)MGW_CYCLES_MAX || c->cycles <= template_cycles + (mgw_real)0.51e-3);
+        /* at most what a TuneRequest carries, unless the template's own are more (then its
+           start-up request fails: ERR_REQUEST above) */
+        CHECK((double)template_cycles > MGW_CYCLES_MAX || (double)c->cycles <= MGW_CYCLES_MAX);
         CHECK(channels[m].cfg.mode == m);
     }
 }

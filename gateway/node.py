@@ -2,8 +2,9 @@
 
 Data flow, one way: bus -> ``mgw_gateway`` (csrc/mgw_gateway.c: one C call per frame, which
 routes it to the ``mgw_channel`` of its mode, csrc/mgw_channel.c, bound in gateway.channel)
--> result rows -> sinks (CSV, ModalResult frames on the bus). The only thing sent back
-upstream is what a channel decides: a TuneRequest when its mode has drifted from its filter.
+-> result rows -> sinks (CSV, ModalResult frames on the bus). The only things sent back
+upstream are the C node's own decisions: a TuneRequest when a mode has drifted from its
+filter, the start-up configuration, and (``acquire``) a ScanRequest before it.
 Python keeps no per-mode state: the C node routes frames (FilteredSample_Mxx by its ID,
 FilteredSampleFD and TuneAck by the mode they carry, after their CRC), runs the start-up
 handshake and Heartbeat_GATEWAY, and marks stale modes on the loop's ticks. What is left
