@@ -368,6 +368,14 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
     mgw_scanner *sc = gw->scanner;
     const mgw_line *harmonics = sc->lines + sc->n_mode_lines;
     uint32_t k, m = 0u, n, n_harmonics = sc->n_peaks - sc->n_mode_lines;
+    /* the most cycles a TuneRequest carries: the largest step on the grid that is, as this
+       build's real holds it, at most the field's maximum (65.535 in double; in float 65.535f
+       is above it, so 65.534); the template's own cycles are sent as they are */
+    mgw_real top = on_grid((mgw_real)MGW_CYCLES_MAX, MGW_CYCLES_SCALE);
+    int capped = gw->cfg.separate && !((double)gw->template_cfg.mode_cfg.cycles > MGW_CYCLES_MAX);
+    if ((double)top > MGW_CYCLES_MAX) {
+        top = on_grid((mgw_real)(MGW_CYCLES_MAX - MGW_CYCLES_SCALE), MGW_CYCLES_SCALE);
+    }
     gw->acquiring = 0u;
     n = mgw_scan_choose(sc->peaks, sc->n_peaks, gw->max_modes);
     if (n == 0u) {
@@ -394,17 +402,8 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
         /* the accelerator's filter and the estimator are built on the same values */
         c.mode_cfg.f0 = on_grid(c.mode_cfg.f0, MGW_FREQ_HZ_SCALE);
         c.mode_cfg.cycles = on_grid(c.mode_cfg.cycles, MGW_CYCLES_SCALE);
-        if (gw->cfg.separate && !((double)gw->template_cfg.mode_cfg.cycles > MGW_CYCLES_MAX)) {
-            /* no more than a TuneRequest carries (the template's own are sent as they are): the
-               largest step on the grid that is, as this build's real holds it, at most the
-               field's maximum (65.535 in double; in float 65.535f is above it, so 65.534) */
-            mgw_real top = on_grid((mgw_real)MGW_CYCLES_MAX, MGW_CYCLES_SCALE);
-            if ((double)top > MGW_CYCLES_MAX) {
-                top = on_grid((mgw_real)(MGW_CYCLES_MAX - MGW_CYCLES_SCALE), MGW_CYCLES_SCALE);
-            }
-            if (c.mode_cfg.cycles > top) {
-                c.mode_cfg.cycles = top;
-            }
+        if (capped && c.mode_cfg.cycles > top) {
+            c.mode_cfg.cycles = top;
         }
         rc = mgw_channel_init(&gw->channels[m], &c, gw->out.rows, gw->out.rows_cap, gw->out.frames,
                               gw->out.frames_cap);

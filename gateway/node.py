@@ -80,7 +80,7 @@ from .channel import MAX_MODES, Channel, channel_config, e2e_counters, ffi, lib
 from .config import TrackerConfig
 from .protocol import AckStatus, Decoder
 from .protocol.controller import controller_error
-from .protocol.e2e import E2ECounters, c_ticks
+from .protocol.e2e import C_MAX_INTERVAL_S, E2ECounters, c_ticks
 from .protocol.frame import Frame
 from .results import ROW_DTYPE
 from .runner import reopen_bus, serve
@@ -89,7 +89,6 @@ from .runner import reopen_bus, serve
 STARTUP_REQUEST_ID = 0
 _MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a start-up request
 _HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample has come
-_MAX_C_INTERVAL = 2000.0  # s: the C node's timers compare readings less than 2^31 us apart
 #: GatewayStats fields that are the channels' counters added up.
 _CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
                  "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite")
@@ -221,10 +220,10 @@ class GatewayNode:
             gcfg.acquire = 1
             gcfg.separate = 1 if acquire.separate else 0
         gcfg.configure = 1 if configure else 0
-        retry = min(configure_retry, _MAX_C_INTERVAL)
+        retry = min(configure_retry, C_MAX_INTERVAL_S)
         gcfg.configure_retry = max(1, round(retry * 1e6))
         gcfg.configure_retry_max = max(gcfg.configure_retry, round(_MAX_CONFIGURE_INTERVAL * 1e6))
-        gcfg.configure_timeout = max(1, round(min(self.configure_timeout, _MAX_C_INTERVAL) * 1e6))
+        gcfg.configure_timeout = max(1, round(min(self.configure_timeout, C_MAX_INTERVAL_S) * 1e6))
         gcfg.heartbeat_repeat = round(_HEARTBEAT_REPEAT * 1e6)
         n_all = n + (2 if pair is not None else 0)
         if pair is not None:

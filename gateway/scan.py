@@ -36,6 +36,7 @@ import numpy as np
 
 from .acquire import AcquisitionReport, Candidate
 from .errors import UsageError
+from .protocol.e2e import C_MAX_INTERVAL_S
 
 try:
     from ._mgw_kernel import ffi, lib
@@ -220,8 +221,10 @@ class ScanPlan:
     timeout: float = 60.0
 
 
-#: The C timers compare clock readings less than 2^31 us apart.
-_MAX_C_SECONDS = 2000.0
+def fresh_scan_id() -> int:
+    """A ScanId for a new run (an accelerator answers a ScanId it has answered before only for
+    the same request)."""
+    return int(time.monotonic_ns() // 1000) % 16
 
 
 class CScanner:
@@ -241,8 +244,8 @@ class CScanner:
         cfg = ffi.new("mgw_scanner_config *")
         lib.mgw_scanner_config_default(cfg, request.lo_hz, request.hi_hz, request.seconds)
         cfg.scan_id = scan_id % 16
-        cfg.retry = max(1, round(min(retry, _MAX_C_SECONDS) * 1e6))
-        cfg.timeout = max(1, round(min(timeout, _MAX_C_SECONDS) * 1e6))
+        cfg.retry = max(1, round(min(retry, C_MAX_INTERVAL_S) * 1e6))
+        cfg.timeout = max(1, round(min(timeout, C_MAX_INTERVAL_S) * 1e6))
         self.c = ffi.new("mgw_scanner *")
         rc = lib.mgw_scanner_init(self.c, cfg, self.power, self.envelope, n, self.peaks, self.lines, cap)
         if rc != lib.MGW_SCANNER_OK:
@@ -281,7 +284,7 @@ def scan_over_bus(bus, request: ScanRequest, timeout: float, retry: float = 5.0,
     from .protocol.frame import Frame
 
     if scan_id is None:
-        scan_id = int(time.monotonic_ns() // 1000) % 16
+        scan_id = fresh_scan_id()
     sc = CScanner(request, scan_id, retry, timeout, counter)
     c = sc.c
 

@@ -67,12 +67,9 @@ def error_frames_of(interface: str) -> str | None:
 
 def _scan_plan(finder, request, idle_timeout: float):
     """--mode auto: the scan the C node runs before its configuration (a fresh ScanId)."""
-    import time
+    from ..scan import ScanPlan, compute_allowance, fresh_scan_id
 
-    from ..scan import ScanPlan, compute_allowance
-
-    return ScanPlan(request, max_modes=finder.n_modes, separate=finder.separate,
-                    scan_id=int(time.monotonic_ns() // 1000) % 16,
+    return ScanPlan(request, max_modes=finder.n_modes, separate=finder.separate, scan_id=fresh_scan_id(),
                     timeout=request.seconds + compute_allowance(request) + idle_timeout)
 
 

@@ -243,6 +243,8 @@ class E2EChecker(_CheckerSettings):
 #: Ticks per second of the C checker's clock (microseconds; it wraps every 71 minutes,
 #: which the checker's modular arithmetic absorbs for timeouts below 35 minutes).
 C_TICKS_PER_SECOND = 1_000_000
+#: The longest interval, s, the C timers measure: they compare readings less than 2^31 ticks apart.
+C_MAX_INTERVAL_S = 2000.0
 
 _C_STATUS = (E2EStatus.OK, E2EStatus.REPEATED, E2EStatus.OK_SOME_LOST, E2EStatus.WRONG_SEQUENCE,
              E2EStatus.WRONG_CRC)  # MGW_E2E_OK .. MGW_E2E_WRONG_CRC
