@@ -23,6 +23,7 @@ void mgw_pair_config_default(mgw_pair_config *cfg, mgw_real fs, mgw_real f_lo, m
     cfg->memory_s = MGW_C(20.0);
     cfg->samples_per_period = MGW_C(5.0);
     cfg->lag = 4u;
+    cfg->instruments = 12u;
 }
 
 /* (u, v) of z^2 + u z + v whose roots are the mode (f, zeta) sampled every td. */
@@ -68,7 +69,7 @@ int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg)
     if (!(cfg->samples_per_period >= MGW_SPP_MIN) || !(cfg->samples_per_period <= MGW_SPP_MAX)) {
         return MGW_ERR_SPP;
     }
-    if (cfg->lag > MGW_PAIR_MAX_LAG) {
+    if (cfg->lag > MGW_PAIR_MAX_LAG || cfg->instruments < N || cfg->instruments > MGW_PAIR_MAX_INST) {
         return MGW_ERR_TAPS;
     }
     memset(p, 0, sizeof *p);
@@ -247,21 +248,52 @@ static void held(const mgw_pair *p, uint32_t k, uint32_t status, mgw_pair_estima
     out->status[k] = status | MGW_ST_HELD;
 }
 
+/* 1 when the symmetric K x K matrix a is positive definite (a Cholesky attempt whose pivots
+   stay above MGW_SINGULAR_EPS times their diagonal entry). */
+static int positive_definite(const mgw_real *a, uint32_t K)
+{
+    mgw_real l[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+    uint32_t i, j, k;
+    for (j = 0u; j < K; ++j) {
+        mgw_real d = a[j * K + j];
+        for (k = 0u; k < j; ++k) {
+            d -= l[j * K + k] * l[j * K + k];
+        }
+        if (!(d > MGW_SINGULAR_EPS * a[j * K + j])) {
+            return 0;
+        }
+        l[j * K + j] = MGW_SQRT(d);
+        for (i = j + 1u; i < K; ++i) {
+            mgw_real t = a[i * K + j];
+            for (k = 0u; k < j; ++k) {
+                t -= l[i * K + k] * l[j * K + k];
+            }
+            l[i * K + j] = t / l[j * K + j];
+        }
+    }
+    return 1;
+}
+
 /* Regression update; status bits common to both modes. */
-static uint32_t regress(mgw_pair *p, mgw_real y, mgw_real inv[16])
+static uint32_t regress(mgw_pair *p, mgw_real y)
 {
     const mgw_real lam = p->lambda;
-    const uint32_t q = p->cfg.lag;
-    mgw_real phi[4], z[4], s[4], u[4] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};
-    mgw_real res, total = MGW_C(0.0), omega[16];
+    const uint32_t q = p->cfg.lag, K = p->cfg.instruments;
+    mgw_real phi[N], z[MGW_PAIR_MAX_INST], s[MGW_PAIR_MAX_INST], u[MGW_PAIR_MAX_INST];
+    mgw_real m[16], minv[16], b[N], a[N * MGW_PAIR_MAX_INST];
+    mgw_real omega[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+    mgw_real res, total = MGW_C(0.0);
     uint32_t i, j, k, n, status = 0u;
     int solved;
 
     for (i = 0u; i < N; ++i) {
         phi[i] = past(p, i + 1u);
-        z[i] = past(p, q + i + 1u);
     }
-    for (i = 0u; i < N; ++i) {
+    for (i = 0u; i < K; ++i) {
+        z[i] = past(p, q + i + 1u);
+        u[i] = MGW_C(0.0);
+    }
+    for (i = 0u; i < K; ++i) {
         for (j = 0u; j < N; ++j) {
             p->R[i * N + j] = lam * p->R[i * N + j] + z[i] * phi[j];
         }
@@ -271,8 +303,11 @@ static uint32_t regress(mgw_pair *p, mgw_real y, mgw_real inv[16])
     p->fast = p->fast_lambda * p->fast + (MGW_C(1.0) - p->fast_lambda) * (y * y);
     p->w1 = lam * p->w1 + MGW_C(1.0);
     p->w2 = lam * lam * p->w2 + MGW_C(1.0);
-    for (i = 0u; i < 16u; ++i) {
-        total += p->R[i] + p->g0[i];
+    for (i = 0u; i < K * N; ++i) {
+        total += p->R[i];
+    }
+    for (i = 0u; i < K * K; ++i) {
+        total += p->g0[i];
     }
     if (!isfinite(total + p->yy) || !(p->yy > MGW_TINY * p->w1)) {
         flush(p); /* overflow, or no signal at all: start afresh */
@@ -282,12 +317,27 @@ static uint32_t regress(mgw_pair *p, mgw_real y, mgw_real inv[16])
         /* (without forgetting there is no short-term power: a batch fit sees all its data) */
         status |= MGW_ST_NO_EXCITATION;
     }
-    solved = invert4(p->R, inv);
+    /* the normal equations of the over-determined IV: (R^T R) th = R^T r */
+    for (i = 0u; i < N; ++i) {
+        mgw_real t = MGW_C(0.0);
+        for (j = 0u; j < N; ++j) {
+            mgw_real c = MGW_C(0.0);
+            for (k = 0u; k < K; ++k) {
+                c += p->R[k * N + i] * p->R[k * N + j];
+            }
+            m[i * N + j] = c;
+        }
+        for (k = 0u; k < K; ++k) {
+            t += p->R[k * N + i] * p->r[k];
+        }
+        b[i] = t;
+    }
+    solved = invert4(m, minv);
     if (solved) {
         for (i = 0u; i < N; ++i) {
             mgw_real t = MGW_C(0.0);
             for (j = 0u; j < N; ++j) {
-                t += inv[i * N + j] * p->r[j];
+                t += minv[i * N + j] * b[j];
             }
             p->theta[i] = t;
         }
@@ -299,64 +349,67 @@ static uint32_t regress(mgw_pair *p, mgw_real y, mgw_real inv[16])
     for (i = 0u; i < N; ++i) {
         res -= p->theta[i] * phi[i];
     }
-    for (i = 0u; i < N; ++i) {
+    for (i = 0u; i < K; ++i) {
         s[i] = z[i] * res;
     }
     n = (p->scount < q) ? p->scount : q;
     for (k = 1u; k <= n; ++k) {
         const mgw_real *prev = p->sring[(p->spos + MGW_PAIR_MAX_LAG - k) % MGW_PAIR_MAX_LAG];
-        for (i = 0u; i < N; ++i) {
+        for (i = 0u; i < K; ++i) {
             u[i] += prev[i];
         }
     }
-    for (i = 0u; i < N; ++i) {
-        for (j = 0u; j < N; ++j) {
-            p->g0[i * N + j] = lam * p->g0[i * N + j] + s[i] * s[j];
-            p->g1[i * N + j] = lam * p->g1[i * N + j] + s[i] * u[j];
+    for (i = 0u; i < K; ++i) {
+        for (j = 0u; j < K; ++j) {
+            p->g0[i * K + j] = lam * p->g0[i * K + j] + s[i] * s[j];
+            p->g1[i * K + j] = lam * p->g1[i * K + j] + s[i] * u[j];
         }
     }
     if (q > 0u) {
-        memcpy(p->sring[p->spos], s, sizeof s);
+        memcpy(p->sring[p->spos], s, K * sizeof s[0]);
         p->spos = (p->spos + 1u) % MGW_PAIR_MAX_LAG;
         if (p->scount < MGW_PAIR_MAX_LAG) {
             ++p->scount;
         }
     }
     if ((status & MGW_ST_NO_EXCITATION) == 0u) {
-        mgw_real chol_ok = MGW_C(1.0);
-        for (i = 0u; i < N; ++i) {
-            for (j = 0u; j < N; ++j) {
-                omega[i * N + j] = p->g0[i * N + j] + p->g1[i * N + j] + p->g1[j * N + i];
+        for (i = 0u; i < K; ++i) {
+            for (j = 0u; j < K; ++j) {
+                omega[i * K + j] = p->g0[i * K + j] + p->g1[i * K + j] + p->g1[j * K + i];
             }
         }
-        /* Omega must be positive definite: its leading minors (a Cholesky attempt) */
-        {
-            mgw_real l[16];
-            memset(l, 0, sizeof l);
-            for (j = 0u; j < N && chol_ok > MGW_C(0.0); ++j) {
-                mgw_real d = omega[j * N + j];
-                for (k = 0u; k < j; ++k) {
-                    d -= l[j * N + k] * l[j * N + k];
-                }
-                if (!(d > MGW_SINGULAR_EPS * omega[j * N + j])) {
-                    chol_ok = MGW_C(0.0);
-                    break;
-                }
-                l[j * N + j] = MGW_SQRT(d);
-                for (i = j + 1u; i < N; ++i) {
-                    mgw_real t = omega[i * N + j];
-                    for (k = 0u; k < j; ++k) {
-                        t -= l[i * N + k] * l[j * N + k];
-                    }
-                    l[i * N + j] = t / l[j * N + j];
-                }
-            }
-        }
-        if (!(chol_ok > MGW_C(0.0))) {
-            memcpy(omega, p->g0, sizeof omega);
+        /* Omega must be positive definite; else the lag-0 part alone */
+        if (!positive_definite(omega, K)) {
+            memcpy(omega, p->g0, K * K * sizeof omega[0]);
             status |= MGW_ST_COV_FALLBACK;
         }
-        sandwich(inv, omega, inv, p->w2 / p->w1, p->cov);
+        /* cov = (W2 / W1) A Omega A^T, A = (R^T R)^{-1} R^T (4 x K) */
+        for (i = 0u; i < N; ++i) {
+            for (k = 0u; k < K; ++k) {
+                mgw_real t = MGW_C(0.0);
+                for (j = 0u; j < N; ++j) {
+                    t += minv[i * N + j] * p->R[k * N + j];
+                }
+                a[i * K + k] = t;
+            }
+        }
+        for (i = 0u; i < N; ++i) {
+            mgw_real ao[MGW_PAIR_MAX_INST];
+            for (k = 0u; k < K; ++k) {
+                mgw_real t = MGW_C(0.0);
+                for (j = 0u; j < K; ++j) {
+                    t += a[i * K + j] * omega[j * K + k];
+                }
+                ao[k] = t;
+            }
+            for (j = 0u; j < N; ++j) {
+                mgw_real t = MGW_C(0.0);
+                for (k = 0u; k < K; ++k) {
+                    t += ao[k] * a[j * K + k];
+                }
+                p->cov[i * N + j] = (p->w2 / p->w1) * t;
+            }
+        }
     }
     return status;
 }
@@ -451,16 +504,15 @@ static void split(mgw_pair *p, uint32_t status, mgw_pair_estimate *out)
 
 static void update(mgw_pair *p, mgw_real y, uint32_t carry, mgw_pair_estimate *out)
 {
-    mgw_real inv[16];
     uint32_t status = carry;
 
-    if (p->hcount < p->cfg.lag + N + 1u) {
+    if (p->hcount < p->cfg.lag + p->cfg.instruments + 1u) {
         push(p, y);
         held(p, 0u, status | MGW_ST_WARMUP, out);
         held(p, 1u, status | MGW_ST_WARMUP, out);
         return;
     }
-    status |= regress(p, y, inv);
+    status |= regress(p, y);
     push(p, y);
     if (p->lambda < MGW_C(1.0) && p->w1 * (MGW_C(1.0) - p->lambda) < MGW_WARMUP_FRACTION) {
         status |= MGW_ST_WARMUP;

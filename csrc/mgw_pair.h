@@ -14,9 +14,15 @@
  * (beyond the MA order), which still carry the damped mode's correlation.
  *
  * Model at the decimated rate: y[m] = th1 y[m-1] + ... + th4 y[m-4] + e[m], e an MA(q);
- * instruments z[m] = (y[m-q-1], ..., y[m-q-4]). Information form with exponential forgetting,
- * as mgw_ar2: R = sum w z phi^T, r = sum w z y, th = R^{-1} r (Gauss-Jordan, partial pivoting);
- * covariance (W2/W1) R^{-1} Omega R^{-T}, Omega the scores' long-run covariance truncated at q.
+ * instruments z[m] = (y[m-q-1], ..., y[m-q-K]), K >= 4 of them (default 12: an extended, over-
+ * determined IV). Information form with exponential forgetting, as mgw_ar2: R = sum w z phi^T
+ * (K x 4), r = sum w z y, th = (R^T R)^{-1} R^T r (Gauss-Jordan, partial pivoting); covariance
+ * (W2/W1) A Omega A^T with A = (R^T R)^{-1} R^T, Omega the K scores' long-run covariance
+ * truncated at q. Why more instruments than parameters: with exactly four, the IV estimate has
+ * no finite moments when the instruments are weak (a mode that decays within the lag), so its
+ * spread does not shrink with the record: on the flutter wing 160 s gave no better flap mode
+ * than 40 s. With twelve it does (about as 1/sqrt(T)), and at 40 s the pitch mode's frequency
+ * spread is 3-4 times smaller.
  * The characteristic polynomial z^4 - th1 z^3 - th2 z^2 - th3 z - th4 is factored into two
  * quadratics z^2 + u z + v by Bairstow's iteration, warm-started from the previous factors; each
  * quadratic is one mode's AR(2) (th1 = -u, th2 = -v), whose frequency, damping and bounds come
@@ -36,8 +42,10 @@
 
 /** Longest residual MA order (instrument lag - 1). */
 #define MGW_PAIR_MAX_LAG 16u
-/** History of decimated samples the estimator keeps (instruments reach q + 4 back). */
-#define MGW_PAIR_HIST (MGW_PAIR_MAX_LAG + 5u)
+/** Most instruments (lagged samples) the fit uses. */
+#define MGW_PAIR_MAX_INST 16u
+/** History of decimated samples the estimator keeps (instruments reach q + K back). */
+#define MGW_PAIR_HIST (MGW_PAIR_MAX_LAG + MGW_PAIR_MAX_INST + 1u)
 
 /** Configuration of a pair. */
 typedef struct {
@@ -46,7 +54,8 @@ typedef struct {
     mgw_real f_hi;               /**< the higher mode's, Hz; sets the decimation */
     mgw_real memory_s;           /**< forgetting time constant, s; +inf: none (a batch fit) */
     mgw_real samples_per_period; /**< decimated samples per period of f_hi (default 5) */
-    uint32_t lag;                /**< residual MA order q (default 4: instruments 5..8 back) */
+    uint32_t lag;                /**< residual MA order q (default 4: instruments from 5 back) */
+    uint32_t instruments;        /**< instruments K, 4..MGW_PAIR_MAX_INST (default 12: 5..16 back) */
 } mgw_pair_config;
 
 /** One estimate of the pair (per decimated instant); index 0 is the lower-frequency mode. */
@@ -71,12 +80,12 @@ typedef struct {
     mgw_real fast_lambda;                 /**< of the short-term power */
     mgw_real hist[MGW_PAIR_HIST];         /**< decimated samples, ring, newest at hpos - 1 */
     uint32_t hpos, hcount;
-    mgw_real sring[MGW_PAIR_MAX_LAG][4];  /**< previous scores z e, ring */
+    mgw_real sring[MGW_PAIR_MAX_LAG][MGW_PAIR_MAX_INST]; /**< previous scores z e, ring */
     uint32_t spos, scount;
-    mgw_real R[16];                       /**< sum w z phi^T, row major */
-    mgw_real r[4];                        /**< sum w z y */
-    mgw_real g0[16];                      /**< sum w s s^T */
-    mgw_real g1[16];                      /**< sum w s u^T, u = sum of the q previous scores */
+    mgw_real R[MGW_PAIR_MAX_INST * 4u];   /**< sum w z phi^T, K x 4 row major */
+    mgw_real r[MGW_PAIR_MAX_INST];        /**< sum w z y */
+    mgw_real g0[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST]; /**< sum w s s^T, K x K */
+    mgw_real g1[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST]; /**< sum w s u^T, u = sum of the q previous scores */
     mgw_real yy, w1, w2, fast;
     mgw_real theta[4];                    /**< AR(4) coefficients */
     mgw_real cov[16];                     /**< their covariance */
@@ -87,7 +96,7 @@ typedef struct {
 } mgw_pair;
 
 /**
- * @brief Defaults: memory 20 s, 5 samples per period of f_hi, lag 4.
+ * @brief Defaults: memory 20 s, 5 samples per period of f_hi, lag 4, 12 instruments.
  * @param cfg configuration to fill
  * @param fs sampling rate, Hz
  * @param f_lo lower mode, Hz
@@ -102,7 +111,8 @@ void mgw_pair_config_default(mgw_pair_config *cfg, mgw_real fs, mgw_real f_lo, m
  * @return MGW_OK; MGW_ERR_FS; MGW_ERR_FREQ (not 0 < f_lo < f_hi < fs/2, or f_lo at or above
  *         the decimated Nyquist frequency); MGW_ERR_SPP (samples_per_period outside
  *         [MGW_SPP_MIN, MGW_SPP_MAX]); MGW_ERR_MEMORY (memory shorter than a decimated sample,
- *         or NaN); MGW_ERR_TAPS (lag above MGW_PAIR_MAX_LAG)
+ *         or NaN); MGW_ERR_TAPS (lag above MGW_PAIR_MAX_LAG, or instruments outside
+ *         [4, MGW_PAIR_MAX_INST])
  */
 int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg);
 

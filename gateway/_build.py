@@ -144,6 +144,7 @@ typedef struct {
     mgw_real memory_s;
     mgw_real samples_per_period;
     uint32_t lag;
+    uint32_t instruments;
 } mgw_pair_config;
 typedef struct {
     uint64_t index;
@@ -161,6 +162,7 @@ typedef struct {
     ...;
 } mgw_pair;
 #define MGW_PAIR_MAX_LAG ...
+#define MGW_PAIR_MAX_INST ...
 void mgw_pair_config_default(mgw_pair_config *cfg, mgw_real fs, mgw_real f_lo, mgw_real f_hi);
 int mgw_pair_init(mgw_pair *p, const mgw_pair_config *cfg);
 size_t mgw_pair_max_estimates(const mgw_pair *p, size_t n);

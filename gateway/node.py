@@ -231,6 +231,7 @@ class GatewayNode:
             lib.mgw_pair_config_default(ffi.addressof(gcfg, "pair_cfg"), pair.fs, pair.f_lo, pair.f_hi)
             gcfg.pair_cfg.memory_s, gcfg.pair_cfg.samples_per_period = pair.memory_s, pair.samples_per_period
             gcfg.pair_cfg.lag = pair.lag
+            gcfg.pair_cfg.instruments = pair.instruments
         if flutter is not None:
             a, b = flutter.pair
             if not (0 <= a < n_all and 0 <= b < n_all and a != b):

@@ -22,7 +22,7 @@ _ERRORS = {
     "MGW_ERR_FREQ": "the pair's frequencies must satisfy 0 < lower < higher, below the decimated Nyquist frequency",
     "MGW_ERR_SPP": "samples per period must be in [2.5, 32]",
     "MGW_ERR_MEMORY": "the memory must be at least one decimated sample long (inf: no forgetting)",
-    "MGW_ERR_TAPS": "the lag (residual MA order) is above the kernel's limit",
+    "MGW_ERR_TAPS": "the lag (residual MA order) or the number of instruments is outside the kernel's limits",
 }
 
 
@@ -30,7 +30,8 @@ _ERRORS = {
 class PairConfig:
     """A mode pair: sampling rate, the two modes' expected frequencies (start values; the
     higher one sets the decimation), memory, decimated samples per period of the higher mode,
-    residual MA order."""
+    residual MA order, instruments (lagged samples beyond it; more than the four parameters make
+    the fit's spread shrink with the record, csrc/mgw_pair.h)."""
 
     fs: float
     f_lo: float
@@ -38,6 +39,7 @@ class PairConfig:
     memory_s: float = 20.0
     samples_per_period: float = 5.0
     lag: int = 4
+    instruments: int = 12
 
     @property
     def decimation(self) -> int:
@@ -54,9 +56,12 @@ class PairTracker:
         self._real = np.float64 if precision == "double" else np.float32
         if not 0 <= config.lag <= self._lib.MGW_PAIR_MAX_LAG:
             raise UsageError(f"pair lag {config.lag}: must be 0..{self._lib.MGW_PAIR_MAX_LAG}")
+        if not 4 <= config.instruments <= self._lib.MGW_PAIR_MAX_INST:
+            raise UsageError(f"pair instruments {config.instruments}: must be 4..{self._lib.MGW_PAIR_MAX_INST}")
         cfg = self._ffi.new("mgw_pair_config *")
         self._lib.mgw_pair_config_default(cfg, config.fs, config.f_lo, config.f_hi)
         cfg.memory_s, cfg.samples_per_period, cfg.lag = config.memory_s, config.samples_per_period, config.lag
+        cfg.instruments = config.instruments
         self._state = self._ffi.new("mgw_pair *")
         rc = self._lib.mgw_pair_init(self._state, cfg)
         if rc != self._lib.MGW_OK:

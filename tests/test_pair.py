@@ -35,14 +35,16 @@ def _two_modes(n, fs, modes, seed=0, noise=0.05):
     return y + noise * y.std() * rng.standard_normal(n)
 
 
-def _batch_iv(y, lam, lag):
-    """theta of the exponentially weighted IV normal equations over the subsampled series y."""
+def _batch_iv(y, lam, lag, instruments=12):
+    """theta of the exponentially weighted IV over the subsampled series y: with more
+    instruments than the four parameters, the least-squares solution of R th = r (numpy's
+    lstsq, an SVD: not the kernel's normal equations)."""
     n = len(y)
-    t = np.arange(lag + 5, n)  # the first regression: hist holds lag + 5 samples
+    t = np.arange(lag + instruments + 1, n)  # the first regression: hist holds lag + K + 1 samples
     phi = np.column_stack([y[t - k] for k in range(1, 5)])
-    z = np.column_stack([y[t - lag - k] for k in range(1, 5)])
+    z = np.column_stack([y[t - lag - k] for k in range(1, instruments + 1)])
     w = lam ** (n - 1 - t)
-    return np.linalg.solve((z * w[:, None]).T @ phi, (z * w[:, None]).T @ y[t])
+    return np.linalg.lstsq((z * w[:, None]).T @ phi, (z * w[:, None]).T @ y[t], rcond=None)[0]
 
 
 def _modes_of(theta, td):
@@ -53,16 +55,17 @@ def _modes_of(theta, td):
     return out
 
 
-def test_recursion_equals_the_batch_weighted_iv_solve_and_the_modes_its_roots():
+@pytest.mark.parametrize("instruments", [4, 12, 16])
+def test_recursion_equals_the_batch_weighted_iv_solve_and_the_modes_its_roots(instruments):
     fs = 200.0
-    cfg = PairConfig(fs, 5.0, 9.0, memory_s=8.0)
+    cfg = PairConfig(fs, 5.0, 9.0, memory_s=8.0, instruments=instruments)
     x = _two_modes(8000, fs, [(5.0, 0.15), (9.0, 0.02)], seed=1)
     t = PairTracker(cfg)
     est = t.process(x)
     d = t.decimation
     y = x[d - 1 :: d]  # the samples at the decimated instants
     lam = math.exp(-t._state.td / cfg.memory_s)
-    want = _batch_iv(y, lam, cfg.lag)
+    want = _batch_iv(y, lam, cfg.lag, instruments)
     got = np.array(list(t._state.theta))
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
     (f0, z0), (f1, z1) = _modes_of(got, t._state.td)
@@ -169,6 +172,28 @@ def test_damping_bounds_are_calibrated_over_seeds():
         assert np.abs(z).max() < 3.5, (m, z)
 
 
+def _flap_errors(instruments, duration, seeds=range(1, 9)):
+    """The flap mode's damping and relative frequency errors at the end of batch fits (no
+    forgetting) of the wing at 150 m/s seen by a trailing-edge sensor, one per seed."""
+    out = []
+    for seed in seeds:
+        sim = wing.flutter(fs=200.0, duration=duration, seed=seed, v_start=150.0, v_end=150.0, sensor_chord=1.0)
+        last = PairTracker(PairConfig(200.0, 5.0, 9.2, memory_s=math.inf, instruments=instruments)).process(
+            sim.signal)[0][-1]
+        assert not last["status"] & INVALID_MASK
+        out.append((last["damping"] - sim.truth_damping[-1, 0], last["freq_hz"] / sim.truth_freq[-1, 0] - 1))
+    return np.sqrt(np.mean(np.array(out) ** 2, axis=0))
+
+
+def test_extended_instruments_make_the_spread_shrink_with_the_record():
+    """Against the plant's exact flap mode (13-14 % damping), 8 seeds: with 12 instruments a
+    record four times longer gives errors well below (about half) those of the shorter one,
+    and smaller errors than four instruments (the exactly determined fit) on the same records."""
+    short, long12, long4 = _flap_errors(12, 40.0), _flap_errors(12, 160.0), _flap_errors(4, 160.0)
+    assert (long12 < 0.75 * short).all(), (short, long12)
+    assert long12[0] < 0.8 * long4[0], (long12, long4)
+
+
 def test_non_finite_samples_are_flagged_and_zeroed():
     fs = 200.0
     x = _two_modes(4000, fs, [(5.0, 0.1), (9.0, 0.02)], seed=5)
@@ -188,6 +213,8 @@ def test_non_finite_samples_are_flagged_and_zeroed():
     (dict(samples_per_period=40.0), "samples per period"),
     (dict(memory_s=0.001), "memory"),
     (dict(lag=99), "lag"),
+    (dict(instruments=3), "instruments 3: must be 4"),
+    (dict(instruments=17), "instruments 17: must be 4"),
 ])
 def test_impossible_configurations_are_refused(kw, what):
     base = dict(fs=200.0, f_lo=5.0, f_hi=9.0)
@@ -234,3 +261,15 @@ def test_infinite_memory_is_the_unweighted_batch_fit():
     d = t.decimation
     np.testing.assert_allclose(list(t._state.theta), _batch_iv(x[d - 1 :: d], 1.0, 4), rtol=1e-9, atol=1e-12)
     assert not (est[0]["status"][-1] | est[1]["status"][-1]) & INVALID_MASK
+
+
+@pytest.mark.parametrize("instruments, ok", [(3, False), (4, True), (16, True), (17, False)])
+def test_the_kernel_itself_refuses_instruments_outside_its_limits(instruments, ok):
+    from gateway.kernel import _lib
+    mod = _lib("double")
+    cfg = mod.ffi.new("mgw_pair_config *")
+    mod.lib.mgw_pair_config_default(cfg, 200.0, 5.0, 9.0)
+    assert cfg.instruments == 12  # the default
+    cfg.instruments = instruments
+    rc = mod.lib.mgw_pair_init(mod.ffi.new("mgw_pair *"), cfg)
+    assert rc == (mod.lib.MGW_OK if ok else mod.lib.MGW_ERR_TAPS)
