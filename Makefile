@@ -67,9 +67,11 @@ fault-matrix: $(VENV)/.installed
 accuracy: $(VENV)/.installed
 	$(PY) scripts/accuracy.py
 
-# The flutter monitor on tracked estimates (track --pair, flutter), both wing variants, 8 seeds.
+# The flutter monitor on tracked estimates (track --pair, flutter), both wing variants, 8 seeds;
+# then the Cramer-Rao bounds of the margin and what they leave of the prediction.
 flutter-accuracy: $(VENV)/.installed
 	$(PY) scripts/flutter_accuracy.py
+	$(PY) scripts/flutter_crb.py
 
 # Planted bugs, one at a time, each against the tests that should catch it (scripts/mutation.py;
 # about 15 minutes; not part of `make test`). Fails if any survives.

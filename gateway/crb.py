@@ -55,3 +55,55 @@ def mode_crb(f: float, zeta: float, fs: float, n: float, noise: float = 0.05) ->
     p = np.array([f, zeta, 0.0, np.log(noise**2 * var_x)])
     cov = np.linalg.inv(whittle_information(log_s, p, n))
     return float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
+
+
+# ----------------------------------------------------------------------------- a mode pair
+def pair_spectral_matrix(p: np.ndarray, n_sensors: int, fs: float, w: np.ndarray) -> np.ndarray:
+    """S(w), shape (len(w), sensors, sensors), of two modes seen by ``n_sensors`` sensors with a
+    single white excitation of unit variance: S = h h^H + diag(var_v), h_k = B_k(z^-1) / A(z^-1)
+    with A the two modes' poles and B_k a strictly proper numerator of four coefficients (the
+    modes' residues at sensor k; a ZOH-sampled 4-state structure is exactly that).
+    p = (f1 [Hz], zeta1, f2, zeta2, b_1[4], ..., b_S[4], ln var_v1, ..., ln var_vS)."""
+    zinv = np.exp(-1j * np.asarray(w, dtype=float))
+    den = np.ones_like(zinv)
+    for f, z in (p[0:2], p[2:4]):
+        om = 2 * np.pi * f
+        pole = np.exp((-z * om + 1j * om * np.sqrt(1 - z * z)) / fs)
+        den = den * (1 - pole * zinv) * (1 - np.conj(pole) * zinv)
+    h = np.array([sum(p[4 + 4 * k + j] * zinv ** (j + 1) for j in range(4)) / den for k in range(n_sensors)]).T
+    s = h[:, :, None] * np.conj(h[:, None, :])
+    for k in range(n_sensors):
+        s[:, k, k] += np.exp(p[4 + 4 * n_sensors + k])
+    return s
+
+
+def pair_information(p: np.ndarray, n_sensors: int, fs: float, n: float, grid: int = 1 << 13,
+                     rel_step: float = 1e-6) -> np.ndarray:
+    """Whittle information of ``p`` (see :func:`pair_spectral_matrix`) for N = ``n`` samples of
+    every sensor: F_ij = N / (4 pi) int tr(S^-1 d_i S S^-1 d_j S) dw, on (0, pi) as the
+    integrand is even; with one sensor it is :func:`whittle_information` of ln S."""
+    p = np.asarray(p, dtype=float)
+    w = (np.arange(grid) + 0.5) * np.pi / grid
+    s_inv = np.linalg.inv(pair_spectral_matrix(p, n_sensors, fs, w))
+    ds = []
+    for i in range(len(p)):
+        h = rel_step * max(abs(p[i]), 1e-3 if i >= 4 + 4 * n_sensors or i < 4 else 0.0) or rel_step
+        up, dn = p.copy(), p.copy()
+        up[i] += h
+        dn[i] -= h
+        ds.append(s_inv @ ((pair_spectral_matrix(up, n_sensors, fs, w) - pair_spectral_matrix(dn, n_sensors, fs, w))
+                           / (2 * h)))
+    m = np.empty((len(p), len(p)))
+    for i in range(len(p)):
+        for j in range(i, len(p)):
+            m[i, j] = m[j, i] = np.real(np.einsum("gab,gba->g", ds[i], ds[j])).sum()
+    return n / (2 * np.pi) * m * (np.pi / grid)
+
+
+def pair_crb(p: np.ndarray, n_sensors: int, fs: float, n: float) -> np.ndarray:
+    """The Cramer-Rao bound on the covariance of (f1, zeta1, f2, zeta2) (4 x 4), the rest of
+    ``p`` nuisance; the information is inverted after scaling it to a unit diagonal."""
+    info = pair_information(p, n_sensors, fs, n)
+    d = np.sqrt(np.diag(info))
+    cov = np.linalg.inv(info / np.outer(d, d)) / np.outer(d, d)
+    return cov[:4, :4]

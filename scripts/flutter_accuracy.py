@@ -13,7 +13,7 @@ the first warning, and warnings below 0.85 V_F; then how honest the margin's sig
 test points (against the wing model's exact margin there). A second table: the pair's tracking accuracy
 (frequency and damping error, 3-sigma coverage) on the standard ``flutter-steps`` run.
 
-    python scripts/flutter_accuracy.py [--seeds 8] [--memory 20]
+    python scripts/flutter_accuracy.py [--seeds 8] [--memory 20] [--dwell 40]
 """
 
 from __future__ import annotations
@@ -101,6 +101,8 @@ def summarise(vf: float, rows: list[dict], method: str) -> dict:
     warn = [float(r["airspeed_m_s"]) / vf for r in mine if r["level"] == "warning"]
     out["z"] = [(float(r["margin"]) - r["margin_true"]) / float(r["margin_sigma"]) for r in mine
                 if r.get("margin_true") is not None and r["margin"] != "" and _num(r["margin_sigma"])]
+    out["rel_sigma"] = {round(float(r["airspeed_m_s"]) / vf, 2): float(r["margin_sigma"]) / r["margin_true"]
+                        for r in mine if r.get("margin_true") and _num(r["margin_sigma"])}
     out["first_warning"] = warn[0] if warn else None
     out["false_warnings"] = sum(1 for w in warn if w < 0.85 - 1e-9)
     return out
@@ -131,11 +133,55 @@ def table(results: dict, seeds: int) -> None:
 
 def calibration(results: dict) -> None:
     """How honest the margin's sigma is: (F - F_true) / sigma over every zw test point."""
-    print("\n| sensors | wing | test points | (F - F_true) / sigma: rms | beyond 3 |")
+    print("\n| sensors | wing | test points | (F - F_true) / sigma: mean, rms | beyond 3 |")
     print("| --- | --- | --- | --- | --- |")
     for (layout, name, _), per_method in results.items():
         z = np.array([v for r in per_method["zw"] for v in r["z"]])
-        print(f"| {layout} | {name} | {z.size} | {np.sqrt(np.mean(z ** 2)):.2f} | {int(np.sum(np.abs(z) > 3))} |")
+        print(f"| {layout} | {name} | {z.size} | {np.mean(z):+.2f}, {np.sqrt(np.mean(z ** 2)):.2f} | "
+              f"{int(np.sum(np.abs(z) > 3))} |")
+    print("\nThe margin's sigma / the exact margin at each test point, median over the seeds (compare "
+          "scripts/flutter_crb.py)")
+    print("| sensors | wing | " + " | ".join(f"{f:.2f} V_F" for f in FRACTIONS) + " |")
+    print("| --- | --- | " + " | ".join("---" for _ in FRACTIONS) + " |")
+    for (layout, name, _), per_method in results.items():
+        cells = []
+        for f in FRACTIONS:
+            v = [r["rel_sigma"][round(f, 2)] for r in per_method["zw"] if round(f, 2) in r["rel_sigma"]]
+            cells.append(f"{100 * np.median(v):.0f} %" if v else "")
+        print(f"| {layout} | {name} | " + " | ".join(cells) + " |")
+
+
+def extrapolation_noise(draws: int = 2000, rels=(0.05, 0.10, 0.15), seed: int = 0) -> None:
+    """What noise alone does to the prediction: the default wing's exact margins at the test
+    points, Gaussian errors of a fraction ``rel`` of each (the sigmas given to the fit the
+    same), the monitor's weighted quadratic (gateway.flutter.extrapolate, the C fit)."""
+    from gateway.flutter import extrapolate
+    vf = wing.flutter_point()[0]
+    v = np.array([f * vf for f in FRACTIONS])
+    q, qf = 0.5 * wing.AIR_DENSITY_KG_M3 * v ** 2, 0.5 * wing.AIR_DENSITY_KG_M3 * vf ** 2
+    exact = []
+    for s in wing._tracked(v):
+        f, z = np.abs(s) / (2 * np.pi), -s.real / np.abs(s)
+        exact.append(margin(ModeEstimate(f[0], z[0]), ModeEstimate(f[1], z[1])).value)
+    exact = np.array(exact)
+    rng = np.random.default_rng(seed)
+    print(f"\nThe fit alone: exact margins of the default wing plus Gaussian errors, {draws} draws")
+    print("| error (fraction of F) | points up to | predicted: error median (quartiles) | no root |")
+    print("| --- | --- | --- | --- |")
+    for rel in rels:
+        for c in CUTOFFS:
+            n = sum(1 for f in FRACTIONS if f <= c + 1e-9)
+            errs, none = [], 0
+            for _ in range(draws):
+                sig = rel * exact[:n]
+                p = extrapolate(q[:n], exact[:n] + sig * rng.standard_normal(n), sig)
+                if p is None or not np.isfinite(p.root):
+                    none += 1
+                else:
+                    errs.append(100.0 * (np.sqrt(p.root / qf) - 1.0))
+            e = np.array(errs)
+            print(f"| {100 * rel:.0f} % | {c:.2f} V_F | {np.median(e):+.1f} % ({np.percentile(e, 25):+.1f} .. "
+                  f"{np.percentile(e, 75):+.1f}) | {100.0 * none / draws:.0f} % |")
 
 
 def tracking(seeds: int, memory: float) -> None:
@@ -177,6 +223,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=8)
     p.add_argument("--memory", type=float, default=20.0)
+    p.add_argument("--dwell", type=float, default=40.0, help="seconds at each test point")
     args = p.parse_args(argv)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -185,12 +232,14 @@ def main(argv=None) -> int:
                 per = {"zw": [], "damping": []}
                 vf = None
                 for seed in range(1, args.seeds + 1):
-                    vf, rows = one_run(tmp, factor, pair, seed, args.memory, chords=chords)
+                    vf, rows = one_run(tmp, factor, pair, seed, args.memory, dwell=args.dwell, chords=chords)
                     for method in per:
                         per[method].append(summarise(vf, rows, method))
                 results[(layout, name, vf)] = per
+    print(f"Test points of {args.dwell:g} s, memory {args.memory:g} s")
     table(results, args.seeds)
     calibration(results)
+    extrapolation_noise()
     tracking(args.seeds, args.memory)
     return 0
 
