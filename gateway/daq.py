@@ -246,7 +246,8 @@ class SignalTracker:
                  find_samples: int = 0, fs: float | None = None, pairs=()):
         """``find_modes`` (with ``configs`` None, ``--mode auto``): the modes' configurations
         from the first ``find_samples`` samples (or all of them, if the stream ends sooner),
-        which are then tracked from the start; no row before that. ``pairs``
+        which are then tracked from the start; no row before that (with ``--pair auto`` it
+        returns them and the pair's configurations, a tuple). ``pairs``
         (gateway.pair.PairConfig, ``--pair``): each pair estimator's two modes come first,
         modes 0 and 1 (lower frequency first), as in ``track``."""
         self.source = source
@@ -433,7 +434,10 @@ class SignalTracker:
         if not self.started:
             if len(self._buf) < self._find_samples and not final:
                 return np.zeros(0, dtype=ROW_DTYPE)
-            self._start(self._find(np.array(self._buf[: self._find_samples or None], dtype=np.float64)))
+            found = self._find(np.array(self._buf[: self._find_samples or None], dtype=np.float64))
+            if isinstance(found, tuple):  # --pair auto: the pair found too, its modes first
+                found, self.pair_configs = found[0], list(found[1])
+            self._start(found)
         x = np.array(self._buf, dtype=np.float64)
         self._buf = []
         self._given += len(x)
@@ -518,7 +522,10 @@ class LiveFlutter:
     An airspeed frame is stamped with the newest sample of the tracked signal received
     before it (the DAQ's one time base): the airspeed leads the estimates of that time, as
     the monitor expects. Frames of the airspeed's message that do not decode, or carry a value
-    that is not finite and >= 0, are counted in ``bad_airspeed`` and left out."""
+    that is not finite and >= 0, are counted in ``bad_airspeed`` and left out. While the
+    tracker has not started (``--mode auto``, ``--pair auto``: its modes are found in the first
+    samples) the airspeeds wait, and go to the monitor between the rows of that time once those
+    come, so that the test points flown during the acquisition count as the later ones do."""
 
     def __init__(self, settings, airspeed: SignalSource, tracker: SignalTracker, on_update=None,
                  bus: can.BusABC | None = None):
@@ -532,6 +539,7 @@ class LiveFlutter:
         self._key = airspeed.key
         self.airspeeds = self.bad_airspeed = self.frames = self.send_errors = 0
         self._last_time = None
+        self._waiting: list = []  # (time, airspeed) received before the tracker started
         self._sent = 0  # updates handed on
         self.t_end = 0.0  # the newest row's time
 
@@ -553,8 +561,21 @@ class LiveFlutter:
             return  # no new signal sample since the last airspeed: the same instant
         self._last_time = t
         self.airspeeds += 1
+        if not self.tracker.started or self._waiting:
+            self._waiting.append((t, value))
+            return
         self.monitor.airspeed(t, value)
         self._emit()
+
+    def _release(self, until: float) -> None:
+        """The waiting airspeeds up to ``until`` (s) to the monitor, in order."""
+        k = 0
+        while k < len(self._waiting) and self._waiting[k][0] <= until:
+            self.monitor.airspeed(*self._waiting[k])
+            k += 1
+        if k:
+            del self._waiting[:k]
+            self._emit()
 
     def rows(self, rows: np.ndarray) -> None:
         from .config import INVALID_MASK
@@ -564,6 +585,8 @@ class LiveFlutter:
         if len(rows):
             self.t_end = max(self.t_end, float(rows["time_s"].max()))
         for r in rows[np.isin(rows["mode"], pair)]:
+            if self._waiting:
+                self._release(float(r["time_s"]))
             valid = (int(r["status"]) & INVALID_MASK) == 0
             self.monitor.estimate(pair.index(int(r["mode"])), float(r["time_s"]),
                                   ModeEstimate(float(r["freq_hz"]), float(r["damping"]), float(r["freq_sigma_hz"]),
@@ -572,6 +595,7 @@ class LiveFlutter:
 
     def finish(self) -> None:
         """The end of the stream, at the newest row."""
+        self._release(math.inf)
         self.monitor.finish(self.t_end)
         self._emit()
 

@@ -45,8 +45,9 @@ class ModeResult:
 
 
 def pair_min_samples(config) -> int:
-    """Fewest input samples that yield one estimate of a pair (gateway.pair.PairConfig)."""
-    return config.decimation * (config.lag + 6)
+    """Fewest input samples that yield one fitted estimate of a pair (gateway.pair.PairConfig):
+    its instruments reach lag + instruments decimated samples back."""
+    return config.decimation * (config.lag + config.instruments + 2)
 
 
 def track(
@@ -110,30 +111,54 @@ class ModeFinder:
     modes found in the first ``seconds`` of a signal (gateway.acquire), each tracked with the
     settings of ``template`` at its own frequency and, with ``separate``, with the cycles that
     keep the other lines found out of its filter (gateway.separation; the template's cycles
-    are then the least)."""
+    are then the least). With ``pair_memory`` (``--pair auto``) the two strongest modes found
+    are the pair estimator's (gateway.pair.PairConfig, that memory), and the wavelet trackers
+    take the others, or none without ``track_others`` (``--pair auto`` without ``--mode auto``)."""
 
     template: TrackerConfig
     seconds: float = 120.0
     n_modes: int | None = None
     band: tuple | None = None
     separate: bool = True
+    pair_memory: float | None = None
+    track_others: bool = True
 
     @property
     def samples(self) -> int:
         """How many samples the acquisition wants (fewer at the end of a short record)."""
         return int(math.ceil(self.seconds * self.template.fs))
 
-    def find(self, signal: np.ndarray) -> tuple[list[TrackerConfig], list[str]]:
-        """(a configuration per mode found, the report's lines); UsageError when none is found."""
+    def find(self, signal: np.ndarray) -> tuple[list[TrackerConfig], list, list[str]]:
+        """(a configuration per mode the wavelet trackers take, the pair's configuration in a
+        list (empty without ``pair_memory``), the report's lines); UsageError when no mode is
+        found, or fewer than the pair's two."""
         from .acquire import acquire
 
         fs = self.template.fs
         found = acquire(signal, fs, n_modes=self.n_modes, band=self.band, seconds=min(self.seconds, signal.size / fs))
         lines = found.lines()
+        what = "--mode auto" if self.pair_memory is None else "--pair auto"
         if not found.modes:
-            raise UsageError("--mode auto found no mode: " + "; ".join(x.strip() for x in lines))
-        configs, more = self.configs(found)
-        return configs, lines + more
+            raise UsageError(f"{what} found no mode: " + "; ".join(x.strip() for x in lines))
+        if self.pair_memory is None:
+            configs, more = self.configs(found)
+            return configs, [], lines + more
+        from .pair import PairConfig
+
+        if len(found.modes) < 2:
+            raise UsageError("--pair auto needs two modes, the acquisition found one: "
+                             + "; ".join(x.strip() for x in lines))
+        strongest = sorted(range(len(found.modes)), key=lambda k: -found.modes[k].power)[:2]
+        lo, hi = sorted(found.modes[k].freq_hz for k in strongest)
+        pair = PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=self.pair_memory)
+        more = [f"  pair: modes {min(strongest)} and {max(strongest)} ({lo:.4f} Hz, {hi:.4f} Hz), the two "
+                f"strongest, tracked together (the pair estimator), as modes 0 and 1"]
+        configs = []
+        if self.track_others and len(found.modes) > 2:
+            every, sep = self.configs(found)  # the pair's lines still count as neighbours
+            configs = [c for k, c in enumerate(every) if k not in strongest]
+            more += sep
+        return configs, [pair], lines + more
 
     def configs(self, found) -> tuple[list[TrackerConfig], list[str]]:
         """The modes of ``found`` (a gateway.acquire.AcquisitionReport, from the raw samples or
@@ -147,8 +172,10 @@ class ModeFinder:
                          + f" cycles (each mode's filter keeps the other modes below {100 * LEAK:g} % of its power, "
                          f"harmonic lines below {100 * LINE_LEAK:g} %)"]
 
-    def __call__(self, signal: np.ndarray) -> list[TrackerConfig]:
-        return self.find(signal)[0]
+    def __call__(self, signal: np.ndarray):
+        """The wavelet trackers' configurations; with ``pair_memory``, (them, [the pair's])."""
+        configs, pairs, _ = self.find(signal)
+        return (configs, pairs) if self.pair_memory is not None else configs
 
 
 def track_input(path: str, configs, engine: str = "c",
@@ -163,8 +190,11 @@ def track_input(path: str, configs, engine: str = "c",
 
     pairs = list(pairs or ())
     signals = [(None, read_signal(path))] if not channels else read_signals(path, channels)
-    if callable(configs):  # modes found in the (first) signal itself: --mode auto
+    if callable(configs):  # modes found in the (first) signal itself: --mode auto, --pair auto
         configs = configs(signals[0][1])
+        if isinstance(configs, tuple):  # --pair auto: the pair found too
+            configs, found_pairs = configs
+            pairs += found_pairs
     fs = (configs or pairs)[0].fs
     need = max([min_samples(c) for c in configs] + [pair_min_samples(c) for c in pairs])
     per_channel, parts, index = [], [], []

@@ -144,3 +144,54 @@ def test_replay_pair_equals_track_pair(tmp_path, flight):
     assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *pair_opts, "--mode", "20",
                  "--out", str(tmp_path / "replay.csv")]) == 0
     assert (tmp_path / "replay.csv").read_text() == (tmp_path / "track.csv").read_text()
+
+
+def test_replay_pair_auto_equals_track_pair_auto(tmp_path, flight, capsys):
+    """--pair auto through the live path (SignalTracker, its acquisition on the first frames)
+    writes what the offline one writes, and both print the pair they found."""
+    _, _, _, values = flight
+    frames = flight[0]
+    log = tmp_path / "wing.asc"
+    with can.ASCWriter(str(log)) as writer:
+        for k, m in enumerate(frames):
+            writer.on_message_received(can.Message(timestamp=k * 1e-3, arbitration_id=m.arbitration_id,
+                                                   data=m.data, is_extended_id=False))
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    opts = ["--fs", "200", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20"]
+    assert main(["track", str(samples), *opts, "--out", str(tmp_path / "track.csv")]) == 0
+    offline = capsys.readouterr().out
+    assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *opts, "--out", str(tmp_path / "replay.csv")]) == 0
+    live = capsys.readouterr().out
+    pair = [line for line in offline.splitlines() if line.startswith("  pair: ")]
+    assert len(pair) == 1 and pair[0] in live.splitlines()
+    assert (tmp_path / "replay.csv").read_text() == (tmp_path / "track.csv").read_text()
+
+
+def test_daq_pair_auto_feeds_the_monitor_the_pair_it_found(tmp_path, flight, capsys):
+    """``daq --pair auto --flutter-pair 0,1``: the pair found in the first 60 s of the DAQ's
+    signal, rows as ``track --pair auto`` on the decoded samples, the live monitor on them."""
+    from gateway.flutter import Monitor, replay
+
+    frames, t_air, v_air, values = flight
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    pair_opts = ["--fs", "200", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20", "--memory", "20"]
+    assert main(["track", str(samples), *pair_opts, "--out", str(tmp_path / "track.csv")]) == 0
+    found = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  pair: ")]
+    channel, sender, thread, failure = _sending("daq-pair-auto", frames, 2)
+    out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
+    try:
+        rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *pair_opts,
+                   "--out", str(out), "--idle-timeout", "1", "--max-seconds", "120", "--no-publish",
+                   "--flutter-pair", "0,1", "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
+                   "--flutter-out", str(fl)])
+        thread.join(timeout=10)
+    finally:
+        sender.shutdown()
+    assert not failure and rc == 0
+    assert len(found) == 1 and found[0] in capsys.readouterr().out.splitlines()
+    assert out.read_text() == (tmp_path / "track.csv").read_text()
+    want = replay(read_results(str(out)), t_air, v_air, (0, 1), Monitor(15.0)).updates
+    assert assert_flutter_csv_matches(fl, want) >= 2 * 3
+    assert any(u.margin is not None for u in want)

@@ -26,7 +26,7 @@ from ..sinks import CsvSink
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, modes_of
+from .track import add_tracker_options, modes_of, pair_auto
 
 
 def register(sub) -> None:
@@ -63,8 +63,9 @@ def _flutter(args, tracker, target, bus):
             raise UsageError("--airspeed-signal goes with --flutter-pair I,J")
     elif args.airspeed_signal is None:
         raise UsageError("--flutter-pair needs --airspeed-signal NAME: the airspeed of your DBC")
-    elif not tracker.started:
-        raise UsageError("--flutter-pair needs the modes given (--mode F0 ...), not --mode auto")
+    elif not tracker.started and not (pair_auto(args) and not args.mode):
+        raise UsageError("--flutter-pair needs the modes known before the signal comes (--mode F0 ..., "
+                         "or --pair auto alone: modes 0 and 1), not --mode auto")
     settings, out = _live_flutter.settings(args, tracker.n_modes if tracker.started else 2,
                                            inputs=[args.dbc], taken=(target,))
     if settings is None:

@@ -30,7 +30,7 @@ from ..status_line import LiveStatus
 from ..stopping import stop_on_signals
 from . import _checks, _live_flutter
 from ._outputs import add_live_output_options, live_target, written
-from .track import add_tracker_options, auto_finder, pair_configs, tracker_configs
+from .track import add_tracker_options, auto_finder, pair_auto, pair_configs, tracker_configs
 
 
 def register(sub) -> None:
@@ -94,6 +94,10 @@ def run(args) -> int:
 
     if not args.mode:
         raise UsageError("give the accelerator's modes: --mode F0 ... (a --pair comes after them), or --mode auto")
+    if pair_auto(args):
+        raise UsageError("--pair auto finds the pair in raw samples (track, replay, daq); the node's acquisition "
+                         "reads the accelerator's scan and configures no pair from it: give --pair F_LO,F_HI, "
+                         "for example from `track --pair auto` on a recording")
     finder = auto_finder(args, args.fs)
     request = None
     if finder is not None:

@@ -46,7 +46,10 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
                             "(a flutter pair): their expected frequencies, Hz. An AR(4) fit on the "
                             "subsampled raw response (no wavelet filter) gives both; they become "
                             "modes 0 and 1, before the --mode ones. Uses --memory; the decimation "
-                            "gives 5 samples per period of F_HI")
+                            "gives 5 samples per period of F_HI"
+                            + ("; or auto: the two strongest modes the acquisition finds (its --band, "
+                               "--modes, --acquire-seconds), with --mode auto the others tracked by "
+                               "wavelet filters" if auto else ""))
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
     p.add_argument("--cycles", type=float, default=None, metavar="N",
@@ -97,9 +100,15 @@ def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
         raise UsageError(text) from None
 
 
+def pair_auto(args) -> bool:
+    """--pair auto: the pair's frequencies found in the signal."""
+    return str(getattr(args, "pair", None) or "").strip().lower() == "auto"
+
+
 def pair_configs(args, fs: float) -> list:
-    """The --pair option as gateway.pair.PairConfig (none without it); errors name the option."""
-    if getattr(args, "pair", None) is None:
+    """The --pair option as gateway.pair.PairConfig (none without it, and none yet with --pair
+    auto: the acquisition finds it); errors name the option."""
+    if getattr(args, "pair", None) is None or pair_auto(args):
         return []
     from ..pair import PairConfig
 
@@ -117,7 +126,10 @@ def modes_of(args, fs: float, report) -> tuple:
     """(the --mode configurations, or with --mode auto the function that finds them; the
     --pair configurations): at least one of --mode and --pair, checked."""
     pairs = pair_configs(args, fs)
-    if not args.mode and not pairs:
+    if pair_auto(args) and args.mode and "auto" not in args.mode:
+        raise UsageError("--pair auto finds the pair in the signal: give it with --mode auto (the other modes "
+                         "found tracked too) or alone, not with --mode frequencies")
+    if not args.mode and not pairs and not pair_auto(args):
         raise UsageError("give at least one --mode F0 or a --pair F_LO,F_HI")
     configs = mode_finder(args, fs, report)
     if configs is None:
@@ -130,11 +142,12 @@ def auto_finder(args, fs: float):
     it (after checking that its options are not given alone)."""
     from ..pipeline import ModeFinder
 
-    if "auto" not in (args.mode or []):
+    auto_modes, auto_pair = "auto" in (args.mode or []), pair_auto(args)
+    if not auto_modes and not auto_pair:
         if any(getattr(args, name, None) is not None for name in ("modes", "band", "acquire_seconds")):
             raise UsageError("--modes, --band and --acquire-seconds go with --mode auto")
         return None
-    if len(args.mode) > 1:
+    if auto_modes and len(args.mode) > 1:
         raise UsageError("--mode auto finds every mode itself: give it alone, without frequencies")
     band = None
     if args.band is not None:
@@ -149,23 +162,27 @@ def auto_finder(args, fs: float):
         _checks.positive(args.acquire_seconds, "--acquire-seconds")
     # the other options checked now, on a stand-in frequency; each mode found gets its own
     template = tracker_configs(args, fs, modes=[fs / 4])[0]
+    if auto_pair:
+        _checks.positive(args.memory, "--memory")
     return ModeFinder(template, 120.0 if args.acquire_seconds is None else args.acquire_seconds, args.modes, band,
-                      separate=args.cycles is None)
+                      separate=args.cycles is None, pair_memory=args.memory if auto_pair else None,
+                      track_others=auto_modes)
 
 
 def mode_finder(args, fs: float, report):
-    """With --mode auto: a function of the first samples (``.samples`` of them are wanted; fewer
-    at the end of a short record) that finds the modes, prints what it found to ``report`` and
-    returns their configurations. None without --mode auto."""
+    """With --mode auto or --pair auto: a function of the first samples (``.samples`` of them
+    are wanted; fewer at the end of a short record) that finds the modes, prints what it found
+    to ``report`` and returns their configurations (with --pair auto: them and the pair's, a
+    tuple). None without either."""
     finder = auto_finder(args, fs)
     if finder is None:
         return None
 
     def configs_for(signal):
-        configs, lines = finder.find(signal)
+        configs, pairs, lines = finder.find(signal)
         for line in lines:
             print(line, file=report, flush=True)
-        return configs
+        return (configs, pairs) if finder.pair_memory is not None else configs
 
     configs_for.samples = finder.samples
     return configs_for
