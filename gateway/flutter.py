@@ -357,6 +357,16 @@ def replay(rows: np.ndarray, t_air: np.ndarray, v_air: np.ndarray, pair: tuple[i
     return mon
 
 
+def prediction_text(u: Update, truth: float | None = None) -> str:
+    """An update's prediction as people read it: ``no prediction``, or the speed with its 95 %
+    interval (and, given the true flutter speed, its error)."""
+    if u.speed is None:
+        return "no prediction"
+    hi = "inf" if not math.isfinite(u.speed_hi) else f"{u.speed_hi:.1f}"
+    err = "" if truth is None else f"{100 * (u.speed - truth) / truth:+.1f} %, "
+    return f"{u.speed:.1f} m/s ({err}95 %: {u.speed_lo:.1f} .. {hi})"
+
+
 def write_updates(target, updates: list[Update], staged_plot=None) -> None:
     """The monitor's rows (FLUTTER_COLUMNS) to ``target`` (gateway.output.Target), written
     through a temporary file; ``staged_plot`` (an AtomicFile drawn before) is committed with

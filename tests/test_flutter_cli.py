@@ -84,7 +84,18 @@ def test_the_margin_predicts_the_flutter_speed_of_the_wing_model(tmp_path, varia
     first = levels.index("warning")
     assert float(zw[first]["airspeed_m_s"]) >= 0.85 * vf  # no false warning below 0.85 V_F
     assert set(levels[first:]) == {"warning"}
-    assert "zw: flutter speed" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "zw: flutter speed" in text
+    # one line per test point: its airspeed, the margin with its sigma (and their ratio), each
+    # method's prediction and level, as in the CSV
+    lines = [line for line in text.splitlines() if line.startswith("  ") and " m/s (t = " in line]
+    assert len(lines) == len(zw)
+    for line, r in zip(lines, zw):
+        f, s_ = float(r["margin"]), float(r["margin_sigma"])
+        assert line.startswith(f"  {float(r['airspeed_m_s']):g} m/s (t = {float(r['time_s']):g} s): "
+                               f"margin {f:.4g} +- {s_:.2g} ({100 * s_ / abs(f):.0f} %);")
+        assert line.endswith(f"[{next(d['level'] for d in rows if d['method'] == 'damping' and d['time_s'] == r['time_s'])}]")
+        assert f"zw {'no prediction' if r['flutter_speed_m_s'] == '' else format(float(r['flutter_speed_m_s']), '.1f')}" in line
 
 
 def test_each_row_uses_only_the_data_up_to_its_time(tmp_path, wing_steps):

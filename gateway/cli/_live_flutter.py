@@ -5,7 +5,6 @@ writes the updates as ``modal-gateway flutter`` does."""
 
 from __future__ import annotations
 
-import math
 import sys
 
 from .. import output
@@ -48,12 +47,11 @@ def settings(args, n_modes: int, inputs=(), taken=()) -> tuple[FlutterSettings |
 
 def report(update, stream=None) -> None:
     """One line per update, as it comes."""
+    from ..flutter import prediction_text
+
     stream = sys.stderr if stream is None else stream
-    if update.speed is None:
-        pred = "no prediction"
-    else:
-        hi = "inf" if not math.isfinite(update.speed_hi) else f"{update.speed_hi:.1f}"
-        pred = f"flutter speed {update.speed:.1f} m/s (95 %: {update.speed_lo:.1f} .. {hi})"
+    pred = prediction_text(update)
+    pred = pred if update.speed is None else "flutter speed " + pred
     print(f"flutter: t = {update.time_s:g} s, test point {update.airspeed_m_s:.1f} m/s, {update.method}: {pred} "
           f"[{update.level}]", file=stream, flush=True)
 

@@ -28,7 +28,6 @@ converted with ``--density``); a simulation's truth file (``simulate flutter-ste
 
 from __future__ import annotations
 
-import math
 import sys
 
 from ..errors import UsageError
@@ -57,6 +56,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from ..flutter import prediction_text
     from ..results import read_channels, read_results
 
     _checks.positive(args.density, "--density")
@@ -88,15 +88,22 @@ def run(args) -> int:
     report = sys.stderr if out.kind == "stdout" else sys.stdout
     print(f"{len(points)} test points" + (f" ({skipped} dwells skipped: no valid estimate of both modes)"
                                           if skipped else ""), file=report)
+    for time_s in sorted({u.time_s for u in updates}):  # one line per test point, as it was updated
+        these = [u for u in updates if u.time_s == time_s]
+        line = f"  {these[0].airspeed_m_s:g} m/s (t = {time_s:g} s):"
+        zw = next((u for u in these if u.method == "zw" and u.margin is not None), None)
+        if zw is not None:
+            rel = f" ({100 * zw.margin_sigma / abs(zw.margin):.0f} %)" if zw.margin else ""
+            line += f" margin {zw.margin:.4g} +- {zw.margin_sigma:.2g}{rel};"
+        line += ";".join(f" {u.method} {prediction_text(u)} [{u.level}]" for u in these)
+        print(line, file=report)
     for method in methods:
         last = [u for u in updates if u.method == method][-1]
         first_warning = next((u for u in updates if u.method == method and u.level == "warning"), None)
         if last.speed is None:
             line = f"{method}: no prediction at {last.airspeed_m_s:g} m/s"
         else:
-            hi = "inf" if not math.isfinite(last.speed_hi) else f"{last.speed_hi:.1f}"
-            line = (f"{method}: flutter speed {last.speed:.1f} m/s (95 %: {last.speed_lo:.1f} .. {hi}) "
-                    f"after the point at {last.airspeed_m_s:g} m/s")
+            line = f"{method}: flutter speed {prediction_text(last)} after the point at {last.airspeed_m_s:g} m/s"
         line += (f"; first warning at {first_warning.airspeed_m_s:g} m/s (t = {first_warning.time_s:g} s)"
                  if first_warning else "; no warning")
         print(line, file=report)
