@@ -101,17 +101,19 @@ def test_bad_flutter_options_are_refused_before_the_bus_opens(tmp_path, capsys, 
     assert not (tmp_path / "r.csv").exists()
 
 
-def test_daq_pair_tracks_as_track_pair_and_feeds_the_monitor(tmp_path, flight, capsys):
-    """``daq --pair``: the pair estimator on the DAQ's signal, its two modes 0 and 1 row for
-    row as ``track --pair`` on the decoded samples; the live monitor on them."""
+def _daq_pair_against_track(tmp_path, flight, capsys, pair_opts, name):
+    """``track`` on the decoded samples, then ``daq`` over the frames with the same options and
+    the live monitor on modes 0 and 1: (track's output, daq's, the daq's rows equal track's,
+    the monitor's updates from an offline replay of those rows, the flutter CSV checked
+    against them)."""
     from gateway.flutter import Monitor, replay
 
     frames, t_air, v_air, values = flight
     samples = tmp_path / "samples.csv"
     samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
-    pair_opts = ["--fs", "200", "--pair", "5,9.2", "--memory", "20"]
     assert main(["track", str(samples), *pair_opts, "--out", str(tmp_path / "track.csv")]) == 0
-    channel, sender, thread, failure = _sending("daq-pair", frames, 2)
+    offline = capsys.readouterr().out
+    channel, sender, thread, failure = _sending(name, frames, 2)
     out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
     try:
         rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *pair_opts,
@@ -122,10 +124,19 @@ def test_daq_pair_tracks_as_track_pair_and_feeds_the_monitor(tmp_path, flight, c
     finally:
         sender.shutdown()
     assert not failure and rc == 0
-    assert "pair 5 + 9.2 Hz" in capsys.readouterr().out
+    live = capsys.readouterr().out
     assert out.read_text() == (tmp_path / "track.csv").read_text()
     want = replay(read_results(str(out)), t_air, v_air, (0, 1), Monitor(15.0)).updates
-    assert assert_flutter_csv_matches(fl, want) >= 2 * 5
+    return offline, live, want, assert_flutter_csv_matches(fl, want)
+
+
+def test_daq_pair_tracks_as_track_pair_and_feeds_the_monitor(tmp_path, flight, capsys):
+    """``daq --pair``: the pair estimator on the DAQ's signal, its two modes 0 and 1 row for
+    row as ``track --pair`` on the decoded samples; the live monitor on them."""
+    _, live, want, n = _daq_pair_against_track(tmp_path, flight, capsys,
+                                               ["--fs", "200", "--pair", "5,9.2", "--memory", "20"], "daq-pair")
+    assert "pair 5 + 9.2 Hz" in live
+    assert n >= 2 * 5
     assert any(u.speed is not None for u in want)
 
 
@@ -170,28 +181,13 @@ def test_replay_pair_auto_equals_track_pair_auto(tmp_path, flight, capsys):
 
 def test_daq_pair_auto_feeds_the_monitor_the_pair_it_found(tmp_path, flight, capsys):
     """``daq --pair auto --flutter-pair 0,1``: the pair found in the first 60 s of the DAQ's
-    signal, rows as ``track --pair auto`` on the decoded samples, the live monitor on them."""
-    from gateway.flutter import Monitor, replay
-
-    frames, t_air, v_air, values = flight
-    samples = tmp_path / "samples.csv"
-    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
-    pair_opts = ["--fs", "200", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20", "--memory", "20"]
-    assert main(["track", str(samples), *pair_opts, "--out", str(tmp_path / "track.csv")]) == 0
-    found = [line for line in capsys.readouterr().out.splitlines() if line.startswith("  pair: ")]
-    channel, sender, thread, failure = _sending("daq-pair-auto", frames, 2)
-    out, fl = tmp_path / "daq.csv", tmp_path / "flutter.csv"
-    try:
-        rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *pair_opts,
-                   "--out", str(out), "--idle-timeout", "1", "--max-seconds", "120", "--no-publish",
-                   "--flutter-pair", "0,1", "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
-                   "--flutter-out", str(fl)])
-        thread.join(timeout=10)
-    finally:
-        sender.shutdown()
-    assert not failure and rc == 0
-    assert len(found) == 1 and found[0] in capsys.readouterr().out.splitlines()
-    assert out.read_text() == (tmp_path / "track.csv").read_text()
-    want = replay(read_results(str(out)), t_air, v_air, (0, 1), Monitor(15.0)).updates
-    assert assert_flutter_csv_matches(fl, want) >= 2 * 3
+    signal, rows as ``track --pair auto`` on the decoded samples, the live monitor on them
+    (the test points flown while the acquisition waited included)."""
+    offline, live, want, n = _daq_pair_against_track(
+        tmp_path, flight, capsys,
+        ["--fs", "200", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20", "--memory", "20"],
+        "daq-pair-auto")
+    found = [line for line in offline.splitlines() if line.startswith("  pair: ")]
+    assert len(found) == 1 and found[0] in live.splitlines()
+    assert n >= 2 * 3
     assert any(u.margin is not None for u in want)
