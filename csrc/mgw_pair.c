@@ -7,6 +7,11 @@
 #include <string.h>
 
 #define N 4u
+/* The long-run covariance's lag tapers tried in turn (weights 1 - taper |j| / (q + 1); 1 is
+   Bartlett's). Not 0 first: untapered, the estimate of a nearly singular long-run covariance
+   is positive definite yet too small now and then (z-scores of 5 in 32 runs on the wing). */
+#define PAIR_TAPERS 4u
+static const mgw_real pair_taper[PAIR_TAPERS] = {MGW_C(0.25), MGW_C(0.5), MGW_C(0.75), MGW_C(1.0)};
 /* Bairstow: iterations per attempt and the relative step that counts as converged. */
 #define BAIRSTOW_MAX_ITER 60u
 #ifdef MGW_USE_FLOAT
@@ -49,7 +54,8 @@ static void flush(mgw_pair *p)
     memset(p->R, 0, sizeof p->R);
     memset(p->r, 0, sizeof p->r);
     memset(p->g0, 0, sizeof p->g0);
-    memset(p->g1, 0, sizeof p->g1);
+    memset(p->ge, 0, sizeof p->ge);
+    memset(p->cy, 0, sizeof p->cy);
     p->yy = p->w1 = p->w2 = p->fast = MGW_C(0.0);
     p->spos = p->scount = 0u;
 }
@@ -274,14 +280,36 @@ static int positive_definite(const mgw_real *a, uint32_t K)
     return 1;
 }
 
+/* out (4 x 4) = scale a b a^T, a 4 x K, b K x K, row major. */
+static void sandwich_k(const mgw_real *a, const mgw_real *b, uint32_t K, mgw_real scale, mgw_real out[16])
+{
+    uint32_t i, j, k;
+    for (i = 0u; i < N; ++i) {
+        mgw_real ab[MGW_PAIR_MAX_INST];
+        for (k = 0u; k < K; ++k) {
+            mgw_real t = MGW_C(0.0);
+            for (j = 0u; j < K; ++j) {
+                t += a[i * K + j] * b[j * K + k];
+            }
+            ab[k] = t;
+        }
+        for (j = 0u; j < N; ++j) {
+            mgw_real t = MGW_C(0.0);
+            for (k = 0u; k < K; ++k) {
+                t += ab[k] * a[j * K + k];
+            }
+            out[i * N + j] = scale * t;
+        }
+    }
+}
+
 /* Regression update; status bits common to both modes. */
 static uint32_t regress(mgw_pair *p, mgw_real y)
 {
     const mgw_real lam = p->lambda;
     const uint32_t q = p->cfg.lag, K = p->cfg.instruments;
-    mgw_real phi[N], z[MGW_PAIR_MAX_INST], s[MGW_PAIR_MAX_INST], u[MGW_PAIR_MAX_INST];
-    mgw_real m[16], minv[16], b[N], a[N * MGW_PAIR_MAX_INST];
-    mgw_real omega[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+    mgw_real phi[N], z[MGW_PAIR_MAX_INST], s[MGW_PAIR_MAX_INST];
+    mgw_real m[16], minv[16], b[N];
     mgw_real res, total = MGW_C(0.0);
     uint32_t i, j, k, n, status = 0u;
     int solved;
@@ -291,7 +319,6 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
     }
     for (i = 0u; i < K; ++i) {
         z[i] = past(p, q + i + 1u);
-        u[i] = MGW_C(0.0);
     }
     for (i = 0u; i < K; ++i) {
         for (j = 0u; j < N; ++j) {
@@ -344,7 +371,8 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
     } else {
         status |= MGW_ST_NO_EXCITATION;
     }
-    /* a posteriori residual; scores and their long-run covariance truncated at lag q */
+    /* a posteriori residual; its autocovariances to lag q, the response's to lag q + K - 1,
+       the scores' lag-0 sum */
     res = y;
     for (i = 0u; i < N; ++i) {
         res -= p->theta[i] * phi[i];
@@ -353,37 +381,31 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
         s[i] = z[i] * res;
     }
     n = (p->scount < q) ? p->scount : q;
-    for (k = 1u; k <= n; ++k) {
-        const mgw_real *prev = p->sring[(p->spos + MGW_PAIR_MAX_LAG - k) % MGW_PAIR_MAX_LAG];
-        for (i = 0u; i < K; ++i) {
-            u[i] += prev[i];
-        }
+    p->ge[0] = lam * p->ge[0] + res * res;
+    for (k = 1u; k <= q; ++k) {
+        mgw_real prev = (k <= n) ? p->eres[(p->spos + MGW_PAIR_MAX_LAG - k) % MGW_PAIR_MAX_LAG] : MGW_C(0.0);
+        p->ge[k] = lam * p->ge[k] + res * prev;
+    }
+    p->cy[0] = lam * p->cy[0] + y * y;
+    for (k = 1u; k < q + K; ++k) {
+        p->cy[k] = lam * p->cy[k] + y * past(p, k);
     }
     for (i = 0u; i < K; ++i) {
         for (j = 0u; j < K; ++j) {
             p->g0[i * K + j] = lam * p->g0[i * K + j] + s[i] * s[j];
-            p->g1[i * K + j] = lam * p->g1[i * K + j] + s[i] * u[j];
         }
     }
     if (q > 0u) {
-        memcpy(p->sring[p->spos], s, K * sizeof s[0]);
+        p->eres[p->spos] = res;
         p->spos = (p->spos + 1u) % MGW_PAIR_MAX_LAG;
         if (p->scount < MGW_PAIR_MAX_LAG) {
             ++p->scount;
         }
     }
     if ((status & MGW_ST_NO_EXCITATION) == 0u) {
-        for (i = 0u; i < K; ++i) {
-            for (j = 0u; j < K; ++j) {
-                omega[i * K + j] = p->g0[i * K + j] + p->g1[i * K + j] + p->g1[j * K + i];
-            }
-        }
-        /* Omega must be positive definite; else the lag-0 part alone */
-        if (!positive_definite(omega, K)) {
-            memcpy(omega, p->g0, K * K * sizeof omega[0]);
-            status |= MGW_ST_COV_FALLBACK;
-        }
-        /* cov = (W2 / W1) A Omega A^T, A = (R^T R)^{-1} R^T (4 x K) */
+        mgw_real a[N * MGW_PAIR_MAX_INST], omega[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+        uint32_t attempt;
+        /* A = (R^T R)^{-1} R^T (4 x K) */
         for (i = 0u; i < N; ++i) {
             for (k = 0u; k < K; ++k) {
                 mgw_real t = MGW_C(0.0);
@@ -393,22 +415,40 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
                 a[i * K + k] = t;
             }
         }
-        for (i = 0u; i < N; ++i) {
-            mgw_real ao[MGW_PAIR_MAX_INST];
-            for (k = 0u; k < K; ++k) {
-                mgw_real t = MGW_C(0.0);
-                for (j = 0u; j < K; ++j) {
-                    t += a[i * K + j] * omega[j * K + k];
+        /* cov = (W2 / W1) A Omega A^T: Omega from the autocovariances with the lag weights
+           1 - taper |j| / (q + 1), the lightest taper first, then more (to Bartlett's), then
+           the scores' lag-0 sum: the first that gives a positive definite cov */
+        for (attempt = 0u; attempt < PAIR_TAPERS + 1u; ++attempt) {
+            if (attempt < PAIR_TAPERS) {
+                /* Omega is symmetric Toeplitz: Omega_ab = T(|b - a|) */
+                mgw_real toe[MGW_PAIR_MAX_INST];
+                uint32_t d;
+                for (d = 0u; d < K; ++d) {
+                    mgw_real t = MGW_C(0.0);
+                    int l;
+                    for (l = -(int)q; l <= (int)q; ++l) {
+                        int lag = l + (int)d;
+                        uint32_t al = (uint32_t)(l < 0 ? -l : l);
+                        mgw_real wgt = MGW_C(1.0) - pair_taper[attempt] * (mgw_real)al / (mgw_real)(q + 1u);
+                        t += wgt * p->ge[al] * p->cy[lag < 0 ? -lag : lag];
+                    }
+                    toe[d] = t / p->w1;
                 }
-                ao[k] = t;
-            }
-            for (j = 0u; j < N; ++j) {
-                mgw_real t = MGW_C(0.0);
-                for (k = 0u; k < K; ++k) {
-                    t += ao[k] * a[j * K + k];
+                for (i = 0u; i < K; ++i) {
+                    for (j = 0u; j < K; ++j) {
+                        omega[i * K + j] = toe[i > j ? i - j : j - i];
+                    }
                 }
-                p->cov[i * N + j] = (p->w2 / p->w1) * t;
+                sandwich_k(a, omega, K, p->w2 / p->w1, p->cov);
+            } else {
+                sandwich_k(a, p->g0, K, p->w2 / p->w1, p->cov);
             }
+            if (positive_definite(p->cov, N)) {
+                break;
+            }
+        }
+        if (attempt > 0u) {
+            status |= MGW_ST_COV_FALLBACK; /* more than the lightest taper was needed */
         }
     }
     return status;

@@ -17,8 +17,14 @@
  * instruments z[m] = (y[m-q-1], ..., y[m-q-K]), K >= 4 of them (default 12: an extended, over-
  * determined IV). Information form with exponential forgetting, as mgw_ar2: R = sum w z phi^T
  * (K x 4), r = sum w z y, th = (R^T R)^{-1} R^T r (Gauss-Jordan, partial pivoting); covariance
- * (W2/W1) A Omega A^T with A = (R^T R)^{-1} R^T, Omega the K scores' long-run covariance
- * truncated at q. Why more instruments than parameters: with exactly four, the IV estimate has
+ * (W2/W1) A Omega A^T with A = (R^T R)^{-1} R^T, Omega the K scores' long-run covariance,
+ * Omega_ab = sum_{|j| <= q} w_j gamma_j c_{j+b-a} / W1 (gamma the residual's and c the
+ * response's weighted autocovariances: the scores z e of a Gaussian response whose instruments
+ * lie beyond the residual's MA order), lag weights w_j = 1 - taper |j| / (q + 1) with taper
+ * 0.25. Where the covariance is not positive definite (its small eigenvalues are differences
+ * of nearly equal terms when sensor noise dominates), tapers 0.5, 0.75 and 1 (Bartlett's), and
+ * then the scores' lag-0 sum alone, flagged MGW_ST_COV_FALLBACK. (The scores' own truncated long-run sum, used before, was indefinite
+ * at low signal-to-noise ratios, so the lag-0 sum gave sigmas 5-8 times too large there.) Why more instruments than parameters: with exactly four, the IV estimate has
  * no finite moments when the instruments are weak (a mode that decays within the lag), so its
  * spread does not shrink with the record: on the flutter wing 160 s gave no better flap mode
  * than 40 s. With twelve it does (about as 1/sqrt(T)), and at 40 s the pitch mode's frequency
@@ -80,12 +86,13 @@ typedef struct {
     mgw_real fast_lambda;                 /**< of the short-term power */
     mgw_real hist[MGW_PAIR_HIST];         /**< decimated samples, ring, newest at hpos - 1 */
     uint32_t hpos, hcount;
-    mgw_real sring[MGW_PAIR_MAX_LAG][MGW_PAIR_MAX_INST]; /**< previous scores z e, ring */
+    mgw_real eres[MGW_PAIR_MAX_LAG];      /**< previous residuals, ring */
     uint32_t spos, scount;
     mgw_real R[MGW_PAIR_MAX_INST * 4u];   /**< sum w z phi^T, K x 4 row major */
     mgw_real r[MGW_PAIR_MAX_INST];        /**< sum w z y */
-    mgw_real g0[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST]; /**< sum w s s^T, K x K */
-    mgw_real g1[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST]; /**< sum w s u^T, u = sum of the q previous scores */
+    mgw_real g0[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST]; /**< sum w s s^T (scores s = z e), K x K */
+    mgw_real ge[MGW_PAIR_MAX_LAG + 1u];   /**< sum w e[m] e[m-j], j = 0..q */
+    mgw_real cy[MGW_PAIR_MAX_LAG + MGW_PAIR_MAX_INST]; /**< sum w y[m] y[m-l], l = 0..q+K-1 */
     mgw_real yy, w1, w2, fast;
     mgw_real theta[4];                    /**< AR(4) coefficients */
     mgw_real cov[16];                     /**< their covariance */

@@ -273,3 +273,72 @@ def test_the_kernel_itself_refuses_instruments_outside_its_limits(instruments, o
     cfg.instruments = instruments
     rc = mod.lib.mgw_pair_init(mod.ffi.new("mgw_pair *"), cfg)
     assert rc == (mod.lib.MGW_OK if ok else mod.lib.MGW_ERR_TAPS)
+
+
+def _structured_cov(y, lag, instruments, theta0, taper=0.0):
+    """The kernel's parameter covariance without forgetting, written out: the recursive fit's
+    a-posteriori residual at every instant (each from the solve of the normal equations up to
+    it; before four instants, the start value theta0), their autocovariances to lag q and the
+    response's, Omega_ab = sum_j w_j gamma_j
+    c_{j+b-a} / n with w_j = 1 - taper |j| / (q + 1), and A Omega A^T, A the final fit's
+    (R^T R)^-1 R^T."""
+    q, K = lag, instruments
+    n0 = q + K + 1  # the first regression
+    t = np.arange(n0, len(y))
+    phi = np.column_stack([y[t - k] for k in range(1, 5)])
+    z = np.column_stack([y[t - q - k] for k in range(1, K + 1)])
+    res = np.empty(len(t))
+    R, r = np.zeros((K, 4)), np.zeros(K)
+    theta = np.array(theta0, dtype=float)
+    for i in range(len(t)):
+        R += np.outer(z[i], phi[i])
+        r += z[i] * y[t[i]]
+        m = R.T @ R
+        if i >= 3 and abs(np.linalg.det(m)) > 0:
+            theta = np.linalg.solve(m, R.T @ r)
+        res[i] = y[t[i]] - theta @ phi[i]
+    gamma = np.array([res[j:] @ res[: len(res) - j] for j in range(q + 1)])
+    c = np.array([y[t] @ y[t - ell] for ell in range(q + K)])  # y[m] y[m-l] from the first regression on
+    n = len(t)
+    omega = np.array([[sum((1 - taper * abs(j) / (q + 1)) * gamma[abs(j)] * c[abs(j + b - a)] for j in range(-q, q + 1))
+                       for b in range(K)] for a in range(K)]) / n
+    A = np.linalg.solve(R.T @ R, R.T)
+    return A @ omega @ A.T, theta
+
+
+def test_covariance_is_the_structured_sandwich_without_forgetting():
+    """No forgetting, a clean record (the first, lightest taper gives a positive definite
+    covariance): the kernel's covariance of the AR(4) coefficients equals the sandwich written
+    out in numpy."""
+    fs = 200.0
+    x = _two_modes(6000, fs, [(5.0, 0.12), (9.0, 0.03)], seed=6)
+    t = PairTracker(PairConfig(fs, 5.0, 9.0, memory_s=math.inf))
+    theta0 = list(t._state.theta)  # the start frequencies' AR(4)
+    est = t.process(x)
+    assert not est[0]["status"][-1] & STATUS_BITS["cov_fallback"]
+    y = x[t.decimation - 1 :: t.decimation]
+    want, theta = _structured_cov(y, 4, 12, theta0, taper=0.25)
+    np.testing.assert_allclose(np.array(list(t._state.theta)), theta, rtol=1e-9)
+    np.testing.assert_allclose(np.array(list(t._state.cov)).reshape(4, 4), want, rtol=1e-7)
+
+
+def test_damping_bounds_hold_where_sensor_noise_dominates():
+    """The wing at 110 m/s (0.6 V_F) with sensor noise of 30 % of the response's rms, as at a
+    flight test's first test points: over 24 runs of 40 s, the z-scores of both modes' damping
+    spread between 0.45 and 1.6, a little conservative (the scores' own truncated long-run sum
+    is indefinite here, and its lag-0 part alone gave sigmas five to eight times too large:
+    z-scores of 0.15-0.4), none beyond 3.5."""
+    zs = {0: [], 1: []}
+    for seed in range(1, 25):
+        sim = wing.flutter(fs=200.0, duration=40.0, seed=seed, v_start=110.0, v_end=110.0, sensor_chord=1.0,
+                           noise=0.3)
+        est = PairTracker(PairConfig(200.0, 5.0, 9.2, memory_s=math.inf)).process(sim.signal)
+        for m in range(2):
+            last = est[m][-1]
+            assert not last["status"] & INVALID_MASK
+            assert np.isfinite(last["damping_sigma"]) and last["damping_sigma"] > 0
+            zs[m].append((last["damping"] - sim.truth_damping[-1, m]) / last["damping_sigma"])
+    for m in range(2):
+        z = np.array(zs[m])
+        assert 0.45 < np.sqrt(np.mean(z ** 2)) < 1.6, (m, z)
+        assert np.abs(z).max() < 3.5, (m, z)
