@@ -57,6 +57,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         c.memory_s = (mgw_real)take_double(&p, &n);
         c.samples_per_period = (mgw_real)take_double(&p, &n);
         c.lag = take_u8(&p, &n);
+        c.instruments = take_u8(&p, &n);
     } else {
         double fs = pow(10.0, 1.0 + 4.0 * take_u8(&p, &n) / 255.0);
         uint8_t mem;
@@ -67,6 +68,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         c.memory_s = (mgw_real)(mem == 255 ? INFINITY : 0.05 + 0.2 * mem);
         c.samples_per_period = (mgw_real)(2.0 + 32.0 * take_u8(&p, &n) / 255.0);
         c.lag = (uint32_t)(take_u8(&p, &n) % 20u);
+        c.instruments = (uint32_t)(take_u8(&p, &n) % 20u); /* 4..16 valid */
     }
     rc = mgw_pair_init(&pair, &c);
     if (rc != MGW_OK) {

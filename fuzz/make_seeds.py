@@ -44,10 +44,10 @@ def pair_seeds():
         + 0.1 * rng.standard_normal(n)
     fs_byte = round((np.log10(200.0) - 1.0) / 4.0 * 255)
     for k, (how, mem) in enumerate([(0, 25), (2, 255), (4, 25), (8, 10)]):
-        cfg = bytes([how, fs_byte, round(5.0 / (200.0 * 0.3) * 256) - 1, round((9.0 / 5.0 - 1) / 3 * 255), mem, 24, 4])
+        cfg = bytes([how, fs_byte, round(5.0 / (200.0 * 0.3) * 256) - 1, round((9.0 / 5.0 - 1) / 3 * 255), mem, 24, 4, 12])
         samples = x.astype(np.float32).tobytes() if how & 2 else x.tobytes()
         write("pair", f"mapped-{k}", cfg + samples[:8000])
-    raw = bytes([1]) + np.array([200.0, 5.0, 9.0, 5.0, 5.0]).tobytes() + bytes([4])
+    raw = bytes([1]) + np.array([200.0, 5.0, 9.0, 5.0, 5.0]).tobytes() + bytes([4, 12])
     write("pair", "raw-0", raw + x[:400].tobytes())
 
 
