@@ -7,6 +7,8 @@
 #include <string.h>
 
 #define N 4u
+/* invert4's relative pivot threshold (it works in double: the double build's MGW_SINGULAR_EPS). */
+#define PAIR_SINGULAR_EPS 1e-10
 /* The long-run covariance's lag tapers tried in turn (weights 1 - taper |j| / (q + 1); 1 is
    Bartlett's). Not 0 first: untapered, the estimate of a nearly singular long-run covariance
    is positive definite yet too small now and then (z-scores of 5 in 32 runs on the wing). */
@@ -118,36 +120,38 @@ static void push(mgw_pair *p, mgw_real y)
     }
 }
 
-/* inv = a^{-1} by Gauss-Jordan elimination with partial pivoting; 0 if a pivot is not above
-   MGW_SINGULAR_EPS times the largest entry of a (a is left as it was). */
-static int invert4(const mgw_real a[16], mgw_real inv[16])
+/* inv = a^{-1} by Gauss-Jordan elimination with partial pivoting, in double in both builds (the
+   normal equations R^T R square the condition number of R: in float, more than 5 samples per
+   period made them singular); 0 if a pivot is not above PAIR_SINGULAR_EPS times the largest
+   entry of a (a is left as it was). */
+static int invert4(const double a[16], double inv[16])
 {
-    mgw_real m[16], big = MGW_C(0.0);
+    double m[16], big = 0.0;
     uint32_t i, j, k;
     memcpy(m, a, sizeof m);
     for (i = 0u; i < 16u; ++i) {
-        inv[i] = (i % 5u == 0u) ? MGW_C(1.0) : MGW_C(0.0);
-        if (MGW_FABS(a[i]) > big) {
-            big = MGW_FABS(a[i]);
+        inv[i] = (i % 5u == 0u) ? 1.0 : 0.0;
+        if (fabs(a[i]) > big) {
+            big = fabs(a[i]);
         }
     }
-    if (!(big > MGW_C(0.0)) || !isfinite(big)) {
+    if (!(big > 0.0) || !isfinite(big)) {
         return 0;
     }
     for (k = 0u; k < N; ++k) {
         uint32_t piv = k;
-        mgw_real pv;
+        double pv;
         for (i = k + 1u; i < N; ++i) {
-            if (MGW_FABS(m[i * N + k]) > MGW_FABS(m[piv * N + k])) {
+            if (fabs(m[i * N + k]) > fabs(m[piv * N + k])) {
                 piv = i;
             }
         }
-        if (!(MGW_FABS(m[piv * N + k]) > MGW_SINGULAR_EPS * big)) {
+        if (!(fabs(m[piv * N + k]) > PAIR_SINGULAR_EPS * big)) {
             return 0;
         }
         if (piv != k) {
             for (j = 0u; j < N; ++j) {
-                mgw_real t = m[k * N + j];
+                double t = m[k * N + j];
                 m[k * N + j] = m[piv * N + j];
                 m[piv * N + j] = t;
                 t = inv[k * N + j];
@@ -161,7 +165,7 @@ static int invert4(const mgw_real a[16], mgw_real inv[16])
             inv[k * N + j] /= pv;
         }
         for (i = 0u; i < N; ++i) {
-            mgw_real f;
+            double f;
             if (i == k) {
                 continue;
             }
@@ -254,27 +258,28 @@ static void held(const mgw_pair *p, uint32_t k, uint32_t status, mgw_pair_estima
     out->status[k] = status | MGW_ST_HELD;
 }
 
-/* 1 when the symmetric K x K matrix a is positive definite (a Cholesky attempt whose pivots
+/* 1 when the symmetric 4 x 4 matrix a is positive definite (a Cholesky attempt whose pivots
    stay above MGW_SINGULAR_EPS times their diagonal entry). */
-static int positive_definite(const mgw_real *a, uint32_t K)
+static int positive_definite4(const mgw_real a[16])
 {
-    mgw_real l[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+    mgw_real l[16];
     uint32_t i, j, k;
-    for (j = 0u; j < K; ++j) {
-        mgw_real d = a[j * K + j];
+    memset(l, 0, sizeof l);
+    for (j = 0u; j < N; ++j) {
+        mgw_real d = a[j * N + j];
         for (k = 0u; k < j; ++k) {
-            d -= l[j * K + k] * l[j * K + k];
+            d -= l[j * N + k] * l[j * N + k];
         }
-        if (!(d > MGW_SINGULAR_EPS * a[j * K + j])) {
+        if (!(d > MGW_SINGULAR_EPS * a[j * N + j])) {
             return 0;
         }
-        l[j * K + j] = MGW_SQRT(d);
-        for (i = j + 1u; i < K; ++i) {
-            mgw_real t = a[i * K + j];
+        l[j * N + j] = MGW_SQRT(d);
+        for (i = j + 1u; i < N; ++i) {
+            mgw_real t = a[i * N + j];
             for (k = 0u; k < j; ++k) {
-                t -= l[i * K + k] * l[j * K + k];
+                t -= l[i * N + k] * l[j * N + k];
             }
-            l[i * K + j] = t / l[j * K + j];
+            l[i * N + j] = t / l[j * N + j];
         }
     }
     return 1;
@@ -303,13 +308,36 @@ static void sandwich_k(const mgw_real *a, const mgw_real *b, uint32_t K, mgw_rea
     }
 }
 
+/* out (4 x 4) = scale a T a^T, a 4 x K, T the symmetric Toeplitz K x K matrix T_ij = toe[|i - j|]. */
+static void sandwich_toeplitz(const mgw_real *a, const mgw_real *toe, uint32_t K, mgw_real scale, mgw_real out[16])
+{
+    uint32_t i, j, k;
+    for (i = 0u; i < N; ++i) {
+        mgw_real ab[MGW_PAIR_MAX_INST];
+        for (k = 0u; k < K; ++k) {
+            mgw_real t = MGW_C(0.0);
+            for (j = 0u; j < K; ++j) {
+                t += a[i * K + j] * toe[j > k ? j - k : k - j];
+            }
+            ab[k] = t;
+        }
+        for (j = 0u; j < N; ++j) {
+            mgw_real t = MGW_C(0.0);
+            for (k = 0u; k < K; ++k) {
+                t += ab[k] * a[j * K + k];
+            }
+            out[i * N + j] = scale * t;
+        }
+    }
+}
+
 /* Regression update; status bits common to both modes. */
 static uint32_t regress(mgw_pair *p, mgw_real y)
 {
     const mgw_real lam = p->lambda;
     const uint32_t q = p->cfg.lag, K = p->cfg.instruments;
     mgw_real phi[N], z[MGW_PAIR_MAX_INST], s[MGW_PAIR_MAX_INST];
-    mgw_real m[16], minv[16], b[N];
+    double m[16], minv[16], b[N];
     mgw_real res, total = MGW_C(0.0);
     uint32_t i, j, k, n, status = 0u;
     int solved;
@@ -344,29 +372,29 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
         /* (without forgetting there is no short-term power: a batch fit sees all its data) */
         status |= MGW_ST_NO_EXCITATION;
     }
-    /* the normal equations of the over-determined IV: (R^T R) th = R^T r */
+    /* the normal equations of the over-determined IV, (R^T R) th = R^T r, in double */
     for (i = 0u; i < N; ++i) {
-        mgw_real t = MGW_C(0.0);
+        double t = 0.0;
         for (j = 0u; j < N; ++j) {
-            mgw_real c = MGW_C(0.0);
+            double c = 0.0;
             for (k = 0u; k < K; ++k) {
-                c += p->R[k * N + i] * p->R[k * N + j];
+                c += (double)p->R[k * N + i] * (double)p->R[k * N + j];
             }
             m[i * N + j] = c;
         }
         for (k = 0u; k < K; ++k) {
-            t += p->R[k * N + i] * p->r[k];
+            t += (double)p->R[k * N + i] * (double)p->r[k];
         }
         b[i] = t;
     }
     solved = invert4(m, minv);
     if (solved) {
         for (i = 0u; i < N; ++i) {
-            mgw_real t = MGW_C(0.0);
+            double t = 0.0;
             for (j = 0u; j < N; ++j) {
                 t += minv[i * N + j] * b[j];
             }
-            p->theta[i] = t;
+            p->theta[i] = (mgw_real)t;
         }
     } else {
         status |= MGW_ST_NO_EXCITATION;
@@ -403,16 +431,16 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
         }
     }
     if ((status & MGW_ST_NO_EXCITATION) == 0u) {
-        mgw_real a[N * MGW_PAIR_MAX_INST], omega[MGW_PAIR_MAX_INST * MGW_PAIR_MAX_INST];
+        mgw_real a[N * MGW_PAIR_MAX_INST];
         uint32_t attempt;
         /* A = (R^T R)^{-1} R^T (4 x K) */
         for (i = 0u; i < N; ++i) {
             for (k = 0u; k < K; ++k) {
-                mgw_real t = MGW_C(0.0);
+                double t = 0.0;
                 for (j = 0u; j < N; ++j) {
-                    t += minv[i * N + j] * p->R[k * N + j];
+                    t += minv[i * N + j] * (double)p->R[k * N + j];
                 }
-                a[i * K + k] = t;
+                a[i * K + k] = (mgw_real)t;
             }
         }
         /* cov = (W2 / W1) A Omega A^T: Omega from the autocovariances with the lag weights
@@ -434,21 +462,16 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
                     }
                     toe[d] = t / p->w1;
                 }
-                for (i = 0u; i < K; ++i) {
-                    for (j = 0u; j < K; ++j) {
-                        omega[i * K + j] = toe[i > j ? i - j : j - i];
-                    }
-                }
-                sandwich_k(a, omega, K, p->w2 / p->w1, p->cov);
+                sandwich_toeplitz(a, toe, K, p->w2 / p->w1, p->cov);
             } else {
                 sandwich_k(a, p->g0, K, p->w2 / p->w1, p->cov);
             }
-            if (positive_definite(p->cov, N)) {
+            if (positive_definite4(p->cov)) {
                 break;
             }
         }
-        if (attempt > 0u) {
-            status |= MGW_ST_COV_FALLBACK; /* more than the lightest taper was needed */
+        if (attempt >= PAIR_TAPERS) {
+            status |= MGW_ST_COV_FALLBACK; /* no taper gave one: the lag-0 sum */
         }
     }
     return status;
@@ -482,11 +505,15 @@ static void split(mgw_pair *p, uint32_t status, mgw_pair_estimate *out)
     /* d c / d (u1, v1, u2, v2) of c = (u1 + u2, v1 + v2 + u1 u2, u1 v2 + u2 v1, v1 v2), and
        d c = -d theta: the covariance of the factors is J^{-1} cov J^{-T}. */
     {
-        const mgw_real jac[16] = {MGW_C(1.0), MGW_C(0.0), MGW_C(1.0), MGW_C(0.0),
-                                  uv[2],      MGW_C(1.0), uv[0],      MGW_C(1.0),
-                                  uv[3],      uv[2],      uv[1],      uv[0],
-                                  MGW_C(0.0), uv[3],      MGW_C(0.0), uv[1]};
-        ok = invert4(jac, jinv);
+        const double jac[16] = {1.0,   0.0,   1.0,   0.0,
+                                uv[2], 1.0,   uv[0], 1.0,
+                                uv[3], uv[2], uv[1], uv[0],
+                                0.0,   uv[3], 0.0,   uv[1]};
+        double jd[16];
+        ok = invert4(jac, jd);
+        for (k = 0u; k < 16u; ++k) {
+            jinv[k] = (mgw_real)jd[k];
+        }
     }
     if (!ok) {
         /* coincident factors: the pair cannot be split */

@@ -23,7 +23,7 @@
  * lie beyond the residual's MA order), lag weights w_j = 1 - taper |j| / (q + 1) with taper
  * 0.25. Where the covariance is not positive definite (its small eigenvalues are differences
  * of nearly equal terms when sensor noise dominates), tapers 0.5, 0.75 and 1 (Bartlett's), and
- * then the scores' lag-0 sum alone, flagged MGW_ST_COV_FALLBACK. (The scores' own truncated long-run sum, used before, was indefinite
+ * then the scores' lag-0 sum alone (flagged MGW_ST_COV_FALLBACK: sigmas that are too large). (The scores' own truncated long-run sum, used before, was indefinite
  * at low signal-to-noise ratios, so the lag-0 sum gave sigmas 5-8 times too large there.) Why more instruments than parameters: with exactly four, the IV estimate has
  * no finite moments when the instruments are weak (a mode that decays within the lag), so its
  * spread does not shrink with the record: on the flutter wing 160 s gave no better flap mode

@@ -5,7 +5,7 @@
  * Input layout: byte 0 bit 0 selects raw IEEE doubles for the configuration's reals (NaN, inf,
  * negative, huge values reach mgw_pair_init), else bytes mapped onto plausible ranges so that
  * most inputs initialise; bit 1 selects float32 samples (else float64); bits 2-3 a block size
- * (1, 7, 64 or everything). Then the configuration (5 doubles + 1 byte raw, or 6 bytes mapped),
+ * (1, 7, 64 or everything). Then the configuration (5 doubles + 2 bytes raw, or 7 bytes mapped),
  * then the samples.
  *
  * Checks: init returns MGW_OK or a documented MGW_ERR_* code; an accepted configuration gives
@@ -57,7 +57,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         c.memory_s = (mgw_real)take_double(&p, &n);
         c.samples_per_period = (mgw_real)take_double(&p, &n);
         c.lag = take_u8(&p, &n);
-        c.instruments = take_u8(&p, &n);
+        c.instruments = (uint32_t)(take_u8(&p, &n) % 20u); /* 4..16 valid */
     } else {
         double fs = pow(10.0, 1.0 + 4.0 * take_u8(&p, &n) / 255.0);
         uint8_t mem;

@@ -103,6 +103,7 @@ class TrackedInput:
     channels: list[str] | None = None
     channel: np.ndarray | None = None
     configs: list | None = None  # the modes' configurations (found ones with --mode auto)
+    pairs: list | None = None  # the pair estimators' configurations (found ones with --pair auto)
 
 
 @dataclass(frozen=True)
@@ -153,6 +154,12 @@ class ModeFinder:
         pair = PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=self.pair_memory)
         more = [f"  pair: modes {min(strongest)} and {max(strongest)} ({lo:.4f} Hz, {hi:.4f} Hz), the two "
                 f"strongest, tracked together (the pair estimator), as modes 0 and 1"]
+        nyquist = fs / (2.0 * pair.decimation)
+        for k, m in enumerate(found.modes):  # what the AR(4) would fold into the pair's fit
+            if k not in strongest and m.freq_hz < nyquist:
+                more.append(f"  warning: mode {k} ({m.freq_hz:.4f} Hz) lies below the pair's subsampled Nyquist "
+                            f"frequency ({nyquist:.4g} Hz), so the pair's AR(4) fit folds it in: narrow --band "
+                            f"to the pair's two modes, or choose them with --pair F_LO,F_HI")
         configs = []
         if self.track_others and len(found.modes) > 2:
             every, sep = self.configs(found)  # the pair's lines still count as neighbours
@@ -210,7 +217,7 @@ def track_input(path: str, configs, engine: str = "c",
         index.append(np.full(len(rows), k, dtype=np.int64))
     samples = int(signals[0][1].size)
     if len(signals) == 1:  # one channel: today's rows, no channel column
-        return TrackedInput(parts[0], per_channel, samples, configs=configs)
+        return TrackedInput(parts[0], per_channel, samples, configs=configs, pairs=pairs)
     rows, chan = np.concatenate(parts), np.concatenate(index)
     order = np.lexsort((rows["mode"], chan, rows["time_s"]))
-    return TrackedInput(rows[order], per_channel, samples, [n for n, _ in signals], chan[order], configs)
+    return TrackedInput(rows[order], per_channel, samples, [n for n, _ in signals], chan[order], configs, pairs)

@@ -342,3 +342,20 @@ def test_damping_bounds_hold_where_sensor_noise_dominates():
         z = np.array(zs[m])
         assert 0.45 < np.sqrt(np.mean(z ** 2)) < 1.6, (m, z)
         assert np.abs(z).max() < 3.5, (m, z)
+
+
+def test_float_build_keeps_its_fit_at_many_samples_per_period():
+    """The normal equations R^T R square the condition number of R, which grows with the samples
+    per period (the lagged samples become nearly collinear): they are solved in double in both
+    builds, so the float build fits where the double one does (in float they were singular now
+    and then at 10 samples per period, and at 16 every estimate held at its start values)."""
+    sim = wing.flutter_steps(seed=1, sensor_chord=0.6)
+    cfg = PairConfig(200.0, 5.3, 9.3, samples_per_period=10.0)
+    a = PairTracker(cfg, precision="double").process(sim.signal)
+    b = PairTracker(cfg, precision="float").process(sim.signal)
+    for m in range(2):
+        bad_a = (a[m]["status"] & INVALID_MASK) != 0
+        bad_b = (b[m]["status"] & INVALID_MASK) != 0
+        assert bad_b.sum() <= bad_a.sum() + 10, (bad_a.sum(), bad_b.sum())
+        assert not bad_b[-1]
+        assert b[m]["freq_hz"][-1] == pytest.approx(a[m]["freq_hz"][-1], rel=2e-3)

@@ -39,6 +39,7 @@ def test_the_wing_pair_is_found_and_tracked_within_its_bounds(wing_run, tmp_path
     m = PAIR_LINE.search(text)
     assert m, text
     lo, hi = float(m.group(3)), float(m.group(4))
+    assert "warning:" not in text  # the wing holds the pair alone
     assert lo == pytest.approx(sim.truth_freq[-1, 0], rel=0.1) and hi == pytest.approx(sim.truth_freq[-1, 1], rel=0.05)
     rows = _rows(out)
     assert sorted(set(rows["mode"].astype(int))) == [0, 1]  # the pair only: no --mode auto
@@ -65,6 +66,12 @@ def test_with_mode_auto_the_other_modes_get_wavelet_filters(tmp_path, capsys):
     a, b = int(m.group(1)), int(m.group(2))
     assert (float(m.group(3)), float(m.group(4))) == (found[a], found[b])
     others = [f for k, f in enumerate(found) if k not in (a, b)]
+    # every other mode below the pair's subsampled Nyquist frequency is named: the AR(4) folds it in
+    from gateway.pair import PairConfig
+    hi = max(float(m.group(3)), float(m.group(4)))
+    nyquist = sim.fs / (2 * PairConfig(sim.fs, min(float(m.group(3)), hi), hi).decimation)
+    warned = [int(line.split()[2]) for line in text.splitlines() if line.startswith("  warning: mode ")]
+    assert warned == [k for k, f in enumerate(found) if k not in (a, b) and f < nyquist] and warned
     rows = _rows(out)
     assert sorted(set(rows["mode"].astype(int))) == list(range(len(found)))
     assert (rows["wavelet_freq_hz"][rows["mode"] < 2] == 0).all()
@@ -95,3 +102,15 @@ def test_pair_auto_refuses_what_it_cannot_do(wing_run, tmp_path, capsys, argv, m
     assert main(argv) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_plot_draws_the_found_pair_against_its_truth(tmp_path, capsys):
+    """`--plot --truth` with the pair found: each mode is matched to the truth column nearest its
+    start frequency, the pair's included (they were left out, and the plot failed)."""
+    sig = tmp_path / "chain.csv"
+    assert main(["simulate", "chain-harmonic", "--duration", "130", "--seed", "1", "--out", str(sig)]) == 0
+    out, png = tmp_path / "res.csv", tmp_path / "res.png"
+    rc = main(["track", str(sig), "--fs", "500", "--pair", "auto", "--mode", "auto", "--out", str(out),
+               "--plot", str(png), "--truth", str(tmp_path / "chain.truth.csv")])
+    assert rc in (0, 3), capsys.readouterr().err
+    assert png.stat().st_size > 10000 and out.exists()

@@ -26,9 +26,10 @@ def mode_value(text: str):
         raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor auto") from None
 
 
-def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
+def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_auto: bool = True) -> None:
     """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
-    ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto``)."""
+    ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto``;
+    ``pair_auto``: with both, ``--pair auto`` too)."""
     p.add_argument("--mode", type=mode_value, action="append", required=not pair, metavar="F0",
                    help="initial centre frequency of a mode to track, Hz (repeat for several modes)"
                         + ("; or auto: find the modes in the first seconds of the signal" if auto else ""))
@@ -49,7 +50,7 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False) -> None:
                             "gives 5 samples per period of F_HI"
                             + ("; or auto: the two strongest modes the acquisition finds (its --band, "
                                "--modes, --acquire-seconds), with --mode auto the others tracked by "
-                               "wavelet filters" if auto else ""))
+                               "wavelet filters" if auto and pair_auto else ""))
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
     p.add_argument("--cycles", type=float, default=None, metavar="N",
@@ -273,7 +274,7 @@ def run(args) -> int:
         if plot is not None:
             from ..plot import render_plot
 
-            f0s = [f for c in pairs for f in (c.f_lo, c.f_hi)] + [c.f0 for c in done.configs]
+            f0s = [f for c in done.pairs for f in (c.f_lo, c.f_hi)] + [c.f0 for c in done.configs]
             staged_plot = render_plot(rows, plot, truth=truth, modes_f0=f0s,
                                       title=f"{os.path.basename(args.input)}: {args.estimator}, "
                                             f"memory {args.memory:g} s")
