@@ -285,8 +285,10 @@ static int positive_definite4(const mgw_real a[16])
     return 1;
 }
 
-/* out (4 x 4) = scale a b a^T, a 4 x K, b K x K, row major. */
-static void sandwich_k(const mgw_real *a, const mgw_real *b, uint32_t K, mgw_real scale, mgw_real out[16])
+/* out (4 x 4) = scale a B a^T, a 4 x K, B_jk = b[j rs + k cs + |j - k| ds]: a K x K row-major
+   matrix (rs K, cs 1, ds 0), or the symmetric Toeplitz matrix of K values (rs 0, cs 0, ds 1). */
+static void sandwich_k(const mgw_real *a, const mgw_real *b, uint32_t rs, uint32_t cs, uint32_t ds, uint32_t K,
+                       mgw_real scale, mgw_real out[16])
 {
     uint32_t i, j, k;
     for (i = 0u; i < N; ++i) {
@@ -294,30 +296,7 @@ static void sandwich_k(const mgw_real *a, const mgw_real *b, uint32_t K, mgw_rea
         for (k = 0u; k < K; ++k) {
             mgw_real t = MGW_C(0.0);
             for (j = 0u; j < K; ++j) {
-                t += a[i * K + j] * b[j * K + k];
-            }
-            ab[k] = t;
-        }
-        for (j = 0u; j < N; ++j) {
-            mgw_real t = MGW_C(0.0);
-            for (k = 0u; k < K; ++k) {
-                t += ab[k] * a[j * K + k];
-            }
-            out[i * N + j] = scale * t;
-        }
-    }
-}
-
-/* out (4 x 4) = scale a T a^T, a 4 x K, T the symmetric Toeplitz K x K matrix T_ij = toe[|i - j|]. */
-static void sandwich_toeplitz(const mgw_real *a, const mgw_real *toe, uint32_t K, mgw_real scale, mgw_real out[16])
-{
-    uint32_t i, j, k;
-    for (i = 0u; i < N; ++i) {
-        mgw_real ab[MGW_PAIR_MAX_INST];
-        for (k = 0u; k < K; ++k) {
-            mgw_real t = MGW_C(0.0);
-            for (j = 0u; j < K; ++j) {
-                t += a[i * K + j] * toe[j > k ? j - k : k - j];
+                t += a[i * K + j] * b[j * rs + k * cs + (j > k ? j - k : k - j) * ds];
             }
             ab[k] = t;
         }
@@ -462,9 +441,9 @@ static uint32_t regress(mgw_pair *p, mgw_real y)
                     }
                     toe[d] = t / p->w1;
                 }
-                sandwich_toeplitz(a, toe, K, p->w2 / p->w1, p->cov);
+                sandwich_k(a, toe, 0u, 0u, 1u, K, p->w2 / p->w1, p->cov); /* Toeplitz */
             } else {
-                sandwich_k(a, p->g0, K, p->w2 / p->w1, p->cov);
+                sandwich_k(a, p->g0, K, 1u, 0u, K, p->w2 / p->w1, p->cov);
             }
             if (positive_definite4(p->cov)) {
                 break;

@@ -108,9 +108,8 @@ def _daq_pair_against_track(tmp_path, flight, capsys, pair_opts, name):
     against them)."""
     from gateway.flutter import Monitor, replay
 
-    frames, t_air, v_air, values = flight
-    samples = tmp_path / "samples.csv"
-    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    frames, t_air, v_air, _ = flight
+    samples = _samples_csv(tmp_path, flight)
     assert main(["track", str(samples), *pair_opts, "--out", str(tmp_path / "track.csv")]) == 0
     offline = capsys.readouterr().out
     channel, sender, thread, failure = _sending(name, frames, 2)
@@ -140,16 +139,25 @@ def test_daq_pair_tracks_as_track_pair_and_feeds_the_monitor(tmp_path, flight, c
     assert any(u.speed is not None for u in want)
 
 
-def test_replay_pair_equals_track_pair(tmp_path, flight):
-    _, _, _, values = flight
-    frames = flight[0]
+def _samples_csv(tmp_path, flight):
+    """The flight's decoded samples as the one-column CSV ``track`` reads."""
+    samples = tmp_path / "samples.csv"
+    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in flight[3]) + "\n")
+    return samples
+
+
+def _log_and_samples(tmp_path, flight):
+    """The flight's frames as an ASC log (1 ms apart) and its decoded samples as a CSV."""
     log = tmp_path / "wing.asc"
     with can.ASCWriter(str(log)) as writer:
-        for k, m in enumerate(frames):
+        for k, m in enumerate(flight[0]):
             writer.on_message_received(can.Message(timestamp=k * 1e-3, arbitration_id=m.arbitration_id,
                                                    data=m.data, is_extended_id=False))
-    samples = tmp_path / "samples.csv"
-    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    return log, _samples_csv(tmp_path, flight)
+
+
+def test_replay_pair_equals_track_pair(tmp_path, flight):
+    log, samples = _log_and_samples(tmp_path, flight)
     pair_opts = ["--fs", "200", "--pair", "5,9.2", "--memory", "20"]
     assert main(["track", str(samples), *pair_opts, "--mode", "20", "--out", str(tmp_path / "track.csv")]) == 0
     assert main(["replay", str(log), "--dbc", DBC, "--signal", "Accel", *pair_opts, "--mode", "20",
@@ -160,15 +168,7 @@ def test_replay_pair_equals_track_pair(tmp_path, flight):
 def test_replay_pair_auto_equals_track_pair_auto(tmp_path, flight, capsys):
     """--pair auto through the live path (SignalTracker, its acquisition on the first frames)
     writes what the offline one writes, and both print the pair they found."""
-    _, _, _, values = flight
-    frames = flight[0]
-    log = tmp_path / "wing.asc"
-    with can.ASCWriter(str(log)) as writer:
-        for k, m in enumerate(frames):
-            writer.on_message_received(can.Message(timestamp=k * 1e-3, arbitration_id=m.arbitration_id,
-                                                   data=m.data, is_extended_id=False))
-    samples = tmp_path / "samples.csv"
-    samples.write_text("accel\n" + "\n".join(repr(float(v)) for v in values) + "\n")
+    log, samples = _log_and_samples(tmp_path, flight)
     opts = ["--fs", "200", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20"]
     assert main(["track", str(samples), *opts, "--out", str(tmp_path / "track.csv")]) == 0
     offline = capsys.readouterr().out
