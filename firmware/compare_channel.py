@@ -30,7 +30,8 @@ So:
   they differ (the divergence point, ``div``; the UNSTABLE bit is ignored where both dampings
   are within the damping tolerance of zero, as compare.py does); before it, the reals of the
   rows both call valid are within tolerance: compare.FLOAT_VALID (the kernel comparison's) for
-  the fault-matrix cells, ``LOOSE`` for the rig-ramp sequences (see there);
+  the fault-matrix cells, ``LOOSE`` for the rig-ramp sequences (see there), the frequency's
+  sigma in both with ``LAG_SIGMA_PER_HZ`` of the frequency on top (see there);
 * the frames sent before the divergence point are the same sequence of IDs, with the same
   VALID and RETUNING bits in each ModalResultB Status byte (the TuneRequests' frequency, the
   estimate on the 1e-4 Hz grid, and the values in the ModalResult frames are float results);
@@ -81,6 +82,27 @@ STRICT = compare.FLOAT_VALID
 LOOSE = compare.Tolerance(
     rel={"freq_hz": 2e-4, "wavelet_freq_hz": 1e-6, "freq_sigma_hz": 5e-2, "damping_sigma": 1e-2},
     abs={"damping": 5e-4, "damping_sigma": 1e-6, "wavelet_freq_hz": 1.5e-4}, valid_only=True)
+
+
+#: Where the estimate lags a drifting mode, the frequency's sigma is set by the lag
+#: (mgw_mode.c: MGW_LAG_ONSET |lag| - (MGW_LAG_ONSET - 1) sigma), and the lag is a difference
+#: of two frequency estimates (the two guides). Its float error is a frequency's, not a
+#: sigma's: the frequency's float tolerance (relative to the frequency) times the onset's slope
+#: of 2. Measured over twelve recordings of the channel vectors: at most 8.5e-6 of the
+#: frequency (the reorder cell; 2.5e-5 in the rig-ramp ones, under LOOSE's own bound), so
+#: 2e-5 covers it with a margin of 2.4; without it a recording failed now and then, as the
+#: live fault matrix's frame order varies between runs.
+LAG_SIGMA_PER_HZ = 2.0 * compare.FLOAT.rel["freq_hz"]
+
+
+def sigma_bound(tol: compare.Tolerance, field: str, x: np.ndarray, y: np.ndarray,
+                fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    """``tol``'s bound of ``field``, with the lag's allowance on the frequency's sigma
+    (``fx``, ``fy``: the rows' frequencies)."""
+    bound = tol.bound(field, x, y)
+    if field == "freq_sigma_hz":
+        bound = bound + LAG_SIGMA_PER_HZ * np.maximum(np.abs(fx), np.abs(fy))
+    return bound
 
 
 def tolerance_for(name: str) -> compare.Tolerance:
@@ -284,7 +306,8 @@ def compare_tolerance(a: Output, ref: Output) -> list[tuple[str, str, str]]:
             for f in REALS:
                 x, y = ga[f][valid], gr[f][valid]
                 diff = np.abs(x - y)
-                bad = np.flatnonzero(~(diff <= tol.bound(f, x, y)))
+                bound = sigma_bound(tol, f, x, y, ga["freq_hz"][valid], gr["freq_hz"][valid])
+                bad = np.flatnonzero(~(diff <= bound))
                 scale = np.maximum(np.abs(x), np.abs(y))
                 rel = np.divide(diff, scale, out=np.zeros_like(diff), where=scale > 0)
                 worst[f] = float(rel.max()) if rel.size else 0.0

@@ -163,6 +163,22 @@ def test_channel_image_matches_the_double_build_within_tolerances(build, channel
     assert not failures, "\n".join(failures)
 
 
+def test_channel_tolerance_still_catches_a_frequency_sigma_off_by_two_percent(build, channel_vectors):
+    """The lag's allowance on the frequency's sigma (compare_channel.LAG_SIGMA_PER_HZ) is a
+    fraction of a percent of a sigma: a valid row of the clean cell with its sigma 2 % off fails."""
+    import copy
+
+    ref = channel_output(build, "channel_host_double.out", channel_vectors, 64)
+    got = copy.deepcopy(ref)
+    rows = got.seqs["fault:clean"].rows
+    k = next(i for i, r in enumerate(rows) if r[-1] & compare_channel.NODE_INVALID_MASK == 0 and i > len(rows) // 2)
+    col = 3 + compare_channel.REALS.index("freq_sigma_hz")
+    rows[k] = rows[k][:col] + (rows[k][col] * 1.02,) + rows[k][col + 1:]
+    problems = {name: problem for name, _, problem in compare_channel.compare_tolerance(got, ref)}
+    assert "freq_sigma_hz out of tolerance in 1 rows" in problems.pop("fault:clean")
+    assert not any(problems.values()), problems
+
+
 def test_qemu_counts_the_m4_instructions_of_the_kernel_exactly(build):
     """`make -C firmware icount`: QEMU's own count of every instruction a call of
     mgw_tracker_process (rows riv, ls) or of the pair estimator mgw_pair_process (row pair, on a
