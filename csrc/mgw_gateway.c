@@ -299,6 +299,10 @@ static int on_raw(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t 
         return MGW_CHANNEL_OK;
     }
     count = fd.count;
+    if (gw->cfg.acquire && !gw->stats.acquired) { /* the pair's channels come with the scan */
+        gw->stats.raw_early += count;
+        return MGW_CHANNEL_OK;
+    }
     /* unwrapped to the nearest of the next index expected */
     {
         uint32_t mask = bits == 32u ? 0xFFFFFFFFu : (1u << bits) - 1u;
@@ -361,6 +365,37 @@ static mgw_real on_grid(mgw_real x, double step)
     return (mgw_real)(rint((double)x / step) * step);
 }
 
+/** Channels of a node with @p n modes: one per mode, and the pair estimator's two. */
+static uint32_t n_channels_of(const mgw_gateway *gw, uint32_t n)
+{
+    return n + (gw->cfg.pair ? 2u : 0u);
+}
+
+/** The two strongest modes (not harmonic lines) of the scan as the pair's frequencies, lower
+ *  first; 0 if it holds fewer than two. */
+static int strongest_two(const mgw_scan_peak *peaks, uint32_t n_peaks, mgw_pair_config *pc)
+{
+    uint32_t k;
+    int a = -1, b = -1; /* the strongest, the second */
+    for (k = 0u; k < n_peaks; ++k) {
+        if (peaks[k].line) {
+            continue;
+        }
+        if (a < 0 || peaks[k].power > peaks[a].power) {
+            b = a;
+            a = (int)k;
+        } else if (b < 0 || peaks[k].power > peaks[b].power) {
+            b = (int)k;
+        }
+    }
+    if (b < 0) {
+        return 0;
+    }
+    pc->f_lo = peaks[a].freq_hz < peaks[b].freq_hz ? peaks[a].freq_hz : peaks[b].freq_hz;
+    pc->f_hi = peaks[a].freq_hz < peaks[b].freq_hz ? peaks[b].freq_hz : peaks[a].freq_hz;
+    return 1;
+}
+
 /** The scan is complete: its modes become the channels (file doc), then the start-up
  *  handshake begins. */
 static int configure_from_scan(mgw_gateway *gw, uint32_t now)
@@ -381,7 +416,11 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
     if (n == 0u) {
         return MGW_GATEWAY_ERR_NO_MODES;
     }
-    if (gw->cfg.flutter && (gw->cfg.flutter_pair[0] >= n || gw->cfg.flutter_pair[1] >= n)) {
+    if (gw->cfg.flutter && !gw->cfg.flutter_on_pair &&
+        (gw->cfg.flutter_pair[0] >= n_channels_of(gw, n) || gw->cfg.flutter_pair[1] >= n_channels_of(gw, n))) {
+        return MGW_GATEWAY_ERR_FEW_MODES;
+    }
+    if (gw->cfg.pair && gw->cfg.pair_from_scan && !strongest_two(sc->peaks, sc->n_peaks, &gw->cfg.pair_cfg)) {
         return MGW_GATEWAY_ERR_FEW_MODES;
     }
     for (k = 0u; k < sc->n_peaks; ++k) {
@@ -414,6 +453,30 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
         }
         gw->mode_peak[m] = (uint16_t)k;
         ++m;
+    }
+    if (gw->cfg.pair) { /* the pair's channels after the scan's modes */
+        int rc;
+        for (m = 0u; m < 2u; ++m) {
+            mgw_channel_config c = gw->pair_channel_cfg[m];
+            c.mode = (uint8_t)(n + m);
+            c.request_ids = &gw->request_ids;
+            rc = mgw_channel_init(&gw->channels[n + m], &c, gw->out.rows, gw->out.rows_cap, gw->out.frames,
+                                  gw->out.frames_cap);
+            if (rc != MGW_CHANNEL_OK) { /* not reached: the same settings were accepted at init */
+                gw->fail_mode = (int)(n + m);
+                gw->fail_code = rc;
+                return MGW_GATEWAY_ERR_MODE;
+            }
+        }
+        rc = mgw_pair_init(&gw->pair, &gw->cfg.pair_cfg); /* (given: accepted at init) */
+        if (rc != MGW_OK) { /* the scan's two modes do not make a pair the estimator takes */
+            gw->fail_code = rc;
+            return MGW_GATEWAY_ERR_PAIR;
+        }
+        if (gw->cfg.flutter_on_pair) {
+            gw->cfg.flutter_pair[0] = (uint8_t)n;
+            gw->cfg.flutter_pair[1] = (uint8_t)(n + 1u);
+        }
     }
     gw->cfg.n_modes = n;
     gw->stats.acquired = 1u;
@@ -450,10 +513,12 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     }
     if (cfg->n_modes < 1u || n_channels(cfg) > MGW_NUM_MODES || cfg->configure_retry == 0u ||
         cfg->configure_retry_max < cfg->configure_retry || cfg->configure_timeout == 0u ||
-        cfg->heartbeat_repeat == 0u || (cfg->acquire && (cfg->pair || !cfg->configure))) {
+        cfg->heartbeat_repeat == 0u || (cfg->acquire && !cfg->configure) ||
+        (cfg->pair_from_scan && !(cfg->acquire && cfg->pair)) || (cfg->flutter_on_pair && !(cfg->flutter && cfg->pair))) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    given = cfg->acquire ? 1u : n_channels(cfg); /* with acquire: the template only */
+    /* with acquire: the template only, and the pair's two */
+    given = cfg->acquire ? 1u + (cfg->pair ? 2u : 0u) : n_channels(cfg);
     for (m = 0u; m < given; ++m) {
         if (channel_cfgs[m].mode != m) {
             return MGW_CHANNEL_ERR_CONFIG;
@@ -465,8 +530,9 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     if (bridge > MGW_CHANNEL_MAX_BRIDGE) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    if (cfg->flutter && (cfg->flutter_pair[0] >= n_channels(cfg) || cfg->flutter_pair[1] >= n_channels(cfg) ||
-                         cfg->flutter_pair[0] == cfg->flutter_pair[1])) {
+    if (cfg->flutter && !cfg->flutter_on_pair &&
+        (cfg->flutter_pair[0] >= n_channels(cfg) || cfg->flutter_pair[1] >= n_channels(cfg) ||
+         cfg->flutter_pair[0] == cfg->flutter_pair[1])) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
     if (rows_cap < MGW_GATEWAY_ROWS_PER_CALL(bridge, cfg->n_modes) ||
@@ -487,8 +553,16 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
             return rc;
         }
     }
+    if (cfg->flutter_on_pair && !cfg->acquire) { /* with acquire: once the scan is in */
+        gw->cfg.flutter_pair[0] = (uint8_t)cfg->n_modes;
+        gw->cfg.flutter_pair[1] = (uint8_t)(cfg->n_modes + 1u);
+    }
     if (cfg->acquire) {
         gw->template_cfg = channel_cfgs[0];
+        if (cfg->pair) {
+            gw->pair_channel_cfg[0] = channel_cfgs[1];
+            gw->pair_channel_cfg[1] = channel_cfgs[2];
+        }
         gw->max_modes = cfg->n_modes;
         gw->cfg.n_modes = 0u; /* no channel in use until the scan's modes are configured */
     }
@@ -497,7 +571,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
         mgw_e2e_init_msg(&gw->chk_fc, MGW_MSG_FLIGHT_CONDITION, 0u, 0u) != MGW_FRAME_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
-    gw->fs = channel_cfgs[cfg->flutter && !cfg->acquire ? cfg->flutter_pair[0] : 0u].mode_cfg.fs;
+    gw->fs = channel_cfgs[cfg->flutter && !cfg->acquire ? gw->cfg.flutter_pair[0] : 0u].mode_cfg.fs;
     if (cfg->pair && (mgw_pair_init(&gw->pair, &cfg->pair_cfg) != MGW_OK ||
                       mgw_e2e_init_msg(&gw->chk_raw, MGW_MSG_RAW_SAMPLE, 0u, 0u) != MGW_FRAME_OK ||
                       mgw_e2e_init_msg(&gw->chk_raw_fd, MGW_MSG_RAW_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK)) {

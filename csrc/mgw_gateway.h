@@ -42,7 +42,13 @@
  * and max_modes holds the limit; mode_peak[m] is the peak of mode m. A scan with no mode,
  * fewer modes than the flutter pair needs, a mode the template cannot be configured at, or no
  * complete scan within the scanner's bound fails the start-up (MGW_GATEWAY_ERR_NO_MODES,
- * _FEW_MODES, _MODE, _NO_SCAN). Not with cfg.pair (its frequencies are given).
+ * _FEW_MODES, _MODE, _NO_SCAN). With cfg.pair as well, the pair's channels follow the scan's
+ * modes (n_modes and n_modes + 1 once the scan is in), set as channel_cfgs[1] and [2] (given
+ * as modes 1 and 2); with cfg.pair_from_scan the pair's two frequencies are the scan's two
+ * strongest modes (lower first; fewer than two fail with _FEW_MODES, a pair the estimator does
+ * not take with _PAIR), else pair_cfg's. Raw
+ * samples that come before the scan is in are counted (stats.raw_early), not estimated from:
+ * the pair's channels do not exist yet.
  *
  * Lifecycle (the caller owns every buffer):
  *
@@ -104,10 +110,14 @@
 #define MGW_GATEWAY_ERR_NO_SCAN -8    /**< (cfg.acquire) the scan was not complete within the
                                            scanner's bound (scanner->stats.bins of its n_bins) */
 #define MGW_GATEWAY_ERR_NO_MODES -9   /**< (cfg.acquire) the scan holds no mode */
-#define MGW_GATEWAY_ERR_FEW_MODES -10 /**< (cfg.acquire) fewer modes than the flutter pair needs */
+#define MGW_GATEWAY_ERR_FEW_MODES -10 /**< (cfg.acquire) fewer modes than the flutter pair or the
+                                           pair_from_scan needs */
 #define MGW_GATEWAY_ERR_MODE -11      /**< (cfg.acquire) the template cannot be configured at mode
                                            fail_mode's frequency (its channel's init code in
                                            fail_code) */
+#define MGW_GATEWAY_ERR_PAIR -12      /**< (cfg.acquire, cfg.pair_from_scan) the pair estimator does
+                                           not take the scan's two modes (pair_cfg's f_lo and f_hi;
+                                           its init code in fail_code) */
 /**@}*/
 
 /** Settings of the node (ticks of the caller's clock). */
@@ -121,6 +131,9 @@ typedef struct {
     uint8_t flutter;              /**< nonzero: the flutter monitor on the modes flutter_pair,
                                        fed their rows and the FlightCondition frames */
     uint8_t flutter_pair[2];      /**< two different modes below n_modes (+ 2 with pair) */
+    uint8_t flutter_on_pair;      /**< nonzero (with flutter and pair): the monitor's modes are the
+                                       pair's two, wherever they are (with acquire: known after the
+                                       scan); flutter_pair is then set by the node */
     mgw_flutter_monitor_config flutter_cfg;
     uint8_t pair;                 /**< nonzero: the pair estimator on the RawSample(FD) frames the
                                        node overhears, its two modes n_modes and n_modes + 1 */
@@ -128,6 +141,9 @@ typedef struct {
     uint8_t acquire;              /**< nonzero: find the modes in a scan first (file doc);
                                        n_modes is then the most modes kept */
     uint8_t separate;             /**< with acquire: each mode's cycles by the separation rule */
+    uint8_t pair_from_scan;       /**< with acquire and pair: the pair's f_lo and f_hi are the scan's
+                                       two strongest modes (pair_cfg's, which must be a valid pair,
+                                       stand in until then) */
 } mgw_gateway_config;
 
 /** Counters of the node itself (the channels count theirs). */
@@ -145,6 +161,7 @@ typedef struct {
     uint32_t raw_gaps;            /**< runs of missing raw samples filled with NaN */
     uint32_t raw_restarts;        /**< longer gaps or jumps back: the pair estimator restarted */
     uint32_t raw_late;            /**< raw samples older than the newest one, dropped */
+    uint32_t raw_early;           /**< (acquire) raw samples before the scan was in: not estimated */
     uint8_t acquired;             /**< (cfg.acquire) the modes were configured from the scan */
 } mgw_gateway_stats;
 
@@ -183,10 +200,11 @@ typedef struct {
     uint32_t unacked;             /**< bit m: mode m unacknowledged (MGW_GATEWAY_ERR_SILENT) */
     mgw_scanner *scanner;         /**< (cfg.acquire) mgw_gateway_init_scan's */
     mgw_channel_config template_cfg; /**< (cfg.acquire) channel_cfgs[0] */
+    mgw_channel_config pair_channel_cfg[2]; /**< (cfg.acquire with cfg.pair) channel_cfgs[1], [2] */
     uint32_t max_modes;           /**< (cfg.acquire) the most modes kept (cfg.n_modes at init) */
     uint16_t mode_peak[MGW_NUM_MODES]; /**< (cfg.acquire) mode m's peak in scanner->peaks */
     uint8_t acquiring;            /**< the scan is in progress */
-    int fail_code;                /**< the channel's init code of ERR_MODE */
+    int fail_code;                /**< the channel's init code of ERR_MODE, the pair's of ERR_PAIR */
     int fail_mode;                /**< the mode of ERR_REQUEST / ERR_REJECTED / ERR_MODE */
     uint8_t fail_status;          /**< its AckStatus (ERR_REJECTED) */
     uint8_t request_ids;          /**< the RequestId counter of all channels (1..255) */
@@ -209,7 +227,7 @@ void mgw_gateway_config_default(mgw_gateway_config *cfg, uint32_t n_modes);
  * @param cfg node settings (copied)
  * @param channels cfg->n_modes channel states (+ 2 with cfg->pair; caller-owned, initialised here)
  * @param channel_cfgs their settings: channel_cfgs[m].mode must be m; request_ids is replaced
- *        by the node's shared counter
+ *        by the node's shared counter; with cfg->acquire the template only (+ the pair's two)
  * @param rows, rows_cap, frames, frames_cap output buffers shared by all channels, at least
  *        MGW_GATEWAY_ROWS_PER_CALL / MGW_GATEWAY_FRAMES_PER_CALL(largest max_bridge, n_modes)
  * @return MGW_CHANNEL_OK, MGW_CHANNEL_ERR_CONFIG (n_modes, a channel's settings, a zero time
@@ -242,7 +260,7 @@ int mgw_gateway_start(mgw_gateway *gw, uint32_t now);
  * @return MGW_CHANNEL_OK (a channel or the scanner took it, as data or as a rejected frame),
  *         MGW_GATEWAY_NOT_ROUTED (no byte of the node or its channels changed), or a start-up
  *         failure (MGW_GATEWAY_ERR_REJECTED; after the scan's last bin _NO_MODES, _FEW_MODES,
- *         _MODE, _REQUEST)
+ *         _MODE, _PAIR, _REQUEST)
  */
 int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t len, uint32_t now);
 

@@ -8,15 +8,18 @@
  * 10, 60, 120 or 600 s; byte 1 its width, (1 + b1 % 160) / 48 octaves; byte 2 the most modes
  * (bits 0-2: 1..8), the separation rule (bit 3), the flutter monitor on modes 0 and 1 (bit 4),
  * the template's cycles (bits 5-6: 3, 7, 20, or 66 at 2.5 samples per period, more than a
- * TuneRequest carries) and estimator (bit 7: LS); fs = 1 kHz. The node
- * starts at tick 0. Then records of 8 bytes:
+ * TuneRequest carries) and estimator (bit 7: LS); fs = 1 kHz; byte 1 of 160 or more: the pair
+ * estimator too, its frequencies the scan's two strongest modes (pair_from_scan), and the
+ * flutter monitor (bit 4) on the pair (flutter_on_pair). The node starts at tick 0. Then
+ * records of 8 bytes:
  *   r[0]   kind (low 3 bits): a ScanBin (bin r[1] | (r[2] & 1) << 8, power 2^(r[3] - 140)
  *          (1 + r[4] / 256), envelope r[5] / 250), a ScanBin with a bit flipped (r[6]), every
  *          missing bin at once (a spectrum of up to three resonances at bins r[1], r[2], r[3],
  *          r[4] & 1: the first a line), a frame of any ID and the record's bytes, a tick (r[1]
  *          x 100 ms), a TuneAck of mode r[1] & 15 (RequestId 0, AckStatus r[2] % 3), a
- *          FilteredSample of mode r[1] & 15, the end of stream; bit 3: a repeated alive
- *          counter for the ScanBin (else the next)
+ *          FilteredSample of mode r[1] & 15 (bit 3: a RawSample of value r[2], the index
+ *          1 + (r[3] & 3) on), the end of stream; bit 3: a repeated alive counter for the
+ *          ScanBin (else the next)
  *   r[7]   the time step in ms before the record
  *
  * Checks (CHECK traps) after every call: no crash or UB (ASan, UBSan); the return codes the
@@ -28,7 +31,10 @@
  * the mode peaks in order then the harmonic ones; once acquired, 1 .. most modes in increasing
  * frequency, each on the TuneRequest's grid (f0 to 1e-4 Hz, cycles to 1e-3), at least the
  * template's cycles and at most TuneRequest's 65.535 (unless the template's are more), from a
- * chosen mode peak, and one start-up TuneRequest (RequestId 0) per mode in the same call.
+ * chosen mode peak, and one start-up TuneRequest (RequestId 0) per mode in the same call; with
+ * the pair, its frequencies those of the two strongest mode peaks (lower first; the receive
+ * codes also PAIR, and FEW_MODES with fewer than two), its channels modes n and n + 1 and the
+ * monitor's pair theirs; raw samples before that counted as early, none estimated.
  */
 #include <math.h>
 #include <stdint.h>
@@ -47,7 +53,7 @@
 enum { K_BIN, K_BAD_BIN, K_ALL_BINS, K_RANDOM, K_TICK, K_ACK, K_FILTERED, K_FINISH };
 
 static mgw_gateway gw;
-static mgw_channel channels[MAX_MODES];
+static mgw_channel channels[MAX_MODES + 2u];
 static mgw_channel_row rows[ROWS];
 static mgw_channel_frame frames[FRAMES];
 static mgw_scanner sc;
@@ -131,6 +137,33 @@ static void check_acquired(uint32_t most, mgw_real template_cycles, uint32_t tun
         CHECK((double)template_cycles > MGW_CYCLES_MAX || (double)c->cycles <= MGW_CYCLES_MAX);
         CHECK(channels[m].cfg.mode == m);
     }
+    if (gw.cfg.pair) { /* the two strongest mode peaks, lower first, after the modes */
+        uint32_t k, above_lo = 0u, above_hi = 0u, has_lo = 0u, has_hi = 0u;
+        const mgw_pair_config *pc = &gw.cfg.pair_cfg;
+        mgw_real p_lo = 0, p_hi = 0;
+        for (k = 0u; k < sc.n_peaks; ++k) {
+            if (!sc.peaks[k].line && sc.peaks[k].freq_hz == pc->f_lo) {
+                has_lo = 1u;
+                p_lo = sc.peaks[k].power;
+            }
+            if (!sc.peaks[k].line && sc.peaks[k].freq_hz == pc->f_hi) {
+                has_hi = 1u;
+                p_hi = sc.peaks[k].power;
+            }
+        }
+        CHECK(has_lo && has_hi && pc->f_lo < pc->f_hi);
+        for (k = 0u; k < sc.n_peaks; ++k) {
+            if (!sc.peaks[k].line && sc.peaks[k].freq_hz != pc->f_lo && sc.peaks[k].freq_hz != pc->f_hi) {
+                above_lo += sc.peaks[k].power > p_lo;
+                above_hi += sc.peaks[k].power > p_hi;
+            }
+        }
+        CHECK(above_lo == 0u && above_hi == 0u); /* no other mode is stronger than either */
+        CHECK(channels[gw.cfg.n_modes].cfg.mode == gw.cfg.n_modes &&
+              channels[gw.cfg.n_modes + 1u].cfg.mode == gw.cfg.n_modes + 1u);
+        CHECK(!gw.cfg.flutter || (gw.cfg.flutter_pair[0] == gw.cfg.n_modes &&
+                                  gw.cfg.flutter_pair[1] == gw.cfg.n_modes + 1u));
+    }
 }
 
 /** Every missing bin: a floor and up to three resonances (the first a harmonic line). */
@@ -169,10 +202,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     static const mgw_real seconds_of[4] = {MGW_C(10.0), MGW_C(60.0), MGW_C(120.0), MGW_C(600.0)};
     mgw_scanner_config scfg;
     mgw_gateway_config gcfg;
-    mgw_channel_config tcfg;
+    mgw_channel_config tcfg, ccfgs[3];
     mgw_mode_config mcfg;
     uint32_t most, now = 0u, n_bins, k;
-    uint8_t bin_counter = 0u, ack_counter[MGW_NUM_MODES], fs_counter[MGW_NUM_MODES];
+    uint8_t bin_counter = 0u, raw_counter = 0u, ack_counter[MGW_NUM_MODES], fs_counter[MGW_NUM_MODES];
+    uint32_t raw_index = 0u;
     mgw_real lo, hi, template_cycles;
     int rc, acquired = 0;
     size_t pos;
@@ -201,10 +235,19 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     mgw_gateway_config_default(&gcfg, most);
     gcfg.acquire = 1u;
     gcfg.separate = (uint8_t)((data[2] >> 3) & 1u);
-    gcfg.flutter = (uint8_t)((data[2] >> 4) & 1u && most >= 2u);
+    gcfg.pair = (uint8_t)(data[1] >= 160u);
+    gcfg.flutter = (uint8_t)((data[2] >> 4) & 1u && (most >= 2u || gcfg.pair));
+    ccfgs[0] = ccfgs[1] = ccfgs[2] = tcfg;
+    if (gcfg.pair) {
+        gcfg.pair_from_scan = 1u;
+        gcfg.flutter_on_pair = gcfg.flutter;
+        mgw_pair_config_default(&gcfg.pair_cfg, MGW_C(1000.0), MGW_C(100.0), MGW_C(200.0)); /* stand-ins */
+        ccfgs[1].mode = 1u;
+        ccfgs[2].mode = 2u;
+    }
     memset(&gw, 0, sizeof gw);
     memset(channels, 0, sizeof channels);
-    if (mgw_gateway_init(&gw, &gcfg, channels, &tcfg, rows, ROWS, frames, FRAMES) != MGW_CHANNEL_OK) {
+    if (mgw_gateway_init(&gw, &gcfg, channels, ccfgs, rows, ROWS, frames, FRAMES) != MGW_CHANNEL_OK) {
         return 0; /* a template mgw_mode_init refuses */
     }
     CHECK(gw.cfg.n_modes == 0u && gw.max_modes == most);
@@ -268,6 +311,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         case K_FILTERED: {
             mgw_filtered_sample f;
             uint32_t m = r[1] & 15u;
+            if (r[0] & 8u) { /* a raw sample instead: the DAQ's, which the pair overhears */
+                mgw_raw_sample rs;
+                rs.sample_index = raw_index;
+                rs.value = (float)(r[2] - 128) / 16.0f;
+                raw_index += 1u + (r[3] & 3u); /* with gaps now and then */
+                CHECK(mgw_pack_raw_sample(&rs, raw_counter, bytes) == MGW_FRAME_OK);
+                raw_counter = (uint8_t)((raw_counter + 1u) % MGW_P11_COUNTER_MODULUS);
+                rc = mgw_gateway_receive(&gw, MGW_ID_RAW_SAMPLE, bytes, 8u, now);
+                break;
+            }
             f.value = (float)(r[2] - 128) / 16.0f;
             f.sample_index = (uint16_t)(now / 1000u);
             f.mode = (uint8_t)m;
@@ -286,10 +339,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         CHECK(rc == MGW_CHANNEL_OK || rc == MGW_CHANNEL_IGNORED || rc == MGW_GATEWAY_NOT_ROUTED ||
               rc == MGW_GATEWAY_ERR_NO_MODES || rc == MGW_GATEWAY_ERR_FEW_MODES || rc == MGW_GATEWAY_ERR_MODE ||
               rc == MGW_GATEWAY_ERR_REQUEST || rc == MGW_GATEWAY_ERR_REJECTED || rc == MGW_GATEWAY_ERR_NO_SCAN ||
-              rc == MGW_GATEWAY_ERR_SILENT || rc == MGW_GATEWAY_ERR_NO_STREAM);
-        if (rc == MGW_GATEWAY_ERR_NO_MODES || rc == MGW_GATEWAY_ERR_FEW_MODES || rc == MGW_GATEWAY_ERR_MODE) {
+              rc == MGW_GATEWAY_ERR_SILENT || rc == MGW_GATEWAY_ERR_NO_STREAM ||
+              (rc == MGW_GATEWAY_ERR_PAIR && gw.cfg.pair));
+        if (rc == MGW_GATEWAY_ERR_NO_MODES || rc == MGW_GATEWAY_ERR_FEW_MODES || rc == MGW_GATEWAY_ERR_MODE ||
+            rc == MGW_GATEWAY_ERR_PAIR) {
             CHECK(scanning && sc.complete && !gw.acquiring && !gw.stats.acquired && gw.cfg.n_modes == 0u);
         }
+        if (gw.cfg.pair && !gw.stats.acquired) {
+            CHECK(gw.stats.raw_samples == 0u); /* early raw samples are counted, not estimated */
+        }
+        CHECK(gw.cfg.pair || gw.stats.raw_early == 0u);
         check_scanner();
         if (gw.acquiring || !gw.stats.acquired) {
             CHECK(gw.cfg.n_modes == 0u);
@@ -303,7 +362,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             }
         }
         for (k = 0u; k < gw.out.n_rows; ++k) {
-            CHECK(gw.out.rows[k].mode < gw.cfg.n_modes);
+            CHECK(gw.out.rows[k].mode < gw.cfg.n_modes + (gw.cfg.pair ? 2u : 0u));
         }
     }
     return 0;

@@ -218,7 +218,7 @@ def acquire_seeds():
     # at once with three resonances (a line among them) and its handshake, the same bin by bin
     # out of order with repeats and a corrupt one, a flat scan (no mode), too few modes for
     # the flutter pair, a template of more cycles than a TuneRequest carries, an accelerator
-    # that never answers (the bound).
+    # that never answers (the bound); the pair from the scan, and a scan of one mode for it.
     BIN, BAD_BIN, ALL_BINS, RANDOM, TICK, ACK, FILTERED, FINISH = range(8)
 
     def head(lo_sel, seconds_sel, width, most, separate=True, flutter=False, cycles_sel=0, ls=False):
@@ -244,6 +244,12 @@ def acquire_seeds():
     write("acquire", "few-for-flutter", head(15, 1, 112, 4, flutter=True) + rec(ALL_BINS, 60, 250, 250, 1))
     write("acquire", "cycles-66", head(40, 2, 48, 3, cycles_sel=3) + rec(ALL_BINS, 50, 120, 200, 0) + handshake(3))
     write("acquire", "silent", head(4, 0, 30, 2) + b"".join(rec(TICK, 250) for _ in range(12)))
+    # the pair from the scan (a width byte of 160 or more: 240, 81/48 octaves), the monitor on it: raw
+    # samples before the scan (early) and after it, with a gap
+    raw = b"".join(rec(FILTERED | 8, 0, 100 + (k % 50), 3 if k == 20 else 0) for k in range(40))
+    write("acquire", "pair-from-scan", head(15, 1, 160 + 80, 3, flutter=True) + raw[:40]
+          + rec(ALL_BINS, 60, 100, 180, 0) + handshake(3)[:-8] + raw[40:] + rec(FINISH))
+    write("acquire", "pair-one-mode", head(15, 1, 160 + 80, 3) + rec(ALL_BINS, 60, 250, 250, 1))
 
 
 if __name__ == "__main__":

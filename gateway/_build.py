@@ -495,6 +495,7 @@ int mgw_scanner_tick(mgw_scanner *sc, uint32_t now);
 #define MGW_GATEWAY_ERR_NO_MODES ...
 #define MGW_GATEWAY_ERR_FEW_MODES ...
 #define MGW_GATEWAY_ERR_MODE ...
+#define MGW_GATEWAY_ERR_PAIR ...
 typedef struct {
     uint32_t n_modes;
     uint8_t configure;
@@ -504,11 +505,13 @@ typedef struct {
     uint32_t heartbeat_repeat;
     uint8_t flutter;
     uint8_t flutter_pair[2];
+    uint8_t flutter_on_pair;
     mgw_flutter_monitor_config flutter_cfg;
     uint8_t pair;
     mgw_pair_config pair_cfg;
     uint8_t acquire;
     uint8_t separate;
+    uint8_t pair_from_scan;
 } mgw_gateway_config;
 typedef struct {
     uint32_t rejected_frames;
@@ -524,6 +527,7 @@ typedef struct {
     uint32_t raw_gaps;
     uint32_t raw_restarts;
     uint32_t raw_late;
+    uint32_t raw_early;
     uint8_t acquired;
 } mgw_gateway_stats;
 typedef struct {

@@ -195,11 +195,16 @@ def read_airspeed(path: str, density: float = DEFAULT_DENSITY) -> tuple[np.ndarr
     return t, v
 
 
+#: FlutterSettings.pair for "the pair estimator's two modes, wherever the node puts them"
+#: (``--flutter-pair pair``; with ``run --mode auto`` they are known after the scan).
+ON_PAIR = "pair"
+
+
 @dataclass(frozen=True)
 class FlutterSettings:
     """A live flutter monitor's settings (the gateway node's, ``run --flutter-pair``)."""
 
-    pair: tuple  # (I, J): the two mode indices
+    pair: tuple | str  # (I, J): the two mode indices; or ON_PAIR
     dwell_s: float = 20.0
     density: float = DEFAULT_DENSITY
     methods: tuple = METHODS

@@ -177,7 +177,11 @@ class GatewayNode:
 
         ``pair`` (a :class:`gateway.pair.PairConfig`): the C node also runs the pair estimator
         on the RawSample / RawSampleFD frames it overhears (the DAQ's to the accelerator); its
-        two modes are len(configs) and len(configs) + 1, after the accelerator's.
+        two modes are len(configs) and len(configs) + 1, after the accelerator's (with
+        ``acquire``: after the modes the scan gives). With ``acquire``, a
+        :class:`gateway.pair.PairFromScan` makes the scan's two strongest modes the pair;
+        :attr:`pair` is the pair's configuration (with PairFromScan once the scan is in). A
+        ``flutter.pair`` of gateway.flutter.ON_PAIR runs the monitor on the pair's two modes.
 
         ``acquire`` (a :class:`gateway.scan.ScanPlan`): the C node first asks the accelerator
         for that scan and tracks the modes it finds (csrc/mgw_gateway.h, cfg.acquire), each
@@ -210,10 +214,19 @@ class GatewayNode:
             raise ValueError(f"configure_retry and configure_timeout must be positive, got "
                              f"{configure_retry!r}, {configure_timeout!r}")
         self.configure_retry = configure_retry
-        if acquire is not None and (len(configs) != 1 or pair is not None or not configure):
-            raise ValueError("acquire takes one template configuration, no pair, and configure=True")
+        from .flutter import ON_PAIR
+        from .pair import PairFromScan
+
+        if acquire is not None and (len(configs) != 1 or not configure):
+            raise ValueError("acquire takes one template configuration and configure=True")
+        from_scan = isinstance(pair, PairFromScan)
+        if from_scan and acquire is None:
+            raise ValueError("a pair from the scan needs acquire")
+        if flutter is not None and flutter.pair == ON_PAIR and pair is None:
+            raise ValueError("the flutter monitor on the pair's modes needs a pair")
         self.acquire, self.on_scan, self.scanner = acquire, on_scan, None
-        n = len(configs) if acquire is None else (acquire.max_modes or MAX_MODES)
+        self.pair = None if from_scan else pair
+        n = len(configs) if acquire is None else (acquire.max_modes or MAX_MODES - (2 if pair is not None else 0))
         gcfg = ffi.new("mgw_gateway_config *")
         lib.mgw_gateway_config_default(gcfg, n)
         if acquire is not None:
@@ -226,22 +239,31 @@ class GatewayNode:
         gcfg.configure_timeout = max(1, round(min(self.configure_timeout, C_MAX_INTERVAL_S) * 1e6))
         gcfg.heartbeat_repeat = round(_HEARTBEAT_REPEAT * 1e6)
         n_all = n + (2 if pair is not None else 0)
+        self._pair_from_scan = pair if from_scan else None
         if pair is not None:
+            # a pair from the scan stands in as a valid pair until the scan is in (its other
+            # settings are checked now)
+            given = pair.with_frequencies(pair.fs / 10.0, pair.fs / 5.0) if from_scan else pair
             gcfg.pair = 1
-            lib.mgw_pair_config_default(ffi.addressof(gcfg, "pair_cfg"), pair.fs, pair.f_lo, pair.f_hi)
-            gcfg.pair_cfg.memory_s, gcfg.pair_cfg.samples_per_period = pair.memory_s, pair.samples_per_period
-            gcfg.pair_cfg.lag = pair.lag
-            gcfg.pair_cfg.instruments = pair.instruments
+            gcfg.pair_from_scan = 1 if from_scan else 0
+            lib.mgw_pair_config_default(ffi.addressof(gcfg, "pair_cfg"), given.fs, given.f_lo, given.f_hi)
+            gcfg.pair_cfg.memory_s, gcfg.pair_cfg.samples_per_period = given.memory_s, given.samples_per_period
+            gcfg.pair_cfg.lag = given.lag
+            gcfg.pair_cfg.instruments = given.instruments
         if flutter is not None:
-            a, b = flutter.pair
-            if not (0 <= a < n_all and 0 <= b < n_all and a != b):
-                raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n_all} tracked")
+            if flutter.pair == ON_PAIR:
+                gcfg.flutter_on_pair = 1
+            else:
+                a, b = flutter.pair
+                if not (0 <= a < n_all and 0 <= b < n_all and a != b):
+                    raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n_all} tracked")
+                gcfg.flutter_pair = [a, b]
             gcfg.flutter = 1
-            gcfg.flutter_pair = [a, b]
             flutter.fill(gcfg.flutter_cfg)
-        # the pair's two channels take its estimates only (their own estimator is not used)
-        self.pair_configs = [] if pair is None else [TrackerConfig(fs=pair.fs, f0=f, memory=20.0)
-                                                     for f in (pair.f_lo, pair.f_hi)]
+        # the pair's two channels take its estimates only (their own estimator is not used;
+        # from the scan, at the template's frequency until it is in)
+        pair_f = () if pair is None else (configs[0].f0,) * 2 if from_scan else (pair.f_lo, pair.f_hi)
+        self.pair_configs = [TrackerConfig(fs=pair.fs, f0=f, memory=20.0) for f in pair_f]
         ccfgs = ffi.new("mgw_channel_config[]", n_all)
         for m, c in enumerate([*configs, *self.pair_configs]):  # with acquire: the template only
             channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
@@ -390,11 +412,20 @@ class GatewayNode:
 
         gw = self.gw
         configs = []
-        for m in range(gw.cfg.n_modes):
+        n = gw.cfg.n_modes
+        for m in range(n):
             mc = self._c_channels[m].cfg.mode_cfg
             configs.append(replace(self.template, f0=float(mc.f0), cycles=float(mc.cycles)))
         self.configs = configs
         self.channels = [Channel.of(self._c_channels + m, c, m, self) for m, c in enumerate(configs)]
+        if self._pair_from_scan is not None:
+            pc = gw.cfg.pair_cfg
+            self.pair = self._pair_from_scan.with_frequencies(float(pc.f_lo), float(pc.f_hi))
+        if self.pair is not None:
+            self.pair_configs = [TrackerConfig(fs=self.pair.fs, f0=f, memory=20.0)
+                                 for f in (self.pair.f_lo, self.pair.f_hi)]
+            self.channels += [Channel.of(self._c_channels + n + j, c, n + j, self)
+                              for j, c in enumerate(self.pair_configs)]
         if self.on_scan is not None:
             self.on_scan(self.scanner.report(self.fs), configs)
 
@@ -403,13 +434,21 @@ class GatewayNode:
         gw = self.gw
         if rc == lib.MGW_GATEWAY_ERR_NO_SCAN:
             return ConfigureError(self.scanner.failure())
-        if rc in (lib.MGW_GATEWAY_ERR_NO_MODES, lib.MGW_GATEWAY_ERR_FEW_MODES, lib.MGW_GATEWAY_ERR_MODE):
+        if rc in (lib.MGW_GATEWAY_ERR_NO_MODES, lib.MGW_GATEWAY_ERR_FEW_MODES, lib.MGW_GATEWAY_ERR_MODE,
+                  lib.MGW_GATEWAY_ERR_PAIR):
             from .scan import scan_lines
 
             report = self.scanner.report(self.fs)
             found = "; ".join(x.strip() for x in scan_lines(report, self.scanner.n_bins))
             if rc == lib.MGW_GATEWAY_ERR_NO_MODES:
                 return ConfigureError(f"the accelerator's scan found no mode: {found}")
+            if rc == lib.MGW_GATEWAY_ERR_FEW_MODES and self._pair_from_scan is not None and len(report.modes) < 2:
+                return ConfigureError(f"the pair needs the scan's two strongest modes, the accelerator's scan found "
+                                      f"{len(report.modes)}: {found}")
+            if rc == lib.MGW_GATEWAY_ERR_PAIR:
+                pc = gw.cfg.pair_cfg
+                return ConfigureError(f"the pair {pc.f_lo:.4f} Hz + {pc.f_hi:.4f} Hz from the scan: the pair "
+                                      f"estimator's settings do not fit there (code {gw.fail_code}): {found}")
             if rc == lib.MGW_GATEWAY_ERR_FEW_MODES:
                 a, b = gw.cfg.flutter_pair
                 return ConfigureError(f"the flutter pair {a},{b} needs {max(a, b) + 1} modes, the accelerator's "

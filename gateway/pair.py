@@ -46,6 +46,23 @@ class PairConfig:
         return max(1, int(math.floor(self.fs / (self.samples_per_period * self.f_hi) + 0.5)))
 
 
+@dataclass(frozen=True)
+class PairFromScan:
+    """A pair whose two frequencies the gateway node takes from the accelerator's scan (the
+    two strongest modes found; ``run --mode auto --pair auto``): the other settings of
+    :class:`PairConfig`."""
+
+    fs: float
+    memory_s: float = 20.0
+    samples_per_period: float = 5.0
+    lag: int = 4
+    instruments: int = 12
+
+    def with_frequencies(self, f_lo: float, f_hi: float) -> PairConfig:
+        return PairConfig(fs=self.fs, f_lo=f_lo, f_hi=f_hi, memory_s=self.memory_s,
+                          samples_per_period=self.samples_per_period, lag=self.lag, instruments=self.instruments)
+
+
 class PairTracker:
     """The C pair estimator over a stream of raw samples."""
 

@@ -106,6 +106,29 @@ class TrackedInput:
     pairs: list | None = None  # the pair estimators' configurations (found ones with --pair auto)
 
 
+def pair_lines(pair, modes, first: int, found=None) -> list[str]:
+    """An acquisition report's lines on the pair estimator's pair (a gateway.pair.PairConfig):
+    ``found``, the indices of the two ``modes`` (an acquisition's or a scan's) it was chosen
+    from (the two strongest), or None for a pair given; numbered ``first`` and ``first + 1``
+    among the tracked modes; and a warning per other mode below the pair's subsampled Nyquist
+    frequency, which the pair's AR(4) fit folds in."""
+    lo, hi = pair.f_lo, pair.f_hi
+    where = f"as modes {first} and {first + 1}"
+    if found is not None:
+        lines = [f"  pair: modes {found[0]} and {found[1]} ({lo:.4f} Hz, {hi:.4f} Hz), the two strongest, tracked "
+                 f"together (the pair estimator), {where}"]
+    else:
+        lines = [f"  pair: {lo:.4f} Hz and {hi:.4f} Hz (given), tracked together (the pair estimator), {where}"]
+    nyquist = pair.fs / (2.0 * pair.decimation)
+    for k, m in enumerate(modes):
+        own = k in found if found is not None else min(abs(m.freq_hz / lo - 1), abs(m.freq_hz / hi - 1)) < 0.05
+        if not own and m.freq_hz < nyquist:
+            lines.append(f"  warning: mode {k} ({m.freq_hz:.4f} Hz) lies below the pair's subsampled Nyquist "
+                         f"frequency ({nyquist:.4g} Hz), so the pair's AR(4) fit folds it in: narrow --band "
+                         f"to the pair's two modes, or choose them with --pair F_LO,F_HI")
+    return lines
+
+
 @dataclass(frozen=True)
 class ModeFinder:
     """``--mode auto`` as a value (it pickles, so batch's worker processes can take it): the
@@ -152,14 +175,7 @@ class ModeFinder:
         strongest = sorted(range(len(found.modes)), key=lambda k: -found.modes[k].power)[:2]
         lo, hi = sorted(found.modes[k].freq_hz for k in strongest)
         pair = PairConfig(fs=fs, f_lo=lo, f_hi=hi, memory_s=self.pair_memory)
-        more = [f"  pair: modes {min(strongest)} and {max(strongest)} ({lo:.4f} Hz, {hi:.4f} Hz), the two "
-                f"strongest, tracked together (the pair estimator), as modes 0 and 1"]
-        nyquist = fs / (2.0 * pair.decimation)
-        for k, m in enumerate(found.modes):  # what the AR(4) would fold into the pair's fit
-            if k not in strongest and m.freq_hz < nyquist:
-                more.append(f"  warning: mode {k} ({m.freq_hz:.4f} Hz) lies below the pair's subsampled Nyquist "
-                            f"frequency ({nyquist:.4g} Hz), so the pair's AR(4) fit folds it in: narrow --band "
-                            f"to the pair's two modes, or choose them with --pair F_LO,F_HI")
+        more = pair_lines(pair, found.modes, 0, sorted(strongest))
         configs = []
         if self.track_others and len(found.modes) > 2:
             every, sep = self.configs(found)  # the pair's lines still count as neighbours

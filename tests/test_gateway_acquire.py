@@ -245,12 +245,10 @@ def test_the_scanner_refuses_what_it_cannot_ask_and_reads_the_band_as_the_wire_c
     assert lib.mgw_scanner_bin(c, data[:7], 7, 0) == lib.MGW_SCANNER_IGNORED and c.stats.bins == 0
 
 
-def test_the_node_refuses_acquisition_with_a_pair_or_without_the_handshake(recording_buses):
+def test_the_node_refuses_acquisition_with_more_than_a_template_or_without_the_handshake(recording_buses):
     bus = recording_buses()
-    from gateway.pair import PairConfig
-
     with pytest.raises(ValueError, match="acquire takes one template"):
-        GatewayNode(bus, [TEMPLATE], acquire=ScanPlan(REQUEST), pair=PairConfig(fs=FS, f_lo=5.0, f_hi=9.0))
+        GatewayNode(bus, [TEMPLATE, TEMPLATE], acquire=ScanPlan(REQUEST))
     with pytest.raises(ValueError, match="acquire takes one template"):
         GatewayNode(bus, [TEMPLATE], acquire=ScanPlan(REQUEST), configure=False)
     # and the C node itself, whoever calls it

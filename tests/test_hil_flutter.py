@@ -163,6 +163,10 @@ def test_run_pair_and_flutter_pair_against_emulate_in_two_processes(tmp_path):
     (["run", "--bus", "virtual:never", "--pair", "5,9.2", "--out", "{d}/r.csv"], "give the accelerator's modes"),
     (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "9", "--pair", "5,9.2", "--out", "{d}/r.csv",
       "--flutter-pair", "1,3"], "--flutter-pair 1,3: 3 modes are tracked"),
+    (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "9", "--mode", "5", "--out", "{d}/r.csv",
+      "--flutter-pair", "pair"], "--flutter-pair pair: no --pair is tracked"),
+    (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "auto", "--modes", "15", "--pair", "auto",
+      "--out", "{d}/r.csv"], "--modes 15: with --pair the node keeps at most 14 modes of the scan"),
 ])
 def test_bad_flutter_options_are_refused(tmp_path, capsys, args, message):
     from gateway.cli import main

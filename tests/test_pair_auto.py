@@ -93,7 +93,7 @@ def test_one_mode_found_is_not_a_pair(tmp_path, capsys):
     (["track", "{sig}", "--fs", "200", "--pair", "auto", "--mode", "9.2"], "give it with --mode auto"),
     (["track", "{sig}", "--fs", "200", "--pair", "auto", "--memory", "0"], "--memory"),
     (["run", "--bus", "virtual:pair-auto", "--fs", "200", "--mode", "9.2", "--pair", "auto"],
-     "--pair auto finds the pair in raw samples"),
+     "--pair auto takes the two strongest modes of the accelerator's scan: give it with --mode auto"),
 ])
 def test_pair_auto_refuses_what_it_cannot_do(wing_run, tmp_path, capsys, argv, message):
     _, sig = wing_run

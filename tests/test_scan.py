@@ -204,8 +204,9 @@ def test_run_mode_auto_without_a_scanning_accelerator_is_one_line_and_exit_2(tmp
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no ScanBin came within 17.5 s" in err[0], err
     assert not out.exists()
-    rc = main(["run", "--bus", "virtual:scan-nobody", "--mode", "auto", "--pair", "5,9", "--out", str(out)])
-    assert rc == 2 and "--pair with --mode auto" in capsys.readouterr().err
+    rc = main(["run", "--bus", "virtual:scan-nobody", "--mode", "5", "--pair", "auto", "--out", str(out)])
+    assert rc == 2 and "--pair auto takes the two strongest modes of the accelerator's scan: give it with " \
+                       "--mode auto" in capsys.readouterr().err
 
 
 @pytest.mark.virtual

@@ -16,7 +16,8 @@ from . import _checks
 def add_options(p, airspeed_from: str) -> None:
     g = p.add_argument_group("flutter monitor")
     g.add_argument("--flutter-pair", metavar="I,J",
-                   help=f"run the flutter monitor on modes I and J (their --mode order) and {airspeed_from}")
+                   help=f"run the flutter monitor on modes I and J (their --mode order) and {airspeed_from}; "
+                        f"or pair: on the two modes of --pair, wherever they are numbered")
     g.add_argument("--flutter-dwell", type=float, default=20.0, metavar="S",
                    help="shortest dwell at constant airspeed that makes a test point (default 20 s)")
     g.add_argument("--density", type=float, default=DEFAULT_DENSITY, metavar="KG_M3",
@@ -25,17 +26,24 @@ def add_options(p, airspeed_from: str) -> None:
                    help="also write the monitor's updates (modal-gateway flutter's columns)")
 
 
-def settings(args, n_modes: int, inputs=(), taken=()) -> tuple[FlutterSettings | None, output.Target | None]:
-    """(the monitor's settings or None, the --flutter-out target or None), checked before any work."""
+def settings(args, n_modes: int, inputs=(), taken=(), pair_modes=None) -> tuple[FlutterSettings | None, output.Target | None]:
+    """(the monitor's settings or None, the --flutter-out target or None), checked before any work.
+    ``pair_modes``: what ``--flutter-pair pair`` means (the --pair's two mode indices, or
+    gateway.flutter.ON_PAIR where the node numbers them), None without a --pair."""
     if args.flutter_pair is None:
         if args.flutter_out is not None:
             raise UsageError("--flutter-out needs --flutter-pair I,J")
         return None, None
     _checks.positive(args.flutter_dwell, "--flutter-dwell")
     _checks.positive(args.density, "--density")
-    pair = _checks.mode_pair(args.flutter_pair, "--flutter-pair")
-    if max(pair) >= n_modes:
-        raise UsageError(f"--flutter-pair {args.flutter_pair}: {n_modes} modes are tracked (indices 0 .. {n_modes - 1})")
+    if args.flutter_pair.strip().lower() == "pair":
+        if pair_modes is None:
+            raise UsageError("--flutter-pair pair: no --pair is tracked; give --pair, or two mode indices I,J")
+        pair = pair_modes
+    else:
+        pair = _checks.mode_pair(args.flutter_pair, "--flutter-pair")
+        if max(pair) >= n_modes:
+            raise UsageError(f"--flutter-pair {args.flutter_pair}: {n_modes} modes are tracked (indices 0 .. {n_modes - 1})")
     target = None
     if args.flutter_out is not None:
         target = output.resolve(args.flutter_out, "--flutter-out", inputs=inputs)

@@ -66,8 +66,9 @@ def _flutter(args, tracker, target, bus):
     elif not tracker.started and not (pair_auto(args) and not args.mode):
         raise UsageError("--flutter-pair needs the modes known before the signal comes (--mode F0 ..., "
                          "or --pair auto alone: modes 0 and 1), not --mode auto")
+    has_pair = bool(tracker.pair_configs) or pair_auto(args)  # a pair's modes come first: 0 and 1
     settings, out = _live_flutter.settings(args, tracker.n_modes if tracker.started else 2,
-                                           inputs=[args.dbc], taken=(target,))
+                                           inputs=[args.dbc], taken=(target,), pair_modes=(0, 1) if has_pair else None)
     if settings is None:
         return None, None
     source = resolve_signal(load_dbc(args.dbc), args.airspeed_signal, args.airspeed_message,

@@ -17,6 +17,10 @@ statistics, gateway/scan.py), prints the modes and harmonic lines found in it, a
 configures and tracks those modes, each with the cycles that keep the others out of its
 filter (as ``track --mode auto``). The accelerator must be waiting for its configuration
 with the raw samples at hand (``emulate --input FILE`` or ``--from-bus``, without --mode).
+With it, ``--pair auto`` runs the pair estimator on the scan's two strongest modes (or
+``--pair F_LO,F_HI`` on those), as the two modes after the scan's, and ``--flutter-pair
+pair`` the flutter monitor on them: ``--mode auto --pair auto --flutter-pair pair``. The
+pair estimates from the raw samples that come after the scan.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ def register(sub) -> None:
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. slcan:/dev/pts/3")
     p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
                    help="the accelerator's input sampling rate (default 1000 Hz)")
-    add_tracker_options(p, pair=True, auto=True, pair_auto=False)  # the node configures no pair from a scan
+    add_tracker_options(p, pair=True, auto=True, pair_after=True)
     add_live_output_options(p)
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
     p.add_argument("--publish-every", type=int, default=1, metavar="N",
@@ -73,13 +77,22 @@ def _scan_plan(finder, request, idle_timeout: float):
                     timeout=request.seconds + compute_allowance(request) + idle_timeout)
 
 
-def _scan_report(report_to, bins: int):
-    """--mode auto: what the node found in the scan, printed as ``track`` prints an acquisition."""
+def _scan_report(report_to, bins: int, pair_of, from_scan: bool):
+    """--mode auto: what the node found in the scan, printed as ``track`` prints an acquisition
+    (``pair_of()``: the node's pair once the scan is in, or None; ``from_scan``: --pair auto)."""
+    from ..pipeline import pair_lines
     from ..scan import scan_lines
 
     def on_scan(report, configs):
         lines = scan_lines(report, bins)
         lines.append("  tracked with " + ", ".join(f"{c.f0:.4f} Hz / {c.cycles:.3f}" for c in configs) + " cycles")
+        pair = pair_of()
+        if pair is not None:
+            found = None
+            if from_scan:  # the scan's modes the C node took for the pair (their frequencies)
+                found = [min(range(len(report.modes)), key=lambda k: abs(report.modes[k].freq_hz - f))
+                         for f in (pair.f_lo, pair.f_hi)]
+            lines += pair_lines(pair, report.modes, len(configs), found)
         for line in lines:
             print(line, file=report_to, flush=True)
 
@@ -94,22 +107,24 @@ def run(args) -> int:
 
     if not args.mode:
         raise UsageError("give the accelerator's modes: --mode F0 ... (a --pair comes after them), or --mode auto")
-    if pair_auto(args):
-        raise UsageError("--pair auto finds the pair in raw samples (track, replay, daq); the node's acquisition "
-                         "reads the accelerator's scan and configures no pair from it: give --pair F_LO,F_HI, "
-                         "for example from `track --pair auto` on a recording")
+    if pair_auto(args) and "auto" not in args.mode:
+        raise UsageError("--pair auto takes the two strongest modes of the accelerator's scan: give it with "
+                         "--mode auto (the node tracks the scan's modes with wavelet filters and the pair after "
+                         "them), or give --pair F_LO,F_HI")
     finder = auto_finder(args, args.fs)
     request = None
     if finder is not None:
         from ..scan import ScanRequest
 
-        if args.pair:
-            raise UsageError("--pair with --mode auto: the pair's frequencies are given, give the others too")
         request = ScanRequest.checked(args.fs, finder.seconds, finder.band)
         configs = []
     else:
         configs = tracker_configs(args, args.fs)
     pairs = pair_configs(args, args.fs)
+    if pair_auto(args):
+        from ..pair import PairFromScan
+
+        pairs = [PairFromScan(args.fs, memory_s=args.memory)]
     _checks.at_least(args.publish_every, "--publish-every", 1)
     _checks.positive(args.idle_timeout, "--idle-timeout")
     _checks.nonnegative(args.reconnect_timeout, "--reconnect-timeout")
@@ -117,12 +132,20 @@ def run(args) -> int:
     target, rotation = live_target(args)
     report = sys.stderr if target.kind == "stdout" else sys.stdout
     plan = None
+    from ..flutter import ON_PAIR
+
+    on_pair = ON_PAIR if pairs else None  # --flutter-pair pair: the node puts the pair after the modes
     if finder is None:
-        flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,))
+        flutter, flutter_out = _live_flutter.settings(args, len(configs) + 2 * len(pairs), taken=(target,),
+                                                      pair_modes=on_pair)
     else:  # the node finds the modes: a pair beyond those found fails once the scan is in
         from ..channel import MAX_MODES
 
-        flutter, flutter_out = _live_flutter.settings(args, finder.n_modes or MAX_MODES, taken=(target,))
+        if pairs and finder.n_modes is not None and finder.n_modes > MAX_MODES - 2:
+            raise UsageError(f"--modes {finder.n_modes}: with --pair the node keeps at most {MAX_MODES - 2} "
+                             f"modes of the scan (the pair's two channels make {MAX_MODES})")
+        flutter, flutter_out = _live_flutter.settings(args, (finder.n_modes or MAX_MODES - 2 * len(pairs))
+                                                      + 2 * len(pairs), taken=(target,), pair_modes=on_pair)
         plan = _scan_plan(finder, request, args.idle_timeout)
         configs = [finder.template]
     bus = open_bus(args.bus, bitrate=args.bitrate)
@@ -147,7 +170,8 @@ def run(args) -> int:
                            flutter=flutter, on_flutter=_live_flutter.report,
                            pair=pairs[0] if pairs else None,
                            acquire=plan,
-                           on_scan=_scan_report(report, len(request.frequencies)) if plan is not None else None)
+                           on_scan=_scan_report(report, len(request.frequencies), lambda: node.pair, pair_auto(args))
+                           if plan is not None else None)
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
         gc.collect()

@@ -26,10 +26,10 @@ def mode_value(text: str):
         raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor auto") from None
 
 
-def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_auto: bool = True) -> None:
+def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: bool = False) -> None:
     """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
-    ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto``;
-    ``pair_auto``: with both, ``--pair auto`` too)."""
+    ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto`` and
+    ``--pair auto``; ``pair_after``: the pair's modes come after the others, as in ``run``)."""
     p.add_argument("--mode", type=mode_value, action="append", required=not pair, metavar="F0",
                    help="initial centre frequency of a mode to track, Hz (repeat for several modes)"
                         + ("; or auto: find the modes in the first seconds of the signal" if auto else ""))
@@ -46,11 +46,12 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_auto: bo
                        help="two close modes tracked together, one of them possibly heavily damped "
                             "(a flutter pair): their expected frequencies, Hz. An AR(4) fit on the "
                             "subsampled raw response (no wavelet filter) gives both; they become "
-                            "modes 0 and 1, before the --mode ones. Uses --memory; the decimation "
-                            "gives 5 samples per period of F_HI"
+                            + ("the two modes after the --mode ones" if pair_after else
+                               "modes 0 and 1, before the --mode ones")
+                            + ". Uses --memory; the decimation gives 5 samples per period of F_HI"
                             + ("; or auto: the two strongest modes the acquisition finds (its --band, "
                                "--modes, --acquire-seconds), with --mode auto the others tracked by "
-                               "wavelet filters" if auto and pair_auto else ""))
+                               "wavelet filters" if auto else ""))
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
     p.add_argument("--cycles", type=float, default=None, metavar="N",
