@@ -365,20 +365,14 @@ static mgw_real on_grid(mgw_real x, double step)
     return (mgw_real)(rint((double)x / step) * step);
 }
 
-/** Channels of a node with @p n modes: one per mode, and the pair estimator's two. */
-static uint32_t n_channels_of(const mgw_gateway *gw, uint32_t n)
-{
-    return n + (gw->cfg.pair ? 2u : 0u);
-}
-
-/** The two strongest modes (not harmonic lines) of the scan as the pair's frequencies, lower
- *  first; 0 if it holds fewer than two. */
-static int strongest_two(const mgw_scan_peak *peaks, uint32_t n_peaks, mgw_pair_config *pc)
+/** The two strongest of the modes kept (mgw_scan_choose's) as the pair's frequencies, lower
+ *  first, their peaks in pair_peak; 0 if fewer than two are kept. */
+static int strongest_two(const mgw_scan_peak *peaks, uint32_t n_peaks, mgw_pair_config *pc, uint16_t pair_peak[2])
 {
     uint32_t k;
-    int a = -1, b = -1; /* the strongest, the second */
+    int a = -1, b = -1; /* the strongest, the second (equals: the lower bin first) */
     for (k = 0u; k < n_peaks; ++k) {
-        if (peaks[k].line) {
+        if (peaks[k].line || !peaks[k].chosen) {
             continue;
         }
         if (a < 0 || peaks[k].power > peaks[a].power) {
@@ -391,8 +385,15 @@ static int strongest_two(const mgw_scan_peak *peaks, uint32_t n_peaks, mgw_pair_
     if (b < 0) {
         return 0;
     }
-    pc->f_lo = peaks[a].freq_hz < peaks[b].freq_hz ? peaks[a].freq_hz : peaks[b].freq_hz;
-    pc->f_hi = peaks[a].freq_hz < peaks[b].freq_hz ? peaks[b].freq_hz : peaks[a].freq_hz;
+    if (peaks[b].freq_hz < peaks[a].freq_hz) {
+        int t = a;
+        a = b;
+        b = t;
+    }
+    pc->f_lo = peaks[a].freq_hz;
+    pc->f_hi = peaks[b].freq_hz;
+    pair_peak[0] = (uint16_t)a;
+    pair_peak[1] = (uint16_t)b;
     return 1;
 }
 
@@ -416,11 +417,12 @@ static int configure_from_scan(mgw_gateway *gw, uint32_t now)
     if (n == 0u) {
         return MGW_GATEWAY_ERR_NO_MODES;
     }
-    if (gw->cfg.flutter && !gw->cfg.flutter_on_pair &&
-        (gw->cfg.flutter_pair[0] >= n_channels_of(gw, n) || gw->cfg.flutter_pair[1] >= n_channels_of(gw, n))) {
+    /* a flutter pair by index: the scan's modes (the pair's channels: flutter_on_pair) */
+    if (gw->cfg.flutter && !gw->cfg.flutter_on_pair && (gw->cfg.flutter_pair[0] >= n || gw->cfg.flutter_pair[1] >= n)) {
         return MGW_GATEWAY_ERR_FEW_MODES;
     }
-    if (gw->cfg.pair && gw->cfg.pair_from_scan && !strongest_two(sc->peaks, sc->n_peaks, &gw->cfg.pair_cfg)) {
+    if (gw->cfg.pair && gw->cfg.pair_from_scan &&
+        !strongest_two(sc->peaks, sc->n_peaks, &gw->cfg.pair_cfg, gw->pair_peak)) {
         return MGW_GATEWAY_ERR_FEW_MODES;
     }
     for (k = 0u; k < sc->n_peaks; ++k) {
@@ -507,10 +509,12 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
                      const mgw_channel_config *channel_cfgs, mgw_channel_row *rows, uint32_t rows_cap,
                      mgw_channel_frame *frames, uint32_t frames_cap)
 {
-    uint32_t m, given, bridge = 0u;
+    uint32_t m, given, bridge = 0u, flutter_modes;
     if (gw == NULL || cfg == NULL || channels == NULL || channel_cfgs == NULL || rows == NULL || frames == NULL) {
         return MGW_CHANNEL_ERR_NULL;
     }
+    /* the modes a flutter pair by index may name: with acquire the scan's only */
+    flutter_modes = cfg->acquire ? cfg->n_modes : n_channels(cfg);
     if (cfg->n_modes < 1u || n_channels(cfg) > MGW_NUM_MODES || cfg->configure_retry == 0u ||
         cfg->configure_retry_max < cfg->configure_retry || cfg->configure_timeout == 0u ||
         cfg->heartbeat_repeat == 0u || (cfg->acquire && !cfg->configure) ||
@@ -531,7 +535,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
         return MGW_CHANNEL_ERR_CONFIG;
     }
     if (cfg->flutter && !cfg->flutter_on_pair &&
-        (cfg->flutter_pair[0] >= n_channels(cfg) || cfg->flutter_pair[1] >= n_channels(cfg) ||
+        (cfg->flutter_pair[0] >= flutter_modes || cfg->flutter_pair[1] >= flutter_modes ||
          cfg->flutter_pair[0] == cfg->flutter_pair[1])) {
         return MGW_CHANNEL_ERR_CONFIG;
     }

@@ -44,9 +44,10 @@
  * complete scan within the scanner's bound fails the start-up (MGW_GATEWAY_ERR_NO_MODES,
  * _FEW_MODES, _MODE, _NO_SCAN). With cfg.pair as well, the pair's channels follow the scan's
  * modes (n_modes and n_modes + 1 once the scan is in), set as channel_cfgs[1] and [2] (given
- * as modes 1 and 2); with cfg.pair_from_scan the pair's two frequencies are the scan's two
- * strongest modes (lower first; fewer than two fail with _FEW_MODES, a pair the estimator does
- * not take with _PAIR), else pair_cfg's. Raw
+ * as modes 1 and 2); with cfg.pair_from_scan the pair's two frequencies are the two strongest
+ * of the modes kept (lower first, their peaks in pair_peak; fewer than two kept fail with
+ * _FEW_MODES, a pair the estimator does not take with _PAIR), else pair_cfg's. A flutter pair
+ * by index names two of the scan's modes (flutter_on_pair: the pair's). Raw
  * samples that come before the scan is in are counted (stats.raw_early), not estimated from:
  * the pair's channels do not exist yet.
  *
@@ -130,7 +131,8 @@ typedef struct {
     uint32_t heartbeat_repeat;    /**< Heartbeat_GATEWAY again while no filtered sample has come */
     uint8_t flutter;              /**< nonzero: the flutter monitor on the modes flutter_pair,
                                        fed their rows and the FlightCondition frames */
-    uint8_t flutter_pair[2];      /**< two different modes below n_modes (+ 2 with pair) */
+    uint8_t flutter_pair[2];      /**< two different modes below n_modes (+ 2 with pair; with
+                                       acquire, two of the scan's modes) */
     uint8_t flutter_on_pair;      /**< nonzero (with flutter and pair): the monitor's modes are the
                                        pair's two, wherever they are (with acquire: known after the
                                        scan); flutter_pair is then set by the node */
@@ -203,6 +205,7 @@ typedef struct {
     mgw_channel_config pair_channel_cfg[2]; /**< (cfg.acquire with cfg.pair) channel_cfgs[1], [2] */
     uint32_t max_modes;           /**< (cfg.acquire) the most modes kept (cfg.n_modes at init) */
     uint16_t mode_peak[MGW_NUM_MODES]; /**< (cfg.acquire) mode m's peak in scanner->peaks */
+    uint16_t pair_peak[2];        /**< (cfg.pair_from_scan) the pair's two peaks, lower first */
     uint8_t acquiring;            /**< the scan is in progress */
     int fail_code;                /**< the channel's init code of ERR_MODE, the pair's of ERR_PAIR */
     int fail_mode;                /**< the mode of ERR_REQUEST / ERR_REJECTED / ERR_MODE */

@@ -32,7 +32,7 @@
  * frequency, each on the TuneRequest's grid (f0 to 1e-4 Hz, cycles to 1e-3), at least the
  * template's cycles and at most TuneRequest's 65.535 (unless the template's are more), from a
  * chosen mode peak, and one start-up TuneRequest (RequestId 0) per mode in the same call; with
- * the pair, its frequencies those of the two strongest mode peaks (lower first; the receive
+ * the pair, its frequencies those of the two strongest modes kept (lower first; the receive
  * codes also PAIR, and FEW_MODES with fewer than two), its channels modes n and n + 1 and the
  * monitor's pair theirs; raw samples before that counted as early, none estimated.
  */
@@ -137,23 +137,25 @@ static void check_acquired(uint32_t most, mgw_real template_cycles, uint32_t tun
         CHECK((double)template_cycles > MGW_CYCLES_MAX || (double)c->cycles <= MGW_CYCLES_MAX);
         CHECK(channels[m].cfg.mode == m);
     }
-    if (gw.cfg.pair) { /* the two strongest mode peaks, lower first, after the modes */
+    if (gw.cfg.pair) { /* the two strongest of the modes kept, lower first, after the modes */
         uint32_t k, above_lo = 0u, above_hi = 0u, has_lo = 0u, has_hi = 0u;
         const mgw_pair_config *pc = &gw.cfg.pair_cfg;
         mgw_real p_lo = 0, p_hi = 0;
         for (k = 0u; k < sc.n_peaks; ++k) {
-            if (!sc.peaks[k].line && sc.peaks[k].freq_hz == pc->f_lo) {
+            if (sc.peaks[k].chosen && sc.peaks[k].freq_hz == pc->f_lo) {
                 has_lo = 1u;
                 p_lo = sc.peaks[k].power;
+                CHECK(gw.pair_peak[0] == k);
             }
-            if (!sc.peaks[k].line && sc.peaks[k].freq_hz == pc->f_hi) {
+            if (sc.peaks[k].chosen && sc.peaks[k].freq_hz == pc->f_hi) {
                 has_hi = 1u;
                 p_hi = sc.peaks[k].power;
+                CHECK(gw.pair_peak[1] == k);
             }
         }
         CHECK(has_lo && has_hi && pc->f_lo < pc->f_hi);
         for (k = 0u; k < sc.n_peaks; ++k) {
-            if (!sc.peaks[k].line && sc.peaks[k].freq_hz != pc->f_lo && sc.peaks[k].freq_hz != pc->f_hi) {
+            if (sc.peaks[k].chosen && sc.peaks[k].freq_hz != pc->f_lo && sc.peaks[k].freq_hz != pc->f_hi) {
                 above_lo += sc.peaks[k].power > p_lo;
                 above_hi += sc.peaks[k].power > p_hi;
             }

@@ -556,6 +556,7 @@ typedef struct {
     mgw_scanner *scanner;
     uint32_t max_modes;
     uint16_t mode_peak[16];
+    uint16_t pair_peak[2];
     uint8_t acquiring;
     int fail_code;
     int fail_mode;

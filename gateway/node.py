@@ -226,6 +226,9 @@ class GatewayNode:
             raise ValueError("the flutter monitor on the pair's modes needs a pair")
         self.acquire, self.on_scan, self.scanner = acquire, on_scan, None
         self.pair = None if from_scan else pair
+        #: (with PairFromScan, once the scan is in) the scan's modes the pair took (indices of
+        #: the report's modes and of the wavelet channels: the pair tracks them too)
+        self.pair_scan_modes = None
         n = len(configs) if acquire is None else (acquire.max_modes or MAX_MODES - (2 if pair is not None else 0))
         gcfg = ffi.new("mgw_gateway_config *")
         lib.mgw_gateway_config_default(gcfg, n)
@@ -253,10 +256,12 @@ class GatewayNode:
         if flutter is not None:
             if flutter.pair == ON_PAIR:
                 gcfg.flutter_on_pair = 1
-            else:
+            else:  # by index: with acquire, two of the scan's modes (ON_PAIR: the pair's)
                 a, b = flutter.pair
-                if not (0 <= a < n_all and 0 <= b < n_all and a != b):
-                    raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {n_all} tracked")
+                limit = n if acquire is not None else n_all
+                if not (0 <= a < limit and 0 <= b < limit and a != b):
+                    raise ValueError(f"the flutter pair {a},{b} must be two different modes of the {limit} "
+                                     f"{'the scan may give' if acquire is not None else 'tracked'}")
                 gcfg.flutter_pair = [a, b]
             gcfg.flutter = 1
             flutter.fill(gcfg.flutter_cfg)
@@ -421,6 +426,8 @@ class GatewayNode:
         if self._pair_from_scan is not None:
             pc = gw.cfg.pair_cfg
             self.pair = self._pair_from_scan.with_frequencies(float(pc.f_lo), float(pc.f_hi))
+            peaks = [int(gw.mode_peak[m]) for m in range(n)]
+            self.pair_scan_modes = tuple(peaks.index(int(gw.pair_peak[j])) for j in range(2))
         if self.pair is not None:
             self.pair_configs = [TrackerConfig(fs=self.pair.fs, f0=f, memory=20.0)
                                  for f in (self.pair.f_lo, self.pair.f_hi)]
@@ -449,6 +456,9 @@ class GatewayNode:
                 pc = gw.cfg.pair_cfg
                 return ConfigureError(f"the pair {pc.f_lo:.4f} Hz + {pc.f_hi:.4f} Hz from the scan: the pair "
                                       f"estimator's settings do not fit there (code {gw.fail_code}): {found}")
+            if rc == lib.MGW_GATEWAY_ERR_MODE and gw.fail_mode >= len(report.modes):  # not reached: init checked them
+                return ConfigureError(f"the pair's channel {gw.fail_mode}: its settings do not fit (code "
+                                      f"{gw.fail_code}): {found}")
             if rc == lib.MGW_GATEWAY_ERR_FEW_MODES:
                 a, b = gw.cfg.flutter_pair
                 return ConfigureError(f"the flutter pair {a},{b} needs {max(a, b) + 1} modes, the accelerator's "

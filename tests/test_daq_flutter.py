@@ -101,7 +101,7 @@ def test_bad_flutter_options_are_refused_before_the_bus_opens(tmp_path, capsys, 
     assert not (tmp_path / "r.csv").exists()
 
 
-def _daq_pair_against_track(tmp_path, flight, capsys, pair_opts, name):
+def _daq_pair_against_track(tmp_path, flight, capsys, pair_opts, name, flutter_pair="0,1"):
     """``track`` on the decoded samples, then ``daq`` over the frames with the same options and
     the live monitor on modes 0 and 1: (track's output, daq's, the daq's rows equal track's,
     the monitor's updates from an offline replay of those rows, the flutter CSV checked
@@ -117,7 +117,7 @@ def _daq_pair_against_track(tmp_path, flight, capsys, pair_opts, name):
     try:
         rc = main(["daq", "--bus", f"virtual:{channel}", "--dbc", DBC, "--signal", "Accel", *pair_opts,
                    "--out", str(out), "--idle-timeout", "1", "--max-seconds", "120", "--no-publish",
-                   "--flutter-pair", "0,1", "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
+                   "--flutter-pair", flutter_pair, "--airspeed-signal", "Airspeed", "--flutter-dwell", "15",
                    "--flutter-out", str(fl)])
         thread.join(timeout=10)
     finally:
@@ -191,3 +191,15 @@ def test_daq_pair_auto_feeds_the_monitor_the_pair_it_found(tmp_path, flight, cap
     assert len(found) == 1 and found[0] in live.splitlines()
     assert n >= 2 * 3
     assert any(u.margin is not None for u in want)
+
+
+def test_daq_mode_and_pair_auto_with_the_monitor_on_the_pair(tmp_path, flight, capsys):
+    """``daq --mode auto --pair auto --flutter-pair pair``: the pair first (modes 0 and 1),
+    whatever else the acquisition finds, so the monitor's modes are known before it does."""
+    offline, live, want, n = _daq_pair_against_track(
+        tmp_path, flight, capsys,
+        ["--fs", "200", "--mode", "auto", "--pair", "auto", "--acquire-seconds", "60", "--band", "2:20",
+         "--memory", "20"], "daq-mode-pair-auto", flutter_pair="pair")
+    found = [line for line in offline.splitlines() if line.startswith("  pair: ")]
+    assert len(found) == 1 and found[0] in live.splitlines() and "as modes 0 and 1" in found[0]
+    assert n >= 2 * 3

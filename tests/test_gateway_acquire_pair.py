@@ -66,6 +66,7 @@ def test_the_pair_from_the_scan_is_its_two_strongest_modes_after_the_scan_s_mode
     feed_bins(node, clock, power, envelope)
     assert node.gw.stats.acquired == 1 and len(node.configs) == n
     assert (node.pair.f_lo, node.pair.f_hi) == pytest.approx((lo, hi), abs=1e-9)
+    assert node.pair_scan_modes == (0, 1)  # the report's modes (and wavelet channels) it took
     assert (node.pair.memory_s, node.pair.fs) == (10.0, FS)
     assert len(node.channels) == n + 2 and [ch.mode for ch in node.channels] == list(range(n + 2))
     assert list(node.gw.cfg.flutter_pair) == [n, n + 1]  # the monitor on the pair, wherever it lands
@@ -93,16 +94,17 @@ def test_the_pair_from_the_scan_is_its_two_strongest_modes_after_the_scan_s_mode
 
 def test_a_given_pair_follows_the_scan_s_modes_and_a_flutter_pair_is_checked_against_them(recording_buses):
     pair = PairConfig(fs=FS, f_lo=5.0, f_hi=9.0, memory_s=10.0)
-    node, bus, clock, _ = make_node(recording_buses, pair=pair, flutter=FlutterSettings((1, 4), dwell_s=20.0))
+    node, bus, clock, _ = make_node(recording_buses, pair=pair, flutter=FlutterSettings((0, 2), dwell_s=20.0))
     node.configure(clock())
     power, envelope = scan_spectrum(N, PEAKS)
     feed_bins(node, clock, power, envelope)
-    assert node.pair == pair and len(node.configs) == 3 and len(node.channels) == 5
-    assert [c.f0 for c in node.pair_configs] == [5.0, 9.0] and list(node.gw.cfg.flutter_pair) == [1, 4]
-    # a flutter pair beyond the scan's modes and the pair's: what the scan found is said
-    node, _, clock, _ = make_node(recording_buses, pair=pair, flutter=FlutterSettings((1, 5), dwell_s=20.0))
+    assert node.pair == pair and node.pair_scan_modes is None and len(node.configs) == 3 and len(node.channels) == 5
+    assert [c.f0 for c in node.pair_configs] == [5.0, 9.0] and list(node.gw.cfg.flutter_pair) == [0, 2]
+    # by index the flutter pair names the scan's modes (the pair's channels: ON_PAIR), whatever
+    # number the scan gives: one beyond them fails with what the scan found
+    node, _, clock, _ = make_node(recording_buses, pair=pair, flutter=FlutterSettings((1, 3), dwell_s=20.0))
     node.configure(clock())
-    with pytest.raises(ConfigureError, match="the flutter pair 1,5 needs 6 modes"):
+    with pytest.raises(ConfigureError, match="the flutter pair 1,3 needs 4 modes, the accelerator's scan found 3"):
         feed_bins(node, clock, power, envelope)
 
 
@@ -113,6 +115,15 @@ def test_a_scan_the_pair_cannot_take_fails_with_what_it_found(recording_buses):
     with pytest.raises(ConfigureError, match=r"the pair needs the scan's two strongest modes, the accelerator's "
                                              r"scan found 1: scan: 60 s"):
         feed_bins(node, clock, power, envelope)
+    # the pair comes from the modes kept: one kept (max_modes 1) is too few, though the scan holds three
+    from gateway.scan import ScanPlan
+
+    node, _, clock, _ = make_node(recording_buses, ScanPlan(REQUEST, max_modes=1, scan_id=4, timeout=40.0),
+                                  pair=PairFromScan(FS))
+    node.configure(clock())
+    with pytest.raises(ConfigureError, match="the pair needs the scan's two strongest modes, the accelerator's "
+                                             "scan found 1"):
+        feed_bins(node, clock, *scan_spectrum(N, PEAKS))
     # a memory shorter than the pair's decimated sample at the scan's frequencies (7.1 and 7.7
     # Hz: 26 input samples), though not at the stand-in's (fs / 5: one)
     node, _, clock, _ = make_node(recording_buses, pair=PairFromScan(FS, memory_s=0.02))

@@ -167,6 +167,10 @@ def test_run_pair_and_flutter_pair_against_emulate_in_two_processes(tmp_path):
       "--flutter-pair", "pair"], "--flutter-pair pair: no --pair is tracked"),
     (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "auto", "--modes", "15", "--pair", "auto",
       "--out", "{d}/r.csv"], "--modes 15: with --pair the node keeps at most 14 modes of the scan"),
+    (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "auto", "--modes", "1", "--pair", "auto",
+      "--out", "{d}/r.csv"], "--modes 1: --pair auto takes two of the modes the scan keeps"),
+    (["run", "--bus", "virtual:never", "--fs", "200", "--mode", "auto", "--modes", "3", "--pair", "5,9",
+      "--out", "{d}/r.csv", "--flutter-pair", "2,3"], "--flutter-pair 2,3: 3 modes of the scan are named by index (the pair's: --flutter-pair pair)"),
 ])
 def test_bad_flutter_options_are_refused(tmp_path, capsys, args, message):
     from gateway.cli import main

@@ -26,7 +26,8 @@ def add_options(p, airspeed_from: str) -> None:
                    help="also write the monitor's updates (modal-gateway flutter's columns)")
 
 
-def settings(args, n_modes: int, inputs=(), taken=(), pair_modes=None) -> tuple[FlutterSettings | None, output.Target | None]:
+def settings(args, n_modes: int, inputs=(), taken=(), pair_modes=None,
+             counted: str = "modes are tracked") -> tuple[FlutterSettings | None, output.Target | None]:
     """(the monitor's settings or None, the --flutter-out target or None), checked before any work.
     ``pair_modes``: what ``--flutter-pair pair`` means (the --pair's two mode indices, or
     gateway.flutter.ON_PAIR where the node numbers them), None without a --pair."""
@@ -43,7 +44,7 @@ def settings(args, n_modes: int, inputs=(), taken=(), pair_modes=None) -> tuple[
     else:
         pair = _checks.mode_pair(args.flutter_pair, "--flutter-pair")
         if max(pair) >= n_modes:
-            raise UsageError(f"--flutter-pair {args.flutter_pair}: {n_modes} modes are tracked (indices 0 .. {n_modes - 1})")
+            raise UsageError(f"--flutter-pair {args.flutter_pair}: {n_modes} {counted} (indices 0 .. {n_modes - 1})")
     target = None
     if args.flutter_out is not None:
         target = output.resolve(args.flutter_out, "--flutter-out", inputs=inputs)

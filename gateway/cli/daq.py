@@ -63,9 +63,9 @@ def _flutter(args, tracker, target, bus):
             raise UsageError("--airspeed-signal goes with --flutter-pair I,J")
     elif args.airspeed_signal is None:
         raise UsageError("--flutter-pair needs --airspeed-signal NAME: the airspeed of your DBC")
-    elif not tracker.started and not (pair_auto(args) and not args.mode):
+    elif not tracker.started and not pair_auto(args):
         raise UsageError("--flutter-pair needs the modes known before the signal comes (--mode F0 ..., "
-                         "or --pair auto alone: modes 0 and 1), not --mode auto")
+                         "or --pair auto: modes 0 and 1), not --mode auto alone")
     has_pair = bool(tracker.pair_configs) or pair_auto(args)  # a pair's modes come first: 0 and 1
     settings, out = _live_flutter.settings(args, tracker.n_modes if tracker.started else 2,
                                            inputs=[args.dbc], taken=(target,), pair_modes=(0, 1) if has_pair else None)

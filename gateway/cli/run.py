@@ -77,21 +77,18 @@ def _scan_plan(finder, request, idle_timeout: float):
                     timeout=request.seconds + compute_allowance(request) + idle_timeout)
 
 
-def _scan_report(report_to, bins: int, pair_of, from_scan: bool):
+def _scan_report(report_to, bins: int, pair_of):
     """--mode auto: what the node found in the scan, printed as ``track`` prints an acquisition
-    (``pair_of()``: the node's pair once the scan is in, or None; ``from_scan``: --pair auto)."""
+    (``pair_of()``: the node's pair once the scan is in, or None, and with --pair auto the scan's
+    two modes it took, else None)."""
     from ..pipeline import pair_lines
     from ..scan import scan_lines
 
     def on_scan(report, configs):
         lines = scan_lines(report, bins)
         lines.append("  tracked with " + ", ".join(f"{c.f0:.4f} Hz / {c.cycles:.3f}" for c in configs) + " cycles")
-        pair = pair_of()
+        pair, found = pair_of()  # with --pair auto, the scan's modes the C node took for it
         if pair is not None:
-            found = None
-            if from_scan:  # the scan's modes the C node took for the pair (their frequencies)
-                found = [min(range(len(report.modes)), key=lambda k: abs(report.modes[k].freq_hz - f))
-                         for f in (pair.f_lo, pair.f_hi)]
             lines += pair_lines(pair, report.modes, len(configs), found)
         for line in lines:
             print(line, file=report_to, flush=True)
@@ -144,8 +141,13 @@ def run(args) -> int:
         if pairs and finder.n_modes is not None and finder.n_modes > MAX_MODES - 2:
             raise UsageError(f"--modes {finder.n_modes}: with --pair the node keeps at most {MAX_MODES - 2} "
                              f"modes of the scan (the pair's two channels make {MAX_MODES})")
-        flutter, flutter_out = _live_flutter.settings(args, (finder.n_modes or MAX_MODES - 2 * len(pairs))
-                                                      + 2 * len(pairs), taken=(target,), pair_modes=on_pair)
+        if pair_auto(args) and finder.n_modes is not None and finder.n_modes < 2:
+            raise UsageError(f"--modes {finder.n_modes}: --pair auto takes two of the modes the scan keeps, "
+                             f"give --modes 2 or more")
+        # by index, two of the scan's modes (the pair's: --flutter-pair pair)
+        flutter, flutter_out = _live_flutter.settings(
+            args, finder.n_modes or MAX_MODES - 2 * len(pairs), taken=(target,), pair_modes=on_pair,
+            counted="modes of the scan are named by index" + (" (the pair's: --flutter-pair pair)" if pairs else ""))
         plan = _scan_plan(finder, request, args.idle_timeout)
         configs = [finder.template]
     bus = open_bus(args.bus, bitrate=args.bitrate)
@@ -170,7 +172,7 @@ def run(args) -> int:
                            flutter=flutter, on_flutter=_live_flutter.report,
                            pair=pairs[0] if pairs else None,
                            acquire=plan,
-                           on_scan=_scan_report(report, len(request.frequencies), lambda: node.pair, pair_auto(args))
+                           on_scan=_scan_report(report, len(request.frequencies), lambda: (node.pair, node.pair_scan_modes))
                            if plan is not None else None)
         # Start-up objects (modules, the DBC database, the node) live as long as the process:
         # out of the cyclic collector's full scans, which then walk only what the run makes.
@@ -210,6 +212,11 @@ def run(args) -> int:
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
           f"{stats.tune_retries} tune retries; E2E: {e2e}", file=report)
+    if pairs:
+        g = node.gw.stats
+        early = f", {g.raw_early} before the scan was in (not estimated from)" if plan is not None else ""
+        print(f"pair: {g.raw_samples} raw samples ({g.raw_gaps} gaps, {g.raw_restarts} restarts, "
+              f"{g.raw_late} late{early})", file=report)
     if flutter is not None:
         print(_live_flutter.summary(node.gw.stats.airspeeds, node.gw.flutter.stats, len(node.flutter_updates),
                                     node.gw.stats.flutter_frames), file=report)
