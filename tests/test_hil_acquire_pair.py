@@ -58,6 +58,9 @@ def test_run_mode_auto_with_a_given_pair_and_the_monitor_on_it(tmp_path):
          "--flutter-out", str(fl)],
         stderr=err)
     assert "  pair: 5.0000 Hz and 9.2000 Hz (given), tracked together (the pair estimator), as modes 1 and 2" in stdout
+    # the accelerator puts the raw samples on the bus once configured: none before the scan was in
+    assert (f"pair: {len(sim.signal)} raw samples (0 gaps, 0 restarts, 0 late, 0 before the scan was in "
+            f"(not estimated from))") in stdout
     rows = read_results(str(out))
     assert set(np.unique(rows["mode"])) == {0, 1, 2}
     assert abs(np.median(rows["freq_hz"][rows["mode"] == 0][-100:]) / sim.truth_freq[-1, 1] - 1) < 0.02  # pitch
