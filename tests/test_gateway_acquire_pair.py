@@ -163,3 +163,41 @@ def test_the_c_node_refuses_a_pair_from_the_scan_without_a_scan_and_a_monitor_on
     assert init(flutter=1, flutter_on_pair=1)[0] == lib.MGW_CHANNEL_ERR_CONFIG  # no pair
     rc, gw = init(pair=1, flutter=1, flutter_on_pair=1)
     assert rc == lib.MGW_CHANNEL_OK and list(gw.cfg.flutter_pair) == [1, 2]  # after the one mode
+
+
+def test_a_restart_after_the_scan_starts_the_pair_again_at_the_scan_s_frequencies(recording_buses):
+    """A jump of the raw index beyond the bridged gap restarts the estimator: with the scan's
+    frequencies (not the stand-ins it was initialised with), as an offline estimator started
+    at the jump."""
+    node, _, clock, _ = make_node(recording_buses, pair=PairFromScan(FS, memory_s=10.0))
+    node.configure(clock())
+    power, envelope = scan_spectrum(N, PEAKS)
+    feed_bins(node, clock, power, envelope)
+    (lo, hi), _ = strongest_two(power, envelope)
+    x = two_modes((lo, hi), (0.02, 0.08), 30_000, seed=3)
+    daq = Encoder()
+    feed_raw(node, clock, x[:14_000], 0, daq)
+    feed_raw(node, clock, x[14_000 + 700:], 14_000 + 700, daq)  # 700 missing: beyond the 50 bridged
+    assert node.gw.stats.raw_restarts == 1
+    rows = node.rows()
+    n = len(node.configs)
+    after = PairTracker(PairConfig(FS, lo, hi, memory_s=10.0)).process(x[14_700:])
+    for j in range(2):
+        r = rows[(rows["mode"] == n + j) & (rows["time_s"] >= 14_700 / FS)]
+        assert len(r) == len(after[j]) > 500
+        assert np.array_equal(r["freq_hz"], after[j]["freq_hz"]) and np.array_equal(r["status"], after[j]["status"])
+
+
+def test_of_equally_strong_modes_the_pair_takes_the_lower_bins(recording_buses):
+    """Three modes of the same power (bit for bit): the pair is the two of the lower bins, the
+    rule mgw_scan_choose and the numpy oracle use."""
+    power, envelope = scan_spectrum(N, [])
+    for c in (30, 70, 110):
+        power[c - 1], power[c], power[c + 1] = 4e-5, 1e-4, 4e-5
+    (lo, hi), n = strongest_two(power, envelope)
+    assert n == 3
+    node, _, clock, _ = make_node(recording_buses, pair=PairFromScan(FS))
+    node.configure(clock())
+    feed_bins(node, clock, power, envelope)
+    assert (node.pair.f_lo, node.pair.f_hi) == pytest.approx((lo, hi), abs=1e-9)
+    assert node.pair_scan_modes == (0, 1) and node.pair.f_hi < node.configs[2].f0
