@@ -16,7 +16,8 @@ order (ScanRequest byte for byte; one TuneRequest per mode, decoded by cantools,
 run's own MODE line on the wire's grid), and each mode's frequency within ACQ_TOL_F0 and
 cycles within ACQ_TOL_CYCLES of the double run's: a float frequency within 1e-6 may round to
 the neighbouring 1e-4 Hz step, the cycles come from a float bisection on the float kernel's fit
-check. Exit 0 when everything agrees.
+check; the pair from the scan the same two peaks, their frequencies within 1e-6. Exit 0 when
+everything agrees.
 """
 
 from __future__ import annotations
@@ -74,8 +75,9 @@ def compare(expected: np.ndarray, n_cases: int, cases: dict, peaks: list) -> lis
 
 
 def parse_acquire(text: str):
-    """(bits, {exchange: counts}, {exchange: [(f0, cycles)]}, {exchange: [(can_id, data)]}, done)."""
-    bits, counts, modes, frames, done = None, {}, {}, {}, None
+    """(bits, {exchange: counts}, {exchange: [(f0, cycles)]}, {exchange: [(can_id, data)]}, done,
+    {exchange: (f_lo, f_hi, peak lo, peak hi)})."""
+    bits, counts, modes, frames, done, pairs = None, {}, {}, {}, None, {}
     for line in text.splitlines():
         w = line.split()
         if not w:
@@ -88,9 +90,11 @@ def parse_acquire(text: str):
             modes.setdefault(int(w[1]), []).append((_real(w[3], bits), _real(w[4], bits)))
         elif w[0] == "XCASE":
             counts[int(w[1])] = (int(w[2]) - 100, *map(int, w[3:]))
+        elif w[0] == "PAIR":
+            pairs[int(w[1])] = (_real(w[2], bits), _real(w[3], bits), int(w[4]), int(w[5]))
         elif w[0] == "DONE":
             done = int(w[1])
-    return bits, counts, modes, frames, done
+    return bits, counts, modes, frames, done, pairs
 
 
 def _own_requests(label: str, x: int, modes: list, frames: list) -> list[str]:
@@ -112,8 +116,8 @@ def _own_requests(label: str, x: int, modes: list, frames: list) -> list[str]:
 
 
 def compare_acquire(a_text: str, ref_text: str) -> tuple[list[str], int]:
-    _, ca, ma, fa, da = parse_acquire(a_text)
-    _, cb, mb, fb, db = parse_acquire(ref_text)
+    _, ca, ma, fa, da, pa = parse_acquire(a_text)
+    _, cb, mb, fb, db, pb = parse_acquire(ref_text)
     problems = []
     if da != 0 or db != 0:
         problems.append(f"acquisition: DONE {da} and {db} (failed exchanges), expected 0 and 0")
@@ -131,6 +135,10 @@ def compare_acquire(a_text: str, ref_text: str) -> tuple[list[str], int]:
             problems.append(f"acquisition exchange {x}: ScanRequests differ or none was sent")
         problems += _own_requests("M4", x, ma.get(x, []), fa.get(x, []))
         problems += _own_requests("host", x, mb.get(x, []), fb.get(x, []))
+        # the pair: the same two peaks, their frequencies as the scan decision's (TOL_FREQ)
+        if x not in pa or x not in pb or pa[x][2:] != pb[x][2:] or not all(
+                abs(a - b) <= TOL_FREQ * abs(b) for a, b in zip(pa[x][:2], pb[x][:2])):
+            problems.append(f"acquisition exchange {x}: pair {pa.get(x)} against {pb.get(x)}")
         for m, ((f_a, c_a), (f_b, c_b)) in enumerate(zip(ma.get(x, []), mb.get(x, []))):
             if not (abs(f_a - f_b) <= ACQ_TOL_F0 and abs(c_a - c_b) <= ACQ_TOL_CYCLES):
                 problems.append(f"acquisition exchange {x} mode {m}: {f_a!r} Hz / {c_a!r} cycles against "

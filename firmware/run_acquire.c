@@ -8,13 +8,16 @@
  * fs / 4 with a 10 s memory (other settings the defaults), the separation rule on; its
  * scanner over the exchange's band (mgw_scanner_config_default, ScanId 0). The node starts at
  * tick 0 (the ScanRequest), then takes the exchange's ScanBin frames (packed on the host by
- * the Python Encoder, out of order, some twice, one corrupt), one every millisecond.
+ * the Python Encoder, out of order, some twice, one corrupt), one every millisecond. The
+ * node runs the pair estimator too, its pair the two strongest modes kept (cfg.pair_from_scan;
+ * pair_cfg's defaults, at fs / 10 and fs / 5 until the scan is in), as modes n and n + 1.
  *
  * Output lines (reals as the bit pattern of mgw_real, report.h):
  *
  *     ACQ <bits of mgw_real> <exchanges>
  *     F <exchange> <can_id, hex> <data bytes, hex>     every frame the node sent
  *     MODE <exchange> <mode> <f0> <cycles>            the modes configured from the scan
+ *     PAIR <exchange> <f_lo> <f_hi> <peak lo> <peak hi> the pair taken from it
  *     XCASE <exchange> <last return code + 100> <modes> <requests> <bins> <repeats> <rejected>
  *     DONE <failed exchanges>
  */
@@ -34,7 +37,7 @@
 
 /* The node and its scanner: static objects, as firmware would hold them. */
 static mgw_gateway node;
-static mgw_channel channels[FW_ACQ_MAX_MODES];
+static mgw_channel channels[FW_ACQ_MAX_MODES + 2u];
 static mgw_channel_row rows[FW_ACQ_ROWS];
 static mgw_channel_frame frames[FW_ACQ_FRAMES];
 static mgw_scanner scanner;
@@ -63,7 +66,7 @@ static int run_exchange(fw_emit_fn emit, uint32_t x)
     const fw_scan_case *s = &fw_scan_cases[e->case_index];
     mgw_scanner_config scfg;
     mgw_gateway_config gcfg;
-    mgw_channel_config template_cfg;
+    mgw_channel_config template_cfg, cfgs[3];
     mgw_mode_config mode_cfg;
     uint32_t k, m;
     int rc;
@@ -76,10 +79,17 @@ static int run_exchange(fw_emit_fn emit, uint32_t x)
     mgw_gateway_config_default(&gcfg, FW_ACQ_MAX_MODES);
     gcfg.acquire = 1u;
     gcfg.separate = 1u;
+    gcfg.pair = 1u;
+    gcfg.pair_from_scan = 1u;
+    mgw_pair_config_default(&gcfg.pair_cfg, e->fs, e->fs / MGW_C(10.0), e->fs / MGW_C(5.0));
+    for (m = 0u; m < 3u; ++m) { /* the template, the pair's two channels */
+        cfgs[m] = template_cfg;
+        cfgs[m].mode = (uint8_t)m;
+    }
     mgw_scanner_config_default(&scfg, s->lo_hz, s->hi_hz, s->seconds);
     rc = mgw_scanner_init(&scanner, &scfg, power, envelope, s->n, peaks, lines, FW_ACQ_PEAKS);
     if (rc == MGW_SCANNER_OK) {
-        rc = mgw_gateway_init(&node, &gcfg, channels, &template_cfg, rows, FW_ACQ_ROWS, frames, FW_ACQ_FRAMES);
+        rc = mgw_gateway_init(&node, &gcfg, channels, cfgs, rows, FW_ACQ_ROWS, frames, FW_ACQ_FRAMES);
     }
     if (rc == MGW_CHANNEL_OK) {
         rc = mgw_gateway_init_scan(&node, &scanner);
@@ -99,6 +109,15 @@ static int run_exchange(fw_emit_fn emit, uint32_t x)
         rpt_u32(&l, m);
         rpt_real(&l, channels[m].cfg.mode_cfg.f0);
         rpt_real(&l, channels[m].cfg.mode_cfg.cycles);
+        emit(rpt_end(&l));
+    }
+    if (node.stats.acquired) {
+        rpt_begin(&l, "PAIR");
+        rpt_u32(&l, x);
+        rpt_real(&l, node.cfg.pair_cfg.f_lo);
+        rpt_real(&l, node.cfg.pair_cfg.f_hi);
+        rpt_u32(&l, node.pair_peak[0]);
+        rpt_u32(&l, node.pair_peak[1]);
         emit(rpt_end(&l));
     }
     rpt_begin(&l, "XCASE");

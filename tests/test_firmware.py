@@ -247,13 +247,14 @@ def test_the_node_acquires_on_the_m4_as_the_host_double_build(build):
     ScanBin frames packed by the Python Encoder (out of order, ten twice, one corrupt): every
     bin taken once, the repeats and the corrupt frame counted, the chain's five modes
     configured each time, with the TuneRequests that carry them, as the host double build
-    within a grid step (firmware/compare_scan.py); cycles capped where a TuneRequest ends."""
+    within a grid step (firmware/compare_scan.py); cycles capped where a TuneRequest ends; the
+    pair estimator's two modes from the scan, the same peaks as the host's."""
     import numpy as np
 
     import compare_scan  # noqa: E402  (firmware/compare_scan.py)
 
     m4, host = read(build, "fw_acquire.out"), read(build, "acquire_host_double.out")
-    bits, counts, modes, _, done = compare_scan.parse_acquire(m4)
+    bits, counts, modes, _, done, pairs = compare_scan.parse_acquire(m4)
     assert bits == 32 and done == 0
     # (rc, modes, requests, bins, repeats, rejected): 418 bins each, the five modes; then the
     # two close modes near 330 Hz whose cycles a TuneRequest caps
@@ -262,5 +263,11 @@ def test_the_node_acquires_on_the_m4_as_the_host_double_build(build):
     # in float 65.535 is above the field's maximum: the cap is the step below, and it is sent
     assert [c for _, c in modes[2]] == [np.float32(65.534)] * 2
     assert [c for _, c in compare_scan.parse_acquire(host)[2][2]] == [65.535, 65.535]
+    # the pair from the scan (cfg.pair_from_scan): two of the modes kept, lower first; on the
+    # chain its two strongest, 3.5 and 11.3 Hz (the choice itself against numpy:
+    # tests/test_gateway_acquire_pair.py), and the close pair's two
+    for x, want in ((0, (0, 1)), (1, (0, 1)), (2, (0, 1))):
+        f_lo, f_hi, _, _ = pairs[x]
+        assert [abs(f - modes[x][m][0]) < 1.5e-4 for f, m in zip((f_lo, f_hi), want)] == [True, True], (x, pairs[x])
     problems, n = compare_scan.compare_acquire(m4, host)
     assert n == 12 and not problems, "\n".join(problems)
