@@ -49,9 +49,12 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: b
                             + ("the two modes after the --mode ones" if pair_after else
                                "modes 0 and 1, before the --mode ones")
                             + ". Uses --memory; the decimation gives 5 samples per period of F_HI"
-                            + ("; or auto: the two strongest modes the acquisition finds (its --band, "
+                            + ("" if not auto else
+                               "; or auto (with --mode auto): the two strongest of the modes the "
+                               "accelerator's scan keeps, which its filters track too" if pair_after else
+                               "; or auto: the two strongest modes the acquisition finds (its --band, "
                                "--modes, --acquire-seconds), with --mode auto the others tracked by "
-                               "wavelet filters" if auto else ""))
+                               "wavelet filters"))
     p.add_argument("--memory", type=float, default=20.0, metavar="SECONDS",
                    help="estimator memory: time constant of the forgetting (default 20 s)")
     p.add_argument("--cycles", type=float, default=None, metavar="N",
