@@ -775,7 +775,9 @@ int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
     }
     if (reached(now, gw->next_send)) {
         for (m = 0u; m < gw->cfg.n_modes; ++m) {
-            if ((missing >> m) & 1u) {
+            /* not to a mode that streams: the accelerator runs it on its own configuration, and
+               a start-up request now would undo the retunes the node has asked since */
+            if (((missing >> m) & 1u) && !gw->channels[m].have_rx) {
                 int rc;
                 gw->stats.configure_retries++;
                 rc = send_startup_request(gw, m);

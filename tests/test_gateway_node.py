@@ -150,6 +150,20 @@ def test_a_source_that_streams_without_answering_is_tracked_and_counted():
     assert "Heartbeat_GATEWAY" not in names(decoded(bus))
 
 
+def test_a_mode_that_streams_gets_no_resend_of_its_start_up_request():
+    """An accelerator that streams on its own configuration (``emulate --scenario``) while the
+    start-up requests went unheard: a resend would reconfigure the mode at its start frequency,
+    undoing the retunes asked since (a HIL run under load did that: the filter went back from
+    10.56 to 10 Hz at 38 s). Mode 0 streams unanswered, mode 1 neither: only mode 1 is resent."""
+    node, bus, clock = make_node(2)
+    enc = Encoder(fast=False)
+    node.configure(clock.t)
+    node.handle(enc.filtered_sample(0, 0, 0.5, 0))
+    run_ticks(node, clock, 3.5, step=0.1)
+    modes = [f.signals["Mode"] for f in decoded(bus) if f.message == "TuneRequest"]
+    assert modes[:2] == [0, 1] and modes[2:] and set(modes[2:]) == {1}
+
+
 def test_acknowledged_but_silent_is_its_own_error():
     node, bus, clock = make_node(1, configure_timeout=2.0)
     node.configure(clock.t)
