@@ -451,7 +451,9 @@ class GatewayNode:
                 return ConfigureError(f"the accelerator's scan found no mode: {found}")
             if rc == lib.MGW_GATEWAY_ERR_FEW_MODES and self._pair_from_scan is not None and len(report.modes) < 2:
                 return ConfigureError(f"the pair needs the scan's two strongest modes, the accelerator's scan found "
-                                      f"{len(report.modes)}: {found}")
+                                      f"{len(report.modes)}: {found} (a heavily damped mode stands out of the scan's "
+                                      f"spectrum too little to be found there: give the pair as --pair F_LO,F_HI, for "
+                                      f"example from `track --pair auto` on a recording)")
             if rc == lib.MGW_GATEWAY_ERR_PAIR:
                 pc = gw.cfg.pair_cfg
                 return ConfigureError(f"the pair {pc.f_lo:.4f} Hz + {pc.f_hi:.4f} Hz from the scan: the pair "

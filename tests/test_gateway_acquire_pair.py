@@ -113,7 +113,7 @@ def test_a_scan_the_pair_cannot_take_fails_with_what_it_found(recording_buses):
     node.configure(clock())
     power, envelope = scan_spectrum(N, [(40.0, 300.0, 1.0, None), (130.0, 500.0, 0.7, 0.05)])
     with pytest.raises(ConfigureError, match=r"the pair needs the scan's two strongest modes, the accelerator's "
-                                             r"scan found 1: scan: 60 s"):
+                                             r"scan found 1: scan: 60 s.* give the pair as --pair F_LO,F_HI"):
         feed_bins(node, clock, power, envelope)
     # the pair comes from the modes kept: one kept (max_modes 1) is too few, though the scan holds three
     from gateway.scan import ScanPlan
