@@ -171,7 +171,8 @@ static int on_startup_ack(mgw_gateway *gw, const mgw_tune_ack *ack, uint32_t now
         return MGW_CHANNEL_OK;
     }
     if (ack->ack_status == MGW_ACK_REJECTED_BUSY) {
-        return MGW_CHANNEL_OK; /* in a transition: the next resend asks again */
+        return MGW_CHANNEL_OK; /* in a transition: the next resend asks again (none to a mode
+                                  that streams on the node's own retune: mgw_gateway_tick) */
     }
     if (ack->ack_status != MGW_ACK_APPLIED) {
         gw->fail_mode = (int)ack->mode;
@@ -775,9 +776,12 @@ int mgw_gateway_tick(mgw_gateway *gw, uint32_t now)
     }
     if (reached(now, gw->next_send)) {
         for (m = 0u; m < gw->cfg.n_modes; ++m) {
-            /* not to a mode that streams: the accelerator runs it on its own configuration, and
-               a start-up request now would undo the retunes the node has asked since */
-            if (((missing >> m) & 1u) && !gw->channels[m].have_rx) {
+            /* not to a mode that streams now on a retune the node has asked: the accelerator
+               runs it on its own configuration, and a start-up request would set its filter
+               back to the start (before any retune a resend is harmless, and useful where the
+               accelerator's own filter is not the node's) */
+            const mgw_channel *ch = &gw->channels[m];
+            if (((missing >> m) & 1u) && !(ch->have_rx && !ch->stale && ch->stats.tune_requests != 0u)) {
                 int rc;
                 gw->stats.configure_retries++;
                 rc = send_startup_request(gw, m);

@@ -7,9 +7,9 @@
  * routes each received frame to the channel of its mode (FilteredSample_Mxx by its CAN ID,
  * FilteredSampleFD and TuneAck by the mode in the payload, after their CRC), counts the FD and
  * TuneAck frames whose CRC is wrong (their mode cannot be trusted), runs the start-up
- * handshake (every mode's TuneRequest with RequestId 0, resent while unacknowledged and not
- * streaming: a mode that streams runs on the accelerator's own configuration, and a resend
- * would undo the retunes the node has asked since; then
+ * handshake (every mode's TuneRequest with RequestId 0, resent while unacknowledged, except to
+ * a mode that streams, not stale, on a retune the node has asked: it runs on the accelerator's
+ * own configuration, and a resend would set its filter back to the start; then
  * Heartbeat_GATEWAY, repeated until the first filtered sample) and, on the caller's ticks, the
  * stale marks and the E2E supervision. Time comes in as an argument (ticks, microseconds in
  * the Python runner); no clock, heap or stdio.

@@ -58,7 +58,8 @@ results are those of ``track``. The handshake completes inside the receive loop,
 that arrive meanwhile (an accelerator that streams on its own configuration) are served as
 usual: a request without its TuneAck is sent again after ``configure_retry`` s (the interval
 doubling up to 2 s) until ``configure_timeout`` s (at most 2000 s, the C clock's range) have
-passed. Once every mode is acknowledged the node sends Heartbeat_GATEWAY, which starts an
+passed, except to a mode that streams on a retune the node has asked (a resend would set its
+filter back to the start). Once every mode is acknowledged the node sends Heartbeat_GATEWAY, which starts an
 accelerator that waits for its configuration, and repeats it every 0.2 s until the first
 filtered sample. An accelerator that rejects a mode, or stays silent for
 ``configure_timeout`` s, raises :class:`ConfigureError`; one that streams without ever

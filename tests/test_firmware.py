@@ -264,7 +264,7 @@ def test_the_node_acquires_on_the_m4_as_the_host_double_build(build):
     assert [c for _, c in modes[2]] == [np.float32(65.534)] * 2
     assert [c for _, c in compare_scan.parse_acquire(host)[2][2]] == [65.535, 65.535]
     # the pair from the scan (cfg.pair_from_scan): two of the modes kept, lower first; on the
-    # chain its two strongest, 3.5 and 11.3 Hz (the choice itself against numpy:
+    # chain its two strongest, 3.5 and 11.2 Hz (the choice itself against numpy:
     # tests/test_gateway_acquire_pair.py), and the close pair's two
     for x, want in ((0, (0, 1)), (1, (0, 1)), (2, (0, 1))):
         f_lo, f_hi, _, _ = pairs[x]

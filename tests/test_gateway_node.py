@@ -150,18 +150,37 @@ def test_a_source_that_streams_without_answering_is_tracked_and_counted():
     assert "Heartbeat_GATEWAY" not in names(decoded(bus))
 
 
-def test_a_mode_that_streams_gets_no_resend_of_its_start_up_request():
+def test_no_start_up_resend_undoes_a_retune_of_a_mode_that_streams():
     """An accelerator that streams on its own configuration (``emulate --scenario``) while the
-    start-up requests went unheard: a resend would reconfigure the mode at its start frequency,
-    undoing the retunes asked since (a HIL run under load did that: the filter went back from
-    10.56 to 10 Hz at 38 s). Mode 0 streams unanswered, mode 1 neither: only mode 1 is resent."""
-    node, bus, clock = make_node(2)
+    start-up requests went unheard: once the node has asked a mode to retune, a resend would
+    set the filter back to its start frequency (a HIL run under load did that: 10.56 -> 10 Hz at
+    38 s). So no resend to a mode that streams, not stale, on the node's own retune request (the
+    count is set here: a retune decision needs a real signal); before one, or once the mode has
+    gone stale, the resend goes out."""
+    node, bus, clock = make_node(2, stale_after=1.0)
     enc = Encoder(fast=False)
     node.configure(clock.t)
-    node.handle(enc.filtered_sample(0, 0, 0.5, 0))
-    run_ticks(node, clock, 3.5, step=0.1)
-    modes = [f.signals["Mode"] for f in decoded(bus) if f.message == "TuneRequest"]
-    assert modes[:2] == [0, 1] and modes[2:] and set(modes[2:]) == {1}
+
+    def stream(seconds, index=[0]):  # mode 0's samples every 0.05 s, the ticks between them
+        end = clock.t + seconds
+        while clock.t < end - 1e-9:
+            node.handle(enc.filtered_sample(0, index[0] % 65536, 0.5, 0))
+            index[0] += 13
+            run_ticks(node, clock, 0.05)
+
+    def resent(start):
+        return [f.signals["Mode"] for f in decoded(bus)[start:] if f.message == "TuneRequest"]
+
+    stream(0.7)  # resends at 0.2 and 0.6 s: to both modes, mode 0 streaming but not retuned
+    assert resent(2) == [0, 1, 0, 1]
+    node._c_channels[0].stats.tune_requests = 1  # the node asked mode 0 to retune
+    mark = len(bus.sent)
+    stream(2.0)  # to 2.7 s: the resend at 1.4 s goes to mode 1 only
+    assert resent(mark) == [1]
+    mark = len(bus.sent)
+    run_ticks(node, clock, 2.5, step=0.1)  # mode 0 silent from 2.7 s: at 3.0 s not stale yet (mode 1
+    assert node.channels[0].c.stale        # only), stale after 1 s, so at 5.0 s both again
+    assert resent(mark) == [1, 0, 1]
 
 
 def test_acknowledged_but_silent_is_its_own_error():
