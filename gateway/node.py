@@ -97,6 +97,12 @@ _CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes
 _NODE_FIELDS = ("configure_requests", "configure_retries", "configure_unanswered")
 
 
+def _pair_channel_configs(fs: float, freqs) -> list[TrackerConfig]:
+    """The pair's two channels' settings: they take its estimates only (their own estimator is
+    not used), at these frequencies."""
+    return [TrackerConfig(fs=fs, f0=f, memory=20.0) for f in freqs]
+
+
 @dataclass
 class GatewayStats:
     frames: int = 0
@@ -250,10 +256,7 @@ class GatewayNode:
             given = pair.with_frequencies(pair.fs / 10.0, pair.fs / 5.0) if from_scan else pair
             gcfg.pair = 1
             gcfg.pair_from_scan = 1 if from_scan else 0
-            lib.mgw_pair_config_default(ffi.addressof(gcfg, "pair_cfg"), given.fs, given.f_lo, given.f_hi)
-            gcfg.pair_cfg.memory_s, gcfg.pair_cfg.samples_per_period = given.memory_s, given.samples_per_period
-            gcfg.pair_cfg.lag = given.lag
-            gcfg.pair_cfg.instruments = given.instruments
+            given.fill(lib, ffi.addressof(gcfg, "pair_cfg"))
         if flutter is not None:
             if flutter.pair == ON_PAIR:
                 gcfg.flutter_on_pair = 1
@@ -266,10 +269,9 @@ class GatewayNode:
                 gcfg.flutter_pair = [a, b]
             gcfg.flutter = 1
             flutter.fill(gcfg.flutter_cfg)
-        # the pair's two channels take its estimates only (their own estimator is not used;
-        # from the scan, at the template's frequency until it is in)
-        pair_f = () if pair is None else (configs[0].f0,) * 2 if from_scan else (pair.f_lo, pair.f_hi)
-        self.pair_configs = [TrackerConfig(fs=pair.fs, f0=f, memory=20.0) for f in pair_f]
+        # from the scan, the pair's channels stand at the template's frequency until it is in
+        self.pair_configs = [] if pair is None else _pair_channel_configs(
+            pair.fs, (configs[0].f0,) * 2 if from_scan else (pair.f_lo, pair.f_hi))
         ccfgs = ffi.new("mgw_channel_config[]", n_all)
         for m, c in enumerate([*configs, *self.pair_configs]):  # with acquire: the template only
             channel_config(c, m, publish=publish, publish_every=publish_every, ack_timeout=ack_timeout,
@@ -430,8 +432,7 @@ class GatewayNode:
             peaks = [int(gw.mode_peak[m]) for m in range(n)]
             self.pair_scan_modes = tuple(peaks.index(int(gw.pair_peak[j])) for j in range(2))
         if self.pair is not None:
-            self.pair_configs = [TrackerConfig(fs=self.pair.fs, f0=f, memory=20.0)
-                                 for f in (self.pair.f_lo, self.pair.f_hi)]
+            self.pair_configs = _pair_channel_configs(self.pair.fs, (self.pair.f_lo, self.pair.f_hi))
             self.channels += [Channel.of(self._c_channels + n + j, c, n + j, self)
                               for j, c in enumerate(self.pair_configs)]
         if self.on_scan is not None:

@@ -45,6 +45,12 @@ class PairConfig:
     def decimation(self) -> int:
         return max(1, int(math.floor(self.fs / (self.samples_per_period * self.f_hi) + 0.5)))
 
+    def fill(self, lib, cfg) -> None:
+        """Write them into an ``mgw_pair_config`` (``lib``: the kernel build it belongs to)."""
+        lib.mgw_pair_config_default(cfg, self.fs, self.f_lo, self.f_hi)
+        cfg.memory_s, cfg.samples_per_period, cfg.lag = self.memory_s, self.samples_per_period, self.lag
+        cfg.instruments = self.instruments
+
 
 @dataclass(frozen=True)
 class PairFromScan:
@@ -53,10 +59,10 @@ class PairFromScan:
     :class:`PairConfig`."""
 
     fs: float
-    memory_s: float = 20.0
-    samples_per_period: float = 5.0
-    lag: int = 4
-    instruments: int = 12
+    memory_s: float = PairConfig.memory_s
+    samples_per_period: float = PairConfig.samples_per_period
+    lag: int = PairConfig.lag
+    instruments: int = PairConfig.instruments
 
     def with_frequencies(self, f_lo: float, f_hi: float) -> PairConfig:
         return PairConfig(fs=self.fs, f_lo=f_lo, f_hi=f_hi, memory_s=self.memory_s,
@@ -76,9 +82,7 @@ class PairTracker:
         if not 4 <= config.instruments <= self._lib.MGW_PAIR_MAX_INST:
             raise UsageError(f"pair instruments {config.instruments}: must be 4..{self._lib.MGW_PAIR_MAX_INST}")
         cfg = self._ffi.new("mgw_pair_config *")
-        self._lib.mgw_pair_config_default(cfg, config.fs, config.f_lo, config.f_hi)
-        cfg.memory_s, cfg.samples_per_period, cfg.lag = config.memory_s, config.samples_per_period, config.lag
-        cfg.instruments = config.instruments
+        config.fill(self._lib, cfg)
         self._state = self._ffi.new("mgw_pair *")
         rc = self._lib.mgw_pair_init(self._state, cfg)
         if rc != self._lib.MGW_OK:
