@@ -85,6 +85,11 @@ class Tracker:
         self._state = self._ffi.new("mgw_tracker *")
         _check(self._lib.mgw_tracker_init(self._state, _fill_config(self._ffi, self._lib, config)))
         self._raw_dtype = _struct_dtype(self._ffi, self._real)
+        # the double build's struct begins with ESTIMATE_DTYPE's packed layout (the float
+        # build's holds floats: copied field by field)
+        self._prefix = all(self._raw_dtype.fields[name][1] == ESTIMATE_DTYPE.fields[name][1]
+                           and self._raw_dtype.fields[name][0] == ESTIMATE_DTYPE.fields[name][0]
+                           for name in ESTIMATE_DTYPE.names)
 
     @property
     def decimation(self) -> int:
@@ -127,6 +132,10 @@ class Tracker:
         )
         if consumed[0] != n:  # pragma: no cover - the capacity is exact
             raise RuntimeError("kernel stopped early")
+        if self._prefix:
+            # ESTIMATE_DTYPE is the struct's first itemsize bytes: one copy of those per row
+            rows = raw.view(np.uint8).reshape(cap, self._raw_dtype.itemsize)[:k, : ESTIMATE_DTYPE.itemsize]
+            return np.ascontiguousarray(rows).view(ESTIMATE_DTYPE).reshape(k)
         out = np.empty(k, dtype=ESTIMATE_DTYPE)
         for name in ESTIMATE_DTYPE.names:
             out[name] = raw[name][:k]
