@@ -99,7 +99,11 @@ typedef double mgw_real;
  * interval, and at the swap the statistics keep only MGW_REACQUIRE_KEEP memories of weight,
  * so that the old filter's data stop holding the estimate back. The guides, fitted to a
  * filter centred elsewhere, are pulled towards its centre (the structure's response near the
- * old centre competes with the attenuated mode), so one retune lands part of the way: up to
+ * old centre competes with the attenuated mode), so a retune to the guide lands part of the
+ * way. Where the caller holds the raw input (mgw_tracker), a scan of it finds where the mode
+ * went instead (MGW_RESCAN_*, below) and the new filter's history is computed from it, so that
+ * the swap is at once; a scan that finds the mode at the centre cancels the re-acquisition.
+ * Where it does not (mgw_mode fed by an accelerator), the filter goes to the guide. Either way up to
  * MGW_FOLLOW_UPS retunes after a re-acquisition need only MGW_FOLLOW_UP_K floors (the mode is
  * known to be moving), until the guide is found inside the tolerance. */
 /**@{*/
@@ -115,6 +119,18 @@ typedef double mgw_real;
 #define MGW_DAMPING_MEMORIES MGW_C(16.0)
 #define MGW_DAMPING_PRIOR MGW_C(0.02)
 #define MGW_DAMPING_MIN MGW_C(0.01)
+/** Re-acquisition by a scan of the raw input (mgw_rescan.c; where the caller holds the raw
+    samples, as mgw_tracker does): the filter is moved to the peak of the output power of
+    filters centred every MGW_RESCAN_STEP (relative) from 1 / MGW_RESCAN_BACK below the
+    guide's target to MGW_RESCAN_SPAN beyond it, away from the old centre, over the last
+    MGW_RESCAN_MEMORIES memories, refined by a least-squares AR(2) fit of the outputs of a
+    filter at that peak (kept within MGW_RESCAN_REFINE of it); the new filter's history is
+    computed from the same raw samples, so the swap is at once. */
+#define MGW_RESCAN_STEP MGW_C(0.02)
+#define MGW_RESCAN_BACK MGW_C(0.97)
+#define MGW_RESCAN_SPAN MGW_C(1.45)
+#define MGW_RESCAN_MEMORIES MGW_C(0.5)
+#define MGW_RESCAN_REFINE MGW_C(0.1)
 /** Default minimum time between two retunes, in memories (mgw_mode_config_default). */
 #define MGW_RETUNE_INTERVAL_MEMORIES MGW_C(0.5)
 /**@}*/

@@ -19,6 +19,7 @@ void mgw_mode_config_default(mgw_mode_config *cfg, mgw_real fs, mgw_real f0)
     cfg->samples_per_period = MGW_C(8.0);
     cfg->estimator = MGW_EST_RIV;
     cfg->adapt = 1;
+    cfg->rescan = 1;
 }
 
 uint32_t mgw_mode_ma_order(const mgw_mode *m, mgw_real fw)
@@ -292,6 +293,46 @@ static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *st
     return MGW_ACT_START;
 }
 
+void mgw_mode_reject_reacquisition(mgw_mode *m)
+{
+    mgw_mode_cancel_retune(m);
+    m->outside = 0u;
+}
+
+/* The swap once the pending filter's outputs are in phist: they become the estimator's
+   history, and the statistics carry on (a re-acquisition keeps only a little of them). */
+static void finish_retune(mgw_mode *m)
+{
+    mgw_ar2_set_history(&m->est, m->phist, m->pcount, m->q_pending);
+    m->fw = m->fw_pending;
+    centre(m);
+    if (m->reacquiring) {
+        mgw_ar2_discount(&m->est, MGW_REACQUIRE_KEEP * m->cfg.memory_s / m->td);
+        m->follow_ups = MGW_FOLLOW_UPS;
+    } else if (m->follow_ups > 0u) {
+        --m->follow_ups;
+    }
+    mgw_mode_cancel_retune(m);
+    m->since_retune = 0u;
+    m->drift_steps = m->memory_steps;
+    ++m->retunes;
+}
+
+int mgw_mode_retune_now(mgw_mode *m, const mgw_real *hist, uint32_t n)
+{
+    uint32_t i;
+    if (!m->pending || m->pcount != 0u || n != mgw_ar2_history_needed(m->cfg.estimator, m->q_pending)) {
+        return MGW_ERR_FREQ;
+    }
+    for (i = 0u; i < n; ++i) {
+        m->phist[i] = hist[i];
+    }
+    m->pcount = n;
+    finish_retune(m);
+    m->carry |= MGW_ST_RETUNED;
+    return MGW_OK;
+}
+
 int mgw_mode_retarget(mgw_mode *m, mgw_real fw)
 {
     if (!m->pending || m->pcount != 0u || !(fw >= m->fw_min) || !(fw <= m->fw_max)) {
@@ -342,19 +383,7 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
             m->phist[m->pcount++] = y_pending;
             status |= MGW_ST_RETUNING;
             if (m->pcount >= mgw_ar2_history_needed(m->cfg.estimator, m->q_pending)) {
-                mgw_ar2_set_history(&m->est, m->phist, m->pcount, m->q_pending);
-                m->fw = m->fw_pending;
-                centre(m);
-                if (m->reacquiring) {
-                    mgw_ar2_discount(&m->est, MGW_REACQUIRE_KEEP * m->cfg.memory_s / m->td);
-                    m->follow_ups = MGW_FOLLOW_UPS;
-                } else if (m->follow_ups > 0u) {
-                    --m->follow_ups;
-                }
-                mgw_mode_cancel_retune(m);
-                m->since_retune = 0u;
-                m->drift_steps = m->memory_steps;
-                ++m->retunes;
+                finish_retune(m);
                 status |= MGW_ST_RETUNED;
                 action = MGW_ACT_SWAP;
             }

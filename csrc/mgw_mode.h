@@ -33,6 +33,8 @@ typedef struct {
     mgw_real samples_per_period; /**< decimated samples per period at f0 */
     int estimator;               /**< MGW_EST_RIV (default) or MGW_EST_LS */
     int adapt;                   /**< nonzero: retune the filter as the mode drifts */
+    int rescan;                  /**< nonzero: a re-acquisition scans the raw input where the caller
+                                      holds it (mgw_tracker; mgw_rescan.h) */
 } mgw_mode_config;
 
 /** One estimate of one mode. */
@@ -138,6 +140,26 @@ int mgw_mode_retarget(mgw_mode *m, mgw_real fw);
 
 /** @brief Abandon a retune in progress (e.g. the pending filter could not be started). */
 void mgw_mode_cancel_retune(mgw_mode *m);
+
+/**
+ * @brief Abandon a requested re-acquisition that a scan of the raw input found unneeded (the
+ *        mode is still at the filter's centre); the short guide must then stay outside the
+ *        band for another MGW_REACQUIRE_PERSIST memories before the next one.
+ * @param m mode
+ */
+void mgw_mode_reject_reacquisition(mgw_mode *m);
+
+/**
+ * @brief Complete a requested retune at once with the pending filter's outputs at the last
+ *        instants, computed by the caller from its raw input history (oldest first), instead
+ *        of collecting them over the next instants: the same swap as mgw_mode_update's when
+ *        the outputs are in. The next estimate carries MGW_ST_RETUNED.
+ * @param m mode, with a retune requested and not yet started (pcount 0)
+ * @param hist the pending filter's outputs at the last @p n decimated instants, oldest first
+ * @param n mgw_ar2_history_needed() of the pending MA order
+ * @return MGW_OK, or MGW_ERR_FREQ when no retune waits or @p n is not what it needs
+ */
+int mgw_mode_retune_now(mgw_mode *m, const mgw_real *hist, uint32_t n);
 
 /** @brief Mark the next estimate with status bits (e.g. MGW_ST_BAD_INPUT). */
 static inline void mgw_mode_flag(mgw_mode *m, uint32_t bits)

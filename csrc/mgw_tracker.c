@@ -4,6 +4,8 @@
  */
 #include "mgw_tracker.h"
 
+#include "mgw_rescan.h"
+
 int mgw_tracker_init(mgw_tracker *t, const mgw_mode_config *cfg)
 {
     int rc;
@@ -24,6 +26,81 @@ int mgw_tracker_init(mgw_tracker *t, const mgw_mode_config *cfg)
     t->phase = 0u;
     t->index = 0u;
     return MGW_OK;
+}
+
+/* A re-acquisition's new filter where the scan of the ring finds the mode (mgw_rescan.h), or
+   none when the mode is still at the centre. */
+static int rescan(mgw_tracker *t)
+{
+    mgw_mode *m = &t->mode;
+    const mgw_mode_config *cfg = &m->cfg;
+    mgw_real target = m->fw_pending, f, lo, wanted;
+    uint32_t n;
+
+    lo = (target > m->fw) ? target * MGW_RESCAN_BACK : target / MGW_RESCAN_SPAN;
+    if (lo < m->fw_min) {
+        lo = m->fw_min;
+    }
+    wanted = MGW_CEIL(MGW_RESCAN_MEMORIES * cfg->memory_s / m->td);
+    n = mgw_rescan_instants(cfg->fs, cfg->cycles, m->decim, lo,
+                            (wanted < MGW_C(4294967295.0)) ? (uint32_t)wanted : 0xFFFFFFFFu);
+    f = mgw_rescan(&t->ring, &t->filt[1u - t->active], cfg->fs, cfg->cycles, m->decim, n, m->td,
+                   m->fw, target, m->fw_min, m->fw_max);
+    if (f < m->fw_min) {
+        f = m->fw_min;
+    } else if (f > m->fw_max) {
+        f = m->fw_max;
+    }
+    if (!(MGW_FABS(f - m->fw) > MGW_C(0.5) * cfg->tolerance * m->fw)) {
+        mgw_mode_reject_reacquisition(m);
+        return 0;
+    }
+    (void)mgw_mode_retarget(m, f); /* f is inside the range: it cannot fail */
+    return 1;
+}
+
+/* The new filter's history from the ring, so that a re-acquisition swaps at once; 0 when the
+   ring is too short for it or an output is out of range (the outputs then come one by one). */
+static int history_now(mgw_tracker *t)
+{
+    mgw_mode *m = &t->mode;
+    const mgw_wavelet *w = &t->filt[1u - t->active];
+    const uint32_t need = mgw_ar2_history_needed(m->cfg.estimator, m->q_pending);
+    uint32_t j;
+
+    if (need > MGW_MAX_HIST || (uint64_t)(need - 1u) * m->decim + w->len > MGW_MAX_TAPS) {
+        return 0;
+    }
+    for (j = 0u; j < need; ++j) {
+        mgw_real y = mgw_wavelet_apply_back(w, &t->ring, (need - 1u - j) * m->decim);
+        if (!(MGW_FABS(y) <= MGW_HUGE)) {
+            return 0;
+        }
+        m->phist[j] = y;
+    }
+    return mgw_mode_retune_now(m, m->phist, need) == MGW_OK;
+}
+
+/* The mode asked for a retune: start the pending filter (a re-acquisition: where the scan
+   finds the mode, swapped at once). */
+static void start_retune(mgw_tracker *t)
+{
+    mgw_mode *m = &t->mode;
+    const int reacquiring = m->reacquiring && m->cfg.rescan;
+
+    if (reacquiring && !rescan(t)) {
+        return;
+    }
+    if (mgw_wavelet_design(&t->filt[1u - t->active], m->cfg.fs, m->fw_pending, m->cfg.cycles) !=
+        MGW_OK) {
+        mgw_mode_cancel_retune(m);
+        return;
+    }
+    if (reacquiring && history_now(t)) {
+        t->active = 1u - t->active;
+        return;
+    }
+    t->pending = 1;
 }
 
 size_t mgw_tracker_max_estimates(const mgw_tracker *t, size_t n)
@@ -64,12 +141,7 @@ size_t mgw_tracker_process(mgw_tracker *t, const mgw_real *x, size_t n, mgw_esti
         out[k].index = t->index - 1u;
         ++k;
         if (action == MGW_ACT_START) {
-            if (mgw_wavelet_design(&t->filt[1u - t->active], t->mode.cfg.fs, t->mode.fw_pending,
-                                   t->mode.cfg.cycles) == MGW_OK) {
-                t->pending = 1;
-            } else {
-                mgw_mode_cancel_retune(&t->mode);
-            }
+            start_retune(t);
         } else if (action == MGW_ACT_SWAP) {
             t->active = 1u - t->active;
             t->pending = 0;

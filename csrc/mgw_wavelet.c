@@ -75,23 +75,26 @@ void mgw_ring_reset(mgw_ring *r)
     r->pos = 0u;
 }
 
-/* A host build may ask for an AVX2 clone of the FIR besides the baseline one, chosen at load
-   time (GCC on x86-64 Linux only). The same C, the same bits: each partial sum is still one
-   multiply and one add per tap, in the same order (no contraction under -std=c99). */
+/* A host build may ask for AVX-512 and AVX2 clones of the FIR besides the baseline one, chosen
+   at load time (GCC on x86-64 Linux only). The same C, the same bits: each partial sum is still
+   one multiply and one add per tap, in the same order (no contraction under -std=c99); AVX-512
+   holds the eight partial sums in one register, AVX2 in two. */
 #if defined(MGW_FIR_CLONES) && defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && \
     defined(__linux__)
-#define MGW_FIR_TARGETS __attribute__((target_clones("avx2", "default")))
+#define MGW_FIR_TARGETS __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define MGW_FIR_TARGETS
 #endif
 
-MGW_FIR_TARGETS mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
+MGW_FIR_TARGETS mgw_real mgw_wavelet_apply_back(const mgw_wavelet *w, const mgw_ring *r,
+                                                uint32_t back)
 {
-    /* The newest len samples end just before pos in the upper copy: one contiguous window.
-       The group of lanes that holds the last tap runs past the newest sample, into older
+    /* The len samples that end back samples before the newest end just before pos - back in
+       the upper copy: one contiguous window (back + len <= MGW_MAX_TAPS). The group of lanes
+       that holds the last tap runs past the window's newest sample, into newer or older
        samples or the ring's zero tail: finite values against zero taps, which add +-0 and
        leave every partial sum as it was (a partial sum is never -0). */
-    const mgw_real *x = r->buf + r->pos + MGW_MAX_TAPS - w->len;
+    const mgw_real *x = r->buf + r->pos + MGW_MAX_TAPS - w->len - back;
     const mgw_real *h = w->taps, *const h_end = w->taps + w->len;
     mgw_real acc[MGW_FIR_LANES] = {MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0),
                                    MGW_C(0.0), MGW_C(0.0), MGW_C(0.0), MGW_C(0.0)};

@@ -89,10 +89,22 @@ static inline uint32_t mgw_ring_append(mgw_ring *r, const mgw_real *x, uint32_t 
 }
 
 /**
+ * @brief Filter output for an earlier sample: the taps against the ``w->len`` inputs that end
+ *        ``back`` samples before the newest one.
+ * @param w taps
+ * @param r input history
+ * @param back how many samples before the newest; back + w->len <= MGW_MAX_TAPS
+ */
+mgw_real mgw_wavelet_apply_back(const mgw_wavelet *w, const mgw_ring *r, uint32_t back);
+
+/**
  * @brief Filter output for the newest sample: the taps against the newest ``w->len`` inputs.
  * @param w taps
  * @param r input history
  */
-mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r);
+static inline mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r)
+{
+    return mgw_wavelet_apply_back(w, r, 0u);
+}
 
 #endif /* MGW_WAVELET_H */

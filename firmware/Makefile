@@ -31,7 +31,7 @@ HOST_CC ?= gcc
 CPPCHECK ?= cppcheck
 VALGRIND ?= valgrind
 
-KERNEL := mgw_wavelet mgw_ar2 mgw_modal mgw_mode mgw_tracker
+KERNEL := mgw_wavelet mgw_ar2 mgw_modal mgw_mode mgw_rescan mgw_tracker
 KERNEL_SRC := $(KERNEL:%=$(CSRC)/%.c)
 DRIVER := run_vectors report
 # The CAN side (the kernel's test image does not call it; the channel image below does): the

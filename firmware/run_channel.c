@@ -238,6 +238,7 @@ static int run_seq(fw_emit_fn emit, const fw_ch_seq *s)
         mode_cfg.samples_per_period = c->samples_per_period;
         mode_cfg.estimator = c->estimator;
         mode_cfg.adapt = c->adapt;
+        mode_cfg.rescan = 1; /* as TrackerConfig; unused: the channels are fed filtered samples */
         mgw_channel_config_default(&cfgs[m], &mode_cfg, (uint8_t)m);
         cfgs[m].publish = 1u;
         cfgs[m].publish_every = 1u;

@@ -109,7 +109,7 @@ def main(argv=None) -> int:
         small = os_sizes.get(name, (0, 0, 0))[0]
         totals = [totals[0] + text, totals[1] + data, totals[2] + bss, totals[3] + small]
         print(f"  {name:<24} {text:>10} {data:>6} {bss:>6}" + (f" {small:>10}" if os_sizes else ""))
-    print(f"  {'kernel (5 objects)':<24} {totals[0]:>10} {totals[1]:>6} {totals[2]:>6}"
+    print(f"  {f'kernel ({len(main_sizes)} objects)':<24} {totals[0]:>10} {totals[1]:>6} {totals[2]:>6}"
           + (f" {totals[3]:>10}" if os_sizes else ""))
     if args.frames:
         frames = berkeley_sizes(args.size, args.frames)

@@ -22,7 +22,7 @@ FUZZ_OUT=${FUZZ_OUT:-build/fuzz}
 PY=${PY:-.venv/bin/python}
 CC=${FUZZ_CC:-clang}
 CFLAGS="-g -O1 -std=c99 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -Icsrc"
-KERNEL_SRC="csrc/mgw_ar2.c csrc/mgw_modal.c csrc/mgw_mode.c csrc/mgw_tracker.c csrc/mgw_wavelet.c"
+KERNEL_SRC="csrc/mgw_ar2.c csrc/mgw_modal.c csrc/mgw_mode.c csrc/mgw_rescan.c csrc/mgw_tracker.c csrc/mgw_wavelet.c"
 FRAMES_SRC="csrc/mgw_frames.c csrc/mgw_e2e.c csrc/mgw_dbc.c"
 TARGETS=${*:-kernel kernel_f32 pair frames channel gateway acquire protocol signal_io}
 mkdir -p "$FUZZ_OUT"

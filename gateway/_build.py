@@ -14,7 +14,7 @@ from cffi import FFI
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CSRC = os.path.relpath(os.path.join(HERE, os.pardir, "csrc"))
-SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_tracker.c", "mgw_flutter.c", "mgw_flutter_monitor.c",
+SOURCES = ["mgw_wavelet.c", "mgw_ar2.c", "mgw_modal.c", "mgw_mode.c", "mgw_rescan.c", "mgw_tracker.c", "mgw_flutter.c", "mgw_flutter_monitor.c",
            "mgw_pair.c", "mgw_scan.c", "mgw_separation.c"]
 #: The frame codec: its API, the E2E half, and the bit layout generated from the DBC
 #: (csrc/mgw_dbc.c, scripts/generate_frames_c.py).
@@ -66,6 +66,7 @@ typedef struct {
     mgw_real samples_per_period;
     int estimator;
     int adapt;
+    int rescan;
 } mgw_mode_config;
 
 typedef struct {
@@ -178,6 +179,12 @@ typedef struct {
 void mgw_ring_reset(mgw_ring *r);
 uint32_t mgw_ring_append(mgw_ring *r, const mgw_real *x, uint32_t n);
 mgw_real mgw_wavelet_apply(const mgw_wavelet *w, const mgw_ring *r);
+mgw_real mgw_wavelet_apply_back(const mgw_wavelet *w, const mgw_ring *r, uint32_t back);
+uint32_t mgw_rescan_instants(mgw_real fs, mgw_real cycles, uint32_t decim, mgw_real lo,
+                             uint32_t wanted);
+mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_real cycles,
+                    uint32_t decim, uint32_t instants, mgw_real td, mgw_real fw, mgw_real target,
+                    mgw_real fmin, mgw_real fmax);
 uint32_t mgw_wavelet_half_length(mgw_real fs, mgw_real fw, mgw_real cycles);
 mgw_real mgw_wavelet_bandwidth(mgw_real cycles);
 
@@ -591,6 +598,7 @@ def make_builder(module: str, real: str, macros: list[tuple[str, str | None]],
     ffi = FFI()
     sources = list(SOURCES)
     header = ('#include "mgw_tracker.h"\n'
+              '#include "mgw_rescan.h"\n'
               '#include "mgw_flutter.h"\n'
               '#include "mgw_flutter_monitor.h"\n'
               '#include "mgw_pair.h"\n'

@@ -72,6 +72,7 @@ def _fill_mode_config(c, config: TrackerConfig) -> None:
     c.samples_per_period = config.samples_per_period
     c.estimator = lib.MGW_EST_LS if config.estimator == "ls" else lib.MGW_EST_RIV
     c.adapt = 1 if config.adapt else 0
+    c.rescan = 1 if config.rescan else 0
 
 
 def channel_config(config: TrackerConfig, mode: int, publish: bool = True, publish_every: int = 1,

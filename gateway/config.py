@@ -40,6 +40,7 @@ class TrackerConfig:
     samples_per_period: float = 8.0
     estimator: str = "riv"
     adapt: bool = True
+    rescan: bool = True  # a re-acquisition scans the raw input (where a tracker holds it)
 
     def __post_init__(self) -> None:  # noqa: C901 - one check per field
         def finite_positive(name: str, value: float) -> None:

@@ -61,6 +61,7 @@ def _fill_config(ffi, lib, cfg: TrackerConfig):
     c.samples_per_period = cfg.samples_per_period
     c.estimator = ESTIMATORS[cfg.estimator]
     c.adapt = 1 if cfg.adapt else 0
+    c.rescan = 1 if cfg.rescan else 0
     return c
 
 

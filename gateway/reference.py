@@ -48,6 +48,12 @@ DAMPING_MEMORIES = 16.0  # the noise floor's damping is the mean over this many 
 DAMPING_MIN = 0.01  # ... and at least this
 DAMPING_PRIOR = 0.02  # a typical structural damping ratio, until the mean has its data
 DRIFT_MEMORY_FRACTION = 0.5  # memory while the mode drifts (one memory after each retune)
+RESCAN_STEP = 0.02  # re-acquisition scan (mgw_rescan.h): filters every 2 % ...
+RESCAN_BACK = 0.97  # ... from 3 % short of the guide's target ...
+RESCAN_SPAN = 1.45  # ... to 45 % beyond it, away from the old centre ...
+RESCAN_MEMORIES = 0.5  # ... over the last half memory; the peak refined by least squares ...
+RESCAN_REFINE = 0.1  # ... kept within 10 % of it
+RESCAN_MAX_BINS = 32
 LAG_ONSET = 2.0  # slope of the frequency's sigma in the lag beyond the covariance's sigma (MGW_LAG_ONSET)
 
 ST = STATUS_BITS
@@ -430,6 +436,37 @@ class Mode:
             return (*self.last, self.fw, status | ST["held"])
         return (self.fw, 0.0, self.fw, 1.0, self.fw, status | ST["held"])
 
+    def _finish_retune(self) -> None:
+        """The swap once the pending filter's outputs are in: they become the estimator's
+        history (a re-acquisition keeps only a little of the statistics)."""
+        self.est.set_history(self.phist, self.q_pending)
+        self.fw = self.fw_pending
+        self._centre()
+        if self.reacquiring:
+            self.est.discount(REACQUIRE_KEEP * self.cfg.memory / self.td)
+            self.reacquiring, self.follow_ups = False, FOLLOW_UPS
+        elif self.follow_ups > 0:
+            self.follow_ups -= 1
+        self.pending, self.phist = False, []
+        self.since_retune = 0
+        self.drift_steps = self.memory_steps
+        self.retunes += 1
+
+    def retune_now(self, hist) -> None:
+        """Complete a requested retune at once with the pending filter's outputs at the last
+        instants (oldest first); the next estimate carries ``retuned``."""
+        if not (self.pending and not self.phist and len(hist) == history_needed(self.method, self.q_pending)):
+            raise ValueError("no retune waiting to start, or the wrong number of outputs")
+        self.phist = list(hist)
+        self._finish_retune()
+        self.carry |= ST["retuned"]
+
+    def reject_reacquisition(self) -> None:
+        """A scan found the mode still at the centre: no retune, and the short guide must stay
+        outside the band for another REACQUIRE_PERSIST memories before the next try."""
+        self.pending, self.phist, self.reacquiring = False, [], False
+        self.outside = 0
+
     def retarget(self, fw: float) -> None:
         """Move a requested retune whose filter has not started yet to ``fw``."""
         if not (self.pending and not self.phist and self.fw_min <= fw <= self.fw_max):
@@ -465,18 +502,7 @@ class Mode:
                 self.phist.append(y_pending)
                 status |= ST["retuning"]
                 if len(self.phist) >= history_needed(self.method, self.q_pending):
-                    self.est.set_history(self.phist, self.q_pending)
-                    self.fw = self.fw_pending
-                    self._centre()
-                    if self.reacquiring:
-                        self.est.discount(REACQUIRE_KEEP * self.cfg.memory / self.td)
-                        self.reacquiring, self.follow_ups = False, FOLLOW_UPS
-                    elif self.follow_ups > 0:
-                        self.follow_ups -= 1
-                    self.pending, self.phist = False, []
-                    self.since_retune = 0
-                    self.drift_steps = self.memory_steps
-                    self.retunes += 1
+                    self._finish_retune()
                     status |= ST["retuned"]
                     action = self.SWAP
         if self.est.w1 * (1.0 - self.est.lam) < WARMUP_FRACTION:
@@ -552,6 +578,82 @@ class Mode:
         return self.START, status
 
 
+# ----------------------------------------------------------------------------- re-acquisition scan
+def rescan_instants(fs: float, cycles: float, decim: int, lo: float, wanted: int) -> int:
+    """Decimated instants of the scan: at most ``wanted``, as many as the longest filter of the
+    range (at ``lo``) finds in the input history; 0 when not even three (``mgw_rescan_instants``)."""
+    n = 2 * wavelet_half_length(fs, lo, cycles) + 1
+    if n > MAX_TAPS:
+        return 0
+    fit = min((MAX_TAPS - n) // decim + 1, wanted)
+    return 0 if fit < 3 else fit
+
+
+def _output_back(taps: np.ndarray, ring: np.ndarray, back: int) -> float:
+    """The filter's output ``back`` samples before the newest of ``ring``."""
+    return fir_output(taps, ring[: len(ring) - back] if back else ring)
+
+
+def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int, td: float, fw: float,
+           target: float, fmin: float, fmax: float) -> float:
+    """Where a mode that left its filter's band went (``mgw_rescan``): the centre at which a
+    filter's output power over the last ``instants`` decimated instants of ``ring`` (raw input,
+    newest last) peaks, between RESCAN_BACK short of the guide's ``target`` and RESCAN_SPAN
+    beyond it (away from ``fw``), interpolated by a parabola in log power, refined by a
+    least-squares AR(2) fit of the outputs of a filter there; ``target`` when there is no peak."""
+    if instants < 3:
+        return target
+    if target > fw:
+        lo, hi = target * RESCAN_BACK, target * RESCAN_SPAN
+    else:
+        lo, hi = target / RESCAN_SPAN, target / RESCAN_BACK
+    lo = fmin if lo < fmin else lo
+    hi = fmax if hi > fmax else hi
+    p, c, best = [], lo, 0
+    while c <= hi and len(p) < RESCAN_MAX_BINS:
+        power = 0.0
+        if 2 * wavelet_half_length(fs, c, cycles) + 1 <= MAX_TAPS:
+            taps = wavelet_taps(fs, c, cycles)
+            for j in range(instants):
+                y = _output_back(taps, ring, j * decim)
+                power += y * y
+        p.append(power)
+        if p[-1] > p[best]:
+            best = len(p) - 1
+        c *= 1.0 + RESCAN_STEP
+    if best == 0 or best + 1 >= len(p) or not p[best - 1] > 0.0 or not p[best + 1] > 0.0:
+        return target
+    c = lo
+    for _ in range(best):
+        c *= 1.0 + RESCAN_STEP
+    a, b, d = math.log(p[best - 1]), math.log(p[best]), math.log(p[best + 1])
+    den = a - 2.0 * b + d
+    off = 0.5 * (a - d) / den if den < 0.0 else 0.0
+    fc = c * math.pow(1.0 + RESCAN_STEP, off)
+    if 2 * wavelet_half_length(fs, fc, cycles) + 1 > MAX_TAPS:
+        return fc
+    taps = wavelet_taps(fs, fc, cycles)
+    n = instants
+    y2 = _output_back(taps, ring, (n - 1) * decim)
+    y1 = _output_back(taps, ring, (n - 2) * decim)
+    s11 = s12 = s22 = r1 = r2 = 0.0
+    for t in range(2, n):
+        y = _output_back(taps, ring, (n - 1 - t) * decim)
+        s11 += y1 * y1
+        s12 += y1 * y2
+        s22 += y2 * y2
+        r1 += y1 * y
+        r2 += y2 * y
+        y2, y1 = y1, y
+    det = s11 * s22 - s12 * s12
+    if not det > SINGULAR_EPS * (s11 * s11 + s22 * s22):
+        return fc
+    f, _, st = modal_from_theta(((s22 * r1 - s12 * r2) / det, (s11 * r2 - s12 * r1) / det), td)
+    if f is None or not (fc * (1.0 - RESCAN_REFINE) < f < fc * (1.0 + RESCAN_REFINE)):
+        return fc
+    return f
+
+
 class ReferenceTracker:
     """Filter + Mode over a stream of input samples; same interface as ``kernel.Tracker``."""
 
@@ -579,6 +681,35 @@ class ReferenceTracker:
     def taps(self) -> np.ndarray:
         return self.filters[0]
 
+    def _start_retune(self, ring: np.ndarray) -> None:
+        """The mode asked for a retune: the pending filter (``mgw_tracker``'s start_retune). A
+        re-acquisition goes where the scan of the raw input finds the mode, or nowhere when
+        the mode is still at the centre, and its filter's history comes from the same input."""
+        m, cfg = self.mode, self.config
+        reacquiring = m.reacquiring and cfg.rescan
+        if reacquiring:
+            target = m.fw_pending
+            lo = target * RESCAN_BACK if target > m.fw else target / RESCAN_SPAN
+            lo = m.fw_min if lo < m.fw_min else lo
+            n = rescan_instants(cfg.fs, cfg.cycles, m.decim, lo,
+                                int(math.ceil(RESCAN_MEMORIES * cfg.memory / m.td)))
+            f = rescan(ring, cfg.fs, cfg.cycles, m.decim, n, m.td, m.fw, target, m.fw_min, m.fw_max)
+            f = m.fw_min if f < m.fw_min else (m.fw_max if f > m.fw_max else f)
+            if not abs(f - m.fw) > 0.5 * cfg.tolerance * m.fw:
+                m.reject_reacquisition()
+                return
+            m.retarget(f)
+        taps = wavelet_taps(cfg.fs, m.fw_pending, cfg.cycles)
+        if reacquiring:
+            need = history_needed(m.method, m.q_pending)
+            if need <= MAX_HIST and (need - 1) * m.decim + len(taps) <= MAX_TAPS:
+                hist = [_output_back(taps, ring, (need - 1 - j) * m.decim) for j in range(need)]
+                if all(abs(y) <= HUGE for y in hist):
+                    m.retune_now(hist)
+                    self.filters = [taps, None]
+                    return
+        self.filters[1] = taps
+
     def process(self, x) -> np.ndarray:
         x = np.asarray(np.atleast_1d(x), dtype=np.float64)
         bad = ~np.isfinite(x)
@@ -605,7 +736,7 @@ class ReferenceTracker:
             action, est = self.mode.update(y, yp)
             rows.append((self.index + i - 1, *est))
             if action == Mode.START:
-                self.filters[1] = wavelet_taps(self.config.fs, self.mode.fw_pending, self.config.cycles)
+                self._start_retune(window[-MAX_TAPS:])
             elif action == Mode.SWAP:
                 self.filters = [self.filters[1], None]
         self.index += len(x)

@@ -253,6 +253,15 @@ MUTATIONS = [
       (("csrc/mgw_config.h", "#define MGW_LAG_ONSET MGW_C(2.0)", "#define MGW_LAG_ONSET MGW_C(1.0)"),
        ("gateway/reference.py", "LAG_ONSET = 2.0", "LAG_ONSET = 1.0")),
       ("tests/test_lag_bounds.py", "-k", "95_percent")),
+    M("rescan-towards-the-old-centre", "a re-acquisition's scan looks from the guide back towards the old centre",
+      (("csrc/mgw_rescan.c", "    if (target > fw) {\n        lo = target * MGW_RESCAN_BACK;",
+        "    if (target < fw) {\n        lo = target * MGW_RESCAN_BACK;"),
+       ("gateway/reference.py", "    if target > fw:\n        lo, hi = target * RESCAN_BACK, target * RESCAN_SPAN",
+        "    if target < fw:\n        lo, hi = target * RESCAN_BACK, target * RESCAN_SPAN")),
+      ("tests/test_rescan.py",)),
+    M("rescan-history-not-at-once", "a re-acquisition collects the new filter's outputs over the next instants",
+      (("csrc/mgw_tracker.c", "    if (reacquiring && history_now(t)) {", "    if (0 && history_now(t)) {"),),
+      ("tests/test_rescan.py", "tests/test_kernel_vs_reference.py")),
 ]
 
 

@@ -17,6 +17,8 @@ import subprocess
 import sys
 import time
 
+from dataclasses import replace
+
 import numpy as np
 
 from gateway.config import TrackerConfig
@@ -27,7 +29,11 @@ SCENARIO_SECONDS = {"rig-ramp": 60.0, "flutter": 120.0}
 
 
 def offline_rows(signal, fs, configs: list[TrackerConfig]):
-    per_mode = [rows_from_estimates(Tracker(c).process(signal), k, fs) for k, c in enumerate(configs)]
+    """The offline tracker's rows for what the gateway node does with an accelerator's filtered
+    samples: without the raw samples, a re-acquisition goes to the guide's frequency (no scan;
+    ``track --no-rescan``)."""
+    per_mode = [rows_from_estimates(Tracker(replace(c, rescan=False)).process(signal), k, fs)
+                for k, c in enumerate(configs)]
     return merge(per_mode)
 
 

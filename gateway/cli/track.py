@@ -71,6 +71,8 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: b
     p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
                    help="riv: instrumental variables, unbiased (default); ls: the paper's least squares")
     p.add_argument("--no-adapt", action="store_true", help="keep the wavelet filters at F0")
+    p.add_argument("--no-rescan", action="store_true",
+                   help="re-acquire a mode that left its filter's band at the guide's frequency, without scanning the raw samples for it (as the gateway node fed by an accelerator does)")
 
 
 #: TrackerConfig's names for its fields, as the options the user typed.
@@ -92,6 +94,7 @@ def tracker_configs(args, fs: float, modes=None) -> list[TrackerConfig]:
                 memory=args.memory, tolerance=args.tolerance,
                 min_retune=args.min_retune, samples_per_period=args.samples_per_period,
                 estimator=args.estimator, adapt=not args.no_adapt,
+                rescan=not getattr(args, "no_rescan", False),
             )
             for f0 in (args.mode if modes is None else modes)
         ]
