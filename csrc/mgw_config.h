@@ -125,7 +125,8 @@ typedef double mgw_real;
     guide's target to MGW_RESCAN_SPAN beyond it, away from the old centre, over the last
     MGW_RESCAN_MEMORIES memories, refined by a least-squares AR(2) fit of the outputs of a
     filter at that peak (kept within MGW_RESCAN_REFINE of it); the new filter's history is
-    computed from the same raw samples, so the swap is at once. */
+    computed from the same raw samples, so the swap is at once. Where the filter at the old
+    centre sees more power than the peak, the mode has not left: no re-acquisition. */
 #define MGW_RESCAN_STEP MGW_C(0.02)
 #define MGW_RESCAN_BACK MGW_C(0.97)
 #define MGW_RESCAN_SPAN MGW_C(1.45)

@@ -98,9 +98,13 @@ mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_re
         }
         ++n;
     }
-    if (best == 0u || best + 1u >= n || !(p[best - 1u] > MGW_C(0.0)) ||
-        !(p[best + 1u] > MGW_C(0.0))) {
-        return target; /* no peak inside the range */
+    /* the mode is where the power is: not at the old centre if its filter sees more */
+    if (n == 0u || mgw_wavelet_design(scratch, fs, fw, cycles) != MGW_OK ||
+        !(p[best] > power(scratch, r, decim, instants))) {
+        return fw;
+    }
+    if (best + 1u >= n || best == 0u || !(p[best - 1u] > MGW_C(0.0)) || !(p[best + 1u] > MGW_C(0.0))) {
+        return target; /* largest at an end: the mode is beyond the range, or just short of it */
     }
     /* the centre of the best bin, then a parabola through the log powers around it */
     c = lo;

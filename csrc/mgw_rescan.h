@@ -8,8 +8,10 @@
  * output power peaks: for one spectral line the power of a constant-Q filter's output is
  * largest when the filter is centred on it. The peak is interpolated (a parabola in log power
  * over log frequency), then refined by a least-squares AR(2) fit of the outputs of a filter
- * centred there (mgw_config.h, MGW_RESCAN_*). No state; the taps are built in the caller's
- * scratch filter.
+ * centred there (mgw_config.h, MGW_RESCAN_*). Where the filter at the old centre sees more
+ * power than the peak, the mode has not left (the short guide was off by chance): the scan
+ * says so, and the re-acquisition is cancelled.
+ * No state; the taps are built in the caller's scratch filter.
  */
 #ifndef MGW_RESCAN_H
 #define MGW_RESCAN_H
@@ -42,7 +44,10 @@ uint32_t mgw_rescan_instants(mgw_real fs, mgw_real cycles, uint32_t decim, mgw_r
  * @param target the guide's frequency, Hz (the scan looks from there away from @p fw)
  * @param fmin lowest centre allowed, Hz
  * @param fmax highest centre allowed, Hz
- * @return the mode's frequency, or @p target when the scan finds no peak inside its range
+ * @return the mode's frequency; @p target when the power is largest at an end of the range
+ *         (the mode is beyond it, or just short of it); @p fw when the filter at @p fw sees
+ *         more power than the peak (the mode has not left: the caller cancels the
+ *         re-acquisition)
  */
 mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_real cycles,
                     uint32_t decim, uint32_t instants, mgw_real td, mgw_real fw, mgw_real target,

@@ -600,7 +600,9 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
     filter's output power over the last ``instants`` decimated instants of ``ring`` (raw input,
     newest last) peaks, between RESCAN_BACK short of the guide's ``target`` and RESCAN_SPAN
     beyond it (away from ``fw``), interpolated by a parabola in log power, refined by a
-    least-squares AR(2) fit of the outputs of a filter there; ``target`` when there is no peak."""
+    least-squares AR(2) fit of the outputs of a filter there; ``target`` when the power is
+    largest at an end of the range; ``fw`` (the mode has not left) when the filter at ``fw``
+    sees more than the peak."""
     if instants < 3:
         return target
     if target > fw:
@@ -621,8 +623,19 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
         if p[-1] > p[best]:
             best = len(p) - 1
         c *= 1.0 + RESCAN_STEP
-    if best == 0 or best + 1 >= len(p) or not p[best - 1] > 0.0 or not p[best + 1] > 0.0:
-        return target
+    n = len(p)
+    # the mode is where the power is: not at the old centre if its filter sees more
+    if n == 0 or 2 * wavelet_half_length(fs, fw, cycles) + 1 > MAX_TAPS:
+        return fw
+    taps = wavelet_taps(fs, fw, cycles)
+    centre = 0.0
+    for j in range(instants):
+        y = _output_back(taps, ring, j * decim)
+        centre += y * y
+    if not p[best] > centre:
+        return fw
+    if best + 1 >= n or best == 0 or not p[best - 1] > 0.0 or not p[best + 1] > 0.0:
+        return target  # largest at an end: the mode is beyond the range, or just short of it
     c = lo
     for _ in range(best):
         c *= 1.0 + RESCAN_STEP

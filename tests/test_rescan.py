@@ -56,10 +56,22 @@ def test_the_scan_finds_the_mode_beyond_the_pulled_guide(f_mode, fw, target):
     assert abs(target / f_mode - 1) > 0.1  # the guide alone would have landed far off
 
 
-def test_no_peak_inside_the_range_keeps_the_target():
-    """The only mode lies on the other side of the guide (the power falls across the whole
-    range): no peak, the guide's target is kept as it is."""
-    sim = simulate("rig", fs=FS, duration=2.0, seed=1, f0=26.0)
+@pytest.mark.parametrize("f_mode, fw, target", [(26.0, 30.0, 36.0), (26.0, 26.0, 21.0), (26.0, 26.0, 31.5)])
+def test_a_mode_that_has_not_left_is_reported_at_the_old_centre(f_mode, fw, target):
+    """The mode is at or next to the old centre and the guide went off (by chance, as on a
+    stationary rig): the power over the scan's range is largest at its end next to the old
+    centre, or the old centre's filter sees more than any: the scan returns the old centre,
+    which makes the tracker cancel the re-acquisition."""
+    sim = simulate("rig", fs=FS, duration=2.0, seed=1, f0=f_mode)
+    f_c, f_ref = _scan(sim.signal, fw, target)
+    assert f_c == f_ref == fw
+
+
+def test_a_mode_beyond_the_range_keeps_the_guide():
+    """The mode lies beyond the range's far end (70 % beyond the guide): the power rises to
+    the far end, above the old centre's; no peak to interpolate, the guide's target is kept
+    (the follow-up retunes then go on)."""
+    sim = simulate("rig", fs=FS, duration=2.0, seed=1, f0=62.0)
     f_c, f_ref = _scan(sim.signal, 30.0, 36.0)
     assert f_c == f_ref == 36.0
 
@@ -97,8 +109,8 @@ def test_a_jump_is_re_acquired_where_the_mode_went_and_swapped_at_once():
     README's table has today's); re-acquisitions swap at once (a retuned row with no retuning
     row before it), ordinary retunes still collect the new filter's outputs first; the scan
     turned off (the guide's target kept, the outputs collected) re-centres far fewer. Today,
-    this seed: 18 of 28 dwells within two memories (6 without the scan), 28 retunes at once
-    and 26 ordinary ones."""
+    this seed: 18 of 28 dwells within two memories (6 without the scan), 27 retunes at once
+    and 25 ordinary ones."""
     sim = simulate("rig-jumps", duration=40.0, seed=0, schedule_seed=0)
     cfg = TrackerConfig(fs=FS, f0=26.0, memory=MEMORY)
     est = Tracker(cfg).process(sim.signal)
