@@ -116,7 +116,7 @@ mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_re
     d = MGW_LOG(p[best + 1u]);
     den = a - MGW_C(2.0) * b + d;
     off = (den < MGW_C(0.0)) ? MGW_C(0.5) * (a - d) / den : MGW_C(0.0);
-    fc = c * MGW_POW(MGW_C(1.0) + MGW_RESCAN_STEP, off);
+    fc = c * (MGW_C(1.0) + off * MGW_RESCAN_STEP); /* (1 + step)^off to 5e-5: no libm pow */
     if (mgw_wavelet_design(scratch, fs, fc, cycles) != MGW_OK ||
         !refine(scratch, r, decim, instants, td, &f) ||
         !(f > fc * (MGW_C(1.0) - MGW_RESCAN_REFINE)) || !(f < fc * (MGW_C(1.0) + MGW_RESCAN_REFINE))) {

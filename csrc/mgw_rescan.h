@@ -24,7 +24,7 @@
  * @param fs sampling rate, Hz
  * @param cycles the filters' Morlet cycles
  * @param decim decimation D (inputs per instant)
- * @param lo lowest centre of the scan, Hz
+ * @param lo lowest centre whose filter the scan runs (its range's or the old centre), Hz
  * @param wanted instants wanted
  * @return instants (0 when not even three fit)
  */

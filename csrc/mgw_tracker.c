@@ -41,6 +41,9 @@ static int rescan(mgw_tracker *t)
     if (lo < m->fw_min) {
         lo = m->fw_min;
     }
+    if (lo > m->fw) {
+        lo = m->fw; /* the scan also runs the old centre's filter: the longest may be that one */
+    }
     wanted = MGW_CEIL(MGW_RESCAN_MEMORIES * cfg->memory_s / m->td);
     n = mgw_rescan_instants(cfg->fs, cfg->cycles, m->decim, lo,
                             (wanted < MGW_C(4294967295.0)) ? (uint32_t)wanted : 0xFFFFFFFFu);

@@ -642,7 +642,7 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
     a, b, d = math.log(p[best - 1]), math.log(p[best]), math.log(p[best + 1])
     den = a - 2.0 * b + d
     off = 0.5 * (a - d) / den if den < 0.0 else 0.0
-    fc = c * math.pow(1.0 + RESCAN_STEP, off)
+    fc = c * (1.0 + off * RESCAN_STEP)
     if 2 * wavelet_half_length(fs, fc, cycles) + 1 > MAX_TAPS:
         return fc
     taps = wavelet_taps(fs, fc, cycles)
@@ -704,6 +704,7 @@ class ReferenceTracker:
             target = m.fw_pending
             lo = target * RESCAN_BACK if target > m.fw else target / RESCAN_SPAN
             lo = m.fw_min if lo < m.fw_min else lo
+            lo = m.fw if lo > m.fw else lo  # the scan also runs the old centre's filter
             n = rescan_instants(cfg.fs, cfg.cycles, m.decim, lo,
                                 int(math.ceil(RESCAN_MEMORIES * cfg.memory / m.td)))
             f = rescan(ring, cfg.fs, cfg.cycles, m.decim, n, m.td, m.fw, target, m.fw_min, m.fw_max)

@@ -158,3 +158,29 @@ def test_no_rescan_option_reaches_the_configuration():
     base = ["in.csv", "--fs", "5000", "--mode", "26", "--out", "o.csv"]
     assert track.tracker_configs(parser.parse_args(base), 5000.0)[0].rescan is True
     assert track.tracker_configs(parser.parse_args(base + ["--no-rescan"]), 5000.0)[0].rescan is False
+
+
+def test_the_scan_reads_only_what_the_ring_holds(monkeypatch):
+    """A long memory (the scan would want more instants than the ring holds) and jumps both
+    ways: every filter the scan runs, the old centre's included (the longest where the scan
+    looks upwards), fits the ring at the instants it uses; the kernel agrees with the
+    reference bit for bit (an out-of-range read in either would not)."""
+    calls = []
+    original = reference.rescan
+
+    def checked(ring, fs, cycles, decim, instants, td, fw, target, fmin, fmax):
+        lo = target * reference.RESCAN_BACK if target > fw else target / reference.RESCAN_SPAN
+        longest = min(max(lo, fmin), fw)
+        length = 2 * reference.wavelet_half_length(fs, longest, cycles) + 1
+        assert instants == 0 or (instants - 1) * decim + length <= MAX_TAPS
+        calls.append((target > fw, instants))
+        return original(ring, fs, cycles, decim, instants, td, fw, target, fmin, fmax)
+
+    monkeypatch.setattr(reference, "rescan", checked)
+    sim = simulate("rig-jumps", duration=40.0, seed=4, schedule_seed=4)
+    cfg = TrackerConfig(fs=FS, f0=26.0, memory=2.0)
+    a = Tracker(cfg).process(sim.signal)
+    b = reference.ReferenceTracker(cfg).process(sim.signal)
+    assert a.tobytes() == b.tobytes()
+    wanted = math.ceil(reference.RESCAN_MEMORIES * cfg.memory * FS / cfg.decimation)
+    assert any(up and 0 < n < wanted for up, n in calls), calls  # upwards, limited by the ring
