@@ -47,6 +47,7 @@ static void read_config(mgw_mode_config *c, uint8_t how, const uint8_t **p, size
         c->samples_per_period = (mgw_real)take_double(p, n);
         c->estimator = (int)(int8_t)take_u8(p, n);
         c->adapt = (int)(int8_t)take_u8(p, n);
+        c->rescan = (int)(((uint8_t)c->adapt >> 1) & 1u); /* from the same byte: seeds keep their meaning */
         return;
     }
     /* mapped: fs 10 Hz .. 100 kHz, f0 up to 0.6 fs (above Nyquist sometimes) ... */
@@ -61,6 +62,7 @@ static void read_config(mgw_mode_config *c, uint8_t how, const uint8_t **p, size
     uint8_t e = take_u8(p, n);
     c->estimator = (int)(e % 3u); /* 2 is not an estimator */
     c->adapt = (int)((e >> 2) & 1u);
+    c->rescan = (int)(((e >> 3) & 1u) ^ 1u); /* on unless bit 3 (the default's setting) */
 }
 
 static int known_error(int rc)

@@ -29,6 +29,19 @@ def kernel_seeds():
         x = np.sin(2 * np.pi * f0 * t) * np.exp(-0.1 * t) + 0.1 * rng.standard_normal(t.size)
         samples = x.astype("<f4").tobytes() if how & 2 else x.astype("<f8").tobytes()
         write("kernel", f"mapped-{k}", cfg + samples[:8000])
+    # a filter started 40 % above a randomly excited 10 Hz mode: re-acquired after about a
+    # second through the scan of the input ring (mgw_rescan.c), swapped at once
+    f0_u16 = round(14.0 / (fs_eff * 0.6) * 65536 - 1)
+    cfg = bytes([2, fs_byte]) + struct.pack("<H", f0_u16) + bytes([48, 109, 4, 32, 48, 0b100])
+    rng = np.random.default_rng(3)
+    w, z = 2 * np.pi * 10.0 / fs_eff, 0.02
+    r = math.exp(-z * w)
+    x = np.zeros(2045)
+    e = rng.standard_normal(2045)
+    for i in range(2, x.size):
+        x[i] = 2 * r * math.cos(w * math.sqrt(1 - z * z)) * x[i - 1] - r * r * x[i - 2] + e[i]
+    x = x / np.std(x) + 0.05 * rng.standard_normal(x.size)
+    write("kernel", "mapped-reacquire", cfg + x.astype("<f4").tobytes())
     raw = bytes([1]) + struct.pack("<7d", 1000.0, 10.0, 3.0, 5.0, 0.02, 1.0, 8.0) + bytes([0, 1])
     write("kernel", "raw-0", raw + np.zeros(400).tobytes())
     write("kernel_f32", "mapped-0", open(os.path.join(HERE, "corpus", "kernel", "mapped-1"), "rb").read())
