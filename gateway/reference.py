@@ -594,6 +594,15 @@ def _output_back(taps: np.ndarray, ring: np.ndarray, back: int) -> float:
     return fir_output(taps, ring[: len(ring) - back] if back else ring)
 
 
+def _power(taps: np.ndarray, ring: np.ndarray, decim: int, instants: int) -> float:
+    """Sum of the squared outputs of the filter at the newest ``instants`` instants, newest first."""
+    power = 0.0
+    for j in range(instants):
+        y = _output_back(taps, ring, j * decim)
+        power += y * y
+    return power
+
+
 def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int, td: float, fw: float,
            target: float, fmin: float, fmax: float) -> float:
     """Where a mode that left its filter's band went (``mgw_rescan``): the centre at which a
@@ -613,13 +622,8 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
     hi = fmax if hi > fmax else hi
     p, c, best = [], lo, 0
     while c <= hi and len(p) < RESCAN_MAX_BINS:
-        power = 0.0
-        if 2 * wavelet_half_length(fs, c, cycles) + 1 <= MAX_TAPS:
-            taps = wavelet_taps(fs, c, cycles)
-            for j in range(instants):
-                y = _output_back(taps, ring, j * decim)
-                power += y * y
-        p.append(power)
+        fits = 2 * wavelet_half_length(fs, c, cycles) + 1 <= MAX_TAPS
+        p.append(_power(wavelet_taps(fs, c, cycles), ring, decim, instants) if fits else 0.0)
         if p[-1] > p[best]:
             best = len(p) - 1
         c *= 1.0 + RESCAN_STEP
@@ -627,12 +631,7 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
     # the mode is where the power is: not at the old centre if its filter sees more
     if n == 0 or 2 * wavelet_half_length(fs, fw, cycles) + 1 > MAX_TAPS:
         return fw
-    taps = wavelet_taps(fs, fw, cycles)
-    centre = 0.0
-    for j in range(instants):
-        y = _output_back(taps, ring, j * decim)
-        centre += y * y
-    if not p[best] > centre:
+    if not p[best] > _power(wavelet_taps(fs, fw, cycles), ring, decim, instants):
         return fw
     if best + 1 >= n or best == 0 or not p[best - 1] > 0.0 or not p[best + 1] > 0.0:
         return target  # largest at an end: the mode is beyond the range, or just short of it
