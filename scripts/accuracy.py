@@ -174,7 +174,22 @@ def flutter(memory: float, cycles: float, seeds: int, plot_dir: str | None) -> l
     return out
 
 
-def jumps(seeds: int, memory: float = 0.25) -> list[dict]:
+def _plot_jumps(sim, rows, memory: float, plot_dir: str, seconds: float = 12.0) -> None:
+    """The first seconds of seed 0, with the re-acquisition's scan and without it (``--no-rescan``,
+    what the gateway node does), as two figures."""
+    from gateway.plot import plot_results
+    from gateway.truth import Truth
+
+    n = int(seconds * sim.fs)
+    truth = Truth(sim.time()[:n], sim.truth_freq[:n], sim.truth_damping[:n])
+    without = run(sim, [26.0], memory=memory, rescan=False)[0]
+    for name, r, how in (("jumps", rows, "re-acquired by a scan of the raw input"),
+                         ("jumps-no-rescan", without, "--no-rescan: re-acquired at the guide's frequency")):
+        plot_results(r[r["time_s"] < seconds], os.path.join(plot_dir, f"{name}.png"), truth=truth, modes_f0=[26.0],
+                     title=f"rig-jumps, seed 0, memory {memory:g} s: {how}")
+
+
+def jumps(seeds: int, memory: float = 0.25, plot_dir: str | None = None) -> list[dict]:
     """``rig-jumps`` (5 kHz, a 30-60 % jump every 1-2 s within 20..50 Hz), memory 0.25 s, the
     default minimum retune interval (half a memory) and 1 s. Per dwell after a jump:
 
@@ -193,6 +208,8 @@ def jumps(seeds: int, memory: float = 0.25) -> list[dict]:
         for seed in range(seeds):
             sim = simulate("rig-jumps", seed=seed, schedule_seed=seed)
             rows = run(sim, [26.0], memory=memory, min_retune=min_retune)[0]
+            if plot_dir and seed == 0 and min_retune is None:
+                _plot_jumps(sim, rows, memory, plot_dir)
             ok = valid(rows)
             t = rows["time_s"]
             f_t, _ = truth_at(sim, rows, 0)
@@ -275,7 +292,7 @@ def main(argv=None) -> int:
           "| estimates within 2 % | every estimate within 1 % from some instant | retunes of a stationary "
           "rig in 400 s, per seed |")
     print("|---|---|---|---|---|---|---|---|")
-    for r in jumps(args.seeds):
+    for r in jumps(args.seeds, plot_dir=plot_dir):
         name = "default (half a memory)" if r["min_retune"] is None else f"{r['min_retune']:g} s"
         p90 = f"{r['recentre_p90']:.1f}" if np.isfinite(r["recentre_p90"]) else "never"
         print(f"| {name} | {r['recentred']}/{r['dwells']} | {r['recentre_median']:.1f} / {p90} "
