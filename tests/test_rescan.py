@@ -160,6 +160,22 @@ def test_no_rescan_option_reaches_the_configuration():
     assert track.tracker_configs(parser.parse_args(base + ["--no-rescan"]), 5000.0)[0].rescan is False
 
 
+def test_run_has_no_rescan_option():
+    """run's trackers are fed an accelerator's filtered samples: there is no raw input to scan,
+    so run does not offer --no-rescan (it would change nothing)."""
+    import argparse
+
+    from gateway.cli import run
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    run.register(sub)
+    parser = sub.choices["run"]
+    args = ["--bus", "virtual:x", "--mode", "10", "--out", "o.csv"]
+    parser.parse_args(args)
+    with pytest.raises(SystemExit):
+        parser.parse_args(args + ["--no-rescan"])
+
+
 def test_the_scan_reads_only_what_the_ring_holds(monkeypatch):
     """A long memory (the scan would want more instants than the ring holds) and jumps both
     ways: every filter the scan runs, the old centre's included (the longest where the scan
