@@ -66,15 +66,12 @@ static int refine(const mgw_wavelet *w, const mgw_ring *r, uint32_t decim, uint3
 }
 
 mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_real cycles,
-                    uint32_t decim, uint32_t instants, mgw_real td, mgw_real fw, mgw_real target,
+                    uint32_t decim, uint32_t wanted, mgw_real td, mgw_real fw, mgw_real target,
                     mgw_real fmin, mgw_real fmax)
 {
-    mgw_real p[MGW_RESCAN_MAX_BINS], c = MGW_C(0.0), lo, hi, a, b, d, den, off, fc, f;
-    uint32_t n = 0u, k, best = 0u;
+    mgw_real p[MGW_RESCAN_MAX_BINS], c, c_best, lo, hi, a, b, d, den, off, fc, f;
+    uint32_t n = 0u, best = 0u, instants;
 
-    if (instants < 3u) {
-        return target;
-    }
     /* the mode is beyond the guide, which its filter pulls towards the old centre */
     if (target > fw) {
         lo = target * MGW_RESCAN_BACK;
@@ -89,12 +86,19 @@ mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_re
     if (hi > fmax) {
         hi = fmax;
     }
+    /* the instants every filter it runs finds in the ring, the old centre's included */
+    instants = mgw_rescan_instants(fs, cycles, decim, (lo < fw) ? lo : fw, wanted);
+    if (instants < 3u) {
+        return target;
+    }
+    c_best = lo;
     for (c = lo; c <= hi && n < MGW_RESCAN_MAX_BINS; c *= MGW_C(1.0) + MGW_RESCAN_STEP) {
         p[n] = (mgw_wavelet_design(scratch, fs, c, cycles) == MGW_OK)
                    ? power(scratch, r, decim, instants)
                    : MGW_C(0.0);
         if (p[n] > p[best]) {
             best = n;
+            c_best = c;
         }
         ++n;
     }
@@ -106,17 +110,13 @@ mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_re
     if (best + 1u >= n || best == 0u || !(p[best - 1u] > MGW_C(0.0)) || !(p[best + 1u] > MGW_C(0.0))) {
         return target; /* largest at an end: the mode is beyond the range, or just short of it */
     }
-    /* the centre of the best bin, then a parabola through the log powers around it */
-    c = lo;
-    for (k = 0u; k < best; ++k) {
-        c *= MGW_C(1.0) + MGW_RESCAN_STEP;
-    }
+    /* a parabola through the log powers around the best bin */
     a = MGW_LOG(p[best - 1u]);
     b = MGW_LOG(p[best]);
     d = MGW_LOG(p[best + 1u]);
     den = a - MGW_C(2.0) * b + d;
     off = (den < MGW_C(0.0)) ? MGW_C(0.5) * (a - d) / den : MGW_C(0.0);
-    fc = c * (MGW_C(1.0) + off * MGW_RESCAN_STEP); /* (1 + step)^off to 5e-5: no libm pow */
+    fc = c_best * (MGW_C(1.0) + off * MGW_RESCAN_STEP); /* (1 + step)^off to 5e-5: no libm pow */
     if (mgw_wavelet_design(scratch, fs, fc, cycles) != MGW_OK ||
         !refine(scratch, r, decim, instants, td, &f) ||
         !(f > fc * (MGW_C(1.0) - MGW_RESCAN_REFINE)) || !(f < fc * (MGW_C(1.0) + MGW_RESCAN_REFINE))) {

@@ -38,7 +38,8 @@ uint32_t mgw_rescan_instants(mgw_real fs, mgw_real cycles, uint32_t decim, mgw_r
  * @param fs sampling rate, Hz
  * @param cycles the filters' Morlet cycles
  * @param decim decimation D
- * @param instants decimated instants to use (mgw_rescan_instants())
+ * @param wanted decimated instants wanted (fewer where the ring is too short for the longest
+ *        filter the scan runs: mgw_rescan_instants())
  * @param td decimated sample interval D / fs, s
  * @param fw the filter's present centre, Hz
  * @param target the guide's frequency, Hz (the scan looks from there away from @p fw)
@@ -50,7 +51,7 @@ uint32_t mgw_rescan_instants(mgw_real fs, mgw_real cycles, uint32_t decim, mgw_r
  *         re-acquisition)
  */
 mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_real cycles,
-                    uint32_t decim, uint32_t instants, mgw_real td, mgw_real fw, mgw_real target,
+                    uint32_t decim, uint32_t wanted, mgw_real td, mgw_real fw, mgw_real target,
                     mgw_real fmin, mgw_real fmax);
 
 #endif /* MGW_RESCAN_H */

@@ -34,21 +34,11 @@ static int rescan(mgw_tracker *t)
 {
     mgw_mode *m = &t->mode;
     const mgw_mode_config *cfg = &m->cfg;
-    mgw_real target = m->fw_pending, f, lo, wanted;
-    uint32_t n;
+    const mgw_real wanted = MGW_CEIL(MGW_RESCAN_MEMORIES * cfg->memory_s / m->td);
+    mgw_real f = mgw_rescan(&t->ring, &t->filt[1u - t->active], cfg->fs, cfg->cycles, m->decim,
+                            (wanted < MGW_C(4294967295.0)) ? (uint32_t)wanted : 0xFFFFFFFFu, m->td,
+                            m->fw, m->fw_pending, m->fw_min, m->fw_max);
 
-    lo = (target > m->fw) ? target * MGW_RESCAN_BACK : target / MGW_RESCAN_SPAN;
-    if (lo < m->fw_min) {
-        lo = m->fw_min;
-    }
-    if (lo > m->fw) {
-        lo = m->fw; /* the scan also runs the old centre's filter: the longest may be that one */
-    }
-    wanted = MGW_CEIL(MGW_RESCAN_MEMORIES * cfg->memory_s / m->td);
-    n = mgw_rescan_instants(cfg->fs, cfg->cycles, m->decim, lo,
-                            (wanted < MGW_C(4294967295.0)) ? (uint32_t)wanted : 0xFFFFFFFFu);
-    f = mgw_rescan(&t->ring, &t->filt[1u - t->active], cfg->fs, cfg->cycles, m->decim, n, m->td,
-                   m->fw, target, m->fw_min, m->fw_max);
     if (f < m->fw_min) {
         f = m->fw_min;
     } else if (f > m->fw_max) {

@@ -183,7 +183,7 @@ mgw_real mgw_wavelet_apply_back(const mgw_wavelet *w, const mgw_ring *r, uint32_
 uint32_t mgw_rescan_instants(mgw_real fs, mgw_real cycles, uint32_t decim, mgw_real lo,
                              uint32_t wanted);
 mgw_real mgw_rescan(const mgw_ring *r, mgw_wavelet *scratch, mgw_real fs, mgw_real cycles,
-                    uint32_t decim, uint32_t instants, mgw_real td, mgw_real fw, mgw_real target,
+                    uint32_t decim, uint32_t wanted, mgw_real td, mgw_real fw, mgw_real target,
                     mgw_real fmin, mgw_real fmax);
 uint32_t mgw_wavelet_half_length(mgw_real fs, mgw_real fw, mgw_real cycles);
 mgw_real mgw_wavelet_bandwidth(mgw_real cycles);

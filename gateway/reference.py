@@ -603,29 +603,31 @@ def _power(taps: np.ndarray, ring: np.ndarray, decim: int, instants: int) -> flo
     return power
 
 
-def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int, td: float, fw: float,
+def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, wanted: int, td: float, fw: float,
            target: float, fmin: float, fmax: float) -> float:
     """Where a mode that left its filter's band went (``mgw_rescan``): the centre at which a
-    filter's output power over the last ``instants`` decimated instants of ``ring`` (raw input,
-    newest last) peaks, between RESCAN_BACK short of the guide's ``target`` and RESCAN_SPAN
+    filter's output power over the last ``wanted`` decimated instants of ``ring`` (raw input,
+    newest last; fewer where the ring is too short for the longest filter run) peaks, between RESCAN_BACK short of the guide's ``target`` and RESCAN_SPAN
     beyond it (away from ``fw``), interpolated by a parabola in log power, refined by a
     least-squares AR(2) fit of the outputs of a filter there; ``target`` when the power is
     largest at an end of the range; ``fw`` (the mode has not left) when the filter at ``fw``
     sees more than the peak."""
-    if instants < 3:
-        return target
     if target > fw:
         lo, hi = target * RESCAN_BACK, target * RESCAN_SPAN
     else:
         lo, hi = target / RESCAN_SPAN, target / RESCAN_BACK
     lo = fmin if lo < fmin else lo
     hi = fmax if hi > fmax else hi
-    p, c, best = [], lo, 0
+    # the instants every filter it runs finds in the ring, the old centre's included
+    instants = rescan_instants(fs, cycles, decim, lo if lo < fw else fw, wanted)
+    if instants < 3:
+        return target
+    p, c, best, c_best = [], lo, 0, lo
     while c <= hi and len(p) < RESCAN_MAX_BINS:
         fits = 2 * wavelet_half_length(fs, c, cycles) + 1 <= MAX_TAPS
         p.append(_power(wavelet_taps(fs, c, cycles), ring, decim, instants) if fits else 0.0)
         if p[-1] > p[best]:
-            best = len(p) - 1
+            best, c_best = len(p) - 1, c
         c *= 1.0 + RESCAN_STEP
     n = len(p)
     # the mode is where the power is: not at the old centre if its filter sees more
@@ -635,13 +637,10 @@ def rescan(ring: np.ndarray, fs: float, cycles: float, decim: int, instants: int
         return fw
     if best + 1 >= n or best == 0 or not p[best - 1] > 0.0 or not p[best + 1] > 0.0:
         return target  # largest at an end: the mode is beyond the range, or just short of it
-    c = lo
-    for _ in range(best):
-        c *= 1.0 + RESCAN_STEP
     a, b, d = math.log(p[best - 1]), math.log(p[best]), math.log(p[best + 1])
     den = a - 2.0 * b + d
     off = 0.5 * (a - d) / den if den < 0.0 else 0.0
-    fc = c * (1.0 + off * RESCAN_STEP)
+    fc = c_best * (1.0 + off * RESCAN_STEP)
     if 2 * wavelet_half_length(fs, fc, cycles) + 1 > MAX_TAPS:
         return fc
     taps = wavelet_taps(fs, fc, cycles)
@@ -700,13 +699,8 @@ class ReferenceTracker:
         m, cfg = self.mode, self.config
         reacquiring = m.reacquiring and cfg.rescan
         if reacquiring:
-            target = m.fw_pending
-            lo = target * RESCAN_BACK if target > m.fw else target / RESCAN_SPAN
-            lo = m.fw_min if lo < m.fw_min else lo
-            lo = m.fw if lo > m.fw else lo  # the scan also runs the old centre's filter
-            n = rescan_instants(cfg.fs, cfg.cycles, m.decim, lo,
-                                int(math.ceil(RESCAN_MEMORIES * cfg.memory / m.td)))
-            f = rescan(ring, cfg.fs, cfg.cycles, m.decim, n, m.td, m.fw, target, m.fw_min, m.fw_max)
+            wanted = int(math.ceil(RESCAN_MEMORIES * cfg.memory / m.td))
+            f = rescan(ring, cfg.fs, cfg.cycles, m.decim, wanted, m.td, m.fw, m.fw_pending, m.fw_min, m.fw_max)
             f = m.fw_min if f < m.fw_min else (m.fw_max if f > m.fw_max else f)
             if not abs(f - m.fw) > 0.5 * cfg.tolerance * m.fw:
                 m.reject_reacquisition()

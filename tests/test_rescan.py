@@ -35,12 +35,12 @@ def _scan(x, fw, target, fmin=10.0, fmax=120.0):
     td = decim / FS
     lo = target * reference.RESCAN_BACK if target > fw else target / reference.RESCAN_SPAN
     wanted = int(math.ceil(reference.RESCAN_MEMORIES * MEMORY / td))
-    n = lib.mgw_rescan_instants(FS, CYCLES, decim, lo, wanted)
-    assert n == reference.rescan_instants(FS, CYCLES, decim, lo, wanted) >= 3
+    n = lib.mgw_rescan_instants(FS, CYCLES, decim, min(lo, fw), wanted)
+    assert n == reference.rescan_instants(FS, CYCLES, decim, min(lo, fw), wanted) >= 3
     scratch = ffi.new("mgw_wavelet *")
-    f_c = lib.mgw_rescan(_ring(lib, ffi, x), scratch, FS, CYCLES, decim, n, td, fw, target, fmin, fmax)
+    f_c = lib.mgw_rescan(_ring(lib, ffi, x), scratch, FS, CYCLES, decim, wanted, td, fw, target, fmin, fmax)
     ring = np.concatenate([np.zeros(MAX_TAPS), x])[-MAX_TAPS:]
-    f_ref = reference.rescan(ring, FS, CYCLES, decim, n, td, fw, target, fmin, fmax)
+    f_ref = reference.rescan(ring, FS, CYCLES, decim, wanted, td, fw, target, fmin, fmax)
     return f_c, f_ref
 
 
@@ -181,18 +181,25 @@ def test_the_scan_reads_only_what_the_ring_holds(monkeypatch):
     ways: every filter the scan runs, the old centre's included (the longest where the scan
     looks upwards), fits the ring at the instants it uses; the kernel agrees with the
     reference bit for bit (an out-of-range read in either would not)."""
-    calls = []
-    original = reference.rescan
+    calls, up = [], []
+    original_rescan, original_instants, original_back = reference.rescan, reference.rescan_instants, reference._output_back
 
-    def checked(ring, fs, cycles, decim, instants, td, fw, target, fmin, fmax):
-        lo = target * reference.RESCAN_BACK if target > fw else target / reference.RESCAN_SPAN
-        longest = min(max(lo, fmin), fw)
-        length = 2 * reference.wavelet_half_length(fs, longest, cycles) + 1
-        assert instants == 0 or (instants - 1) * decim + length <= MAX_TAPS
-        calls.append((target > fw, instants))
-        return original(ring, fs, cycles, decim, instants, td, fw, target, fmin, fmax)
+    def rescan(ring, fs, cycles, decim, wanted, td, fw, target, fmin, fmax):
+        up[:] = [target > fw]
+        return original_rescan(ring, fs, cycles, decim, wanted, td, fw, target, fmin, fmax)
 
-    monkeypatch.setattr(reference, "rescan", checked)
+    def instants(fs, cycles, decim, lo, wanted):
+        n = original_instants(fs, cycles, decim, lo, wanted)
+        calls.append((up[0], n))
+        return n
+
+    def output_back(taps, ring, back):
+        assert back + len(taps) <= len(ring) == MAX_TAPS  # the window lies inside the ring
+        return original_back(taps, ring, back)
+
+    monkeypatch.setattr(reference, "rescan", rescan)
+    monkeypatch.setattr(reference, "rescan_instants", instants)
+    monkeypatch.setattr(reference, "_output_back", output_back)
     sim = simulate("rig-jumps", duration=40.0, seed=4, schedule_seed=4)
     cfg = TrackerConfig(fs=FS, f0=26.0, memory=2.0)
     a = Tracker(cfg).process(sim.signal)
