@@ -11,6 +11,8 @@
 #define CLASSIC_INDEX_BITS 16u /* FilteredSample.SampleIndex */
 #define FD_INDEX_BITS 32u      /* FilteredSampleFD.FirstIndex */
 #define TUNE_FREQ_STEP 1e-4    /* TuneRequest.FreqHz resolution (the DBC's factor) */
+#define RESCAN_ASKED 1u        /* mgw_channel.rescan: RescanRequest sent, no RescanResult yet */
+#define RESCAN_MOVED 2u        /* the accelerator moved the filter; its history comes */
 
 /* ----------------------------------------------------------------------------- helpers */
 
@@ -60,6 +62,40 @@ static void clear_request(mgw_channel *ch)
     ch->request_id = 0u;
     ch->have_ack = 0u;
     ch->retries = 0u;
+    ch->rescan = 0u;
+    ch->rescan_need = 0u;
+    ch->rescan_got = 0u;
+}
+
+/** @p f on the 1e-4 Hz grid of TuneRequest.FreqHz and RescanRequest.FreqHz. */
+static mgw_real on_wire_grid(mgw_real f)
+{
+    return (mgw_real)(rint((double)f / TUNE_FREQ_STEP) * TUNE_FREQ_STEP);
+}
+
+static void send_rescan_request(mgw_channel *ch)
+{
+    mgw_rescan_request rr;
+    uint8_t data[8];
+    mgw_real wanted = MGW_CEIL(MGW_RESCAN_MEMORIES * ch->cfg.mode_cfg.memory_s / ch->est.td);
+    rr.freq_hz = ch->request_freq;
+    rr.instants = (wanted >= MGW_C(65535.0)) ? 65535u : (wanted > MGW_C(3.0)) ? (uint16_t)wanted : 3u;
+    rr.mode = ch->cfg.mode;
+    rr.request_id = ch->request_id;
+    if (mgw_pack_rescan_request(&rr, ch->counter_rescan, data) < 0) {
+        ch->stats.pack_failures++; /* a guide's frequency the frame cannot carry */
+        return;
+    }
+    ch->counter_rescan = next_counter(ch->counter_rescan);
+    send_frame(ch, (uint16_t)MGW_ID_RESCAN_REQUEST, data);
+}
+
+/** A transition the node cannot follow (its history lost, or not the one announced). */
+static void lose_transition(mgw_channel *ch)
+{
+    mgw_mode_cancel_retune(&ch->est);
+    clear_request(ch);
+    ch->stats.transitions_lost++;
 }
 
 static void send_tune_request(mgw_channel *ch)
@@ -143,26 +179,58 @@ static void emit(mgw_channel *ch, int64_t index, mgw_estimate e)
     }
 }
 
-static void request_retune(mgw_channel *ch, int64_t index)
+static void new_request(mgw_channel *ch, int64_t index, mgw_real freq)
 {
-    mgw_real wanted = ch->est.fw_pending;
-    mgw_real fw = (mgw_real)(rint((double)wanted / TUNE_FREQ_STEP) * TUNE_FREQ_STEP);
     uint8_t *ids = ch->cfg.request_ids;
-    if (mgw_mode_retarget(&ch->est, fw) != MGW_OK) {
-        fw = wanted;
-    }
     ch->request_id = *ids;
     *ids = (uint8_t)(*ids % 255u + 1u);
-    ch->request_freq = fw;
+    ch->request_freq = freq;
     ch->request_index = index;
     ch->retries = 0u;
     ch->have_ack = 0u;
+}
+
+/** The ordinary retune: a TuneRequest to the mode's pending centre on the wire's grid. */
+static void request_tune(mgw_channel *ch, int64_t index)
+{
+    mgw_real wanted = ch->est.fw_pending;
+    mgw_real fw = on_wire_grid(wanted);
+    if (mgw_mode_retarget(&ch->est, fw) != MGW_OK) {
+        fw = wanted;
+    }
+    new_request(ch, index, fw);
     ch->stats.tune_requests++;
     send_tune_request(ch);
 }
 
+/** A retune the mode asked for; a re-acquisition asks the accelerator's scan first (the
+    accelerator holds the raw input: docs/protocol.md, "Re-acquisition scan"). */
+static void request_retune(mgw_channel *ch, int64_t index)
+{
+    if (!(ch->est.reacquiring && ch->est.cfg.rescan)) {
+        request_tune(ch, index);
+        return;
+    }
+    new_request(ch, index, on_wire_grid(ch->est.fw_pending));
+    ch->rescan = RESCAN_ASKED;
+    ch->stats.rescan_requests++;
+    send_rescan_request(ch);
+}
+
+/** The scan refused or unanswered: the ordinary retune to the guide's frequency. */
+static void rescan_fallback(mgw_channel *ch, int64_t index)
+{
+    clear_request(ch);
+    ch->stats.rescan_fallbacks++;
+    request_tune(ch, index);
+}
+
 static void retry_request(mgw_channel *ch, int64_t index)
 {
+    if (ch->rescan == RESCAN_ASKED && ch->retries >= ch->cfg.max_retries) {
+        rescan_fallback(ch, index);
+        return;
+    }
     if (ch->retries >= ch->cfg.max_retries) {
         mgw_mode_cancel_retune(&ch->est);
         clear_request(ch);
@@ -172,7 +240,11 @@ static void retry_request(mgw_channel *ch, int64_t index)
     ch->retries++;
     ch->request_index = index;
     ch->stats.tune_retries++;
-    send_tune_request(ch);
+    if (ch->rescan == RESCAN_ASKED) {
+        send_rescan_request(ch);
+    } else {
+        send_tune_request(ch);
+    }
 }
 
 /** What follows an estimator update: carried flags, the retune handshake, the result. */
@@ -189,7 +261,7 @@ static void after_update(mgw_channel *ch, int64_t index, int action, mgw_estimat
     } else if (action == MGW_ACT_SWAP) {
         ch->stats.retunes++;
         clear_request(ch);
-    } else if (ch->request_id != 0u && !ch->have_ack) {
+    } else if (ch->request_id != 0u && !ch->have_ack && ch->rescan != RESCAN_MOVED) {
         if (index - ch->request_index > (int64_t)ch->cfg.ack_timeout * (int64_t)ch->est.decim) {
             retry_request(ch, index);
         }
@@ -246,10 +318,8 @@ static void bridge(mgw_channel *ch, int64_t index)
     mgw_real a1, a2;
     if (step > 0 && step % d == 0 && step / d - 1 <= (int64_t)ch->cfg.max_bridge && ch->have_hist) {
         int64_t missing = step / d - 1, k;
-        if (ch->request_id != 0u && ch->have_ack) {
-            mgw_mode_cancel_retune(&ch->est); /* no pending outputs for the missing instants */
-            clear_request(ch);
-            ch->stats.transitions_lost++;
+        if (ch->request_id != 0u && (ch->have_ack || ch->rescan == RESCAN_MOVED)) {
+            lose_transition(ch); /* no pending outputs for the missing instants */
         }
         ch->stats.gaps++;
         bridge_model(ch, &a1, &a2);
@@ -274,6 +344,51 @@ static void bridge(mgw_channel *ch, int64_t index)
     ch->carry |= MGW_ST_RESYNC;
 }
 
+/** One of the new filter's history outputs after a RescanResult (MOVED): they come in time
+    order, one decimated instant apart. */
+static void take_history(mgw_channel *ch, int64_t index, mgw_real value)
+{
+    if (ch->rescan_got == 0u) {
+        ch->rescan_first = index;
+    } else if (index != ch->rescan_first + (int64_t)ch->rescan_got * (int64_t)ch->est.decim) {
+        lose_transition(ch);
+        return;
+    }
+    ch->est.phist[ch->rescan_got++] = value;
+}
+
+/** Before an active output at @p index while a moved filter's history is awaited: at the
+    first of the new filter's active outputs, the swap with the history (lost if incomplete or
+    not where the TuneAck said). */
+static void at_rescan_swap(mgw_channel *ch, int64_t index)
+{
+    int64_t swap;
+    if (ch->rescan_got > 0u) {
+        swap = ch->rescan_first + (int64_t)ch->rescan_need * (int64_t)ch->est.decim;
+        if (ch->have_ack && ch->ack_index != swap) {
+            lose_transition(ch);
+            return;
+        }
+    } else if (ch->have_ack) {
+        swap = ch->ack_index;
+    } else {
+        if (index - ch->request_index > (int64_t)ch->cfg.ack_timeout * (int64_t)ch->est.decim) {
+            lose_transition(ch); /* neither the TuneAck nor the history came */
+        }
+        return;
+    }
+    if (index < swap) {
+        return;
+    }
+    if (index > swap || ch->rescan_got < ch->rescan_need ||
+        mgw_mode_retune_now(&ch->est, ch->est.phist, ch->rescan_need) != MGW_OK) {
+        lose_transition(ch);
+        return;
+    }
+    ch->stats.retunes++;
+    clear_request(ch);
+}
+
 /** One received filtered output (active or pending filter) at unwrapped @p index. */
 static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pending, uint32_t now)
 {
@@ -283,6 +398,10 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
     ch->last_rx = now;
     ch->have_rx = 1u;
     ch->stale = 0u;
+    if (pending && ch->rescan == RESCAN_MOVED && ch->rescan_got < ch->rescan_need) {
+        take_history(ch, index, value);
+        return;
+    }
     if (pending) {
         if (ch->have_stash && ch->stash_index == index) {
             ch->have_stash = 0u;
@@ -313,6 +432,9 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
     }
     if (ch->have_last && index != ch->last_index + d) {
         bridge(ch, index);
+    }
+    if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
+        at_rescan_swap(ch, index);
     }
     if (pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index) {
         if (ch->have_early && ch->early_index == index) {
@@ -391,7 +513,8 @@ int mgw_channel_init(mgw_channel *ch, const mgw_channel_config *cfg, mgw_channel
     if (mgw_e2e_init_msg(&ch->chk, MGW_MSG_FILTERED_SAMPLE, cfg->mode, cfg->timeout_classic) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&ch->chk_crc, MGW_MSG_FILTERED_SAMPLE, cfg->mode, 0u) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&ch->chk_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, cfg->timeout_fd) != MGW_FRAME_OK ||
-        mgw_e2e_init_msg(&ch->chk_ack, MGW_MSG_TUNE_ACK, 0u, cfg->timeout_ack) != MGW_FRAME_OK) {
+        mgw_e2e_init_msg(&ch->chk_ack, MGW_MSG_TUNE_ACK, 0u, cfg->timeout_ack) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&ch->chk_rescan, MGW_MSG_RESCAN_RESULT, 0u, cfg->timeout_ack) != MGW_FRAME_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
     ch->own_request_ids = 1u;
@@ -494,6 +617,51 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
     }
     ch->ack_index = (int64_t)ack->effective_index;
     ch->have_ack = 1u;
+    return MGW_CHANNEL_OK;
+}
+
+int mgw_channel_rescan_result(mgw_channel *ch, const mgw_rescan_result *r, uint8_t counter,
+                              int unpack_status, uint32_t now)
+{
+    int e2e;
+    uint32_t need;
+    if (ch == NULL || r == NULL) {
+        return MGW_CHANNEL_ERR_NULL;
+    }
+    begin_call(ch);
+    ch->stats.frames++;
+    e2e = mgw_e2e_check_counter(&ch->chk_rescan, counter, now, NULL);
+    if (unpack_status != MGW_FRAME_OK || !e2e_new_data(e2e)) {
+        return rejected(ch);
+    }
+    if (ch->rescan != RESCAN_ASKED || r->request_id != ch->request_id) {
+        return MGW_CHANNEL_OK; /* not the answer to the scan in flight */
+    }
+    if (r->outcome == MGW_RESCAN_KEPT) {
+        mgw_mode_reject_reacquisition(&ch->est);
+        clear_request(ch);
+        ch->stats.rescans_kept++;
+        return MGW_CHANNEL_OK;
+    }
+    if (r->outcome != MGW_RESCAN_MOVED) {
+        rescan_fallback(ch, ch->have_last ? ch->last_index : ch->request_index);
+        return MGW_CHANNEL_OK;
+    }
+    /* the accelerator's filter is at r->freq_hz now: the mode follows it */
+    if (mgw_mode_retarget(&ch->est, r->freq_hz) != MGW_OK) {
+        lose_transition(ch); /* beyond the node's retune range */
+        return MGW_CHANNEL_OK;
+    }
+    need = mgw_ar2_history_needed(ch->est.cfg.estimator, ch->est.q_pending);
+    if (r->history != 0u && r->history != need) {
+        lose_transition(ch); /* not the history the node's estimator needs */
+        return MGW_CHANNEL_OK;
+    }
+    ch->request_freq = r->freq_hz;
+    /* History 0: the new filter runs beside the old one, as after a TuneRequest */
+    ch->rescan = (r->history != 0u) ? RESCAN_MOVED : 0u;
+    ch->rescan_need = r->history;
+    ch->rescan_got = 0u;
     return MGW_CHANNEL_OK;
 }
 
@@ -620,6 +788,7 @@ void mgw_channel_poll(mgw_channel *ch, uint32_t now)
     (void)mgw_e2e_poll(&ch->chk_crc, now);
     (void)mgw_e2e_poll(&ch->chk_fd, now);
     (void)mgw_e2e_poll(&ch->chk_ack, now);
+    (void)mgw_e2e_poll(&ch->chk_rescan, now);
 }
 
 void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total)
@@ -632,4 +801,5 @@ void mgw_channel_e2e_totals(const mgw_channel *ch, mgw_e2e_counters *total)
     mgw_e2e_counters_add(total, &ch->chk_crc.counters);
     mgw_e2e_counters_add(total, &ch->chk_fd.counters);
     mgw_e2e_counters_add(total, &ch->chk_ack.counters);
+    mgw_e2e_counters_add(total, &ch->chk_rescan.counters);
 }

@@ -7,7 +7,8 @@
  * the mode's FilteredSampleFD and TuneAck frames), index unwrapping, the bridging of short
  * gaps with the last model's prediction, resynchronisation after a jump, the retune handshake
  * (TuneRequest, acknowledge, retries, abandon), the old and new filters' paired outputs
- * during a transition, stale marking, publish_every, the mapping of the estimate's status to
+ * during a transition, the re-acquisition scan a re-acquisition asks of the accelerator
+ * (RescanRequest, RescanResult, the new filter's history; mode_cfg.rescan), stale marking, publish_every, the mapping of the estimate's status to
  * ModalResult flags, and its counters. Time comes in as an argument (ticks of the caller's
  * clock, microseconds in the Python runner); no clock, heap or stdio.
  *
@@ -20,6 +21,7 @@
  *         mgw_channel_filtered(&ch, data, len, now)       FilteredSample_Mxx (classic)
  *         mgw_channel_filtered_fd(&ch, &fd, counter, now) FilteredSampleFD of this mode
  *         mgw_channel_ack(&ch, &ack, counter, now)        TuneAck of this mode
+ *         mgw_channel_rescan_result(&ch, &r, counter, now) RescanResult of this mode
  *     or raw samples filtered in software (a DAQ's signal): mgw_channel_samples(&ch, &tracker, x, n, &used)
  *     before streaming:   mgw_channel_configure(&ch) (the start-up TuneRequest; resend until acked)
  *     about every 0.2 s:  mgw_channel_stale_due(&ch, now) -> mgw_channel_mark_stale(&ch, 1)
@@ -27,7 +29,8 @@
  *     bus failed, reopened: mgw_channel_bus_failed(&ch)
  *     end of stream:      mgw_channel_finish(&ch)
  *     after each call:    ch.out.n_rows rows (estimates, in order) to store;
- *                         ch.out.n_frames frames (TuneRequest, ModalResultA/B) to send.
+ *                         ch.out.n_frames frames (TuneRequest or RescanRequest,
+ *                         ModalResultA/B) to send.
  *
  * Output capacity: one call makes at most MGW_CHANNEL_ROWS_PER_CALL(max_bridge) rows and
  * MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) frames; mgw_channel_init refuses smaller buffers.
@@ -60,7 +63,8 @@
 /** Rows one call can make: every sample of an FD frame may bridge a gap, plus a stash. */
 #define MGW_CHANNEL_ROWS_PER_CALL(max_bridge) \
     ((uint32_t)MGW_FILTERED_SAMPLE_FD_SLOTS * ((uint32_t)(max_bridge) + 2u) + 1u)
-/** Frames one call can make: a TuneRequest and ModalResult A and B per row, and a stale mark. */
+/** Frames one call can make: a TuneRequest (or RescanRequest) and ModalResult A and B per row,
+ *  and a stale mark. */
 #define MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) (3u * MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + 2u)
 
 /** @name Return codes */
@@ -77,14 +81,15 @@ typedef struct {
     mgw_mode_config mode_cfg;   /**< the estimator's configuration */
     uint8_t mode;               /**< 0..15: CAN IDs and the Mode signal */
     uint8_t publish;            /**< nonzero: send ModalResult frames */
-    uint8_t max_retries;        /**< TuneRequest resends before a retune is abandoned */
+    uint8_t max_retries;        /**< TuneRequest resends before a retune is abandoned (RescanRequest
+                                     resends before the ordinary retune to the guide instead) */
     uint32_t publish_every;     /**< >= 1: publish estimates number 0, N, 2N, ... */
     uint32_t ack_timeout;       /**< decimated instants without TuneAck before a resend */
     uint32_t max_bridge;        /**< longest gap (lost instants) bridged; longer: resync */
     uint32_t stale_after;       /**< ticks without a filtered sample before the stale mark */
     uint32_t timeout_classic;   /**< E2E NO_NEW_DATA supervision of FilteredSample_Mxx, ticks (0: none) */
     uint32_t timeout_fd;        /**< ... of the mode's FilteredSampleFD stream */
-    uint32_t timeout_ack;       /**< ... of its TuneAck stream */
+    uint32_t timeout_ack;       /**< ... of its TuneAck stream (and of its RescanResult stream) */
     uint8_t *request_ids;       /**< shared RequestId counter (1..255) of the gateway's channels;
                                      NULL: the channel counts its own */
 } mgw_channel_config;
@@ -129,6 +134,9 @@ typedef struct {
     uint32_t nonfinite;
     uint32_t frames_sent;
     uint32_t pack_failures;    /**< frames that could not be packed (not expected) */
+    uint32_t rescan_requests;  /**< re-acquisitions asked of the accelerator's scan (resends not counted) */
+    uint32_t rescans_kept;     /**< of which the scan found the mode at the filter's centre */
+    uint32_t rescan_fallbacks; /**< of which refused or unanswered: the ordinary retune to the guide */
 } mgw_channel_stats;
 
 /** What one call produced (points into the caller's buffers). */
@@ -147,6 +155,7 @@ typedef struct {
     mgw_e2e_checker chk_crc;    /**< FilteredSample_Mxx frames with a wrong CRC */
     mgw_e2e_checker chk_fd;     /**< FilteredSampleFD of this mode */
     mgw_e2e_checker chk_ack;    /**< TuneAck of this mode */
+    mgw_e2e_checker chk_rescan; /**< RescanResult of this mode */
     mgw_channel_out out;
     mgw_channel_stats stats;
     mgw_estimate latest;        /**< the last estimate stored (stale mark, bridging model) */
@@ -155,6 +164,7 @@ typedef struct {
     int64_t last_index, offset;
     int64_t stash_index, early_index;
     int64_t request_index, ack_index;
+    int64_t rescan_first;       /**< index of the new filter's first history output */
     uint64_t estimates;         /**< for publish_every */
     mgw_real hist_y1, hist_y2;  /**< the last two active outputs fed, newest first */
     mgw_real stash_y, early_y;
@@ -164,7 +174,10 @@ typedef struct {
     uint8_t own_request_ids;
     uint8_t request_id;         /**< of the retune in flight; 0: none */
     uint8_t retries;
-    uint8_t counter_a, counter_b, counter_tune;
+    uint8_t counter_a, counter_b, counter_tune, counter_rescan;
+    uint8_t rescan;             /**< the request in flight is a RescanRequest: 1 unanswered,
+                                     2 moved, its history to come */
+    uint16_t rescan_need, rescan_got; /**< history outputs of the new filter: announced, received */
     uint8_t have_unwrap, have_unwrap_fd, have_last, have_hist, have_stash, have_early;
     uint8_t have_ack, have_rx, have_latest, stale;
 } mgw_channel;
@@ -199,6 +212,16 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
 /** @brief A TuneAck frame of this mode, unpacked with a right CRC (@p unpack_status as above). */
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
+
+/**
+ * @brief A RescanResult frame of this mode, unpacked with a right CRC (@p unpack_status as
+ *        above). MOVED: the mode follows the accelerator's filter to its new centre, at once
+ *        with the history that follows, or in parallel (History 0); KEPT: the re-acquisition
+ *        is cancelled (mgw_mode_reject_reacquisition); REFUSED: the ordinary retune to the
+ *        guide's frequency instead.
+ */
+int mgw_channel_rescan_result(mgw_channel *ch, const mgw_rescan_result *r, uint8_t counter,
+                              int unpack_status, uint32_t now);
 
 /**
  * @brief An estimate made elsewhere (the filter and estimator in software: mgw_tracker, for

@@ -105,6 +105,10 @@ int mgw_frame_classify(uint32_t can_id, int is_extended, uint8_t *sub)
             msg = MGW_MSG_SCAN_REQUEST;
         } else if (can_id == MGW_ID_SCAN_BIN) {
             msg = MGW_MSG_SCAN_BIN;
+        } else if (can_id == MGW_ID_RESCAN_REQUEST) {
+            msg = MGW_MSG_RESCAN_REQUEST;
+        } else if (can_id == MGW_ID_RESCAN_RESULT) {
+            msg = MGW_MSG_RESCAN_RESULT;
         } else if (can_id == MGW_ID_RAW_SAMPLE) {
             msg = MGW_MSG_RAW_SAMPLE;
         } else if (can_id == MGW_ID_RAW_SAMPLE_FD) {
@@ -166,6 +170,16 @@ int mgw_frame_info_get(int msg, uint8_t sub, mgw_frame_info *info)
         can_id = MGW_ID_SCAN_BIN;
         cycle_ms = 0u;
         length = MGW_DBC_SCAN_BIN_LENGTH;
+        break;
+    case MGW_MSG_RESCAN_REQUEST: /* event-driven: a re-acquisition */
+        can_id = MGW_ID_RESCAN_REQUEST;
+        cycle_ms = 0u;
+        length = MGW_DBC_RESCAN_REQUEST_LENGTH;
+        break;
+    case MGW_MSG_RESCAN_RESULT: /* event-driven: answering a RescanRequest */
+        can_id = MGW_ID_RESCAN_RESULT;
+        cycle_ms = 0u;
+        length = MGW_DBC_RESCAN_RESULT_LENGTH;
         break;
     case MGW_MSG_RAW_SAMPLE:
         can_id = MGW_ID_RAW_SAMPLE;
@@ -336,6 +350,101 @@ int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uin
     msg->effective_index = f.effective_index;
     msg->ack_status = f.ack_status; /* 3..15: in the DBC range, no name */
     return p11_counter(f.counter, counter);
+}
+
+/* --- RescanRequest, RescanResult ----------------------------------------------------------- */
+
+int mgw_pack_rescan_request(const mgw_rescan_request *msg, uint8_t counter, uint8_t out[8])
+{
+    struct mgw_dbc_rescan_request_t f;
+    double freq;
+    if (msg == NULL || out == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    freq = (double)msg->freq_hz;
+    if (counter > P11_COUNTER_MAX || msg->mode >= MGW_NUM_MODES || msg->instants < 3u ||
+        !scaled_ok(freq, MGW_FREQ_HZ_SCALE, MGW_FREQ_HZ_MAX)) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    f.crc = 0u;
+    f.counter = counter;
+    f.mode = msg->mode;
+    f.request_id = msg->request_id;
+    f.freq_hz = scaled_to_raw(freq, MGW_FREQ_HZ_SCALE);
+    f.instants = msg->instants;
+    (void)mgw_dbc_rescan_request_pack(out, &f, MGW_DBC_RESCAN_REQUEST_LENGTH);
+    mgw_e2e_p11_protect(out, MGW_DBC_RESCAN_REQUEST_LENGTH, MGW_DATA_ID(MGW_ID_RESCAN_REQUEST));
+    return MGW_FRAME_OK;
+}
+
+int mgw_unpack_rescan_request(const uint8_t in[8], uint8_t dlc, mgw_rescan_request *msg,
+                              uint8_t *counter)
+{
+    struct mgw_dbc_rescan_request_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_RESCAN_REQUEST_LENGTH, MGW_DATA_ID(MGW_ID_RESCAN_REQUEST));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_rescan_request_unpack(&f, in, MGW_DBC_RESCAN_REQUEST_LENGTH);
+    msg->mode = f.mode;
+    msg->request_id = f.request_id;
+    msg->freq_hz = (mgw_real)mgw_dbc_rescan_request_freq_hz_decode(f.freq_hz);
+    msg->instants = f.instants;
+    status = p11_counter(f.counter, counter);
+    return (status == MGW_FRAME_OK && f.instants < 3u) ? MGW_FRAME_BAD_VALUE : status;
+}
+
+int mgw_pack_rescan_result(const mgw_rescan_result *msg, uint8_t counter, uint8_t out[8])
+{
+    struct mgw_dbc_rescan_result_t f;
+    double freq;
+    if (msg == NULL || out == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    freq = (double)msg->freq_hz;
+    if (counter > P11_COUNTER_MAX || msg->mode >= MGW_NUM_MODES ||
+        msg->outcome > MGW_RESCAN_REFUSED || msg->history > MGW_RESCAN_HISTORY_MAX ||
+        !scaled_ok(freq, MGW_FREQ_HZ_SCALE, MGW_FREQ_HZ_MAX)) {
+        return MGW_FRAME_BAD_VALUE;
+    }
+    f.crc = 0u;
+    f.counter = counter;
+    f.mode = msg->mode;
+    f.request_id = msg->request_id;
+    f.freq_hz = scaled_to_raw(freq, MGW_FREQ_HZ_SCALE);
+    f.outcome = msg->outcome;
+    f.history = msg->history;
+    (void)mgw_dbc_rescan_result_pack(out, &f, MGW_DBC_RESCAN_RESULT_LENGTH);
+    mgw_e2e_p11_protect(out, MGW_DBC_RESCAN_RESULT_LENGTH, MGW_DATA_ID(MGW_ID_RESCAN_RESULT));
+    return MGW_FRAME_OK;
+}
+
+int mgw_unpack_rescan_result(const uint8_t in[8], uint8_t dlc, mgw_rescan_result *msg,
+                             uint8_t *counter)
+{
+    struct mgw_dbc_rescan_result_t f;
+    int status;
+    if (in == NULL || msg == NULL) {
+        return MGW_FRAME_ERR_NULL;
+    }
+    status = p11_open(in, dlc, MGW_DBC_RESCAN_RESULT_LENGTH, MGW_DATA_ID(MGW_ID_RESCAN_RESULT));
+    if (status != MGW_FRAME_OK) {
+        return status;
+    }
+    (void)mgw_dbc_rescan_result_unpack(&f, in, MGW_DBC_RESCAN_RESULT_LENGTH);
+    msg->mode = f.mode;
+    msg->request_id = f.request_id;
+    msg->freq_hz = (mgw_real)mgw_dbc_rescan_result_freq_hz_decode(f.freq_hz);
+    msg->outcome = f.outcome; /* 3..15: in the field, no name */
+    msg->history = f.history;
+    status = p11_counter(f.counter, counter);
+    return (status == MGW_FRAME_OK && f.history > MGW_RESCAN_HISTORY_MAX)
+               ? MGW_FRAME_BAD_VALUE
+               : status;
 }
 
 /* --- RawSample ------------------------------------------------------------------------------ */

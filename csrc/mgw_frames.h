@@ -115,6 +115,8 @@
 #define MGW_MSG_FLUTTER_MARGIN 12
 #define MGW_MSG_SCAN_REQUEST 13
 #define MGW_MSG_SCAN_BIN 14
+#define MGW_MSG_RESCAN_REQUEST 15
+#define MGW_MSG_RESCAN_RESULT 16
 /**@}*/
 
 /** @name CAN IDs (standard 11-bit; from the generated mgw_dbc.h), E2E Data IDs, lengths */
@@ -123,6 +125,8 @@
 #define MGW_ID_TUNE_ACK MGW_DBC_TUNE_ACK_FRAME_ID             /* 0x081 */
 #define MGW_ID_SCAN_REQUEST MGW_DBC_SCAN_REQUEST_FRAME_ID     /* 0x082 */
 #define MGW_ID_SCAN_BIN MGW_DBC_SCAN_BIN_FRAME_ID             /* 0x083 */
+#define MGW_ID_RESCAN_REQUEST MGW_DBC_RESCAN_REQUEST_FRAME_ID /* 0x084 */
+#define MGW_ID_RESCAN_RESULT MGW_DBC_RESCAN_RESULT_FRAME_ID   /* 0x085 */
 #define MGW_ID_RAW_SAMPLE MGW_DBC_RAW_SAMPLE_FRAME_ID         /* 0x100 */
 #define MGW_ID_RAW_SAMPLE_FD MGW_DBC_RAW_SAMPLE_FD_FRAME_ID   /* 0x101 */
 /** 0x200 + mode: FilteredSample_M<mode> (scripts/generate_frames_c.py checks the DBC). */
@@ -204,6 +208,32 @@ typedef struct {
     uint8_t request_id;       /**< RequestId being answered */
     uint8_t ack_status;       /**< MGW_ACK_*; pack accepts 0..2, unpack gives 0..15 */
 } mgw_tune_ack;
+
+/** @name RescanResult.Outcome */
+/**@{*/
+#define MGW_RESCAN_MOVED 0u   /**< the filter is retuned to freq_hz */
+#define MGW_RESCAN_KEPT 1u    /**< the filter at its centre sees more power: nothing changed */
+#define MGW_RESCAN_REFUSED 2u /**< the accelerator cannot scan now: nothing changed */
+#define MGW_RESCAN_HISTORY_MAX 256u /**< RescanResult.History's DBC maximum */
+/**@}*/
+
+/** RescanRequest (0x084, GATEWAY -> ACCEL): re-acquire a mode that left its filter's band by a
+ *  scan of the accelerator's raw history (docs/protocol.md, "Re-acquisition scan"). */
+typedef struct {
+    mgw_real freq_hz;   /**< the short guide's frequency, 0 .. 1677.7215 Hz, 1e-4 Hz steps */
+    uint16_t instants;  /**< decimated instants of output power per filter, 3 .. 65535 */
+    uint8_t mode;       /**< 0..15 */
+    uint8_t request_id; /**< echoed in RescanResult and TuneAck; low 3 bits: the new TuneId */
+} mgw_rescan_request;
+
+/** RescanResult (0x085, ACCEL -> GATEWAY): answer to a RescanRequest. */
+typedef struct {
+    mgw_real freq_hz;   /**< the new centre (MOVED), 0 .. 1677.7215 Hz, 1e-4 Hz steps */
+    uint16_t history;   /**< outputs of the new filter before its first active one that follow */
+    uint8_t mode;       /**< 0..15 */
+    uint8_t request_id; /**< RequestId being answered */
+    uint8_t outcome;    /**< MGW_RESCAN_*; pack accepts 0..2, unpack gives 0..15 */
+} mgw_rescan_result;
 
 /** ScanRequest (0x082, GATEWAY -> ACCEL): scan the first `seconds` of raw samples with the
  *  accelerator's filter bank, bin k at lo_hz * 2^(k/48) up to hi_hz (gateway/scan.py). */
@@ -362,6 +392,14 @@ int mgw_unpack_tune_request(const uint8_t in[8], uint8_t dlc, mgw_tune_request *
 
 int mgw_pack_tune_ack(const mgw_tune_ack *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uint8_t *counter);
+
+int mgw_pack_rescan_request(const mgw_rescan_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_request(const uint8_t in[8], uint8_t dlc, mgw_rescan_request *msg,
+                              uint8_t *counter);
+
+int mgw_pack_rescan_result(const mgw_rescan_result *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_result(const uint8_t in[8], uint8_t dlc, mgw_rescan_result *msg,
+                             uint8_t *counter);
 
 int mgw_pack_raw_sample(const mgw_raw_sample *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_raw_sample(const uint8_t in[8], uint8_t dlc, mgw_raw_sample *msg,

@@ -573,6 +573,7 @@ int mgw_gateway_init(mgw_gateway *gw, const mgw_gateway_config *cfg, mgw_channel
     }
     if (mgw_e2e_init_msg(&gw->crc_fd, MGW_MSG_FILTERED_SAMPLE_FD, 0u, 0u) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&gw->crc_ack, MGW_MSG_TUNE_ACK, 0u, 0u) != MGW_FRAME_OK ||
+        mgw_e2e_init_msg(&gw->crc_rescan, MGW_MSG_RESCAN_RESULT, 0u, 0u) != MGW_FRAME_OK ||
         mgw_e2e_init_msg(&gw->chk_fc, MGW_MSG_FLIGHT_CONDITION, 0u, 0u) != MGW_FRAME_OK) {
         return MGW_CHANNEL_ERR_CONFIG;
     }
@@ -716,6 +717,25 @@ int mgw_gateway_receive(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, s
         if (rc == MGW_CHANNEL_OK && gw->starting) {
             return on_startup_ack(gw, &ack, now);
         }
+        return MGW_CHANNEL_OK;
+    }
+    if (can_id == MGW_ID_RESCAN_RESULT) {
+        mgw_rescan_result rr;
+        if (len != 8u) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        st = mgw_unpack_rescan_result(data, 8u, &rr, &counter);
+        if (st == MGW_FRAME_WRONG_CRC) {
+            (void)mgw_e2e_record_wrong_crc(&gw->crc_rescan);
+            gw->stats.rejected_frames++;
+            return MGW_CHANNEL_OK;
+        }
+        if (rr.mode >= gw->cfg.n_modes) {
+            return MGW_GATEWAY_NOT_ROUTED;
+        }
+        ch = use(gw, rr.mode);
+        (void)mgw_channel_rescan_result(ch, &rr, counter, st, now);
+        took(gw, ch);
         return MGW_CHANNEL_OK;
     }
     if (can_id == MGW_ID_FLIGHT_CONDITION && gw->cfg.flutter) {
@@ -865,6 +885,7 @@ void mgw_gateway_e2e_totals(const mgw_gateway *gw, mgw_e2e_counters *total)
     }
     mgw_e2e_counters_add(total, &gw->crc_fd.counters);
     mgw_e2e_counters_add(total, &gw->crc_ack.counters);
+    mgw_e2e_counters_add(total, &gw->crc_rescan.counters);
     mgw_e2e_counters_add(total, &gw->chk_fc.counters);
     if (gw->scanner != NULL) { /* the scan's ScanBin stream */
         mgw_e2e_counters_add(total, &gw->scanner->chk.counters);

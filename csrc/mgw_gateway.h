@@ -187,6 +187,7 @@ typedef struct {
     mgw_gateway_out out;
     mgw_gateway_stats stats;
     mgw_e2e_checker crc_fd, crc_ack; /**< wrong-CRC counts of FD and TuneAck frames */
+    mgw_e2e_checker crc_rescan;      /**< ... of RescanResult frames */
     mgw_e2e_checker chk_fc;       /**< FlightCondition (with cfg.flutter) */
     mgw_flutter_monitor flutter;  /**< (with cfg.flutter) */
     mgw_real fs;                  /**< the pair's sampling rate: times are indices / fs */

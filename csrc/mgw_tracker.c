@@ -44,7 +44,9 @@ static int rescan(mgw_tracker *t)
     } else if (f > m->fw_max) {
         f = m->fw_max;
     }
-    if (!(MGW_FABS(f - m->fw) > MGW_C(0.5) * cfg->tolerance * m->fw)) {
+    /* the old centre: the mode has not left (an accelerator's scan says so by RescanResult's
+       Kept, docs/protocol.md; any other centre is a move, as it is there) */
+    if (!(MGW_FABS(f - m->fw) > MGW_C(0.0))) {
         mgw_mode_reject_reacquisition(m);
         return 0;
     }

@@ -12,8 +12,8 @@ Writes two files into ``--out`` (default ``build``):
 Events (``fw_ch_event.kind``), as the Python node (gateway/node.py) applies them:
 
 ``FRAME``   a received standard data frame whose ID the node routes to a channel
-            (FilteredSample_Mxx, FilteredSampleFD, TuneAck); the driver routes it as
-            ``GatewayNode.handle``/``_routed`` do (unpack FD and TuneAck, mode from the
+            (FilteredSample_Mxx, FilteredSampleFD, TuneAck, RescanResult); the driver routes it
+            as ``GatewayNode.handle``/``_routed`` do (unpack FD, TuneAck and RescanResult, mode from the
             payload, a wrong CRC counted at node level);
 ``CHECK``   the receive loop's stale check (``GatewayNode.check_stale``) at that tick: before a
             frame that arrives more than 0.2 s after the last check, and every 0.2 s of a
@@ -35,17 +35,18 @@ Sequences:
   clock, take the previous frame's tick). ``fault:clean`` is the clean stream.
 * ``retune``: ``rig-ramp`` (stiffness ramp), two modes (10 and 25 Hz, 6 s memory), classic
   frames from the accelerator emulator, whose TuneRequests a live ``GatewayNode`` sent and
-  the emulator answered with TuneAck (recorded as received). Trimmed to ``RETUNE_SECONDS``
-  = 16 s of signal (4 555 frames, two retunes; the 60 s of tests/test_channel.py would be
-  17 000 frames).
+  the emulator answered with TuneAck, and its RescanRequests with its scan (RescanResult,
+  TuneAck, the new filter's history; recorded as received). Trimmed to ``RETUNE_SECONDS``
+  = 16 s of signal (about 4 500 frames: the 25 Hz mode's re-acquisition, moved by the scan
+  with its history; the 60 s of tests/test_channel.py would be 17 000 frames).
 * ``retune-fd``: the same with FilteredSampleFD frames (13 outputs of one filter each), 60 s
   (about 2 500 frames): the node's transitions do not complete on FD batches (each filter's
   outputs come in separate frames), so it keeps requesting, abandoning and losing
   transitions, some 420 requests, and the shared RequestId counter wraps.
 * ``bus-off``: the first 3 000 frames of ``retune`` with a bus-off error frame and the
   controller's restart after frame 2 000, then the end of stream.
-* ``retune-lost-pending``: ``retune`` with the third pending (new filter) output dropped: a
-  transition lost, retunes abandoned.
+* ``retune-lost-pending``: ``retune`` with the third pending (new filter) output dropped,
+  here one of the re-acquisition's history: a transition lost, the mode re-acquired again.
 Ticks of the recorded ``retune*`` sequences: the stream time of the end of the input block
 after which the frame was sent, in microseconds, plus one tick per frame of the block.
 """
@@ -67,7 +68,7 @@ from make_vectors import c_real  # noqa: E402
 
 FRAME, CHECK, FINISH, BUSOFF = 0, 1, 2, 3
 KIND_NAMES = {FRAME: "FW_CH_FRAME", CHECK: "FW_CH_CHECK", FINISH: "FW_CH_FINISH", BUSOFF: "FW_CH_BUSOFF"}
-FILTERED_BASE, FILTERED_FD, TUNE_ACK = 0x200, 0x210, 0x081
+FILTERED_BASE, FILTERED_FD, TUNE_ACK, RESCAN_RESULT = 0x200, 0x210, 0x081, 0x085
 CHECK_INTERVAL = 200_000  # ticks (us): the node's receive timeout and stale-check period
 TICKS = 1_000_000  # per second (gateway.protocol.e2e.C_TICKS_PER_SECOND)
 RETUNE_SECONDS = 16.0  # classic: two retunes, both within the first 12 s
@@ -220,7 +221,7 @@ def routed_to_channel(msg, n_modes):
     if msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
         return False
     mid = msg.arbitration_id
-    return FILTERED_BASE <= mid < FILTERED_BASE + n_modes or mid in (FILTERED_FD, TUNE_ACK)
+    return FILTERED_BASE <= mid < FILTERED_BASE + n_modes or mid in (FILTERED_FD, TUNE_ACK, RESCAN_RESULT)
 
 
 def c_events(configs, inputs):

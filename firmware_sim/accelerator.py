@@ -30,6 +30,20 @@ This is an implementation of the filter bank independent of ``gateway.kernel`` a
   new filter alone remains, sent with Pending=0. q_new is the residual MA order of the AR(2)
   model on the new filter, ceil((2K+1 + 2D - 1) / D); the RIV estimator needs q + 3 outputs
   of the new filter, LS needs 2.
+* *Re-acquisition scan* (RescanRequest, docs/protocol.md): the accelerator holds the raw
+  input, so a gateway whose mode has left its filter's band asks it where the mode went. Over
+  the last ``max_taps`` raw samples up to the mode's newest decimated instant, filters centred
+  every 2 % from 3 % short of the request's frequency to 45 % beyond it (away from the
+  active centre), within the gateway's retune range (:func:`retune_range`), each the power of
+  its outputs at the newest Instants instants (fewer where the longest filter would reach
+  past the samples held); the peak, a parabola through the log powers around it, then a
+  least-squares AR(2) fit of the outputs of a filter there (kept within 10 %). Where the
+  filter at the active centre sees more power than the peak the answer is Kept and nothing
+  changes; otherwise the filter moves (RescanResult Moved) to the frequency on the wire's
+  grid, at once: its outputs at the N instants up to the newest are sent as its history
+  (FilteredSample, Pending=1, the new TuneId) and it is the active filter from the next
+  instant on; where those N outputs do not fit in the samples held, it runs beside the old
+  one as after a TuneRequest (History 0).
 
 :class:`Accelerator` is the pure signal processing (no I/O). :class:`AcceleratorNode` puts
 it on a CAN bus: raw samples in (from an iterable of blocks, or RawSample frames of the
@@ -59,7 +73,7 @@ import can
 import numpy as np
 
 from gateway.errors import UsageError
-from gateway.protocol import AckStatus, Decoder, Encoder, node_ids
+from gateway.protocol import AckStatus, Decoder, Encoder, RescanOutcome, node_ids
 from gateway.protocol.codec import load_database
 
 SUPPORT_SIGMAS = 3.0  # taps cover +-3 standard deviations of the Morlet envelope
@@ -129,6 +143,38 @@ def ma_order(n_taps: int, decimation: int) -> int:
     return -(-(n_taps + 2 * decimation - 1) // decimation)
 
 
+#: The gateway's retune range (csrc/mgw_mode.c, docs/protocol.md): decimated samples per
+#: period at its top and bottom, and the longest history its estimator may need (MGW_MAX_HIST).
+SPP_MIN, SPP_MAX = 2.5, 32.0
+MAX_HISTORY = 256
+#: The re-acquisition scan (csrc/mgw_config.h, MGW_RESCAN_*): bin step, start short of the
+#: guide, span beyond it, refinement's reach, most bins; the LS fit's singularity threshold.
+RESCAN_STEP, RESCAN_BACK, RESCAN_SPAN, RESCAN_REFINE, RESCAN_MAX_BINS = 0.02, 0.97, 1.45, 0.1, 32
+SINGULAR_EPS = 1e-10
+HUGE = 1e60  # an output beyond this is no history (the gateway's MGW_HUGE)
+
+
+def retune_range(fs: float, decimation: int, f0: float, cycles: float, max_taps: int,
+                 max_history: int = MAX_HISTORY) -> tuple[float, float]:
+    """(lowest, highest) centre the gateway retunes a mode started at ``f0`` to: from
+    SPP_MAX decimated samples per period (raised until the filter and its history fit) to
+    SPP_MIN, at most 0.49 fs, and never excluding f0."""
+    fd = fs / decimation
+    hi = fd / SPP_MIN
+    if not hi < 0.49 * fs:
+        hi = 0.49 * fs
+    hi = max(hi, f0)
+
+    def fits(f):
+        n_taps = 2 * morlet_half_length(fs, f, cycles) + 1
+        return n_taps <= max_taps and ma_order(n_taps, decimation) + 3 <= max_history
+
+    lo = min(fd / SPP_MAX, f0)
+    while not fits(lo) and lo < f0:
+        lo *= 1.01
+    return min(lo, f0), hi
+
+
 def parallel_instants(estimator: str, q: int) -> int:
     """N: outputs of a new filter the estimator needs before it can switch to it.
 
@@ -175,11 +221,21 @@ class MorletFilter:
         return float(np.dot(self.taps, stream[end - n + 1 : end + 1]))
 
 
+class RescanAnswer(NamedTuple):
+    """What a re-acquisition scan did (:meth:`Accelerator.rescan`)."""
+
+    outcome: RescanOutcome
+    freq_hz: float  # the new centre (MOVED), else the unchanged one
+    history: list  # FilterOutput of the new filter before its first active one (may be empty)
+    effective: int  # first decimated instant of the new filter (MOVED)
+
+
 class ModeChannel:
     """The filters of one mode: the active one and, during a transition, the pending one."""
 
     def __init__(self, active: MorletFilter, decimation: int):
         self.decimation = decimation
+        self.start_freq = active.freq_hz  # the start-up filter's (the gateway's f0)
         self.active = active
         self.pending: Optional[MorletFilter] = None
         self.remaining = 0  # decimated instants the pending filter still runs in parallel
@@ -243,7 +299,9 @@ class Accelerator:
             if problem:
                 raise UsageError(f"mode {mode}: {problem}")
             self.channels.append(self._channel(f0, cycles))
-        self._history = np.zeros(max_taps - 1)  # the newest inputs, zeros before the first
+        # the newest inputs, zeros before the first: a filter's span, and a re-acquisition
+        # scan's max_taps up to a mode's newest instant (at most a filter's span before it)
+        self._history = np.zeros(2 * max_taps)
         #: Number of input samples pushed so far (= index of the next one).
         self.index = 0
 
@@ -322,6 +380,39 @@ class Accelerator:
                       self.parallel_instants(mode, freq_hz, cycles))
         return self.next_instant(mode)
 
+    def rescan(self, mode: int, target: float, instants: int, request_id: int) -> RescanAnswer:
+        """Re-acquire ``mode`` by a scan of the raw input (module doc); call it between two
+        :meth:`push` calls. ``target`` is the gateway's guide frequency, ``instants`` how many
+        decimated instants of output power each filter sums. REFUSED while the mode is in a
+        transition or before its first instant."""
+        channel = self.channels[mode]
+        d, fw, cycles = channel.decimation, channel.active.freq_hz, channel.active.cycles
+        newest = (self.index // d) * d - 1  # the mode's newest decimated instant
+        if channel.pending is not None or newest < 0:
+            return RescanAnswer(RescanOutcome.REFUSED, fw, [], self.next_instant(mode))
+        ring = self._history[len(self._history) - (self.index - 1 - newest) - self.max_taps:]
+        ring = ring[:self.max_taps]
+        fmin, fmax = retune_range(self.fs, d, channel.start_freq, cycles, self.max_taps)
+        f = _scan(ring, self.fs, cycles, d, instants, d / self.fs, fw, target, fmin, fmax, self.max_taps)
+        f = min(max(f, fmin), fmax)
+        if not abs(f - fw) > 0.0:
+            return RescanAnswer(RescanOutcome.KEPT, fw, [], self.next_instant(mode))
+        new = MorletFilter.design(self.fs, wire_value(f, FREQ_STEPS), cycles, request_id)
+        need = parallel_instants(self.estimator, ma_order(len(new.taps), d))
+        history = []
+        if need <= MAX_HISTORY and (need - 1) * d + len(new.taps) <= self.max_taps:
+            for j in range(need):
+                y = _output_back(new.taps, ring, (need - 1 - j) * d)
+                if not abs(y) <= HUGE:
+                    history = []
+                    break
+                history.append(FilterOutput(mode, newest - (need - 1 - j) * d, y, new.tune_id, True))
+        if history:
+            channel.active, channel.pending = new, None
+            return RescanAnswer(RescanOutcome.MOVED, new.freq_hz, history, newest + d)
+        channel.start(new, need)
+        return RescanAnswer(RescanOutcome.MOVED, new.freq_hz, [], self.next_instant(mode))
+
     def push(self, samples) -> list[FilterOutput]:
         """Filter a block of raw samples; the outputs in time order (index, mode, pending)."""
         if not self.channels:
@@ -350,6 +441,88 @@ class Accelerator:
         return ""
 
 
+# ----------------------------------------------------------------------------- re-acquisition scan
+def _output_back(taps: np.ndarray, ring: np.ndarray, back: int) -> float:
+    """The filter's output ``back`` samples before the newest of ``ring``."""
+    end = len(ring) - back
+    return float(np.dot(taps, ring[end - len(taps):end]))
+
+
+def _designable(fs: float, f: float, cycles: float, max_taps: int) -> Optional[np.ndarray]:
+    if not (0 < f < fs / 2) or 2 * morlet_half_length(fs, f, cycles) + 1 > max_taps:
+        return None
+    return morlet_taps(fs, f, cycles)
+
+
+def _power(taps, ring, decimation: int, n: int) -> float:
+    """Sum of the squared outputs at the newest ``n`` instants, newest first."""
+    total = 0.0
+    for j in range(n):
+        y = _output_back(taps, ring, j * decimation)
+        total += y * y
+    return total
+
+
+def _refine(taps, ring, decimation: int, n: int, td: float) -> Optional[float]:
+    """Frequency of a least-squares AR(2) fit of the outputs at the newest ``n`` instants."""
+    ys = [_output_back(taps, ring, (n - 1 - t) * decimation) for t in range(n)]  # time order
+    s11 = s12 = s22 = r1 = r2 = 0.0
+    for t in range(2, n):
+        y1, y2, y = ys[t - 1], ys[t - 2], ys[t]
+        s11 += y1 * y1
+        s12 += y1 * y2
+        s22 += y2 * y2
+        r1 += y1 * y
+        r2 += y2 * y
+    det = s11 * s22 - s12 * s12
+    if not det > SINGULAR_EPS * (s11 * s11 + s22 * s22):
+        return None
+    th1, th2 = (s22 * r1 - s12 * r2) / det, (s11 * r2 - s12 * r1) / det
+    disc = th1 * th1 + 4.0 * th2
+    if not (-th2 > 0 and disc < 0):
+        return None  # no complex pole pair
+    sigma = math.log(-th2) / (2.0 * td)
+    wd = math.atan2(math.sqrt(-disc), th1) / td
+    return math.hypot(sigma, wd) / (2.0 * math.pi)
+
+
+def _scan(ring, fs, cycles, decimation, wanted, td, fw, target, fmin, fmax, max_taps) -> float:
+    """Where the mode went (module doc): the refined peak; ``target`` where the power is
+    largest at an end of the range; ``fw`` where the filter at ``fw`` sees more than the peak."""
+    lo, hi = ((target * RESCAN_BACK, target * RESCAN_SPAN) if target > fw
+              else (target / RESCAN_SPAN, target / RESCAN_BACK))
+    lo, hi = max(lo, fmin), min(hi, fmax)
+    longest = 2 * morlet_half_length(fs, min(lo, fw), cycles) + 1
+    if longest > max_taps:
+        return target
+    n = min(wanted, (max_taps - longest) // decimation + 1)
+    if n < 3:
+        return target
+    powers, centres, c = [], [], lo
+    while c <= hi and len(powers) < RESCAN_MAX_BINS:
+        taps = _designable(fs, c, cycles, max_taps)
+        powers.append(0.0 if taps is None else _power(taps, ring, decimation, n))
+        centres.append(c)
+        c *= 1.0 + RESCAN_STEP
+    if not powers:
+        return fw
+    best = max(range(len(powers)), key=lambda k: (powers[k], -k))  # the first of equal peaks
+    at_fw = _designable(fs, fw, cycles, max_taps)
+    if at_fw is None or not powers[best] > _power(at_fw, ring, decimation, n):
+        return fw
+    if best == 0 or best + 1 >= len(powers) or not (powers[best - 1] > 0 and powers[best + 1] > 0):
+        return target
+    a, b, e = (math.log(powers[k]) for k in (best - 1, best, best + 1))
+    den = a - 2.0 * b + e
+    off = 0.5 * (a - e) / den if den < 0 else 0.0
+    fc = centres[best] * (1.0 + off * RESCAN_STEP)
+    taps = _designable(fs, fc, cycles, max_taps)
+    f = None if taps is None else _refine(taps, ring, decimation, n, td)
+    if f is None or not fc * (1.0 - RESCAN_REFINE) < f < fc * (1.0 + RESCAN_REFINE):
+        return fc
+    return f
+
+
 # ----------------------------------------------------------------------------- CAN node
 def signal_blocks(signal, block_size: int) -> Iterator[np.ndarray]:
     """Consecutive blocks of ``block_size`` samples of a 1-D signal (the last may be short)."""
@@ -375,6 +548,9 @@ class NodeStats:
     tunes_unchanged: int = 0  # RequestId-0 requests that matched the active filter: acknowledged only
     scans: int = 0  # ScanRequests scanned (a repeated ScanId is answered again, not counted)
     scans_refused: int = 0  # ScanRequests while streaming, or that this accelerator cannot scan
+    rescans_moved: int = 0  # RescanRequests whose scan moved the filter
+    rescans_kept: int = 0  # ... that found the mode at the filter's centre
+    rescans_refused: int = 0  # ... before streaming, for an unknown mode or during a transition
 
 
 class ConfigureTimeout(UsageError):
@@ -456,6 +632,7 @@ class AcceleratorNode:
         self._last_raw_time = 0.0  # when the last raw frame came (monotonic clock)
         self._daq_done = False
         self._scan_answer = None  # (request, power, envelope) of the last scan
+        self._rescans: dict[int, tuple[int, RescanAnswer]] = {}  # mode -> its last RescanRequest
         self._configure_deadline = 0.0
         self._scanning = False
         self._next_heartbeat = self.heartbeat_period
@@ -652,6 +829,11 @@ class AcceleratorNode:
             else:
                 self._on_scan_request(frame.signals)
             return
+        if frame.name == "RescanRequest":
+            if self._raw:  # the raw samples received before the request come first
+                self._process(self._take_raw())
+            self._on_rescan_request(frame.signals)
+            return
         if frame.name == "TuneRequest":
             if not self.accelerator.configured:
                 self._on_configure_request(frame.signals)
@@ -698,6 +880,47 @@ class AcceleratorNode:
         return (channel.pending is None
                 and same_on_wire(active.freq_hz, float(signals["FreqHz"]), FREQ_STEPS)
                 and same_on_wire(active.cycles, float(signals["Cycles"]), CYCLES_STEPS))
+
+    def _on_rescan_request(self, signals) -> None:
+        """A RescanRequest (module doc): RescanResult, and when the filter moved its TuneAck
+        and the new filter's history. A repeat of the last request of a mode (same RequestId)
+        is answered again with the same result and TuneAck, and changes nothing."""
+        mode, request_id = int(signals["Mode"]), int(signals["RequestId"])
+        target = wire_value(float(signals["FreqHz"]), FREQ_STEPS)
+        accel = self.accelerator
+        last = self._rescans.get(mode)
+        if last is not None and last[0] == request_id:
+            answer = last[1]
+        elif accel.configured and 0 <= mode < len(accel.channels):
+            answer = accel.rescan(mode, target, int(signals["Instants"]), request_id)
+            self._rescans[mode] = (request_id, answer)
+            if answer.outcome == RescanOutcome.MOVED:
+                self.stats.rescans_moved += 1
+            elif answer.outcome == RescanOutcome.KEPT:
+                self.stats.rescans_kept += 1
+            else:
+                self.stats.rescans_refused += 1
+        else:
+            answer = RescanAnswer(RescanOutcome.REFUSED, target, [], accel.index)
+            self.stats.rescans_refused += 1
+        if self.fd:
+            self._send_fd((mode, False))  # the old filter's outputs before the new one's
+        self.bus.send(self.encoder.rescan_result(mode, request_id, answer.outcome, answer.freq_hz,
+                                                 len(answer.history)))
+        if answer.outcome != RescanOutcome.MOVED:
+            return
+        self.bus.send(self.encoder.tune_ack(mode, request_id, answer.effective))
+        if last is not None and last[0] == request_id:
+            return
+        for event in answer.history:
+            self.stats.outputs += 1
+            if self.fd:
+                self._buffer_fd(event)
+            else:
+                self.bus.send(self.encoder.filtered_sample(event.mode, event.index, event.value,
+                                                        event.tune_id, event.pending))
+        if self.fd:
+            self._send_fd((mode, True))
 
     def _on_tune_request(self, signals) -> None:
         mode, request_id = int(signals["Mode"]), int(signals["RequestId"])

@@ -13,7 +13,7 @@
  * Checks: no crash or UB (ASan, UBSan); every call returns OK or IGNORED and fills at most
  * its buffers; every row is finite and its time index is strictly after the one before
  * (the stream's time never goes back, whatever the indices do); every frame sent is a
- * TuneRequest or ModalResult A/B of this mode with a valid CRC; a frame with a wrong CRC or
+ * TuneRequest, RescanRequest or ModalResult A/B of this mode with a valid CRC; a frame with a wrong CRC or
  * length changes no state but its counters (the channel compared byte for byte).
  */
 #include <math.h>
@@ -45,8 +45,8 @@ static void check_output(int64_t *last_time, int *have_time)
     for (k = 0u; k < ch.out.n_frames; k++) {
         const mgw_channel_frame *f = &ch.out.frames[k];
         CHECK(f->len == 8u);
-        CHECK(f->can_id == MGW_ID_TUNE_REQUEST || f->can_id == MGW_ID_MODAL_RESULT_A ||
-              f->can_id == MGW_ID_MODAL_RESULT_B);
+        CHECK(f->can_id == MGW_ID_TUNE_REQUEST || f->can_id == MGW_ID_RESCAN_REQUEST ||
+              f->can_id == MGW_ID_MODAL_RESULT_A || f->can_id == MGW_ID_MODAL_RESULT_B);
         CHECK(mgw_e2e_p11_crc_ok(f->data, 8u, MGW_DATA_ID(f->can_id)));
     }
 }

@@ -106,7 +106,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     if (size < 4) {
         return 0;
     }
-    int kind = 1 + data[0] % 12u;
+    int kind = 1 + data[0] % 16u; /* 13, 14 (the scan's frames): the FD default below */
     uint8_t len = data[1] % 65u, sub = data[2] % 17u, flags = data[3];
     memset(buf, 0, sizeof buf);
     memcpy(buf, data + 4, size - 4 > 64 ? 64 : size - 4);
@@ -134,6 +134,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                    (a.ack_status > 2 ? MGW_FRAME_OK : mgw_pack_tune_ack(&a, counter, out)),
                    (a.ack_status > 2 ? (b = a, c2 = counter, MGW_FRAME_OK)
                                      : mgw_unpack_tune_ack(out, 8, &b, &c2)), (void)0);
+        break;
+    case MGW_MSG_RESCAN_REQUEST:
+        ROUND_TRIP(mgw_rescan_request, mgw_unpack_rescan_request(buf, len, &a, &counter),
+                   mgw_pack_rescan_request(&a, counter, out), mgw_unpack_rescan_request(out, 8, &b, &c2), (void)0);
+        break;
+    case MGW_MSG_RESCAN_RESULT:
+        ROUND_TRIP(mgw_rescan_result, mgw_unpack_rescan_result(buf, len, &a, &counter),
+                   (a.outcome > MGW_RESCAN_REFUSED ? MGW_FRAME_OK : mgw_pack_rescan_result(&a, counter, out)),
+                   (a.outcome > MGW_RESCAN_REFUSED ? (b = a, c2 = counter, MGW_FRAME_OK)
+                                                   : mgw_unpack_rescan_result(out, 8, &b, &c2)), (void)0);
         break;
     case MGW_MSG_RAW_SAMPLE:
         ROUND_TRIP(mgw_raw_sample, mgw_unpack_raw_sample(buf, len, &a, &counter),

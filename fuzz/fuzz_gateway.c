@@ -17,7 +17,10 @@
  *          next alive counter (else r[6]), bit 6 the next sample index (else a jump of r[7]),
  *          bit 7 Pending
  *   r[1]   the mode: bits 0-3, taken mod n_modes, or (bit 4) a mode without a channel; bits
- *          5-6 the TuneAck's RequestId: 0 (start-up), the channel's in flight (1, 2), r[10] (3)
+ *          5-6 the TuneAck's RequestId: 0 (start-up), the channel's in flight (1, 2), r[10] (3);
+ *          bit 7: a RescanResult instead of the TuneAck (the same RequestId; Outcome r[11] % 4,
+ *          3 an unnamed one; FreqHz the mode's centre times 1 + (r[2] - 128) / 256; History
+ *          r[10] % 3: the count the channel's estimator needs, 0, or r[10])
  *   r[2-5] a float32 sample value; the TuneAck: r[2] the offset of EffectiveIndex; the random
  *          frame: r[2-3] the ID (r[3] bit 7: r[2] & 7 picks a served ID, among them
  *          FilteredSample_M<r[2] >> 4>, and r[2] & 15 == 15 FlightCondition), r[4-5] with
@@ -39,7 +42,7 @@
  * runs, which it ends (gw.starting 0), with fail_mode / fail_status / unacked filled in; the
  * output stays within its capacities and gw.out.n_marked <= n_modes; every row is finite,
  * of a served mode, and its time index strictly after the mode's one before; every frame sent
- * has length 8 and is a TuneRequest, a ModalResult A followed by its B (same mode and
+ * has length 8 and is a TuneRequest or a RescanRequest (RequestId never 0), a ModalResult A followed by its B (same mode and
  * IndexTag) of a served mode, a FlutterWarning followed by its FlutterMargin (same Method; mode
  * MGW_FRAME_NO_MODE, only with the monitor on, one pair per flutter update of the call), or
  * Heartbeat_GATEWAY (mode MGW_FRAME_NO_MODE, only while
@@ -131,6 +134,11 @@ static void check_output(uint32_t n, int was_starting, int64_t *last_time, uint8
             CHECK(mgw_unpack_tune_request(f->data, 8u, &tr, &counter) == MGW_FRAME_OK);
             CHECK(tr.mode == f->mode);
             CHECK(tr.request_id != MGW_CHANNEL_STARTUP_REQUEST_ID || was_starting);
+        } else if (f->can_id == MGW_ID_RESCAN_REQUEST) {
+            mgw_rescan_request rr;
+            CHECK(f->mode < n);
+            CHECK(mgw_unpack_rescan_request(f->data, 8u, &rr, &counter) == MGW_FRAME_OK);
+            CHECK(rr.mode == f->mode && rr.request_id != MGW_CHANNEL_STARTUP_REQUEST_ID && rr.instants >= 3u);
         } else if (f->can_id == MGW_ID_MODAL_RESULT_A) {
             mgw_modal_result_a a;
             mgw_modal_result_b b;
@@ -202,7 +210,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     mgw_mode_config mcfg;
     uint32_t n, m, bridge, now = 0u, rows_cap, frames_cap;
     uint32_t idx[MGW_NUM_MODES], fd_idx[MGW_NUM_MODES];
-    uint8_t ctr_fs[MGW_NUM_MODES], ctr_fd[MGW_NUM_MODES], ctr_ack[MGW_NUM_MODES];
+    uint8_t ctr_fs[MGW_NUM_MODES], ctr_fd[MGW_NUM_MODES], ctr_ack[MGW_NUM_MODES], ctr_rescan[MGW_NUM_MODES];
     int64_t last_time[MGW_NUM_MODES];
     uint8_t have_time[MGW_NUM_MODES];
     int failed = 0, rc;
@@ -247,6 +255,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     memset(ctr_fs, 0, sizeof ctr_fs);
     memset(ctr_fd, 0, sizeof ctr_fd);
     memset(ctr_ack, 0, sizeof ctr_ack);
+    memset(ctr_rescan, 0, sizeof ctr_rescan);
     memset(have_time, 0, sizeof have_time);
     memset(last_time, 0, sizeof last_time);
     for (m = 0u; m < MGW_NUM_MODES; ++m) {
@@ -329,6 +338,33 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             }
             rc = mgw_gateway_receive(&gw, MGW_ID_FILTERED_SAMPLE_FD, frame, len, now);
             expect = bad_len ? 1 : bad_crc ? 4 : mode >= n ? 2 : 0;
+        } else if (kind == K_ACK && (r[1] & 0x80u)) {
+            mgw_rescan_result rr;
+            uint8_t frame[8];
+            size_t len = bad_len ? (size_t)(r[10] % 8u) : 8u;
+            const mgw_mode *m = mode < n ? &channels[mode].est : NULL;
+            uint32_t need = m != NULL ? mgw_ar2_history_needed(m->cfg.estimator, m->q_pending) : 0u;
+            mgw_real f = (m != NULL ? m->fw : MGW_C(10.0)) * (MGW_C(1.0) + ((mgw_real)r[2] - MGW_C(128.0)) / MGW_C(256.0));
+            rr.mode = mode;
+            rr.request_id = rid_pick == 0u ? (uint8_t)MGW_CHANNEL_STARTUP_REQUEST_ID
+                            : rid_pick == 3u || mode >= n ? r[10]
+                                                           : channels[mode].request_id;
+            rr.outcome = (uint8_t)(r[11] % 3u);
+            rr.freq_hz = (mgw_real)(rint((double)f * 1e4) * 1e-4);
+            rr.history = (uint16_t)(r[10] % 3u == 0u ? (need <= MGW_RESCAN_HISTORY_MAX ? need : 0u)
+                                    : r[10] % 3u == 1u ? 0u : r[10]);
+            ctr_rescan[mode] = next_counter ? (uint8_t)((ctr_rescan[mode] + 1u) % MGW_P11_COUNTER_MODULUS)
+                                            : (uint8_t)(r[6] % MGW_P11_COUNTER_MODULUS);
+            CHECK(mgw_pack_rescan_result(&rr, ctr_rescan[mode], frame) == MGW_FRAME_OK);
+            if (r[11] % 4u == 3u) { /* an unnamed Outcome, as a sender may put on the bus */
+                frame[6] = (uint8_t)((frame[6] & 0xF0u) | 0x03u);
+                mgw_e2e_p11_protect(frame, 8u, MGW_DATA_ID(MGW_ID_RESCAN_RESULT));
+            }
+            if (bad_crc) {
+                frame[r[6] % 8u] ^= (uint8_t)(1u << (r[11] & 7u));
+            }
+            rc = mgw_gateway_receive(&gw, MGW_ID_RESCAN_RESULT, frame, len, now);
+            expect = bad_len ? 1 : bad_crc ? 6 : mode >= n ? 2 : 0;
         } else if (kind == K_ACK) {
             mgw_tune_ack ack;
             uint8_t frame[8];
@@ -428,9 +464,10 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             memcpy(&b->chk_crc, &c->chk_crc, sizeof c->chk_crc);
             memcpy(&b->out, &c->out, sizeof c->out); /* the node points it at its buffers' free tail */
             same_state(n);
-        } else if (expect == 4 || expect == 5) {
-            mgw_e2e_checker *c = expect == 4 ? &gw.crc_fd : &gw.crc_ack;
-            mgw_e2e_checker *b = expect == 4 ? &gw_before.crc_fd : &gw_before.crc_ack;
+        } else if (expect == 4 || expect == 5 || expect == 6) {
+            mgw_e2e_checker *c = expect == 4 ? &gw.crc_fd : expect == 5 ? &gw.crc_ack : &gw.crc_rescan;
+            mgw_e2e_checker *b = expect == 4 ? &gw_before.crc_fd : expect == 5 ? &gw_before.crc_ack
+                                                                               : &gw_before.crc_rescan;
             CHECK(rc == MGW_CHANNEL_OK);
             CHECK(gw.stats.rejected_frames == gw_before.stats.rejected_frames + 1u);
             CHECK(c->counters.wrong_crc == b->counters.wrong_crc + 1u);

@@ -108,6 +108,7 @@ typedef struct {
     uint32_t q_pending;
     uint32_t pcount;
     uint32_t retunes;
+    int reacquiring;
     ...;
 } mgw_mode;
 
@@ -127,6 +128,8 @@ int mgw_mode_update(mgw_mode *m, mgw_real y, mgw_real y_pending, int has_pending
                     mgw_estimate *out);
 int mgw_mode_retarget(mgw_mode *m, mgw_real fw);
 void mgw_mode_cancel_retune(mgw_mode *m);
+void mgw_mode_reject_reacquisition(mgw_mode *m);
+int mgw_mode_retune_now(mgw_mode *m, const mgw_real *hist, uint32_t n);
 void mgw_mode_flag(mgw_mode *m, uint32_t bits);
 
 typedef struct {
@@ -357,6 +360,22 @@ typedef struct {
     uint8_t request_id;
     uint8_t ack_status;
 } mgw_tune_ack;
+#define MGW_RESCAN_MOVED ...
+#define MGW_RESCAN_KEPT ...
+#define MGW_RESCAN_REFUSED ...
+typedef struct {
+    mgw_real freq_hz;
+    uint16_t instants;
+    uint8_t mode;
+    uint8_t request_id;
+} mgw_rescan_request;
+typedef struct {
+    mgw_real freq_hz;
+    uint16_t history;
+    uint8_t mode;
+    uint8_t request_id;
+    uint8_t outcome;
+} mgw_rescan_result;
 typedef struct {
     mgw_mode_config mode_cfg;
     uint8_t mode;
@@ -402,6 +421,9 @@ typedef struct {
     uint32_t nonfinite;
     uint32_t frames_sent;
     uint32_t pack_failures;
+    uint32_t rescan_requests;
+    uint32_t rescans_kept;
+    uint32_t rescan_fallbacks;
 } mgw_channel_stats;
 typedef struct {
     mgw_channel_row *rows;
@@ -437,6 +459,8 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
                             int unpack_status, uint32_t now);
 int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, int unpack_status,
                     uint32_t now);
+int mgw_channel_rescan_result(mgw_channel *ch, const mgw_rescan_result *r, uint8_t counter,
+                              int unpack_status, uint32_t now);
 int mgw_channel_configure(mgw_channel *ch);
 int mgw_channel_estimate(mgw_channel *ch, const mgw_estimate *est);
 int mgw_channel_samples(mgw_channel *ch, mgw_tracker *tracker, const mgw_real *x, size_t n,
@@ -589,6 +613,12 @@ uint32_t mgw_gateway_error_count(const mgw_gateway *gw);
 int mgw_unpack_filtered_sample_fd(const uint8_t in[64], uint8_t len, mgw_filtered_sample_fd *msg,
                                   uint8_t *counter);
 int mgw_unpack_tune_ack(const uint8_t in[8], uint8_t dlc, mgw_tune_ack *msg, uint8_t *counter);
+int mgw_pack_rescan_request(const mgw_rescan_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_request(const uint8_t in[8], uint8_t dlc, mgw_rescan_request *msg,
+                              uint8_t *counter);
+int mgw_pack_rescan_result(const mgw_rescan_result *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_result(const uint8_t in[8], uint8_t dlc, mgw_rescan_result *msg,
+                             uint8_t *counter);
 """
 
 

@@ -176,6 +176,21 @@ class ModeEstimator:
     def cancel_retune(self) -> None:
         self._lib.mgw_mode_cancel_retune(self._state)
 
+    @property
+    def reacquiring(self) -> bool:
+        """The requested retune is a re-acquisition (the mode left its filter's band)."""
+        return bool(self._state.pending and self._state.reacquiring)
+
+    def reject_reacquisition(self) -> None:
+        """Cancel a requested re-acquisition: a scan found the mode at the filter's centre."""
+        self._lib.mgw_mode_reject_reacquisition(self._state)
+
+    def retune_now(self, hist) -> None:
+        """Complete a requested retune at once with the new filter's outputs at the last
+        instants (oldest first; as many as :attr:`pending_outputs_needed`)."""
+        buf = self._ffi.new("mgw_real[]", [float(v) for v in hist])
+        _check(self._lib.mgw_mode_retune_now(self._state, buf, len(hist)))
+
     def flag(self, bits: int) -> None:
         self._lib.mgw_mode_flag(self._state, bits)
 

@@ -92,7 +92,8 @@ _MAX_CONFIGURE_INTERVAL = 2.0  # s: the longest wait between two sends of a star
 _HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample has come
 #: GatewayStats fields that are the channels' counters added up.
 _CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
-                 "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite")
+                 "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite",
+                 "rescan_requests", "rescans_kept", "rescan_fallbacks")
 #: GatewayStats fields that are the C node's own counters.
 _NODE_FIELDS = ("configure_requests", "configure_retries", "configure_unanswered")
 
@@ -112,6 +113,9 @@ class GatewayStats:
     tune_retries: int = 0
     tunes_abandoned: int = 0
     transitions_lost: int = 0
+    rescan_requests: int = 0  # re-acquisitions asked of the accelerator's scan
+    rescans_kept: int = 0  # ... answered Kept (the mode had not left)
+    rescan_fallbacks: int = 0  # ... refused or unanswered: the ordinary retune to the guide
     samples_bridged: int = 0  # lost instants predicted
     gaps: int = 0  # gaps bridged
     late_samples: int = 0  # repeated or out-of-order instants dropped

@@ -702,7 +702,7 @@ class ReferenceTracker:
             wanted = int(math.ceil(RESCAN_MEMORIES * cfg.memory / m.td))
             f = rescan(ring, cfg.fs, cfg.cycles, m.decim, wanted, m.td, m.fw, m.fw_pending, m.fw_min, m.fw_max)
             f = m.fw_min if f < m.fw_min else (m.fw_max if f > m.fw_max else f)
-            if not abs(f - m.fw) > 0.5 * cfg.tolerance * m.fw:
+            if not abs(f - m.fw) > 0.0:  # the old centre: the mode has not left
                 m.reject_reacquisition()
                 return
             m.retarget(f)

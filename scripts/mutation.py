@@ -274,6 +274,18 @@ MUTATIONS = [
     M("rescan-history-not-at-once", "a re-acquisition collects the new filter's outputs over the next instants",
       (("csrc/mgw_tracker.c", "    if (reacquiring && history_now(t)) {", "    if (0 && history_now(t)) {"),),
       ("tests/test_rescan.py", "tests/test_kernel_vs_reference.py")),
+    M("node-rescan-history-reversed", "the node takes the accelerator's history of a moved filter newest first",
+      (("csrc/mgw_channel.c", "    ch->est.phist[ch->rescan_got++] = value;",
+        "    ch->est.phist[ch->rescan_need - 1u - ch->rescan_got++] = value;"),),
+      ("tests/test_hil.py", "-k", "reacquires")),
+    M("node-rescan-at-every-retune", "the node asks the accelerator's scan at every retune, not only at a re-acquisition",
+      (("csrc/mgw_channel.c", "    if (!(ch->est.reacquiring && ch->est.cfg.rescan)) {",
+        "    if (!ch->est.cfg.rescan) {"),),
+      ("tests/test_channel.py", "-k", "through_retunes")),
+    M("node-rescan-no-fallback", "an unanswered RescanRequest is abandoned like a TuneRequest, without the retune to the guide",
+      (("csrc/mgw_channel.c", "    if (ch->rescan == RESCAN_ASKED && ch->retries >= ch->cfg.max_retries) {",
+        "    if (0) {"),),
+      ("tests/test_hil.py", "-k", "does_not_scan")),
 ]
 
 

@@ -17,11 +17,9 @@ import subprocess
 import sys
 import time
 
-from dataclasses import replace
-
 import numpy as np
 
-from gateway.config import TrackerConfig
+from gateway.config import STATUS_BITS, TrackerConfig
 from gateway.kernel import Tracker
 from gateway.results import merge, rows_from_estimates
 
@@ -29,24 +27,52 @@ SCENARIO_SECONDS = {"rig-ramp": 60.0, "flutter": 120.0}
 
 
 def offline_rows(signal, fs, configs: list[TrackerConfig]):
-    """The offline tracker's rows for what the gateway node does with an accelerator's filtered
-    samples: without the raw samples, a re-acquisition goes to the guide's frequency (no scan;
-    ``track --no-rescan``)."""
-    per_mode = [rows_from_estimates(Tracker(replace(c, rescan=False)).process(signal), k, fs)
-                for k, c in enumerate(configs)]
+    """The offline tracker's rows (``track``): what the gateway node does with an accelerator's
+    filtered samples, its re-acquisitions answered by the accelerator's scan of the raw input
+    (RescanRequest) as the offline tracker scans its own."""
+    per_mode = [rows_from_estimates(Tracker(c).process(signal), k, fs) for k, c in enumerate(configs)]
     return merge(per_mode)
 
 
-def assert_loop_matches_offline(loop, offline):
+#: After re-acquisition scans (the accelerator's, from the centres the wire rounds to 1e-4 Hz,
+#: against the offline tracker's unrounded ones): the new centre within 5e-4 Hz (the scan's
+#: interpolation and refinement carry the rounding on: 2e-4 Hz measured on rig-jumps, 8 seeds),
+#: and the bounds, where the fit is near singular after the discount of a re-acquisition and
+#: its covariance amplifies the rounding, within 10 % where they carry information at all
+#: (a frequency sigma under a tenth of the frequency, a damping sigma under 0.1; 4.8 % measured),
+#: not compared beyond; the covariance's fallback bit flips with them (in under 1 % of the
+#: rows: there the two bounds are the fallback's and the full one's, not compared).
+SCAN_CENTRE_HZ = 5e-4
+SCAN_SIGMA_REL = 0.1
+INFORMATIVE_SIGMA = 0.1
+
+
+def assert_loop_matches_offline(loop, offline, after_scans: bool = False):
+    """The loop's rows against the offline tracker's (module doc); ``after_scans``: a run with
+    re-acquisitions answered by the accelerator's scan, compared as SCAN_* says."""
     assert len(loop) == len(offline) and len(loop) > 0
     np.testing.assert_array_equal(loop["mode"], offline["mode"])
     np.testing.assert_allclose(loop["time_s"], offline["time_s"], atol=1e-9)
-    np.testing.assert_array_equal(loop["status"], offline["status"])
+    ignored = STATUS_BITS["cov_fallback"] if after_scans else 0
+    np.testing.assert_array_equal(loop["status"] & ~ignored, offline["status"] & ~ignored)
     for name, rel, sigma in (("freq_hz", 1e-5, "freq_sigma_hz"), ("damping", 0.0, "damping_sigma")):
         a, b = loop[name], offline[name]
         allowed = rel * np.abs(b) + np.where(rel > 0, 0.0, 1e-5) + 1e-3 * np.nan_to_num(offline[sigma])
         bad = np.flatnonzero(~(np.abs(a - b) <= allowed) & ~(np.isnan(a) & np.isnan(b)))
         assert not bad.size, f"{name} differs at rows {bad[:5]}: {a[bad[:5]]} vs {b[bad[:5]]}"
+    if after_scans:
+        flipped = ((loop["status"] ^ offline["status"]) & ignored) != 0
+        assert flipped.mean() < 0.01, f"the covariance's fallback differs in {flipped.sum()} rows"
+        for name, informative in (
+                ("freq_sigma_hz", offline["freq_sigma_hz"] < INFORMATIVE_SIGMA * offline["freq_hz"]),
+                ("damping_sigma", offline["damping_sigma"] < INFORMATIVE_SIGMA)):
+            assert informative.mean() > 0.5
+            informative &= ~flipped
+            np.testing.assert_allclose(loop[name][informative], offline[name][informative],
+                                       rtol=SCAN_SIGMA_REL, atol=1e-9)
+        np.testing.assert_allclose(loop["wavelet_freq_hz"], offline["wavelet_freq_hz"], rtol=0,
+                                   atol=SCAN_CENTRE_HZ)
+        return
     np.testing.assert_allclose(loop["freq_sigma_hz"], offline["freq_sigma_hz"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["damping_sigma"], offline["damping_sigma"], rtol=1e-3, atol=1e-9)
     np.testing.assert_allclose(loop["wavelet_freq_hz"], offline["wavelet_freq_hz"], rtol=0, atol=1e-4)

@@ -3,7 +3,9 @@
 An independent implementation (written first, in Python, on the protocol codec and the
 kernel's mode estimator) of what csrc/mgw_channel.c does: E2E through the cantools-based
 Decoder, index unwrapping, bridging of short gaps, resync, the retune handshake with retries,
-paired outputs during a transition, stale marks, publish_every and the status mapping.
+paired outputs during a transition, the re-acquisition scan asked of the accelerator
+(RescanRequest, RescanResult, the new filter's history; docs/protocol.md), stale marks,
+publish_every and the status mapping.
 tests/test_channel.py feeds it and the C gateway the same traffic and requires the same rows,
 frames, counters. Per frame only: no bus loop, reconnect or start-up handshake (those are the
 runner's, tested on the real node).
@@ -20,7 +22,7 @@ import numpy as np
 
 from gateway.config import NODE_INVALID_MASK, STATUS_BITS, TrackerConfig
 from gateway.kernel import ModeEstimator
-from gateway.protocol import AckStatus, Decoder, Encoder, ResultStatus, message_specs
+from gateway.protocol import AckStatus, Decoder, Encoder, RescanOutcome, ResultStatus, message_specs
 from gateway.protocol.controller import controller_error
 from gateway.reference import ar2_from_modal
 from gateway.results import ROW_DTYPE
@@ -54,6 +56,10 @@ class ModeLink:
     early: tuple[int, float] | None = None  # a pending output that came before its active one
     estimates: int = 0  # estimates of this mode so far (for publish_every)
     mode: int = 0
+    rescan: int = 0  # the request in flight is a RescanRequest: 1 unanswered, 2 moved (history to come)
+    scan_need: int = 0  # history outputs announced by RescanResult
+    scan_hist: list = field(default_factory=list)  # ... received, oldest first
+    scan_first: int = 0  # index of the first of them
 
 
 @dataclass
@@ -65,6 +71,9 @@ class Stats:
     tune_retries: int = 0
     tunes_abandoned: int = 0
     transitions_lost: int = 0
+    rescan_requests: int = 0
+    rescans_kept: int = 0
+    rescan_fallbacks: int = 0
     samples_bridged: int = 0
     gaps: int = 0
     late_samples: int = 0
@@ -124,6 +133,10 @@ class ReferenceNode:
             pending = bool(frame.signals.get("Pending", 0))
             for index, value in frame.samples:
                 self._on_filtered(mode, index, value, pending)
+        elif frame.name == "RescanResult":
+            mode = frame.signals.get("Mode")
+            if mode is not None and mode < len(self.links):
+                self._on_rescan_result(mode, frame.signals)
         elif frame.name == "TuneAck":
             mode = frame.signals.get("Mode")
             if frame.signals.get("RequestId") == 0:  # a start-up acknowledge: no retune's
@@ -171,6 +184,9 @@ class ReferenceNode:
         link = self.links[mode]
         link.last_rx = self.clock()
         link.stale = False
+        if pending and link.rescan == 2 and len(link.scan_hist) < link.scan_need:
+            self._take_history(link, index, value)
+            return
         if pending:
             if link.stash is not None and link.stash[0] == index:
                 _, y = link.stash
@@ -196,6 +212,8 @@ class ReferenceNode:
             self._update(mode, stashed_index, y, None)
         if link.last_index is not None and index != link.last_index + d:
             self._bridge(mode, index)
+        if link.rescan == 2 and link.scan_need > 0:
+            self._at_rescan_swap(link, index)
         if link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index:
             if link.early is not None and link.early[0] == index:
                 _, y_pending = link.early
@@ -213,10 +231,8 @@ class ReferenceNode:
         step = index - link.last_index
         missing = step // d - 1
         if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
-            if link.request_id is not None and link.ack_index is not None:
-                link.estimator.cancel_retune()  # no pending outputs for the missing instants
-                self._clear_request(link)
-                self.stats.transitions_lost += 1
+            if link.request_id is not None and (link.ack_index is not None or link.rescan == 2):
+                self._lose(link)  # no pending outputs for the missing instants
             self.stats.gaps += 1
             a1, a2 = self._ar2(mode)
             for _ in range(missing):
@@ -276,12 +292,37 @@ class ReferenceNode:
         elif action == 2:  # MGW_ACT_SWAP
             self.stats.retunes += 1
             self._clear_request(link)
-        elif link.request_id is not None and link.ack_index is None:
+        elif link.request_id is not None and link.ack_index is None and link.rescan != 2:
             if index - link.request_index > self.ack_timeout * link.estimator.decimation:
                 self._retry(mode, index)
         self._emit(mode, index, est)
 
+    def _new_request(self, link: ModeLink, index: int, freq: float) -> None:
+        link.request_id = self._next_request_id
+        self._next_request_id = self._next_request_id % 255 + 1
+        link.request_freq = freq
+        link.request_index = index
+        link.retries = 0
+        link.ack_index = None
+
     def _request(self, mode: int, index: int) -> None:
+        """A retune the estimator asked for: a re-acquisition asks the accelerator's scan."""
+        link = self.links[mode]
+        if not (link.estimator.reacquiring and self.configs[mode].rescan):
+            self._request_tune(mode, index)
+            return
+        self._new_request(link, index, round(link.estimator.pending_freq_hz / TUNE_FREQ_STEP) * TUNE_FREQ_STEP)
+        link.rescan = 1
+        self.stats.rescan_requests += 1
+        self._send_rescan_request(mode)
+
+    def _send_rescan_request(self, mode: int) -> None:
+        link = self.links[mode]
+        td = link.estimator.decimation / self.fs
+        instants = min(max(math.ceil(0.5 * self.configs[mode].memory / td), 3), 65535)
+        self._send(self.encoder.rescan_request(mode, link.request_freq, instants, link.request_id))
+
+    def _request_tune(self, mode: int, index: int) -> None:
         link = self.links[mode]
         wanted = link.estimator.pending_freq_hz
         fw = round(wanted / TUNE_FREQ_STEP) * TUNE_FREQ_STEP
@@ -289,17 +330,89 @@ class ReferenceNode:
             link.estimator.retarget(fw)
         except ValueError:
             fw = wanted
-        link.request_id = self._next_request_id
-        self._next_request_id = self._next_request_id % 255 + 1
-        link.request_freq = fw
-        link.request_index = index
-        link.retries = 0
-        link.ack_index = None
+        self._new_request(link, index, fw)
         self.stats.tune_requests += 1
         self._send(self.encoder.tune_request(mode, fw, self.configs[mode].cycles, link.request_id))
 
+    def _rescan_fallback(self, mode: int, index: int) -> None:
+        """The scan refused or unanswered: the ordinary retune to the guide's frequency."""
+        self._clear_request(self.links[mode])
+        self.stats.rescan_fallbacks += 1
+        self._request_tune(mode, index)
+
+    def _lose(self, link: ModeLink) -> None:
+        link.estimator.cancel_retune()
+        self._clear_request(link)
+        self.stats.transitions_lost += 1
+
+    def _on_rescan_result(self, mode: int, signals) -> None:
+        link = self.links[mode]
+        if link.rescan != 1 or signals.get("RequestId") != link.request_id:
+            return
+        outcome = signals.get("Outcome")
+        if outcome == RescanOutcome.KEPT:
+            link.estimator.reject_reacquisition()
+            self._clear_request(link)
+            self.stats.rescans_kept += 1
+            return
+        if outcome != RescanOutcome.MOVED:
+            self._rescan_fallback(mode, link.last_index if link.last_index is not None else link.request_index)
+            return
+        try:
+            link.estimator.retarget(float(signals["FreqHz"]))
+        except ValueError:
+            self._lose(link)
+            return
+        history = int(signals["History"])
+        if history and history != link.estimator.pending_outputs_needed:
+            self._lose(link)
+            return
+        link.request_freq = float(signals["FreqHz"])
+        link.rescan = 2 if history else 0
+        link.scan_need, link.scan_hist = history, []
+
+    def _take_history(self, link: ModeLink, index: int, value: float) -> None:
+        """The new filter's outputs before its first active one: in order, one instant apart."""
+        if not link.scan_hist:
+            link.scan_first = index
+        elif index != link.scan_first + len(link.scan_hist) * link.estimator.decimation:
+            self._lose(link)
+            return
+        link.scan_hist.append(value)
+
+    def _at_rescan_swap(self, link: ModeLink, index: int) -> None:
+        """At the new filter's first active output (the history's next instant, where the
+        TuneAck says): the swap with the history; lost if that does not hold."""
+        d = link.estimator.decimation
+        if link.scan_hist:
+            swap = link.scan_first + link.scan_need * d
+            if link.ack_index is not None and link.ack_index != swap:
+                self._lose(link)
+                return
+        elif link.ack_index is not None:
+            swap = link.ack_index
+        else:
+            if index - link.request_index > self.ack_timeout * d:
+                self._lose(link)  # neither the acknowledge nor the history came
+            return
+        if index < swap:
+            return
+        if index > swap or len(link.scan_hist) < link.scan_need:
+            self._lose(link)
+            return
+        try:
+            link.estimator.retune_now(link.scan_hist)
+        except ValueError:
+            self._lose(link)
+            return
+        self.stats.retunes += 1
+        self._clear_request(link)
+
     def _retry(self, mode: int, index: int) -> None:
         link = self.links[mode]
+        if link.rescan == 1 and link.retries >= self.max_retries:
+            self._rescan_fallback(mode, index)
+            return
         if link.retries >= self.max_retries:
             link.estimator.cancel_retune()
             self._clear_request(link)
@@ -308,8 +421,11 @@ class ReferenceNode:
         link.retries += 1
         link.request_index = index
         self.stats.tune_retries += 1
-        self._send(self.encoder.tune_request(mode, link.request_freq, self.configs[mode].cycles,
-                                             link.request_id))
+        if link.rescan == 1:
+            self._send_rescan_request(mode)
+        else:
+            self._send(self.encoder.tune_request(mode, link.request_freq, self.configs[mode].cycles,
+                                                 link.request_id))
 
     def _on_ack(self, signals) -> None:
         mode = signals.get("Mode")
@@ -330,6 +446,8 @@ class ReferenceNode:
         link.request_id = None
         link.ack_index = None
         link.retries = 0
+        link.rescan = 0
+        link.scan_need, link.scan_hist = 0, []
 
     # ------------------------------------------------------------------ results
     def _emit(self, mode: int, index: int, est: tuple) -> None:

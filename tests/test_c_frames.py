@@ -93,6 +93,10 @@ typedef struct { uint32_t frames_sent; uint32_t e2e_errors; uint8_t node; uint8_
 typedef struct { mgw_real airspeed; uint32_t sample_index; } mgw_flight_condition;
 typedef struct { mgw_real lo_hz; mgw_real hi_hz; mgw_real seconds; uint8_t scan_id; } mgw_scan_request;
 typedef struct { float power; mgw_real envelope; uint16_t bin; uint8_t last; } mgw_scan_bin;
+typedef struct { mgw_real freq_hz; uint16_t instants; uint8_t mode; uint8_t request_id; }
+    mgw_rescan_request;
+typedef struct { mgw_real freq_hz; uint16_t history; uint8_t mode; uint8_t request_id;
+                 uint8_t outcome; } mgw_rescan_result;
 typedef struct { mgw_real margin; mgw_real margin_sigma; mgw_real speed; mgw_real speed_lo;
                  mgw_real speed_hi; uint8_t method; uint8_t level; } mgw_flutter_report;
 typedef struct { mgw_real speed, speed_lo, speed_hi; uint8_t method, level; } mgw_flutter_warning;
@@ -138,6 +142,12 @@ int mgw_pack_scan_request(const mgw_scan_request *msg, uint8_t counter, uint8_t 
 int mgw_unpack_scan_request(const uint8_t in[8], uint8_t dlc, mgw_scan_request *msg, uint8_t *counter);
 int mgw_pack_scan_bin(const mgw_scan_bin *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_scan_bin(const uint8_t in[8], uint8_t dlc, mgw_scan_bin *msg, uint8_t *counter);
+int mgw_pack_rescan_request(const mgw_rescan_request *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_request(const uint8_t in[8], uint8_t dlc, mgw_rescan_request *msg,
+                              uint8_t *counter);
+int mgw_pack_rescan_result(const mgw_rescan_result *msg, uint8_t counter, uint8_t out[8]);
+int mgw_unpack_rescan_result(const uint8_t in[8], uint8_t dlc, mgw_rescan_result *msg,
+                             uint8_t *counter);
 int mgw_pack_flight_condition(const mgw_flight_condition *msg, uint8_t counter, uint8_t out[8]);
 int mgw_unpack_flight_condition(const uint8_t in[8], uint8_t dlc, mgw_flight_condition *msg,
                                 uint8_t *counter);
@@ -178,7 +188,8 @@ uint32_t frames_vector_digest(int kind, uint32_t n, uint32_t seed);
 
 STRUCTS = ["mgw_tune_request", "mgw_tune_ack", "mgw_raw_sample", "mgw_filtered_sample",
            "mgw_modal_result_a", "mgw_modal_result_b", "mgw_modal_result", "mgw_heartbeat",
-           "mgw_flight_condition", "mgw_scan_request", "mgw_scan_bin", "mgw_flutter_report", "mgw_flutter_warning",
+           "mgw_flight_condition", "mgw_scan_request", "mgw_scan_bin", "mgw_rescan_request",
+           "mgw_rescan_result", "mgw_flutter_report", "mgw_flutter_warning",
            "mgw_flutter_margin_msg", "mgw_raw_sample_fd", "mgw_filtered_sample_fd",
            "mgw_frame_info", "mgw_e2e_counters", "mgw_e2e_checker"]
 
@@ -257,6 +268,8 @@ FAMILY_KIND = {("TuneRequest", False): "MGW_MSG_TUNE_REQUEST",
                ("TuneAck", False): "MGW_MSG_TUNE_ACK",
                ("ScanRequest", False): "MGW_MSG_SCAN_REQUEST",
                ("ScanBin", False): "MGW_MSG_SCAN_BIN",
+               ("RescanRequest", False): "MGW_MSG_RESCAN_REQUEST",
+               ("RescanResult", False): "MGW_MSG_RESCAN_RESULT",
                ("RawSample", False): "MGW_MSG_RAW_SAMPLE",
                ("RawSample", True): "MGW_MSG_RAW_SAMPLE_FD",
                ("FilteredSample", False): "MGW_MSG_FILTERED_SAMPLE",
@@ -596,6 +609,30 @@ MESSAGES = [
         lambda e, s: [e.tune_ack(s.mode, s.request_id, s.effective_index, s.ack_status)],
         lambda s: [("TuneAck", s.mode)],
         lambda c, d, n, name, s, k: c.lib.mgw_unpack_tune_ack(d, n, s, k)),
+    Message(
+        "RescanRequest", "mgw_rescan_request", 8,
+        {"Mode": "mode", "RequestId": "request_id", "FreqHz": "freq_hz", "Instants": "instants"},
+        lambda r: {"mode": mode_value(r), "request_id": r.randrange(256),
+                   "freq_hz": scaled_value(r, "MGW_FREQ_HZ"),
+                   "instants": r.choice([3, 65535, r.randrange(3, 65536)]) if r.random() < 0.8
+                   else r.choice([0, 1, 2])},
+        single("mgw_pack_rescan_request"),
+        lambda e, s: [e.rescan_request(s.mode, s.freq_hz, s.instants, s.request_id)],
+        lambda s: [("RescanRequest", s.mode)],
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_rescan_request(d, n, s, k)),
+    Message(
+        "RescanResult", "mgw_rescan_result", 8,
+        {"Mode": "mode", "RequestId": "request_id", "FreqHz": "freq_hz", "Outcome": "outcome",
+         "History": "history"},
+        lambda r: {"mode": mode_value(r), "request_id": r.randrange(256),
+                   "freq_hz": scaled_value(r, "MGW_FREQ_HZ"),
+                   "outcome": r.randrange(3) if r.random() < 0.9 else r.choice([3, 15, 16, 255]),
+                   "history": r.choice([0, 256, r.randrange(257)]) if r.random() < 0.9
+                   else r.choice([257, 511, 512, 65535])},
+        single("mgw_pack_rescan_result"),
+        lambda e, s: [e.rescan_result(s.mode, s.request_id, s.outcome, s.freq_hz, s.history)],
+        lambda s: [("RescanResult", s.mode)],
+        lambda c, d, n, name, s, k: c.lib.mgw_unpack_rescan_result(d, n, s, k)),
     Message(
         "RawSample", "mgw_raw_sample", 8,
         {"SampleIndex": "sample_index", "Value": "value"},

@@ -26,6 +26,7 @@ kernel = pytest.importorskip("gateway._mgw_kernel", reason="the C kernel is not 
 from gateway.node import GatewayNode  # noqa: E402
 
 STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
+         "rescan_requests", "rescans_kept", "rescan_fallbacks",
          "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames")
 
 

@@ -45,7 +45,61 @@ def test_virtual_loop_matches_offline(name):
     e2e = node.stats.e2e
     assert e2e["lost"] == 0 and e2e["errors"] == 0 and e2e["ok"] == node.stats.frames
     if name == "rig-ramp":
-        assert node.stats.retunes >= 2 and node.stats.retunes == accel.stats.tunes_applied
+        assert node.stats.retunes >= 2
+        assert node.stats.retunes == accel.stats.tunes_applied + accel.stats.rescans_moved
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("seed,fd", [(0, False), (1, True)])
+def test_virtual_loop_reacquires_by_the_accelerators_scan_as_offline(seed, fd):
+    """Jumps of 30-60 % every 1-2 s: the node's re-acquisitions ask the accelerator's scan of
+    its raw input (RescanRequest), which moves the filter at once and sends its history; the
+    rows are the offline tracker's, which scans its own raw input (hil_common, after_scans).
+    Without the scan (``--no-rescan`` offline) the centres are elsewhere: the scan decides."""
+    from dataclasses import replace
+
+    from firmware_sim.plants import simulate
+
+    sim = simulate("rig-jumps", duration=20.0, seed=seed)
+    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
+    node, accel = run_loop(f"virtual:hil-rescan-{seed}-{os.getpid()}", sim.signal, sim.fs, [config], fd=fd)
+    loop = merge([node.rows()])
+    assert_loop_matches_offline(loop, offline_rows(sim.signal, sim.fs, [config]), after_scans=True)
+    assert accel.stats.rescans_moved >= 5 and node.stats.transitions_lost == 0
+    assert node.stats.e2e["lost"] == 0 and node.stats.e2e["errors"] == 0
+    guide = offline_rows(sim.signal, sim.fs, [replace(config, rescan=False)])
+    assert np.abs(loop["wavelet_freq_hz"] - guide["wavelet_freq_hz"]).max() > 1.0
+
+
+@pytest.mark.virtual
+@pytest.mark.parametrize("answer", ["refused", "silent"])
+def test_an_accelerator_that_does_not_scan_gets_the_ordinary_retune(monkeypatch, answer):
+    """An accelerator that refuses RescanRequests (or, an older one, ignores them): each
+    re-acquisition falls back on the ordinary TuneRequest to the guide's frequency (at once,
+    or after the request's retries), and the mode is still followed across the jumps."""
+    from firmware_sim.accelerator import AcceleratorNode
+    from firmware_sim.plants import simulate
+    from gateway.protocol import RescanOutcome
+
+    def refuse(self, signals):
+        if answer == "refused":
+            self.bus.send(self.encoder.rescan_result(int(signals["Mode"]), int(signals["RequestId"]),
+                                                     RescanOutcome.REFUSED, float(signals["FreqHz"])))
+
+    monkeypatch.setattr(AcceleratorNode, "_on_rescan_request", refuse)
+    sim = simulate("rig-jumps", duration=12.0, seed=0)
+    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
+    node, accel = run_loop(f"virtual:hil-norescan-{answer}-{os.getpid()}", sim.signal, sim.fs, [config])
+    s = node.stats
+    assert s.rescan_requests >= 3 and s.rescan_fallbacks == s.rescan_requests and s.rescans_kept == 0
+    assert s.tune_retries == (0 if answer == "refused" else 3 * s.rescan_requests)
+    assert accel.stats.tunes_applied >= s.rescan_fallbacks and s.transitions_lost == 0
+    loop = merge([node.rows()])
+    truth = np.interp(loop["time_s"], sim.time(), sim.truth_freq[:, 0])
+    error = np.median(np.abs(loop["wavelet_freq_hz"] / truth - 1))
+    # a refusal retunes at once; silence costs the request's four ack timeouts (100 instants,
+    # 0.48 s here) per re-acquisition, a good part of a 1-2 s dwell
+    assert error < (0.1 if answer == "refused" else 0.4)
 
 
 @pytest.mark.virtual

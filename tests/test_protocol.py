@@ -114,7 +114,7 @@ def test_crc8_misses_a_double_bit_error_on_64_bytes_but_crc16_catches_it():
 def test_dbc_loads_and_every_message_is_e2e_protected():
     db = load_database()
     specs = message_specs()
-    assert len(db.messages) == len(specs) == 31
+    assert len(db.messages) == len(specs) == 33
     for msg in db.messages:
         names = {s.name for s in msg.signals}
         assert {"CRC", "Counter"} <= names, msg.name

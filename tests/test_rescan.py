@@ -160,20 +160,18 @@ def test_no_rescan_option_reaches_the_configuration():
     assert track.tracker_configs(parser.parse_args(base + ["--no-rescan"]), 5000.0)[0].rescan is False
 
 
-def test_run_has_no_rescan_option():
-    """run's trackers are fed an accelerator's filtered samples: there is no raw input to scan,
-    so run does not offer --no-rescan (it would change nothing)."""
+def test_run_offers_no_rescan_and_passes_it_to_the_node():
+    """run's node asks the accelerator's scan at a re-acquisition; --no-rescan turns it off."""
     import argparse
 
-    from gateway.cli import run
+    from gateway.cli import run, track
 
     sub = argparse.ArgumentParser().add_subparsers()
     run.register(sub)
     parser = sub.choices["run"]
     args = ["--bus", "virtual:x", "--mode", "10", "--out", "o.csv"]
-    parser.parse_args(args)
-    with pytest.raises(SystemExit):
-        parser.parse_args(args + ["--no-rescan"])
+    assert track.tracker_configs(parser.parse_args(args), 5000.0)[0].rescan is True
+    assert track.tracker_configs(parser.parse_args(args + ["--no-rescan"]), 5000.0)[0].rescan is False
 
 
 def test_the_scan_reads_only_what_the_ring_holds(monkeypatch):

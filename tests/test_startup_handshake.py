@@ -106,11 +106,12 @@ def test_accelerator_configured_by_the_gateway_gives_the_rows_of_a_preconfigured
     ref, ref_accel = run_loop(spec + "-b", rig, FS, configs)
     assert accel.stats.configured_modes == 2 and accel.stats.configure_requests == 2
     assert ref_accel.stats.configured_modes == 0 and ref_accel.stats.tunes_unchanged == 2
-    assert ref_accel.stats.tunes_applied == ref.stats.retunes  # the start-up requests changed nothing
+    # the start-up requests changed nothing: every retune is a tune or a re-acquisition's move
+    assert ref_accel.stats.tunes_applied + ref_accel.stats.rescans_moved == ref.stats.retunes
     assert gw.stats.configured and ref.stats.configured
     assert gw.stats.end_of_stream and gw.stats.e2e["lost"] == 0 and gw.stats.e2e["errors"] == 0
     assert_rows_equal(gw.rows(), ref.rows())
-    assert_loop_matches_offline(merge([gw.rows()]), offline_rows(rig, FS, configs))
+    assert_loop_matches_offline(merge([gw.rows()]), offline_rows(rig, FS, configs), after_scans=True)
 
 
 @pytest.mark.virtual

@@ -42,7 +42,7 @@ def register(sub) -> None:
     p.add_argument("--bus", required=True, metavar="SPEC", help="INTERFACE:CHANNEL, e.g. slcan:/dev/pts/3")
     p.add_argument("--fs", type=float, default=1000.0, metavar="HZ",
                    help="the accelerator's input sampling rate (default 1000 Hz)")
-    add_tracker_options(p, pair=True, auto=True, pair_after=True, raw=False)  # the accelerator filters
+    add_tracker_options(p, pair=True, auto=True, pair_after=True)
     add_live_output_options(p)
     p.add_argument("--no-publish", action="store_true", help="do not send ModalResult frames")
     p.add_argument("--publish-every", type=int, default=1, metavar="N",

@@ -26,12 +26,10 @@ def mode_value(text: str):
         raise argparse.ArgumentTypeError(f"{text!r} is neither a frequency in Hz nor auto") from None
 
 
-def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: bool = False,
-                        raw: bool = True) -> None:
+def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: bool = False) -> None:
     """Estimator options shared by ``track``, ``run``, ``daq`` and ``replay`` (``pair``: also
     ``--pair``, and ``--mode`` becomes optional; ``auto``: the options of ``--mode auto`` and
-    ``--pair auto``; ``pair_after``: the pair's modes come after the others, as in ``run``;
-    ``raw``: the command's trackers hold the raw samples, so ``--no-rescan`` means something)."""
+    ``--pair auto``; ``pair_after``: the pair's modes come after the others, as in ``run``)."""
     p.add_argument("--mode", type=mode_value, action="append", required=not pair, metavar="F0",
                    help="initial centre frequency of a mode to track, Hz (repeat for several modes)"
                         + ("; or auto: find the modes in the first seconds of the signal" if auto else ""))
@@ -73,11 +71,10 @@ def add_tracker_options(p, pair: bool = False, auto: bool = False, pair_after: b
     p.add_argument("--estimator", choices=("riv", "ls"), default="riv",
                    help="riv: instrumental variables, unbiased (default); ls: the paper's least squares")
     p.add_argument("--no-adapt", action="store_true", help="keep the wavelet filters at F0")
-    if raw:
-        p.add_argument("--no-rescan", action="store_true",
-                       help="re-acquire a mode that left its filter's band at the guide's frequency, "
-                            "without scanning the raw samples for it (as the gateway node fed by an "
-                            "accelerator does)")
+    p.add_argument("--no-rescan", action="store_true",
+                   help="re-acquire a mode that left its filter's band at the guide's frequency, "
+                        "without a scan of the raw input for it (run: without asking the "
+                        "accelerator's scan)")
 
 
 #: TrackerConfig's names for its fields, as the options the user typed.

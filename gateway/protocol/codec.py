@@ -59,6 +59,14 @@ class AckStatus(enum.IntEnum):
     REJECTED_BUSY = 2
 
 
+class RescanOutcome(enum.IntEnum):
+    """RescanResult.Outcome values (the DBC's value table)."""
+
+    MOVED = 0  # the filter is retuned to FreqHz (its history follows, or a parallel transition)
+    KEPT = 1  # the filter at its centre sees more power than the scan's peak: nothing changed
+    REFUSED = 2  # the accelerator cannot scan now: nothing changed
+
+
 class ResultStatus(enum.IntFlag):
     """Bits of ModalResultB.Status."""
 
@@ -271,6 +279,28 @@ class Encoder:
             "RequestId": request_id % 256,
             "FreqHz": _finite("freq_hz", freq_hz),
             "Cycles": _finite("cycles", cycles),
+        })
+
+    def rescan_request(self, mode: int, freq_hz: float, instants: int, request_id: int) -> can.Message:
+        """RescanRequest: re-acquire ``mode``, its guide at ``freq_hz`` (1e-4 Hz steps), the
+        power summed over ``instants`` (3..65535) decimated instants; ``request_id`` mod 256."""
+        return self._build("RescanRequest", mode, {
+            "Mode": mode,
+            "RequestId": request_id % 256,
+            "FreqHz": _finite("freq_hz", freq_hz),
+            "Instants": instants,
+        })
+
+    def rescan_result(self, mode: int, request_id: int, outcome: RescanOutcome, freq_hz: float,
+                      history: int = 0) -> can.Message:
+        """RescanResult: the answer to a RescanRequest; ``freq_hz`` the (new) centre,
+        ``history`` the new filter's outputs that follow (0..256)."""
+        return self._build("RescanResult", mode, {
+            "Mode": mode,
+            "RequestId": request_id % 256,
+            "FreqHz": _finite("freq_hz", freq_hz),
+            "Outcome": int(RescanOutcome(outcome)),
+            "History": history,
         })
 
     def scan_request(self, scan_id: int, lo_hz: float, hi_hz: float, seconds: float) -> can.Message:
