@@ -134,6 +134,34 @@ def test_channel_equals_python_node_when_a_pending_output_is_lost():
     assert py.stats.transitions_lost >= 1
 
 
+@pytest.mark.parametrize("damage", ["none", "no-result", "no-ack", "history-gap", "history-swapped"])
+def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
+    """The 25 Hz mode on the 10 Hz rig is re-acquired by the accelerator's scan (RescanResult
+    Moved, TuneAck, the new filter's history); with parts of that answer lost or out of order,
+    both implementations must still agree frame for frame: without the TuneAck the history
+    alone places the swap; a gap or a swap in the history loses the transition; without the
+    RescanResult the node cannot follow the move (lost)."""
+    configs, received, live = _retune_traffic()
+    k = [m.arbitration_id for m in received].index(0x085)  # RescanResult
+    assert received[k + 1].arbitration_id == 0x081 and received[k + 2].arbitration_id == 0x201
+    assert live.stats.rescan_requests == 1 and live.stats.transitions_lost == 0
+    traffic = list(received)
+    if damage == "no-result":
+        del traffic[k]
+    elif damage == "no-ack":
+        del traffic[k + 1]
+    elif damage == "history-gap":
+        del traffic[k + 5]
+    elif damage == "history-swapped":
+        traffic[k + 3], traffic[k + 4] = traffic[k + 4], traffic[k + 3]
+    py, sent_py, ch, sent_ch = replay_both(traffic, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    if damage in ("none", "no-ack"):
+        assert py.stats.retunes == live.stats.retunes and py.stats.transitions_lost == 0
+    else:
+        assert py.stats.transitions_lost >= 1
+
+
 def test_channel_equals_python_node_on_fd_frames():
     configs, received, live = _retune_traffic(fd=True)
     assert any(m.arbitration_id == 0x210 for m in received)
