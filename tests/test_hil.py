@@ -183,6 +183,29 @@ def test_slcan_accelerator_configured_by_the_gateway(tmp_path):
     assert "lost 0" in stdout and "wrong_crc 0" in stdout and "errors 0" in stdout
 
 
+@pytest.mark.slcan
+def test_slcan_two_processes_reacquire_by_the_accelerators_scan(tmp_path):
+    """`emulate` and `run` as two processes over SLCAN on a structure whose frequency jumps:
+    the re-acquisitions go through RescanRequest / RescanResult, both report them, and the
+    results are `track`'s (hil_common, after_scans)."""
+    from firmware_sim.plants import simulate
+
+    sim = simulate("rig-jumps", duration=15.0, seed=2)
+    signal = tmp_path / "jumps.npy"
+    np.save(signal, sim.signal)
+    out = tmp_path / "jumps.csv"
+    err = []
+    stdout = run_pair(
+        ["--serve-slcan", "--input", str(signal), "--fs", str(sim.fs), "--mode", "26", *LOCKSTEP],
+        ["--bus", "slcan:{PORT}", "--mode", "26", "--memory", "0.25", "--fs", str(sim.fs), "--out", str(out)],
+        stderr=err)
+    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25)
+    assert_loop_matches_offline(read_results(str(out)), offline_rows(sim.signal, sim.fs, [config]), after_scans=True)
+    assert "lost 0" in stdout and "errors 0" in stdout
+    report = [line for line in (stdout + err[0]).splitlines() if "re-acquisitions asked" in line]
+    assert report and " 0 unanswered" in report[0] and " 0 transitions lost" in report[0], stdout + err[0]
+
+
 def _can_unshare() -> str | None:
     if shutil.which("unshare") is None or shutil.which("ip") is None:
         return "needs unshare and ip (util-linux, iproute2)"

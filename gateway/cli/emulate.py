@@ -181,5 +181,7 @@ def run(args) -> int:
                   if stats.configured_modes else "")
     print(f"accelerator: {configured}{stats.samples} samples, {stats.outputs} filtered outputs, "
           f"{stats.tunes_applied} tunes applied, {stats.tunes_rejected} rejected, "
+          f"{stats.rescans_moved + stats.rescans_kept + stats.rescans_refused} re-acquisition scans "
+          f"({stats.rescans_moved} moved, {stats.rescans_kept} kept, {stats.rescans_refused} refused), "
           f"{stats.flow_stalls} flow stalls", file=sys.stderr)
     return 0

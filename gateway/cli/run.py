@@ -212,6 +212,11 @@ def run(args) -> int:
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
           f"{stats.tune_retries} tune retries; E2E: {e2e}", file=report)
+    if stats.rescan_requests:
+        print(f"gateway: {stats.rescan_requests} re-acquisitions asked of the accelerator's scan: "
+              f"{stats.rescans_kept} found the mode at its filter's centre, {stats.rescan_fallbacks} "
+              f"unanswered or refused (retuned to the guide's frequency instead), "
+              f"{stats.transitions_lost} transitions lost in all", file=report)
     if pairs:
         g = node.gw.stats
         early = f", {g.raw_early} before the scan was in (not estimated from)" if plan is not None else ""
