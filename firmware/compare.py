@@ -46,17 +46,19 @@ FIELDS = ("freq_hz", "damping", "freq_sigma_hz", "damping_sigma", "wavelet_freq_
 
 @dataclass(frozen=True)
 class Tolerance:
-    """``|a - b| <= rel * max(|a|, |b|) + abs`` per field, on all rows or on valid ones."""
+    """``|a - b| <= rel * max(|a|, |b|) + abs`` per field, on all rows or on valid ones;
+    ``allowances``: plus the row's own allowances (:func:`row_bound`)."""
 
     rel: dict[str, float]
     abs: dict[str, float] = field(default_factory=dict)
     valid_only: bool = False
+    allowances: bool = True
 
     def bound(self, name: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.rel.get(name, 0.0) * np.maximum(np.abs(a), np.abs(b)) + self.abs.get(name, 0.0)
 
 
-EXACT = Tolerance(rel={})
+EXACT = Tolerance(rel={}, allowances=False)
 #: Two single-precision results (two float builds, or float against double). Frequencies agree
 #: to ~1e-6 relative; the damping ratio, ln|pole| over the frequency, to a few 1e-6 absolute
 #: (it crosses zero, so relative differences mean nothing); the one-sigma bounds, from a
@@ -66,6 +68,37 @@ FLOAT = Tolerance(
     abs={"damping": 1e-5, "damping_sigma": 1e-7},
 )
 FLOAT_VALID = Tolerance(rel=FLOAT.rel, abs=FLOAT.abs, valid_only=True)
+
+#: Where the estimate lags a drifting mode, the frequency's sigma is set by the lag
+#: (mgw_mode.c: MGW_LAG_ONSET |lag| - (MGW_LAG_ONSET - 1) sigma), and the lag is a difference
+#: of two frequency estimates (the two guides). Its float error is a frequency's, not a
+#: sigma's: the frequency's float tolerance (relative to the frequency) times the onset's slope
+#: of 2. Measured over twelve recordings of the channel vectors: at most 8.5e-6 of the
+#: frequency (the reorder cell; 2.5e-5 in the rig-ramp ones, under compare_channel.LOOSE's own
+#: bound), so 2e-5 covers it with a margin of 2.4; without it a recording failed now and then,
+#: as the live fault matrix's frame order varies between runs.
+LAG_SIGMA_PER_HZ = 2.0 * FLOAT.rel["freq_hz"]
+#: Where a fit is poorly determined (a 1 s memory, the first seconds after a re-acquisition
+#: has discounted the statistics) rounding is amplified as much as the noise is: a thousandth
+#: of the estimate's own sigma on the frequency and the damping (as tests/hil_common.py allows
+#: the loop against the offline tracker). The riv-reacquire case measured 2.1e-5 of the
+#: frequency where its sigma was 16-19 % of it, and 1.03e-5 in damping where its sigma was 2.6e-2.
+OWN_SIGMA = 1e-3
+
+
+def row_bound(tol: Tolerance, name: str, got: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``tol``'s bound of ``name`` on rows ``got``, ``ref`` (ESTIMATE_DTYPE), with the lag's
+    allowance on the frequency's sigma and OWN_SIGMA on the frequency and the damping."""
+    a, b = got[name], ref[name]
+    bound = tol.bound(name, a, b)
+    if not tol.allowances:
+        return bound
+    if name == "freq_sigma_hz":
+        return bound + LAG_SIGMA_PER_HZ * np.maximum(np.abs(got["freq_hz"]), np.abs(ref["freq_hz"]))
+    if name in ("freq_hz", "damping"):
+        sigma = "freq_sigma_hz" if name == "freq_hz" else "damping_sigma"
+        return bound + OWN_SIGMA * np.maximum(np.abs(got[sigma]), np.abs(ref[sigma]))
+    return bound
 
 #: KIND -> (bits of the real type in that output, [(reference precision, tolerance)]).
 CHECKS = {
@@ -188,7 +221,7 @@ def compare_case(got: np.ndarray, ref: np.ndarray, tol: Tolerance, case: str, re
     # the damping tolerance of zero, a different sign is rounding, not a different result.
     unstable = 0x0008
     near_zero = (np.minimum(np.abs(got["damping"]), np.abs(ref["damping"]))
-                 <= tol.bound("damping", got["damping"], ref["damping"]))
+                 <= row_bound(tol, "damping", got, ref))
     ignore = np.where(near_zero, unstable, 0).astype(got["status"].dtype)
     mismatch = np.flatnonzero((got["status"] | ignore) != (ref["status"] | ignore))
     if mismatch.size:
@@ -208,7 +241,7 @@ def compare_case(got: np.ndarray, ref: np.ndarray, tol: Tolerance, case: str, re
         max_abs[name] = float(diff.max()) if diff.size else 0.0
         rel = np.divide(diff, scale, out=np.zeros_like(diff), where=scale > 0)
         max_rel[name] = float(rel.max()) if rel.size else 0.0
-        bad = np.flatnonzero(~(diff <= tol.bound(name, a, b)))
+        bad = np.flatnonzero(~(diff <= row_bound(tol, name, got[rows], ref[rows])))
         if bad.size:
             failures.append(f"{name}: {bad.size} rows out of tolerance, max rel {max_rel[name]:.3g}")
     return Comparison(case, reference, int(rows.sum()), int(mismatch.size), max_rel, max_abs, failures)

@@ -84,15 +84,8 @@ LOOSE = compare.Tolerance(
     abs={"damping": 5e-4, "damping_sigma": 1e-6, "wavelet_freq_hz": 1.5e-4}, valid_only=True)
 
 
-#: Where the estimate lags a drifting mode, the frequency's sigma is set by the lag
-#: (mgw_mode.c: MGW_LAG_ONSET |lag| - (MGW_LAG_ONSET - 1) sigma), and the lag is a difference
-#: of two frequency estimates (the two guides). Its float error is a frequency's, not a
-#: sigma's: the frequency's float tolerance (relative to the frequency) times the onset's slope
-#: of 2. Measured over twelve recordings of the channel vectors: at most 8.5e-6 of the
-#: frequency (the reorder cell; 2.5e-5 in the rig-ramp ones, under LOOSE's own bound), so
-#: 2e-5 covers it with a margin of 2.4; without it a recording failed now and then, as the
-#: live fault matrix's frame order varies between runs.
-LAG_SIGMA_PER_HZ = 2.0 * compare.FLOAT.rel["freq_hz"]
+#: The lag's allowance on the frequency's sigma (compare.LAG_SIGMA_PER_HZ: the reasons there).
+LAG_SIGMA_PER_HZ = compare.LAG_SIGMA_PER_HZ
 
 
 def sigma_bound(tol: compare.Tolerance, field: str, x: np.ndarray, y: np.ndarray,

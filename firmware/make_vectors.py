@@ -35,6 +35,9 @@ SCENARIO = dict(name="rig-step", fs=1000.0, duration=30.0, seed=7, t_step=12.0)
 CASES = {
     "riv": dict(f0=10.0, memory=3.0, estimator="riv"),
     "ls": dict(f0=10.0, memory=3.0, estimator="ls"),
+    # started at 13.5 Hz on the 10 Hz rig with a 1 s memory: the mode is outside the filter's
+    # band from the start, re-acquired by the scan of the raw input (mgw_rescan) at 0.9 s
+    "riv-reacquire": dict(f0=13.5, memory=1.0, estimator="riv"),
 }
 
 #: TrackerConfig field -> member of the C ``fw_case`` (vectors.h).

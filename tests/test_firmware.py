@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -90,9 +91,28 @@ def test_firmware_matches_host_float_and_double(build):
     failures = [f"{r.case} vs {r.reference}: {'; '.join(r.failures)}" for r in results if not r.ok]
     assert not failures, "\n".join(failures)
     for r in results:
-        # Same decisions (warm-up, excitation, retunes) at the same estimate on both machines.
-        assert r.status_mismatches == 0
-        assert r.max_rel["freq_hz"] < 1e-5 and r.max_rel["wavelet_freq_hz"] < 1e-5
+        # Same decisions (warm-up, excitation, retunes, the re-acquisition's scan) at the same
+        # estimate on both machines, the same filter centres.
+        assert r.status_mismatches == 0 and r.max_rel["wavelet_freq_hz"] < 1e-5
+        # The 3 s memory cases' estimates within 1e-5 everywhere; the re-acquisition case's
+        # 1 s memory has rows whose sigma is 16-19 % of the frequency (compare.OWN_SIGMA)
+        assert r.case == "riv-reacquire" or r.max_rel["freq_hz"] < 1e-5
+    assert results and any(r.case == "riv-reacquire" for r in results)
+
+
+def test_the_m4_reacquires_by_the_scan_as_the_host(build):
+    """riv-reacquire starts its filter at 13.5 Hz on the 10 Hz rig: the first retune is the
+    re-acquisition's scan of the raw input, which puts the filter within 2 % of the mode at
+    once (the guide alone, pulled towards 13.5 Hz, lands part of the way); the M4 does it at the
+    same estimate and to the same centre as the host float build."""
+    out = compare.parse(read(build, "fw.out")).cases["riv-reacquire"].estimates
+    x, cfgs = compare.load_vectors(os.path.join(build, "vectors.npz"))
+    host = compare.host_estimates(cfgs["riv-reacquire"], x, "float")
+    first = int(np.flatnonzero(np.diff(out["wavelet_freq_hz"]) != 0)[0]) + 1
+    assert first == int(np.flatnonzero(np.diff(host["wavelet_freq_hz"]) != 0)[0]) + 1
+    assert out["index"][first] < 2000  # within the first 2 s (fs = 1 kHz)
+    assert abs(out["wavelet_freq_hz"][first] / 10.0 - 1) < 0.02
+    assert out["wavelet_freq_hz"][first] == pytest.approx(host["wavelet_freq_hz"][first], rel=1e-5)
 
 
 def test_firmware_sized_limits_give_the_same_estimates(build):
