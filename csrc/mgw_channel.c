@@ -261,7 +261,9 @@ static void after_update(mgw_channel *ch, int64_t index, int action, mgw_estimat
     } else if (action == MGW_ACT_SWAP) {
         ch->stats.retunes++;
         clear_request(ch);
-    } else if (ch->request_id != 0u && !ch->have_ack && ch->rescan != RESCAN_MOVED) {
+    } else if (ch->request_id != 0u &&
+               ((!ch->have_ack && ch->rescan != RESCAN_MOVED) || ch->rescan == RESCAN_ASKED)) {
+        /* unanswered; a scan is answered by its RescanResult (a TuneAck alone: resent) */
         if (index - ch->request_index > (int64_t)ch->cfg.ack_timeout * (int64_t)ch->est.decim) {
             retry_request(ch, index);
         }
@@ -310,23 +312,75 @@ static void bridge_model(const mgw_channel *ch, mgw_real *a1, mgw_real *a2)
     *a2 = -rad * rad;
 }
 
-/** Bridge the gap before @p index with predicted outputs, or resynchronise. */
-static void bridge(mgw_channel *ch, int64_t index)
+/** The next of the outputs @p h[0..n) predicted by the bridging model (0 before any). */
+static mgw_real predicted(const mgw_real *h, uint32_t n, mgw_real a1, mgw_real a2)
+{
+    mgw_real y1 = (n >= 1u) ? h[n - 1u] : MGW_C(0.0);
+    mgw_real y2 = (n >= 2u) ? h[n - 2u] : MGW_C(0.0);
+    return a1 * y1 + a2 * y2;
+}
+
+/** A lost output of the new filter during a transition: predicted from its outputs so far. */
+static mgw_real bridged_pending(mgw_channel *ch, mgw_real a1, mgw_real a2)
+{
+    ch->carry |= MGW_ST_BRIDGED;
+    ch->stats.samples_bridged++;
+    return predicted(ch->est.phist, ch->est.pcount, a1, a2);
+}
+
+static void at_rescan_swap(mgw_channel *ch, int64_t index);
+
+/** @p count lost history outputs of a moved filter, predicted from the ones before. */
+static void bridged_history(mgw_channel *ch, int64_t count)
+{
+    mgw_real a1, a2;
+    bridge_model(ch, &a1, &a2);
+    for (; count > 0; --count) {
+        ch->est.phist[ch->rescan_got] = predicted(ch->est.phist, ch->rescan_got, a1, a2);
+        ch->rescan_got++;
+        ch->carry |= MGW_ST_BRIDGED;
+        ch->stats.samples_bridged++;
+    }
+}
+
+/** Bridge the gap before @p index with predicted outputs, or resynchronise. A transition in
+    flight goes on: the new filter's outputs of the missing instants are predicted too (or
+    taken where they came without their active partner), and a moved filter's swap happens at
+    its instant as when measured; with @p batched (FilteredSampleFD: each filter's outputs in
+    frames of their own, the new filter's possibly still to come) the transition is abandoned
+    instead. */
+static void bridge(mgw_channel *ch, int64_t index, int batched)
 {
     int64_t d = (int64_t)ch->est.decim;
     int64_t step = index - ch->last_index;
     mgw_real a1, a2;
     if (step > 0 && step % d == 0 && step / d - 1 <= (int64_t)ch->cfg.max_bridge && ch->have_hist) {
         int64_t missing = step / d - 1, k;
-        if (ch->request_id != 0u && (ch->have_ack || ch->rescan == RESCAN_MOVED)) {
-            lose_transition(ch); /* no pending outputs for the missing instants */
+        if (batched && ch->request_id != 0u && ch->have_ack && ch->rescan == 0u) {
+            lose_transition(ch); /* its outputs for the missing instants may be in a later frame */
         }
         ch->stats.gaps++;
         bridge_model(ch, &a1, &a2);
         for (k = 0; k < missing; k++) {
+            int64_t at = ch->last_index + d;
+            mgw_real y = a1 * ch->hist_y1 + a2 * ch->hist_y2;
             ch->carry |= MGW_ST_BRIDGED;
             ch->stats.samples_bridged++;
-            update(ch, ch->last_index + d, a1 * ch->hist_y1 + a2 * ch->hist_y2, 0, MGW_C(0.0));
+            if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
+                at_rescan_swap(ch, at);
+            }
+            if (pending_needed(ch) > 0u && ch->have_ack && at >= ch->ack_index && ch->rescan == 0u) {
+                mgw_real yp;
+                if (ch->have_early && ch->early_index == at) {
+                    ch->have_early = 0u;
+                    yp = ch->early_y;
+                } else {
+                    yp = bridged_pending(ch, a1, a2);
+                }
+                update(ch, at, y, 1, yp);
+            } else {
+                update(ch, at, y, 0, MGW_C(0.0));
+            }
         }
         return;
     }
@@ -348,12 +402,16 @@ static void bridge(mgw_channel *ch, int64_t index)
     order, one decimated instant apart. */
 static void take_history(mgw_channel *ch, int64_t index, mgw_real value)
 {
+    int64_t d = (int64_t)ch->est.decim, gap;
     if (ch->rescan_got == 0u) {
         ch->rescan_first = index;
-    } else if (index != ch->rescan_first + (int64_t)ch->rescan_got * (int64_t)ch->est.decim) {
-        lose_transition(ch);
+    }
+    gap = index - (ch->rescan_first + (int64_t)ch->rescan_got * d);
+    if (gap < 0 || gap % d != 0 || gap / d >= (int64_t)(ch->rescan_need - ch->rescan_got)) {
+        lose_transition(ch); /* out of order, or beyond the history announced */
         return;
     }
+    bridged_history(ch, gap / d); /* lost history outputs: predicted, as lost outputs are */
     ch->est.phist[ch->rescan_got++] = value;
 }
 
@@ -380,6 +438,9 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index)
     if (index < swap) {
         return;
     }
+    if (index == swap && ch->rescan_got > 0u) {
+        bridged_history(ch, (int64_t)(ch->rescan_need - ch->rescan_got)); /* the last ones lost */
+    }
     if (index > swap || ch->rescan_got < ch->rescan_need ||
         mgw_mode_retune_now(&ch->est, ch->est.phist, ch->rescan_need) != MGW_OK) {
         lose_transition(ch);
@@ -390,7 +451,8 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index)
 }
 
 /** One received filtered output (active or pending filter) at unwrapped @p index. */
-static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pending, uint32_t now)
+static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pending, int batched,
+                        uint32_t now)
 {
     int64_t d = (int64_t)ch->est.decim;
     int64_t newest;
@@ -419,24 +481,31 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
         return;
     }
-    if (ch->have_early && ch->early_index < index) {
-        ch->have_early = 0u; /* a pending output whose active partner is gone: it can never pair */
-    }
-    if (ch->have_stash) {
-        /* The pending partner of the stashed instant never came: abandon the transition. */
+    if (ch->have_stash && batched) {
+        /* The pending partner of the stashed instant is not here before the next active one:
+           in FD frames it may be in a later frame: abandon the transition. */
         ch->have_stash = 0u;
-        mgw_mode_cancel_retune(&ch->est);
-        clear_request(ch);
-        ch->stats.transitions_lost++;
+        lose_transition(ch);
         update(ch, ch->stash_index, ch->stash_y, 0, MGW_C(0.0));
+    } else if (ch->have_stash) {
+        /* The pending partner of the stashed instant never came (classic frames: it follows
+           its active one): predicted, as a lost output is, so that the transition goes on in
+           step with the accelerator's. */
+        mgw_real a1, a2;
+        ch->have_stash = 0u;
+        bridge_model(ch, &a1, &a2);
+        update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
     }
     if (ch->have_last && index != ch->last_index + d) {
-        bridge(ch, index);
+        bridge(ch, index, batched);
+    }
+    if (ch->have_early && ch->early_index < index) {
+        ch->have_early = 0u; /* a pending output whose active partner is gone: it can never pair */
     }
     if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
         at_rescan_swap(ch, index);
     }
-    if (pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index) {
+    if (pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index && ch->rescan == 0u) {
         if (ch->have_early && ch->early_index == index) {
             ch->have_early = 0u;
             update(ch, index, value, 1, ch->early_y);
@@ -561,7 +630,7 @@ int mgw_channel_filtered(mgw_channel *ch, const uint8_t *data, size_t len, uint3
     if (!e2e_new_data(e2e)) {
         return rejected(ch);
     }
-    on_filtered(ch, index, (mgw_real)fs.value, fs.pending != 0u, now);
+    on_filtered(ch, index, (mgw_real)fs.value, fs.pending != 0u, 0, now);
     return MGW_CHANNEL_OK;
 }
 
@@ -588,7 +657,7 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
     }
     for (k = 0u; k < fd->count; k++) {
         on_filtered(ch, first + (int64_t)k * (int64_t)fd->index_step, (mgw_real)fd->samples[k],
-                    fd->pending != 0u, now);
+                    fd->pending != 0u, 1, now);
     }
     return MGW_CHANNEL_OK;
 }

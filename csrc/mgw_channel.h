@@ -7,7 +7,8 @@
  * the mode's FilteredSampleFD and TuneAck frames), index unwrapping, the bridging of short
  * gaps with the last model's prediction, resynchronisation after a jump, the retune handshake
  * (TuneRequest, acknowledge, retries, abandon), the old and new filters' paired outputs
- * during a transition, the re-acquisition scan a re-acquisition asks of the accelerator
+ * during a transition (a lost one of either predicted, so that the swap stays in step with
+ * the accelerator's), the re-acquisition scan a re-acquisition asks of the accelerator
  * (RescanRequest, RescanResult, the new filter's history; mode_cfg.rescan), stale marking, publish_every, the mapping of the estimate's status to
  * ModalResult flags, and its counters. Time comes in as an argument (ticks of the caller's
  * clock, microseconds in the Python runner); no clock, heap or stdio.

@@ -35,7 +35,8 @@ So:
 * the frames sent before the divergence point are the same sequence of IDs, with the same
   VALID and RETUNING bits in each ModalResultB Status byte (the TuneRequests' frequency, the
   estimate on the 1e-4 Hz grid, and the values in the ModalResult frames are float results);
-* a sequence without a retune decision (no TuneRequest in either run) must not diverge.
+* a sequence without a retune decision (no TuneRequest or RescanRequest in either run) must
+  not diverge.
 The table reports, per sequence, the rows and frames compared and where the runs diverged.
 
 Usage: compare_channel.py --vectors build/channel_vectors.npz [--identical A B]...
@@ -290,7 +291,7 @@ def compare_tolerance(a: Output, ref: Output) -> list[tuple[str, str, str]]:
                     & ((ra["status"][:n] | ignore) == (rr["status"][:n] | ignore)))
             div = int(np.argmin(same)) if not same.all() else n
             diverged = div < max(len(ra), len(rr))
-            decided = sta.get("tune_requests", 0) + str_.get("tune_requests", 0) > 0
+            decided = sum(st.get(k, 0) for st in (sta, str_) for k in ("tune_requests", "rescan_requests")) > 0
             if diverged and not decided:
                 problems.append(f"mode {m}: rows differ from row {div} without a retune decision")
             ga, gr = ra[:div], rr[:div]

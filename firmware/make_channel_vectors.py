@@ -46,7 +46,7 @@ Sequences:
 * ``bus-off``: the first 3 000 frames of ``retune`` with a bus-off error frame and the
   controller's restart after frame 2 000, then the end of stream.
 * ``retune-lost-pending``: ``retune`` with the third pending (new filter) output dropped,
-  here one of the re-acquisition's history: a transition lost, the mode re-acquired again.
+  here one of the re-acquisition's history: predicted (bridged), the swap goes on.
 Ticks of the recorded ``retune*`` sequences: the stream time of the end of the input block
 after which the frame was sent, in microseconds, plus one tick per frame of the block.
 """
@@ -357,7 +357,7 @@ def write(out_dir: str) -> None:
     os.makedirs(out_dir, exist_ok=True)
     recorded = []
     for kw, want in ((dict(), "retunes"), (dict(fd=True, seconds=FD_SECONDS), "tune_requests"),
-                     (dict(drop_pending=3), "transitions_lost")):
+                     (dict(drop_pending=3), "samples_bridged")):
         name, configs, timed, stats = retune_sequence(**kw)
         if getattr(stats, want) < 1:
             raise RuntimeError(f"{name}: no {want} in the recorded run")

@@ -191,6 +191,9 @@ static void emit_counters(fw_emit_fn emit, uint32_t mode)
     rpt_u32(&l, s->nonfinite);
     rpt_u32(&l, s->frames_sent);
     rpt_u32(&l, s->pack_failures);
+    rpt_u32(&l, s->rescan_requests);
+    rpt_u32(&l, s->rescans_kept);
+    rpt_u32(&l, s->rescan_fallbacks);
     emit(rpt_end(&l));
     mgw_channel_e2e_totals(&channels[mode], &t);
     rpt_begin(&l, "E2E");

@@ -108,6 +108,7 @@ typedef struct {
     uint32_t q_pending;
     uint32_t pcount;
     uint32_t retunes;
+    mgw_real phist[...];
     int reacquiring;
     ...;
 } mgw_mode;

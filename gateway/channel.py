@@ -36,7 +36,8 @@ E2E_FIELDS = tuple(f.name for f in fields(E2ECounters))  # = mgw_e2e_counters
 #: The fields of mgw_channel_stats, in order (the firmware driver prints them so).
 STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
                "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",
-               "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures")
+               "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures",
+               "rescan_requests", "rescans_kept", "rescan_fallbacks")
 
 
 def _row_dtype():

@@ -177,6 +177,11 @@ class ModeEstimator:
         self._lib.mgw_mode_cancel_retune(self._state)
 
     @property
+    def pending_history(self) -> list[float]:
+        """The new filter's outputs collected so far during a transition, oldest first."""
+        return [float(self._state.phist[i]) for i in range(int(self._state.pcount))] if self._state.pending else []
+
+    @property
     def reacquiring(self) -> bool:
         """The requested retune is a re-acquisition (the mode left its filter's band)."""
         return bool(self._state.pending and self._state.reacquiring)

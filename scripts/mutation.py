@@ -286,6 +286,14 @@ MUTATIONS = [
       (("csrc/mgw_channel.c", "    if (ch->rescan == RESCAN_ASKED && ch->retries >= ch->cfg.max_retries) {",
         "    if (0) {"),),
       ("tests/test_hil.py", "-k", "does_not_scan")),
+    M("node-lost-pending-abandons", "a lost output of the new filter abandons the transition again",
+      (("csrc/mgw_channel.c", "        update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));",
+        "        mgw_mode_cancel_retune(&ch->est);\n        update(ch, ch->stash_index, ch->stash_y, 0, a1 - a1);"),),
+      ("tests/test_channel.py", "-k", "pending_output_is_lost and 80")),
+    M("node-lost-history-zero", "a lost history output of a moved filter is taken as 0 instead of predicted",
+      (("csrc/mgw_channel.c", "        ch->est.phist[ch->rescan_got] = predicted(ch->est.phist, ch->rescan_got, a1, a2);",
+        "        ch->est.phist[ch->rescan_got] = a1 - a1;"),),
+      ("tests/test_channel.py", "-k", "damaged")),
 ]
 
 

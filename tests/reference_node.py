@@ -131,8 +131,9 @@ class ReferenceNode:
             if mode is None or mode >= len(self.links):
                 return
             pending = bool(frame.signals.get("Pending", 0))
+            batched = frame.message == "FilteredSampleFD"  # each filter's outputs in frames of their own
             for index, value in frame.samples:
-                self._on_filtered(mode, index, value, pending)
+                self._on_filtered(mode, index, value, pending, batched)
         elif frame.name == "RescanResult":
             mode = frame.signals.get("Mode")
             if mode is not None and mode < len(self.links):
@@ -180,7 +181,7 @@ class ReferenceNode:
                 if not link.stale and link.last_rx is not None:
                     self._mark_stale(mode, publish=False)
 
-    def _on_filtered(self, mode: int, index: int, value: float, pending: bool) -> None:
+    def _on_filtered(self, mode: int, index: int, value: float, pending: bool, batched: bool = False) -> None:
         link = self.links[mode]
         link.last_rx = self.clock()
         link.stale = False
@@ -200,21 +201,28 @@ class ReferenceNode:
         if newest is not None and newest - self.max_bridge * d <= index <= newest:
             self.stats.late_samples += 1  # repeated, or overtaken by newer ones
             return
-        if link.early is not None and link.early[0] < index:
-            link.early = None  # a pending output whose active partner is gone: it can never pair
-        if link.stash is not None:
-            # The pending partner of the stashed instant never came: abandon the transition.
+        if link.stash is not None and batched:
+            # Its pending partner may be in a later FD frame: abandon the transition.
             stashed_index, y = link.stash
             link.stash = None
-            link.estimator.cancel_retune()
-            self._clear_request(link)
-            self.stats.transitions_lost += 1
+            self._lose(link)
             self._update(mode, stashed_index, y, None)
+        elif link.stash is not None:
+            # The pending partner of the stashed instant never came (classic frames: it follows
+            # its active one): predicted, as a lost output is, so that the transition goes on
+            # in step with the accelerator's.
+            stashed_index, y = link.stash
+            link.stash = None
+            a1, a2 = self._ar2(mode)
+            self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
         if link.last_index is not None and index != link.last_index + d:
-            self._bridge(mode, index)
+            self._bridge(mode, index, batched)
+        if link.early is not None and link.early[0] < index:
+            link.early = None  # a pending output whose active partner is gone: it can never pair
         if link.rescan == 2 and link.scan_need > 0:
             self._at_rescan_swap(link, index)
-        if link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index:
+        if (link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index
+                and link.rescan == 0):
             if link.early is not None and link.early[0] == index:
                 _, y_pending = link.early
                 link.early = None
@@ -224,22 +232,35 @@ class ReferenceNode:
             return
         self._update(mode, index, value, None)
 
-    def _bridge(self, mode: int, index: int) -> None:
+    def _bridge(self, mode: int, index: int, batched: bool = False) -> None:
         """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
         link = self.links[mode]
         d = link.estimator.decimation
         step = index - link.last_index
         missing = step // d - 1
         if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
-            if link.request_id is not None and (link.ack_index is not None or link.rescan == 2):
-                self._lose(link)  # no pending outputs for the missing instants
+            if batched and link.request_id is not None and link.ack_index is not None and link.rescan == 0:
+                self._lose(link)  # its outputs for the missing instants may be in a later frame
             self.stats.gaps += 1
             a1, a2 = self._ar2(mode)
             for _ in range(missing):
+                at = link.last_index + d
                 y1, y2 = link.history
+                y = a1 * y1 + a2 * y2
                 link.carry |= STATUS_BITS["bridged"]
                 self.stats.samples_bridged += 1
-                self._update(mode, link.last_index + d, a1 * y1 + a2 * y2, None)
+                if link.rescan == 2 and link.scan_need > 0:
+                    self._at_rescan_swap(link, at)
+                if (link.estimator.pending_outputs_needed and link.ack_index is not None and at >= link.ack_index
+                        and link.rescan == 0):
+                    if link.early is not None and link.early[0] == at:
+                        y_pending = link.early[1]
+                        link.early = None
+                    else:
+                        y_pending = self._bridged_pending(link, a1, a2)
+                    self._update(mode, at, y, y_pending)
+                else:
+                    self._update(mode, at, y, None)
             return
         # A jump no gap explains: start the mode afresh on the new stream.
         self.stats.resyncs += 1
@@ -292,7 +313,8 @@ class ReferenceNode:
         elif action == 2:  # MGW_ACT_SWAP
             self.stats.retunes += 1
             self._clear_request(link)
-        elif link.request_id is not None and link.ack_index is None and link.rescan != 2:
+        elif link.request_id is not None and ((link.ack_index is None and link.rescan != 2) or link.rescan == 1):
+            # unanswered; a scan is answered by its RescanResult (a TuneAck alone: resent)
             if index - link.request_index > self.ack_timeout * link.estimator.decimation:
                 self._retry(mode, index)
         self._emit(mode, index, est)
@@ -371,13 +393,37 @@ class ReferenceNode:
         link.rescan = 2 if history else 0
         link.scan_need, link.scan_hist = history, []
 
+    @staticmethod
+    def _predicted(h: list, a1: float, a2: float) -> float:
+        """The next of the outputs ``h`` by the bridging model (0 before any)."""
+        y1 = h[-1] if len(h) >= 1 else 0.0
+        y2 = h[-2] if len(h) >= 2 else 0.0
+        return a1 * y1 + a2 * y2
+
+    def _bridged_pending(self, link: ModeLink, a1: float, a2: float) -> float:
+        """A lost output of the new filter during a transition, predicted from its outputs so far."""
+        link.carry |= STATUS_BITS["bridged"]
+        self.stats.samples_bridged += 1
+        return self._predicted(link.estimator.pending_history, a1, a2)
+
+    def _predict_history(self, link: ModeLink, count: int) -> None:
+        a1, a2 = self._ar2(link.mode)
+        for _ in range(count):
+            link.scan_hist.append(self._predicted(link.scan_hist, a1, a2))
+            link.carry |= STATUS_BITS["bridged"]
+            self.stats.samples_bridged += 1
+
     def _take_history(self, link: ModeLink, index: int, value: float) -> None:
-        """The new filter's outputs before its first active one: in order, one instant apart."""
+        """The new filter's outputs before its first active one: in order, one instant apart
+        (lost ones predicted)."""
+        d = link.estimator.decimation
         if not link.scan_hist:
             link.scan_first = index
-        elif index != link.scan_first + len(link.scan_hist) * link.estimator.decimation:
-            self._lose(link)
+        gap = index - (link.scan_first + len(link.scan_hist) * d)
+        if gap < 0 or gap % d != 0 or gap // d >= link.scan_need - len(link.scan_hist):
+            self._lose(link)  # out of order, or beyond the history announced
             return
+        self._predict_history(link, gap // d)
         link.scan_hist.append(value)
 
     def _at_rescan_swap(self, link: ModeLink, index: int) -> None:
@@ -397,6 +443,8 @@ class ReferenceNode:
             return
         if index < swap:
             return
+        if index == swap and 0 < len(link.scan_hist) < link.scan_need:
+            self._predict_history(link, link.scan_need - len(link.scan_hist))  # the last ones lost
         if index > swap or len(link.scan_hist) < link.scan_need:
             self._lose(link)
             return

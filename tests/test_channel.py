@@ -127,11 +127,17 @@ def test_channel_equals_python_node_through_retunes():
     assert py.stats.retunes == live.stats.retunes
 
 
-def test_channel_equals_python_node_when_a_pending_output_is_lost():
-    configs, received, live = _retune_traffic(drop_pending=3)
+@pytest.mark.parametrize("drop", [3, 80])
+def test_channel_equals_python_node_when_a_pending_output_is_lost(drop):
+    """A lost output of the new filter (the 3rd: one of the re-acquisition's 63 history
+    outputs; the 80th: in an ordinary transition's parallel run) is predicted as a lost active
+    one is: the transition completes in step with the accelerator's."""
+    configs, received, live = _retune_traffic(drop_pending=drop)
+    _, _, whole = _retune_traffic()
     py, sent_py, ch, sent_ch = replay_both(received, configs)
     assert_same(py, sent_py, ch, sent_ch)
-    assert py.stats.transitions_lost >= 1
+    assert py.stats.transitions_lost == 0 and py.stats.retunes == whole.stats.retunes
+    assert py.stats.samples_bridged == whole.stats.samples_bridged + 1
 
 
 @pytest.mark.parametrize("damage", ["none", "no-result", "no-ack", "history-gap", "history-swapped"])
@@ -139,8 +145,11 @@ def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
     """The 25 Hz mode on the 10 Hz rig is re-acquired by the accelerator's scan (RescanResult
     Moved, TuneAck, the new filter's history); with parts of that answer lost or out of order,
     both implementations must still agree frame for frame: without the TuneAck the history
-    alone places the swap; a gap or a swap in the history loses the transition; without the
-    RescanResult the node cannot follow the move (lost)."""
+    alone places the swap; a lost history output is predicted (bridged) and the swap happens,
+    as when two come out of order (E2E drops the late one); without the RescanResult the
+    TuneAck alone is no answer: the node resends the request (a live accelerator answers it
+    again) and, unanswered in this replay, falls back on the ordinary retune. (Where the
+    estimates move, the node's later requests are not the recorded ones and go unanswered.)"""
     configs, received, live = _retune_traffic()
     k = [m.arbitration_id for m in received].index(0x085)  # RescanResult
     assert received[k + 1].arbitration_id == 0x081 and received[k + 2].arbitration_id == 0x201
@@ -158,8 +167,11 @@ def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
     assert_same(py, sent_py, ch, sent_ch)
     if damage in ("none", "no-ack"):
         assert py.stats.retunes == live.stats.retunes and py.stats.transitions_lost == 0
-    else:
-        assert py.stats.transitions_lost >= 1
+        assert py.stats.samples_bridged == live.stats.samples_bridged
+    elif damage in ("history-gap", "history-swapped"):
+        assert py.stats.transitions_lost == 0 and py.stats.samples_bridged >= live.stats.samples_bridged + 1
+    else:  # resent, unanswered in the replay: the fallback on the ordinary retune
+        assert py.stats.tune_retries >= 1 and py.stats.rescan_fallbacks >= 1
 
 
 def test_channel_equals_python_node_on_fd_frames():

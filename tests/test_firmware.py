@@ -151,7 +151,10 @@ def test_channel_vectors_cover_the_fault_matrix_and_retunes(build, channel_vecto
     out = channel_output(build, "fw_channel.out", channel_vectors, 32)
     stats = {name: s.stats for name, s in out.seqs.items()}
     assert sum(st["retunes"] for st in stats["retune"].values()) >= 1
-    assert sum(st["transitions_lost"] for st in stats["retune-lost-pending"].values()) >= 1
+    # the lost pending output (one of the re-acquisition's history) is predicted: no loss
+    bridged = {name: sum(st["samples_bridged"] for st in stats[name].values()) for name in ("retune", "retune-lost-pending")}
+    assert bridged["retune-lost-pending"] >= bridged["retune"] + 1
+    assert sum(st["transitions_lost"] for st in stats["retune-lost-pending"].values()) == 0
     assert sum(st["stale_events"] for st in stats["bus-off"].values()) == 2
     assert sum(st["stale_events"] for st in stats["fault:stale_3_s"].values()) >= 1
     assert sum(st["resyncs"] for st in stats["fault:burst_100_(resync)"].values()) >= 1

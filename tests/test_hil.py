@@ -11,6 +11,7 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -100,6 +101,50 @@ def test_an_accelerator_that_does_not_scan_gets_the_ordinary_retune(monkeypatch,
     # a refusal retunes at once; silence costs the request's four ack timeouts (100 instants,
     # 0.48 s here) per re-acquisition, a good part of a 1-2 s dwell
     assert error < (0.1 if answer == "refused" else 0.4)
+
+
+@pytest.mark.virtual
+def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
+    """rig-jumps with 5 % of the frames lost both ways (RescanRequests, RescanResults, TuneAcks,
+    pending and history outputs among them): the gateway gives a row for every decimated
+    instant the accelerator sent (bridged or measured), its transitions complete in step with
+    the accelerator's, and it follows the jumps."""
+    import can
+
+    from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
+    from firmware_sim.faulty_bus import FaultConfig, FaultyBus
+    from firmware_sim.plants import simulate
+    from gateway.node import GatewayNode
+
+    sim = simulate("rig-jumps", duration=20.0, seed=3)
+    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
+    channel = f"hil-lossy-{os.getpid()}"
+    bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    bus = FaultyBus(inner, rx=FaultConfig(drop_rate=0.05), tx=FaultConfig(drop_rate=0.05), seed=5)
+    accel = AcceleratorNode(bus_accel, Accelerator(sim.fs, [26.0]), source=signal_blocks(sim.signal, config.decimation),
+                            max_ahead=0, ahead_timeout=0.05)
+    thread = threading.Thread(target=accel.run, daemon=True)
+    node = GatewayNode(bus, [config], idle_timeout=5.0)
+    try:
+        thread.start()
+        node.run(max_seconds=120.0)
+        thread.join(timeout=30.0)
+    finally:
+        accel.stop()
+        bus.shutdown()
+        bus_accel.shutdown()
+    rows = merge([node.rows()])
+    s = node.stats
+    # a row for every instant the accelerator sent, in order
+    assert len(rows) == accel._sent_instants[0] and np.all(np.diff(rows["time_s"]) > 0)
+    assert np.all(np.isfinite(rows["freq_hz"])) and s.samples_bridged > 100
+    # lost outputs during a transition are predicted, so node and accelerator swap together:
+    # the requests are answered and complete (before: 3 of 584 retunes, 503 abandoned)
+    assert s.rescan_requests >= 5 and accel.stats.rescans_moved >= 5
+    assert s.tunes_abandoned <= 1 and s.transitions_lost <= 2 and accel.stats.tunes_rejected <= 1
+    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
+    assert np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1)) < 0.05
 
 
 @pytest.mark.virtual
