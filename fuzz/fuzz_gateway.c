@@ -343,14 +343,16 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             uint8_t frame[8];
             size_t len = bad_len ? (size_t)(r[10] % 8u) : 8u;
             const mgw_mode *m = mode < n ? &channels[mode].est : NULL;
-            uint32_t need = m != NULL ? mgw_ar2_history_needed(m->cfg.estimator, m->q_pending) : 0u;
             mgw_real f = (m != NULL ? m->fw : MGW_C(10.0)) * (MGW_C(1.0) + ((mgw_real)r[2] - MGW_C(128.0)) / MGW_C(256.0));
+            uint32_t need;
             rr.mode = mode;
             rr.request_id = rid_pick == 0u ? (uint8_t)MGW_CHANNEL_STARTUP_REQUEST_ID
                             : rid_pick == 3u || mode >= n ? r[10]
                                                            : channels[mode].request_id;
             rr.outcome = (uint8_t)(r[11] % 3u);
             rr.freq_hz = (mgw_real)(rint((double)f * 1e4) * 1e-4);
+            /* the outputs the channel's estimator needs on a filter at that centre */
+            need = m != NULL ? mgw_ar2_history_needed(m->cfg.estimator, mgw_mode_ma_order(m, rr.freq_hz)) : 0u;
             rr.history = (uint16_t)(r[10] % 3u == 0u ? (need <= MGW_RESCAN_HISTORY_MAX ? need : 0u)
                                     : r[10] % 3u == 1u ? 0u : r[10]);
             ctr_rescan[mode] = next_counter ? (uint8_t)((ctr_rescan[mode] + 1u) % MGW_P11_COUNTER_MODULUS)
