@@ -192,16 +192,17 @@ def gateway_seeds():
     out += stream(2, 1.0, 40, rng, drift=1.15, pairs=True)
     write("gateway", "retune", out + rec(TICK) + rec(FINISH))
 
-    # a re-acquisition: the 10 Hz mode at 16 Hz, out of its filter's band (the scan is asked
-    # after about 660 instants); the accelerator's RescanResult (Moved, about 15 Hz, the
-    # history the estimator needs) and the new filter's history, then the stream goes on
+    # a re-acquisition: the 2 Hz mode at 3.2 Hz, out of its filter's band (the scan is asked
+    # after about 160 instants, within -max_len); the accelerator's RescanResult (Moved, about
+    # 3 Hz, the history the estimator needs) and 20 of its 21 history outputs (the last one
+    # predicted at the swap), then the stream goes on
     # (the same answered Kept, and Refused: the re-acquisition cancelled, the fallback)
     for name, outcome in (("reacquire", 0), ("reacquire-kept", 1), ("reacquire-refused", 2)):
         rng = random.Random(8)
-        out = head(1, True, 6, 10) + acks(1) + stream(1, 10.0, 700, rng, drift=1.6)
+        out = head(1, True, 6, 2) + acks(1) + stream(1, 2.0, 200, rng, drift=1.6)
         out += rec(ACK, NEXT_CTR, b1=0x80 | RID_IN_FLIGHT, value=bytes([255, 0, 0, 0]), b10=0, b11=outcome)
         out += b"".join(rec(FS, NEXT_CTR | NEXT_IDX | PENDING, value=math.sin(0.9 * k), dt=0) for k in range(20))
-        out += stream(1, 10.0, 80, rng, drift=1.6)
+        out += stream(1, 2.0, 80, rng, drift=1.6)
         write("gateway", name, out + rec(TICK) + rec(FINISH))
 
     rng = random.Random(2)
