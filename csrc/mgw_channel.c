@@ -334,6 +334,9 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index);
 static void bridged_history(mgw_channel *ch, int64_t count)
 {
     mgw_real a1, a2;
+    if (count <= 0) {
+        return; /* the usual case: no output lost, no model to compute */
+    }
     bridge_model(ch, &a1, &a2);
     for (; count > 0; --count) {
         ch->est.phist[ch->rescan_got] = predicted(ch->est.phist, ch->rescan_got, a1, a2);

@@ -889,7 +889,8 @@ class AcceleratorNode:
         target = wire_value(float(signals["FreqHz"]), FREQ_STEPS)
         accel = self.accelerator
         last = self._rescans.get(mode)
-        if last is not None and last[0] == request_id:
+        repeat = last is not None and last[0] == request_id
+        if repeat:
             answer = last[1]
         elif accel.configured and 0 <= mode < len(accel.channels):
             answer = accel.rescan(mode, target, int(signals["Instants"]), request_id)
@@ -910,7 +911,7 @@ class AcceleratorNode:
         if answer.outcome != RescanOutcome.MOVED:
             return
         self.bus.send(self.encoder.tune_ack(mode, request_id, answer.effective))
-        if last is not None and last[0] == request_id:
+        if repeat:
             return
         for event in answer.history:
             self.stats.outputs += 1
