@@ -13,6 +13,8 @@
 #define TUNE_FREQ_STEP 1e-4    /* TuneRequest.FreqHz resolution (the DBC's factor) */
 #define RESCAN_ASKED 1u        /* mgw_channel.rescan: RescanRequest sent, no RescanResult yet */
 #define RESCAN_MOVED 2u        /* the accelerator moved the filter; its history comes */
+#define WIN_ACTIVE 1u          /* mgw_channel.win_has: the active filter's output is in */
+#define WIN_PENDING 2u         /* ... the pending filter's */
 
 /* ----------------------------------------------------------------------------- helpers */
 
@@ -294,6 +296,13 @@ static uint32_t pending_needed(const mgw_channel *ch)
     return need > ch->est.pcount ? need - ch->est.pcount : 0u;
 }
 
+/** Whether the instant at @p index takes a pending output too: a transition in flight,
+    acknowledged from an instant at or before it (a moved filter's swap takes its history). */
+static int wants_pending(const mgw_channel *ch, int64_t index)
+{
+    return pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index && ch->rescan == 0u;
+}
+
 /** AR(2) coefficients of the last estimate at the decimated rate (the bridging model). */
 static void bridge_model(const mgw_channel *ch, mgw_real *a1, mgw_real *a2)
 {
@@ -346,22 +355,20 @@ static void bridged_history(mgw_channel *ch, int64_t count)
     }
 }
 
+static void win_clear(mgw_channel *ch);
+static void resync(mgw_channel *ch, int64_t index);
+
 /** Bridge the gap before @p index with predicted outputs, or resynchronise. A transition in
     flight goes on: the new filter's outputs of the missing instants are predicted too (or
     taken where they came without their active partner), and a moved filter's swap happens at
-    its instant as when measured; with @p batched (FilteredSampleFD: each filter's outputs in
-    frames of their own, the new filter's possibly still to come) the transition is abandoned
-    instead. */
-static void bridge(mgw_channel *ch, int64_t index, int batched)
+    its instant as when measured. (FD frames bridge in the window: win_feed.) */
+static void bridge(mgw_channel *ch, int64_t index)
 {
     int64_t d = (int64_t)ch->est.decim;
     int64_t step = index - ch->last_index;
     mgw_real a1, a2;
     if (step > 0 && step % d == 0 && step / d - 1 <= (int64_t)ch->cfg.max_bridge && ch->have_hist) {
         int64_t missing = step / d - 1, k;
-        if (batched && ch->request_id != 0u && ch->have_ack && ch->rescan == 0u) {
-            lose_transition(ch); /* its outputs for the missing instants may be in a later frame */
-        }
         ch->stats.gaps++;
         bridge_model(ch, &a1, &a2);
         for (k = 0; k < missing; k++) {
@@ -372,7 +379,7 @@ static void bridge(mgw_channel *ch, int64_t index, int batched)
             if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
                 at_rescan_swap(ch, at);
             }
-            if (pending_needed(ch) > 0u && ch->have_ack && at >= ch->ack_index && ch->rescan == 0u) {
+            if (wants_pending(ch, at)) {
                 mgw_real yp;
                 if (ch->have_early && ch->early_index == at) {
                     ch->have_early = 0u;
@@ -387,9 +394,15 @@ static void bridge(mgw_channel *ch, int64_t index, int batched)
         }
         return;
     }
-    /* A jump no gap explains: start the mode afresh on the new stream. */
+    resync(ch, index);
+}
+
+/** A jump to @p index no gap explains: start the mode afresh on the new stream. */
+static void resync(mgw_channel *ch, int64_t index)
+{
+    int64_t d = (int64_t)ch->est.decim;
     ch->stats.resyncs++;
-    if (step < 0) {
+    if (index - ch->last_index < 0) {
         ch->offset += ch->last_index + d - index;
     }
     (void)mgw_mode_init(&ch->est, &ch->cfg.mode_cfg); /* accepted at mgw_channel_init */
@@ -398,6 +411,7 @@ static void bridge(mgw_channel *ch, int64_t index, int batched)
     ch->have_early = 0u;
     ch->have_hist = 0u;
     ch->have_last = 0u;
+    win_clear(ch);
     ch->carry |= MGW_ST_RESYNC;
 }
 
@@ -453,6 +467,138 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index)
     clear_request(ch);
 }
 
+/* ------------------------------------------------------------- the FD window */
+
+/* FilteredSampleFD frames carry each filter's outputs in frames of their own, so during a
+   transition an active output and its pending partner may come in either order, up to a frame
+   apart. They wait in the window, whose slot k holds the instant last_index + D (k + 1), and
+   each instant is fed in order once what it needs is in, or once the stream that should bring
+   the rest has passed it: that output was lost, and is predicted as in classic frames (an
+   active one by the gap's bridging model, a pending one from the new filter's outputs). */
+
+static void win_clear(mgw_channel *ch)
+{
+    memset(ch->win_has, 0, sizeof ch->win_has);
+    ch->win_head = 0u;
+    ch->have_win_active = 0u;
+    ch->have_win_pending = 0u;
+    ch->win_in_gap = 0u;
+}
+
+/** Feed the window's first instant (slot win_head, index last_index + D) if it can be: both
+    outputs it takes are in, or the streams that should bring them have passed it, or
+    @p force. Returns 0 when it waits. */
+static int win_feed(mgw_channel *ch, int force)
+{
+    int64_t at = ch->last_index + (int64_t)ch->est.decim;
+    uint32_t s = ch->win_head;
+    uint8_t has = ch->win_has[s];
+    int take_pending;
+    mgw_real y, yp = MGW_C(0.0);
+    if (!(has & WIN_ACTIVE) && !force && !(ch->have_win_active && ch->win_newest_active > at)) {
+        return 0;
+    }
+    if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
+        at_rescan_swap(ch, at); /* after it no scan is in flight, or it waits for its history */
+    }
+    take_pending = wants_pending(ch, at);
+    if (take_pending && !(has & WIN_PENDING) && !force &&
+        !(ch->have_win_pending && ch->win_newest_pending > at)) {
+        return 0;
+    }
+    if (has & WIN_ACTIVE) {
+        y = ch->win_active[s];
+        ch->win_in_gap = 0u;
+    } else {
+        if (!ch->win_in_gap) {
+            ch->stats.gaps++;
+            bridge_model(ch, &ch->gap_a1, &ch->gap_a2);
+            ch->win_in_gap = 1u;
+        }
+        y = ch->gap_a1 * ch->hist_y1 + ch->gap_a2 * ch->hist_y2;
+        ch->carry |= MGW_ST_BRIDGED;
+        ch->stats.samples_bridged++;
+    }
+    if (take_pending && (has & WIN_PENDING)) {
+        yp = ch->win_pending[s];
+    } else if (take_pending && (has & WIN_ACTIVE)) {
+        mgw_real a1, a2;
+        bridge_model(ch, &a1, &a2);
+        yp = bridged_pending(ch, a1, a2);
+    } else if (take_pending) {
+        yp = bridged_pending(ch, ch->gap_a1, ch->gap_a2);
+    }
+    ch->win_has[s] = 0u;
+    ch->win_head = (uint8_t)((s + 1u) % MGW_CHANNEL_WINDOW);
+    update(ch, at, y, take_pending, yp);
+    return 1;
+}
+
+/** Feed every instant up to the newest active output received, waiting or not. */
+static void win_flush(mgw_channel *ch)
+{
+    if (!ch->have_win_active && !ch->have_win_pending) {
+        return;
+    }
+    while (ch->have_last && ch->have_win_active && ch->win_newest_active > ch->last_index) {
+        (void)win_feed(ch, 1);
+    }
+    win_clear(ch);
+}
+
+/** One output of a FilteredSampleFD frame (not a moved filter's history). */
+static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int pending)
+{
+    int64_t d = (int64_t)ch->est.decim, k;
+    if (!ch->have_last) { /* the stream's first output, or the first after a resync */
+        if (!pending) {
+            update(ch, index, value, 0, MGW_C(0.0));
+        }
+        return;
+    }
+    k = index - (ch->last_index + d);
+    if (pending) {
+        if (k < 0 || k % d != 0 || k / d >= (int64_t)MGW_CHANNEL_WINDOW) {
+            return; /* before the instants still to feed, or too far ahead: it can never pair */
+        }
+        k /= d;
+        ch->win_pending[(ch->win_head + k) % MGW_CHANNEL_WINDOW] = value;
+        ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] |= WIN_PENDING;
+        if (!ch->have_win_pending || index > ch->win_newest_pending) {
+            ch->win_newest_pending = index;
+            ch->have_win_pending = 1u;
+        }
+    } else {
+        int64_t newest = (ch->have_win_active && ch->win_newest_active > ch->last_index)
+                             ? ch->win_newest_active
+                             : ch->last_index;
+        if (newest - (int64_t)ch->cfg.max_bridge * d <= index && index <= newest) {
+            ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
+            return;
+        }
+        if (k < 0 || k % d != 0 || k / d > (int64_t)ch->cfg.max_bridge) {
+            win_flush(ch); /* what waits belongs to the stream before the jump: fed first */
+            k = index - (ch->last_index + d);
+            if (k < 0 || k % d != 0 || k / d > (int64_t)ch->cfg.max_bridge) {
+                resync(ch, index);
+                update(ch, index, value, 0, MGW_C(0.0));
+                return;
+            }
+        }
+        for (k /= d; k >= (int64_t)MGW_CHANNEL_WINDOW; --k) {
+            (void)win_feed(ch, 1); /* beyond the window: what the first instant lacks is lost */
+        }
+        ch->win_active[(ch->win_head + k) % MGW_CHANNEL_WINDOW] = value;
+        ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] |= WIN_ACTIVE;
+        ch->win_newest_active = index;
+        ch->have_win_active = 1u;
+    }
+    while (win_feed(ch, 0)) {
+    }
+}
+
+/* ------------------------------------------------------------- classic frames */
+
 /** One received filtered output (active or pending filter) at unwrapped @p index. */
 static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pending, int batched,
                         uint32_t now)
@@ -467,6 +613,11 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         take_history(ch, index, value);
         return;
     }
+    if (batched) {
+        on_filtered_fd(ch, index, value, pending);
+        return;
+    }
+    win_flush(ch); /* a classic frame after FD ones: what waits is fed first */
     if (pending) {
         if (ch->have_stash && ch->stash_index == index) {
             ch->have_stash = 0u;
@@ -484,13 +635,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
         return;
     }
-    if (ch->have_stash && batched) {
-        /* The pending partner of the stashed instant is not here before the next active one:
-           in FD frames it may be in a later frame: abandon the transition. */
-        ch->have_stash = 0u;
-        lose_transition(ch);
-        update(ch, ch->stash_index, ch->stash_y, 0, MGW_C(0.0));
-    } else if (ch->have_stash) {
+    if (ch->have_stash) {
         /* The pending partner of the stashed instant never came (classic frames: it follows
            its active one): predicted, as a lost output is, so that the transition goes on in
            step with the accelerator's. */
@@ -500,7 +645,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
     }
     if (ch->have_last && index != ch->last_index + d) {
-        bridge(ch, index, batched);
+        bridge(ch, index);
     }
     if (ch->have_early && ch->early_index < index) {
         ch->have_early = 0u; /* a pending output whose active partner is gone: it can never pair */
@@ -508,7 +653,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
     if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
         at_rescan_swap(ch, index);
     }
-    if (pending_needed(ch) > 0u && ch->have_ack && index >= ch->ack_index && ch->rescan == 0u) {
+    if (wants_pending(ch, index)) {
         if (ch->have_early && ch->early_index == index) {
             ch->have_early = 0u;
             update(ch, index, value, 1, ch->early_y);
@@ -847,6 +992,10 @@ int mgw_channel_finish(mgw_channel *ch)
         ch->have_stash = 0u;
         mgw_mode_cancel_retune(&ch->est);
         update(ch, ch->stash_index, ch->stash_y, 0, MGW_C(0.0));
+    }
+    if (ch->have_win_active && ch->win_newest_active > ch->last_index) {
+        mgw_mode_cancel_retune(&ch->est); /* the partners still awaited will not come */
+        win_flush(ch);
     }
     return MGW_CHANNEL_OK;
 }

@@ -61,9 +61,14 @@
 
 /** Largest max_bridge (lost instants predicted) a channel accepts. */
 #define MGW_CHANNEL_MAX_BRIDGE 1024u
-/** Rows one call can make: every sample of an FD frame may bridge a gap, plus a stash. */
+/** Instants an FD output may wait for its partner from the other filter during a transition
+ *  (each filter's outputs come in FilteredSampleFD frames of their own, so the two streams may
+ *  be up to a frame apart, either way): two frames' worth. */
+#define MGW_CHANNEL_WINDOW (2u * MGW_FILTERED_SAMPLE_FD_SLOTS)
+/** Rows one call can make: every sample of an FD frame may bridge a gap, plus a stash, plus
+ *  the instants waiting in the FD window. */
 #define MGW_CHANNEL_ROWS_PER_CALL(max_bridge) \
-    ((uint32_t)MGW_FILTERED_SAMPLE_FD_SLOTS * ((uint32_t)(max_bridge) + 2u) + 1u)
+    ((uint32_t)MGW_FILTERED_SAMPLE_FD_SLOTS * ((uint32_t)(max_bridge) + 2u) + 1u + MGW_CHANNEL_WINDOW)
 /** Frames one call can make: a TuneRequest (or RescanRequest) and ModalResult A and B per row,
  *  and a stale mark. */
 #define MGW_CHANNEL_FRAMES_PER_CALL(max_bridge) (3u * MGW_CHANNEL_ROWS_PER_CALL(max_bridge) + 2u)
@@ -169,6 +174,14 @@ typedef struct {
     uint64_t estimates;         /**< for publish_every */
     mgw_real hist_y1, hist_y2;  /**< the last two active outputs fed, newest first */
     mgw_real stash_y, early_y;
+    /* FD frames: outputs waiting for their partner, for the instants last_index + D * (1 +
+       k), k = 0 .. MGW_CHANNEL_WINDOW - 1, at slot (win_head + k) % MGW_CHANNEL_WINDOW */
+    mgw_real win_active[MGW_CHANNEL_WINDOW], win_pending[MGW_CHANNEL_WINDOW];
+    uint8_t win_has[MGW_CHANNEL_WINDOW]; /**< WIN_ACTIVE | WIN_PENDING bits per slot */
+    int64_t win_newest_active;  /**< newest active FD output received (fed or waiting) */
+    int64_t win_newest_pending; /**< newest pending FD output received */
+    mgw_real gap_a1, gap_a2;    /**< the bridging model of the gap being fed from the window */
+    uint8_t win_head, have_win_active, have_win_pending, win_in_gap;
     mgw_real request_freq;
     uint32_t last_rx;           /**< tick of the last filtered sample */
     uint32_t carry;             /**< channel status bits for the next estimate */

@@ -39,10 +39,11 @@ Sequences:
   TuneAck, the new filter's history; recorded as received). Trimmed to ``RETUNE_SECONDS``
   = 16 s of signal (about 4 500 frames: the 25 Hz mode's re-acquisition, moved by the scan
   with its history; the 60 s of tests/test_channel.py would be 17 000 frames).
-* ``retune-fd``: the same with FilteredSampleFD frames (13 outputs of one filter each), 60 s
-  (about 2 500 frames): the node's transitions do not complete on FD batches (each filter's
-  outputs come in separate frames), so it keeps requesting, abandoning and losing
-  transitions, some 420 requests, and the shared RequestId counter wraps.
+* ``retune-fd``: the same with FilteredSampleFD frames (each filter's outputs in frames of
+  their own, up to 13 each), 60 s (about 2 500 frames): during a transition the node pairs an
+  instant's active and pending outputs across frames (its FD window), nine retunes.
+* ``retune-fd-lost-active``: ``retune-fd`` with the first FD frame of active outputs sent
+  during a transition dropped: its instants are bridged while their pending partners wait.
 * ``bus-off``: the first 3 000 frames of ``retune`` with a bus-off error frame and the
   controller's restart after frame 2 000, then the end of stream.
 * ``retune-lost-pending``: ``retune`` with the third pending (new filter) output dropped,
@@ -72,7 +73,7 @@ FILTERED_BASE, FILTERED_FD, TUNE_ACK, RESCAN_RESULT = 0x200, 0x210, 0x081, 0x085
 CHECK_INTERVAL = 200_000  # ticks (us): the node's receive timeout and stale-check period
 TICKS = 1_000_000  # per second (gateway.protocol.e2e.C_TICKS_PER_SECOND)
 RETUNE_SECONDS = 16.0  # classic: two retunes, both within the first 12 s
-FD_SECONDS = 60.0  # FD: some 420 TuneRequests, so that the shared RequestId wraps 255 -> 1
+FD_SECONDS = 60.0  # FD: nine retunes of the two modes
 RETUNE_BLOCK = 130  # input samples per accelerator block
 BUS_OFF_AT, BUS_OFF_LENGTH = 2000, 3000  # frames of ``retune`` before the bus-off, in all
 
@@ -129,7 +130,7 @@ def fault_sequences():
     return out
 
 
-def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS):
+def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS, drop_active=0):
     """Accelerator emulator on rig-ramp with a live node's TuneRequests answered
     (firmware_sim.answered_stream, as tests/test_channel.py records it), the gateway node as
     the live node; each frame's tick: the end of its input block, plus one per frame."""
@@ -157,8 +158,9 @@ def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS):
         now[0] = tick / TICKS
 
     answered_stream(node, fs, f0s, sim.signal, RETUNE_BLOCK, fd=fd, drop_pending=drop_pending,
-                    on_frame=on_frame)
-    name = "retune" + ("-fd" if fd else "") + ("-lost-pending" if drop_pending else "")
+                    drop_active=drop_active, on_frame=on_frame)
+    name = "retune" + ("-fd" if fd else "") + ("-lost-pending" if drop_pending else "") + \
+        ("-lost-active" if drop_active else "")
     bus.shutdown()
     return name, configs, timed, node.stats
 
@@ -356,7 +358,8 @@ def config_dict(cfg) -> dict:
 def write(out_dir: str) -> None:
     os.makedirs(out_dir, exist_ok=True)
     recorded = []
-    for kw, want in ((dict(), "retunes"), (dict(fd=True, seconds=FD_SECONDS), "tune_requests"),
+    for kw, want in ((dict(), "retunes"), (dict(fd=True, seconds=FD_SECONDS), "retunes"),
+                     (dict(fd=True, seconds=FD_SECONDS, drop_active=1), "samples_bridged"),
                      (dict(drop_pending=3), "samples_bridged")):
         name, configs, timed, stats = retune_sequence(**kw)
         if getattr(stats, want) < 1:

@@ -17,7 +17,10 @@
  *
  * Compile with -fno-builtin (or -ffreestanding) so that the compiler does not turn
  * (float)exp((double)x) back into a call of expf. sqrtf, fabsf, floorf and ceilf are exact
- * in every library and are not replaced. Never link this into a production image: the double
+ * in every library and are not replaced. sincosf is: where the kernel takes the sin and cos
+ * of one angle (mgw_mode.c, centre), GCC on the host merges the two calls into glibc's
+ * sincosf, which would otherwise bypass sinf and cosf here (a 2-ulp difference in
+ * hz_per_cos at a retune, 31 s into the channel vectors' retune sequence). Never link this into a production image: the double
  * functions are software-emulated on an M4F.
  */
 #include <math.h>
@@ -45,4 +48,12 @@ float logf(float x)
 float atan2f(float y, float x)
 {
     return (float)atan2((double)y, (double)x);
+}
+
+void sincosf(float x, float *s, float *c); /* a GNU extension: not declared in C99's math.h */
+
+void sincosf(float x, float *s, float *c)
+{
+    *s = (float)sin((double)x);
+    *c = (float)cos((double)x);
 }

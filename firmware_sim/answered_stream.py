@@ -22,11 +22,13 @@ FD_OUTPUTS = 13  # FilteredSampleFD samples per frame
 
 
 def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: bool = False,
-                    drop_pending: int = 0, on_frame: Callable | None = None) -> list:
+                    drop_pending: int = 0, drop_active: int = 0, on_frame: Callable | None = None) -> list:
     """The frames ``node`` (``handle(msg)``, ``bus.sent``) received, ending with the
     accelerator's end-of-stream heartbeat (not handed to the node). ``drop_pending``: the
-    n-th pending output (1-based, classic frames; a re-acquisition's history counts) is lost
-    on the way. ``on_frame(at, msg)``
+    n-th pending output (1-based; a re-acquisition's history counts), with ``fd`` the n-th
+    FilteredSampleFD frame of pending outputs, is lost on the way; ``drop_active`` (``fd``
+    only): the n-th FD frame of active outputs sent during a transition (its block also
+    carries the mode's pending outputs). ``on_frame(at, msg)``
     is called before each frame is handled, ``at`` the number of input samples filtered by
     then."""
     db = load_database()
@@ -34,7 +36,9 @@ def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: b
     rescan_request = db.get_message_by_name("RescanRequest").frame_id
     accel = Accelerator(fs, f0s)
     enc = Encoder()
-    received, seen, pending = [], 0, 0
+    received, seen, pending, active = [], 0, 0, 0
+    if drop_active and not fd:
+        raise ValueError("drop_active counts FD frames: use it with fd=True")
 
     def deliver(at: int, msg, handle: bool = True) -> None:
         received.append(msg)
@@ -49,10 +53,19 @@ def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: b
         outs = accel.push(chunk)
         if fd:
             for mode in range(len(f0s)):
+                in_transition = any(e.mode == mode and e.pending for e in outs)
                 for pend in (False, True):
                     part = [e for e in outs if e.mode == mode and bool(e.pending) == pend]
                     for k in range(0, len(part), FD_OUTPUTS):
                         batch = part[k:k + FD_OUTPUTS]
+                        if pend:
+                            pending += 1
+                            if pending == drop_pending:
+                                continue
+                        elif in_transition:
+                            active += 1
+                            if active == drop_active:
+                                continue
                         deliver(at, enc.filtered_samples_fd(mode, batch[0].index, [e.value for e in batch],
                                                             batch[0].tune_id, accel.decimation(mode),
                                                             pending=pend))
@@ -83,6 +96,9 @@ def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: b
                 deliver(at, enc.tune_ack(mode, rid, answer.effective))
                 for k in range(0, len(answer.history) if fd else 0, FD_OUTPUTS):
                     h = answer.history[k:k + FD_OUTPUTS]
+                    pending += 1
+                    if pending == drop_pending:
+                        continue
                     deliver(at, enc.filtered_samples_fd(mode, h[0].index, [e.value for e in h], h[0].tune_id,
                                                         accel.decimation(mode), pending=True))
                 for e in ([] if fd else answer.history):

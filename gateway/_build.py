@@ -594,6 +594,7 @@ typedef struct {
     int fail_mode;
     uint8_t fail_status;
     uint8_t starting;
+    uint8_t request_ids;
     ...;
 } mgw_gateway;
 uint32_t mgw_gateway_rows_per_call(uint32_t max_bridge, uint32_t n);

@@ -294,6 +294,14 @@ MUTATIONS = [
       (("csrc/mgw_channel.c", "        ch->est.phist[ch->rescan_got] = predicted(ch->est.phist, ch->rescan_got, a1, a2);",
         "        ch->est.phist[ch->rescan_got] = a1 - a1;"),),
       ("tests/test_channel.py", "-k", "damaged")),
+    M("node-fd-no-wait", "on FD frames an instant is fed without waiting for its pending partner's frame",
+      (("csrc/mgw_channel.c", "        !(ch->have_win_pending && ch->win_newest_pending > at)) {",
+        "        0) {"),),
+      ("tests/test_hil.py", "-k", "streaming_ahead")),
+    M("node-fd-lost-active-loses", "a lost FD frame of the old filter's outputs abandons the transition",
+      (("csrc/mgw_channel.c", "            bridge_model(ch, &ch->gap_a1, &ch->gap_a2);",
+        "            bridge_model(ch, &ch->gap_a1, &ch->gap_a2);\n            lose_transition(ch);"),),
+      ("tests/test_channel.py", "-k", "fd_frame_is_lost")),
 ]
 
 

@@ -30,6 +30,8 @@ from gateway.results import ROW_DTYPE
 TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("FreqHz").scale  # the DBC's factor
 _VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
 _RETUNING_BIT = STATUS_BITS["retuning"]
+#: instants an FD output may wait for its partner: two FilteredSampleFD frames' worth of outputs
+WINDOW = 2 * sum(1 for sig in message_specs()["FilteredSampleFD"].message.signals if sig.name.startswith("Sample"))
 
 
 class BusLost(RuntimeError):
@@ -60,6 +62,11 @@ class ModeLink:
     scan_need: int = 0  # history outputs announced by RescanResult
     scan_hist: list = field(default_factory=list)  # ... received, oldest first
     scan_first: int = 0  # index of the first of them
+    # FD frames: {instant: [active output or None, pending output or None]} still to feed
+    window: dict = field(default_factory=dict)
+    newest_active: int | None = None  # newest active FD output received (fed or waiting)
+    newest_pending: int | None = None  # newest pending FD output received
+    gap_model: tuple[float, float] | None = None  # bridging model of the gap being fed from the window
 
 
 @dataclass
@@ -188,6 +195,10 @@ class ReferenceNode:
         if pending and link.rescan == 2 and len(link.scan_hist) < link.scan_need:
             self._take_history(link, index, value)
             return
+        if batched:
+            self._on_filtered_fd(mode, index, value, pending)
+            return
+        self._flush_window(mode)  # a classic frame after FD ones: what waits is fed first
         if pending:
             if link.stash is not None and link.stash[0] == index:
                 _, y = link.stash
@@ -201,13 +212,7 @@ class ReferenceNode:
         if newest is not None and newest - self.max_bridge * d <= index <= newest:
             self.stats.late_samples += 1  # repeated, or overtaken by newer ones
             return
-        if link.stash is not None and batched:
-            # Its pending partner may be in a later FD frame: abandon the transition.
-            stashed_index, y = link.stash
-            link.stash = None
-            self._lose(link)
-            self._update(mode, stashed_index, y, None)
-        elif link.stash is not None:
+        if link.stash is not None:
             # The pending partner of the stashed instant never came (classic frames: it follows
             # its active one): predicted, as a lost output is, so that the transition goes on
             # in step with the accelerator's.
@@ -216,7 +221,7 @@ class ReferenceNode:
             a1, a2 = self._ar2(mode)
             self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
         if link.last_index is not None and index != link.last_index + d:
-            self._bridge(mode, index, batched)
+            self._bridge(mode, index)
         if link.early is not None and link.early[0] < index:
             link.early = None  # a pending output whose active partner is gone: it can never pair
         if link.rescan == 2 and link.scan_need > 0:
@@ -232,15 +237,99 @@ class ReferenceNode:
             return
         self._update(mode, index, value, None)
 
-    def _bridge(self, mode: int, index: int, batched: bool = False) -> None:
+    # FD window: each filter's outputs come in FilteredSampleFD frames of their own, so during
+    # a transition an instant's active and pending outputs may come in either order, a frame
+    # apart. Each instant after the last fed waits until it has what it takes, or until the
+    # stream that should bring the rest has passed it (then that output was lost: predicted).
+    def _takes_pending(self, link: ModeLink, at: int) -> bool:
+        return bool(link.estimator.pending_outputs_needed and link.ack_index is not None and at >= link.ack_index
+                    and link.rescan == 0)
+
+    def _on_filtered_fd(self, mode: int, index: int, value: float, pending: bool) -> None:
+        link = self.links[mode]
+        d = link.estimator.decimation
+        if link.last_index is None:
+            if not pending:
+                self._update(mode, index, value, None)
+            return
+        k, off = divmod(index - (link.last_index + d), d)
+        if pending:
+            if k < 0 or off or k >= WINDOW:
+                return  # nothing left to pair it with, or too far ahead
+            link.window.setdefault(index, [None, None])[1] = value
+            link.newest_pending = index if link.newest_pending is None else max(link.newest_pending, index)
+        else:
+            newest = link.last_index
+            if link.newest_active is not None and link.newest_active > newest:
+                newest = link.newest_active
+            if newest - self.max_bridge * d <= index <= newest:
+                self.stats.late_samples += 1
+                return
+            if k < 0 or off or k > self.max_bridge:
+                self._flush_window(mode)
+                k, off = divmod(index - (link.last_index + d), d)
+                if k < 0 or off or k > self.max_bridge:
+                    self._resync(mode, index)
+                    self._update(mode, index, value, None)
+                    return
+            while index - (link.last_index + d) >= WINDOW * d:
+                self._feed(mode, force=True)
+            link.window.setdefault(index, [None, None])[0] = value
+            link.newest_active = index
+        while self._feed(mode):
+            pass
+
+    def _feed(self, mode: int, force: bool = False) -> bool:
+        """Feed the next instant from the window if it has what it takes (or ``force``)."""
+        link = self.links[mode]
+        at = link.last_index + link.estimator.decimation
+        y, y_pending = link.window.get(at, [None, None])
+        if y is None and not force and not (link.newest_active is not None and link.newest_active > at):
+            return False
+        if link.rescan == 2 and link.scan_need > 0:
+            self._at_rescan_swap(link, at)
+        takes = self._takes_pending(link, at)
+        if takes and y_pending is None and not force and not (
+                link.newest_pending is not None and link.newest_pending > at):
+            return False
+        if y is None:
+            if link.gap_model is None:
+                self.stats.gaps += 1
+                link.gap_model = self._ar2(mode)
+            a1, a2 = link.gap_model
+            y1, y2 = link.history
+            y = a1 * y1 + a2 * y2
+            link.carry |= STATUS_BITS["bridged"]
+            self.stats.samples_bridged += 1
+            if takes and y_pending is None:
+                y_pending = self._bridged_pending(link, a1, a2)
+        else:
+            link.gap_model = None
+            if takes and y_pending is None:
+                y_pending = self._bridged_pending(link, *self._ar2(mode))
+        link.window.pop(at, None)
+        self._update(mode, at, y, y_pending if takes else None)
+        return True
+
+    def _flush_window(self, mode: int) -> None:
+        link = self.links[mode]
+        while link.last_index is not None and link.newest_active is not None and link.newest_active > link.last_index:
+            self._feed(mode, force=True)
+        self._clear_window(link)
+
+    @staticmethod
+    def _clear_window(link: ModeLink) -> None:
+        link.window = {}
+        link.newest_active = link.newest_pending = None
+        link.gap_model = None
+
+    def _bridge(self, mode: int, index: int) -> None:
         """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
         link = self.links[mode]
         d = link.estimator.decimation
         step = index - link.last_index
         missing = step // d - 1
         if step > 0 and step % d == 0 and missing <= self.max_bridge and link.history is not None:
-            if batched and link.request_id is not None and link.ack_index is not None and link.rescan == 0:
-                self._lose(link)  # its outputs for the missing instants may be in a later frame
             self.stats.gaps += 1
             a1, a2 = self._ar2(mode)
             for _ in range(missing):
@@ -262,7 +351,13 @@ class ReferenceNode:
                 else:
                     self._update(mode, at, y, None)
             return
-        # A jump no gap explains: start the mode afresh on the new stream.
+        self._resync(mode, index)
+
+    def _resync(self, mode: int, index: int) -> None:
+        """A jump no gap explains: start the mode afresh on the new stream."""
+        link = self.links[mode]
+        d = link.estimator.decimation
+        step = index - link.last_index
         self.stats.resyncs += 1
         if step < 0:
             link.offset += link.last_index + d - index
@@ -272,6 +367,7 @@ class ReferenceNode:
         link.early = None
         link.history = None
         link.last_index = None
+        self._clear_window(link)
         link.carry |= STATUS_BITS["resync"]
 
     def _ar2(self, mode: int) -> tuple[float, float]:
@@ -292,6 +388,9 @@ class ReferenceNode:
                 link.stash = None
                 link.estimator.cancel_retune()
                 self._update(mode, index, y, None)
+            if link.newest_active is not None and link.last_index is not None and link.newest_active > link.last_index:
+                link.estimator.cancel_retune()  # the partners still awaited will not come
+                self._flush_window(mode)
 
     def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
         link = self.links[mode]

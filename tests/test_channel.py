@@ -103,7 +103,7 @@ def test_channel_equals_python_node_with_thinned_results_and_stale_marks(name, f
     assert py.stats.stale_events > 0
 
 
-def _retune_traffic(seconds=60.0, drop_pending=0, fd=False):
+def _retune_traffic(seconds=60.0, drop_pending=0, fd=False, drop_active=0):
     """What a gateway receives from the accelerator emulator tracking a stiffness ramp, with
     its tune requests answered (recorded once from the reference node, then replayed)."""
     from firmware_sim.answered_stream import answered_stream
@@ -114,7 +114,8 @@ def _retune_traffic(seconds=60.0, drop_pending=0, fd=False):
     f0s = [10.0, 25.0]
     configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
     node = ReferenceNode(RecordingBus(), configs)
-    received = answered_stream(node, fs, f0s, sim.signal, 130, fd=fd, drop_pending=drop_pending)
+    received = answered_stream(node, fs, f0s, sim.signal, 130, fd=fd, drop_pending=drop_pending,
+                               drop_active=drop_active)
     node.bus.shutdown()
     return configs, received, node
 
@@ -174,11 +175,64 @@ def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
         assert py.stats.tune_retries >= 1 and py.stats.rescan_fallbacks >= 1
 
 
+def _by_mode_and_time(rows):
+    return rows[np.lexsort((rows["time_s"], rows["mode"]))]
+
+
 def test_channel_equals_python_node_on_fd_frames():
+    """FilteredSampleFD frames carry each filter's outputs in frames of their own: during a
+    transition the node pairs the active and pending outputs of an instant across frames, so
+    its rows are those of the same outputs in classic frames, bit for bit (before, every
+    transition on FD frames was lost: 2 of 422 requests completed on this traffic)."""
     configs, received, live = _retune_traffic(fd=True)
+    _, _, classic = _retune_traffic()
     assert any(m.arbitration_id == 0x210 for m in received)
     py, sent_py, ch, sent_ch = replay_both(received, configs)
     assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.transitions_lost == 0 and py.stats.retunes == classic.stats.retunes >= 2
+    fd_rows, classic_rows = _by_mode_and_time(py.rows()), _by_mode_and_time(classic.rows())
+    for col in classic_rows.dtype.names:
+        np.testing.assert_array_equal(fd_rows[col], classic_rows[col], err_msg=col)
+
+
+@pytest.mark.parametrize("drop", [dict(drop_pending=6), dict(drop_pending=12), dict(drop_active=1),
+                                  dict(drop_active=3)])
+def test_channel_equals_python_node_when_an_fd_frame_is_lost_in_a_transition(drop):
+    """A lost FD frame of the new filter's outputs, or of the old filter's during a transition
+    (up to 13 instants): its outputs are predicted (bridged) when the other stream has passed
+    them, and the transition completes as the accelerator's does."""
+    configs, received, live = _retune_traffic(fd=True, **drop)
+    _, whole, _ = _retune_traffic(fd=True)
+    assert len(received) == len(whole) - 1
+    py, sent_py, ch, sent_ch = replay_both(received, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.transitions_lost == 0 and py.stats.retunes >= 2 and py.stats.samples_bridged >= 5
+    assert py.stats.gaps == (1 if "drop_active" in drop else 0)
+
+
+def test_request_ids_wrap_from_255_to_1_in_both():
+    """The RequestId counter shared by the modes wraps from 255 to 1 (0 is the start-up
+    configuration's): both implementations from 250 on, through unanswered requests."""
+    from gateway.cli.bench_gateway import make_frames
+    from gateway.protocol.codec import load_database
+
+    frames, end = make_frames(1000.0, [10.0, 20.0], 20.0, seed=2)
+    configs = [TrackerConfig(fs=1000.0, f0=f) for f in (10.0, 20.0)]
+
+    def start_at_250(node):
+        if isinstance(node, ReferenceNode):
+            node._next_request_id = 250
+        else:
+            node.gw.request_ids = 250
+
+    py, sent_py, ch, sent_ch = replay_both([*frames, end], configs, events={0: start_at_250})
+    assert_same(py, sent_py, ch, sent_ch)
+    db = load_database()
+    requests = {db.get_message_by_name(name).frame_id for name in ("TuneRequest", "RescanRequest")}
+    ids = [int(db.decode_message(m.arbitration_id, bytes(m.data))["RequestId"])
+           for m in sent_ch if m.arbitration_id in requests]
+    firsts = list(dict.fromkeys(ids))  # in order of first use
+    assert firsts[:7] == [250, 251, 252, 253, 254, 255, 1] and 0 not in ids
 
 
 def test_channel_equals_python_node_while_requests_go_unanswered():

@@ -147,10 +147,15 @@ def test_channel_vectors_cover_the_fault_matrix_and_retunes(build, channel_vecto
 
     names = [m["name"] for m, _, _ in channel_vectors]
     assert {f"fault:{c.name}".replace(" ", "_") for c in fm.cells()} <= set(names)
-    assert {"retune", "retune-fd", "retune-lost-pending", "bus-off"} <= set(names)
+    assert {"retune", "retune-fd", "retune-fd-lost-active", "retune-lost-pending", "bus-off"} <= set(names)
     out = channel_output(build, "fw_channel.out", channel_vectors, 32)
     stats = {name: s.stats for name, s in out.seqs.items()}
     assert sum(st["retunes"] for st in stats["retune"].values()) >= 1
+    # FD frames: transitions complete, also with a frame of active outputs lost in one
+    for name in ("retune-fd", "retune-fd-lost-active"):
+        assert sum(st["retunes"] for st in stats[name].values()) >= 2, name
+        assert sum(st["transitions_lost"] for st in stats[name].values()) == 0, name
+    assert sum(st["gaps"] for st in stats["retune-fd-lost-active"].values()) == 1
     # the lost pending output (one of the re-acquisition's history) is predicted: no loss
     bridged = {name: sum(st["samples_bridged"] for st in stats[name].values()) for name in ("retune", "retune-lost-pending")}
     assert bridged["retune-lost-pending"] >= bridged["retune"] + 1

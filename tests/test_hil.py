@@ -157,6 +157,25 @@ def test_virtual_loop_with_fd_frames_matches_offline():
 
 
 @pytest.mark.virtual
+def test_fd_loop_with_the_accelerator_streaming_ahead_completes_its_transitions():
+    """Not in lockstep (as on a real bus), the accelerator fills each FilteredSampleFD frame
+    with 13 outputs of one filter, so during a transition an instant's active and pending
+    outputs come up to a frame apart, in either order: the node pairs them, and its retunes
+    complete as the accelerator's do (before: 1 of 247 requests on this run, 101 transitions
+    lost, the centre 11 % off the mode)."""
+    sim, f0s, configs = scenario("rig-ramp", 100.0)
+    node, accel = run_loop(f"virtual:hil-fd-ahead-{os.getpid()}", sim.signal, sim.fs, configs, fd=True,
+                           max_ahead=1000)
+    rows = merge([node.rows()])
+    s = node.stats
+    assert len(rows) == accel._sent_instants[0] and s.e2e["lost"] == 0
+    assert s.transitions_lost == 0 and s.tunes_abandoned == 0 and s.retunes >= 5
+    assert s.retunes == accel.stats.tunes_applied + accel.stats.rescans_moved
+    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
+    assert np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1)) < 0.05
+
+
+@pytest.mark.virtual
 def test_gateway_on_decoded_frames_is_bit_identical_to_kernel():
     """Replaying the decoded filtered samples into the kernel directly gives the same bits."""
     sim, f0s, configs = scenario("rig-ramp", 50.0)
