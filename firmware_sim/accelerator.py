@@ -541,6 +541,7 @@ class NodeStats:
     outputs: int = 0  # filter outputs sent (pending ones included)
     tunes_applied: int = 0
     tunes_rejected: int = 0
+    tunes_repeated: int = 0  # resent TuneRequests of the last applied one: its TuneAck again, nothing changes
     raw_gaps: int = 0  # bus input only: missing raw samples, replaced by zeros
     flow_stalls: int = 0  # max_ahead waits that timed out
     configure_requests: int = 0  # start-up TuneRequests (RequestId 0) taken while unconfigured
@@ -566,7 +567,9 @@ class AcceleratorNode:
     replaced by zeros so that output indices stay the DAQ's. TuneRequests are served
     between blocks: a request read while a block is processed applies from the first
     decimated instant after that block; with bus input, from the first instant after the
-    last raw sample received before it. ``realtime`` paces an iterable source at fs (bus
+    last raw sample received before it; a resend of the last request applied for a mode (the
+    same RequestId, FreqHz and Cycles) gets the same TuneAck and changes nothing
+    (``stats.tunes_repeated``). ``realtime`` paces an iterable source at fs (bus
     input is paced by the DAQ). ``fd`` sends FilteredSampleFD frames (up to 13 outputs of
     one filter each) instead of one FilteredSample frame per output. ``max_ahead`` and
     ``ahead_timeout``: flow control, see the module docstring. Heartbeat_ACCEL goes out
@@ -633,6 +636,7 @@ class AcceleratorNode:
         self._daq_done = False
         self._scan_answer = None  # (request, power, envelope) of the last scan
         self._rescans: dict[int, tuple[int, RescanAnswer]] = {}  # mode -> its last RescanRequest
+        self._tunes: dict[int, tuple[tuple, int]] = {}  # mode -> its last applied TuneRequest, EffectiveIndex
         self._configure_deadline = 0.0
         self._scanning = False
         self._next_heartbeat = self.heartbeat_period
@@ -929,11 +933,19 @@ class AcceleratorNode:
             self.stats.tunes_unchanged += 1
             self.bus.send(self.encoder.tune_ack(mode, request_id, self.accelerator.next_instant(mode)))
             return
+        request = (request_id, float(signals["FreqHz"]), float(signals["Cycles"]))
+        last = self._tunes.get(mode)
+        if last is not None and last[0] == request:
+            # a resend (its TuneAck lost or late): the same answer, and the filter stays as it
+            # is, in transition or not; busy with its own transition, it would be rejected
+            self.stats.tunes_repeated += 1
+            self.bus.send(self.encoder.tune_ack(mode, request_id, last[1]))
+            return
         try:
-            effective = self.accelerator.tune(mode, float(signals["FreqHz"]),
-                                              float(signals["Cycles"]), request_id)
+            effective = self.accelerator.tune(mode, request[1], request[2], request_id)
             status = AckStatus.APPLIED
             self.stats.tunes_applied += 1
+            self._tunes[mode] = (request, effective)
         except TuneRejected as exc:  # EffectiveIndex: where it would have applied
             status = exc.status
             known = mode < len(self.accelerator.channels)

@@ -302,6 +302,10 @@ MUTATIONS = [
       (("csrc/mgw_channel.c", "            bridge_model(ch, &ch->gap_a1, &ch->gap_a2);",
         "            bridge_model(ch, &ch->gap_a1, &ch->gap_a2);\n            lose_transition(ch);"),),
       ("tests/test_channel.py", "-k", "fd_frame_is_lost")),
+    M("accel-resend-applied-again", "the accelerator takes a resent TuneRequest as a new one",
+      (("firmware_sim/accelerator.py", "        if last is not None and last[0] == request:",
+        "        if last is not None and last[0] == request and False:"),),
+      ("tests/test_accelerator.py", "-k", "resent")),
 ]
 
 

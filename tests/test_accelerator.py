@@ -267,6 +267,34 @@ def test_node_on_a_virtual_bus(channel):
     assert stats.tunes_applied == 1 and stats.samples == 3000
 
 
+def test_node_answers_a_resent_tune_request_again_and_changes_nothing(channel):
+    """A gateway resends a TuneRequest whose TuneAck it has not seen (lost, or still queued
+    behind the outputs): during the transition it started and after it, the node answers with
+    the same TuneAck and neither rejects it as busy nor starts the transition again."""
+    x = noise(3000, seed=5)
+    enc = Encoder()  # a resend carries the next alive counter (E2E drops a repeated one)
+    with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as gateway, \
+            can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as node_bus:
+
+        def blocks():  # the node reads the bus between two blocks
+            for k, block in enumerate(signal_blocks(x, 50)):
+                if k in (0, 1, 40):  # read after block 0 (applied), 1 (in transition), 40 (after it)
+                    gateway.send(enc.tune_request(0, 11.0, 3.0, request_id=42))
+                yield block
+
+        node = AcceleratorNode(node_bus, Accelerator(FS, [10.0, 25.0]), blocks())
+        stats = node.run()
+        frames = decode_all(drain(gateway))
+    events, effective = expected_with_tune(x, 50, 0, (0, 11.0, 3.0, 42))
+    got = classic_outputs(frames)
+    assert [g[:2] + g[3:] for g in got] == [(e.mode, e.index, e.tune_id, e.pending) for e in events]
+    assert np.array_equal([g[2] for g in got], f32([e.value for e in events]))
+    acks = [(f.signals["RequestId"], f.signals["EffectiveIndex"], f.signals["AckStatus"])
+            for f in frames if f.name == "TuneAck"]
+    assert acks == [(42, effective, AckStatus.APPLIED)] * 3
+    assert (stats.tunes_applied, stats.tunes_repeated, stats.tunes_rejected) == (1, 2, 0)
+
+
 def test_node_rejects_a_tune_request_out_of_range(channel):
     with can.Bus(interface="virtual", channel=channel) as gateway, \
             can.Bus(interface="virtual", channel=channel) as node_bus:

@@ -161,11 +161,13 @@ def test_fd_loop_with_the_accelerator_streaming_ahead_completes_its_transitions(
     """Not in lockstep (as on a real bus), the accelerator fills each FilteredSampleFD frame
     with 13 outputs of one filter, so during a transition an instant's active and pending
     outputs come up to a frame apart, in either order: the node pairs them, and its retunes
-    complete as the accelerator's do (before: 1 of 247 requests on this run, 101 transitions
-    lost, the centre 11 % off the mode)."""
+    complete as the accelerator's do (before: 1 of 357 requests completed on this run, 169
+    transitions lost)."""
     sim, f0s, configs = scenario("rig-ramp", 100.0)
+    # 20 instants ahead: every FD frame full (13 outputs), the TuneAck within the gateway's
+    # 25-instant timeout (an accelerator further ahead than the timeout gets resends)
     node, accel = run_loop(f"virtual:hil-fd-ahead-{os.getpid()}", sim.signal, sim.fs, configs, fd=True,
-                           max_ahead=1000)
+                           max_ahead=20)
     rows = merge([node.rows()])
     s = node.stats
     assert len(rows) == accel._sent_instants[0] and s.e2e["lost"] == 0

@@ -180,7 +180,7 @@ def run(args) -> int:
     configured = (f"{n} mode{'' if n == 1 else 's'} configured by the gateway, "
                   if stats.configured_modes else "")
     print(f"accelerator: {configured}{stats.samples} samples, {stats.outputs} filtered outputs, "
-          f"{stats.tunes_applied} tunes applied, {stats.tunes_rejected} rejected, "
+          f"{stats.tunes_applied} tunes applied, {stats.tunes_repeated} repeated, {stats.tunes_rejected} rejected, "
           f"{stats.rescans_moved + stats.rescans_kept + stats.rescans_refused} re-acquisition scans "
           f"({stats.rescans_moved} moved, {stats.rescans_kept} kept, {stats.rescans_refused} refused), "
           f"{stats.flow_stalls} flow stalls", file=sys.stderr)
