@@ -67,6 +67,7 @@ static void clear_request(mgw_channel *ch)
     ch->rescan = 0u;
     ch->rescan_need = 0u;
     ch->rescan_got = 0u;
+    ch->rescan_head = 0u;
 }
 
 /** @p f on the 1e-4 Hz grid of TuneRequest.FreqHz and RescanRequest.FreqHz. */
@@ -421,7 +422,17 @@ static void take_history(mgw_channel *ch, int64_t index, mgw_real value)
 {
     int64_t d = (int64_t)ch->est.decim, gap;
     if (ch->rescan_got == 0u) {
+        int64_t first = ch->ack_index - (int64_t)ch->rescan_need * d, head = index - first;
         ch->rescan_first = index;
+        if (ch->have_ack && head > 0 && head % d == 0 && head / d < (int64_t)ch->rescan_need) {
+            /* the first ones lost (a lost FD frame): the TuneAck places the history; they are
+               predicted backwards at the swap (0 until then, as before any output) */
+            ch->rescan_first = first;
+            ch->rescan_head = (uint16_t)(head / d);
+            for (; ch->rescan_got < ch->rescan_head; ++ch->rescan_got) {
+                ch->est.phist[ch->rescan_got] = MGW_C(0.0);
+            }
+        }
     }
     gap = index - (ch->rescan_first + (int64_t)ch->rescan_got * d);
     if (gap < 0 || gap % d != 0 || gap / d >= (int64_t)(ch->rescan_need - ch->rescan_got)) {
@@ -430,6 +441,47 @@ static void take_history(mgw_channel *ch, int64_t index, mgw_real value)
     }
     bridged_history(ch, gap / d); /* lost history outputs: predicted, as lost outputs are */
     ch->est.phist[ch->rescan_got++] = value;
+}
+
+/** The history outputs lost before the first received one (rescan_head of them), predicted
+    backwards by the bridging model: the time-reversed AR(2) of a stationary series has the
+    forward one's coefficients. */
+static void history_head(mgw_channel *ch)
+{
+    mgw_real a1, a2, *h = ch->est.phist;
+    uint32_t k, n = ch->rescan_got; /* the ones after the head so far */
+    if (ch->rescan_head == 0u) {
+        return;
+    }
+    bridge_model(ch, &a1, &a2);
+    for (k = ch->rescan_head; k > 0u; --k) {
+        mgw_real y1 = (k < n) ? h[k] : MGW_C(0.0);
+        mgw_real y2 = (k + 1u < n) ? h[k + 1u] : MGW_C(0.0);
+        h[k - 1u] = a1 * y1 + a2 * y2;
+        ch->carry |= MGW_ST_BRIDGED;
+        ch->stats.samples_bridged++;
+    }
+    ch->rescan_head = 0u;
+}
+
+/** The swap instant @p swap went by without any of the history (its frames lost, or the
+    answer to a resent request, which carries none): the active outputs fed since were the new
+    filter's, and once they are as many as the history, they become it (at @p index). */
+static void late_swap(mgw_channel *ch, int64_t index, int64_t swap)
+{
+    uint32_t k, n = ch->rescan_need;
+    if ((index - swap) / (int64_t)ch->est.decim < (int64_t)n) {
+        return; /* not yet */
+    }
+    for (k = 0u; k < n; ++k) {
+        ch->est.phist[k] = mgw_ar2_past(&ch->est.est, n - k);
+    }
+    if (mgw_mode_retune_now(&ch->est, ch->est.phist, n) != MGW_OK) {
+        lose_transition(ch);
+        return;
+    }
+    ch->stats.retunes++;
+    clear_request(ch);
 }
 
 /** Before an active output at @p index while a moved filter's history is awaited: at the
@@ -455,7 +507,12 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index)
     if (index < swap) {
         return;
     }
-    if (index == swap && ch->rescan_got > 0u) {
+    if (ch->rescan_got == 0u) {
+        late_swap(ch, index, swap);
+        return;
+    }
+    if (index == swap) {
+        history_head(ch);
         bridged_history(ch, (int64_t)(ch->rescan_need - ch->rescan_got)); /* the last ones lost */
     }
     if (index > swap || ch->rescan_got < ch->rescan_need ||

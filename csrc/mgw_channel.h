@@ -192,6 +192,7 @@ typedef struct {
     uint8_t rescan;             /**< the request in flight is a RescanRequest: 1 unanswered,
                                      2 moved, its history to come */
     uint16_t rescan_need, rescan_got; /**< history outputs of the new filter: announced, received */
+    uint16_t rescan_head;       /**< of them lost before the first received (predicted backwards) */
     uint8_t have_unwrap, have_unwrap_fd, have_last, have_hist, have_stash, have_early;
     uint8_t have_ack, have_rx, have_latest, stale;
 } mgw_channel;

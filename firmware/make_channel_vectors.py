@@ -48,6 +48,8 @@ Sequences:
   controller's restart after frame 2 000, then the end of stream.
 * ``retune-lost-pending``: ``retune`` with the third pending (new filter) output dropped,
   here one of the re-acquisition's history: predicted (bridged), the swap goes on.
+* ``retune-lost-history``: ``retune`` with the re-acquisition's whole history dropped: the node
+  swaps late, on the new filter's active outputs.
 Ticks of the recorded ``retune*`` sequences: the stream time of the end of the input block
 after which the frame was sent, in microseconds, plus one tick per frame of the block.
 """
@@ -130,7 +132,7 @@ def fault_sequences():
     return out
 
 
-def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS, drop_active=0):
+def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS, drop_active=0, drop_history=False):
     """Accelerator emulator on rig-ramp with a live node's TuneRequests answered
     (firmware_sim.answered_stream, as tests/test_channel.py records it), the gateway node as
     the live node; each frame's tick: the end of its input block, plus one per frame."""
@@ -158,9 +160,9 @@ def retune_sequence(fd=False, drop_pending=0, seconds=RETUNE_SECONDS, drop_activ
         now[0] = tick / TICKS
 
     answered_stream(node, fs, f0s, sim.signal, RETUNE_BLOCK, fd=fd, drop_pending=drop_pending,
-                    drop_active=drop_active, on_frame=on_frame)
+                    drop_active=drop_active, drop_history=drop_history, on_frame=on_frame)
     name = "retune" + ("-fd" if fd else "") + ("-lost-pending" if drop_pending else "") + \
-        ("-lost-active" if drop_active else "")
+        ("-lost-active" if drop_active else "") + ("-lost-history" if drop_history else "")
     bus.shutdown()
     return name, configs, timed, node.stats
 
@@ -360,7 +362,7 @@ def write(out_dir: str) -> None:
     recorded = []
     for kw, want in ((dict(), "retunes"), (dict(fd=True, seconds=FD_SECONDS), "retunes"),
                      (dict(fd=True, seconds=FD_SECONDS, drop_active=1), "samples_bridged"),
-                     (dict(drop_pending=3), "samples_bridged")):
+                     (dict(drop_pending=3), "samples_bridged"), (dict(drop_history=True), "retunes")):
         name, configs, timed, stats = retune_sequence(**kw)
         if getattr(stats, want) < 1:
             raise RuntimeError(f"{name}: no {want} in the recorded run")

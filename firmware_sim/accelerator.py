@@ -533,6 +533,12 @@ def signal_blocks(signal, block_size: int) -> Iterator[np.ndarray]:
         yield signal[start : start + block_size]
 
 
+#: Heartbeats with EndOfStream=1 at the end: on a bus that loses frames a single one may be
+#: lost, and the gateway would wait for its idle timeout and report a silent bus (5 % of the
+#: runs at 5 % loss); three are all lost once in 8 000.
+END_OF_STREAM_REPEATS = 3
+
+
 @dataclass
 class NodeStats:
     """What an :class:`AcceleratorNode` run did."""
@@ -670,8 +676,9 @@ class AcceleratorNode:
             self._service_bus(0.0)
             self._wait_for_gateway()
         self._flush_fd()
-        self.bus.send(self.encoder.status("ACCEL", self.encoder.frames_sent,
-                                       self.decoder.error_count(), end_of_stream=True))
+        for _ in range(END_OF_STREAM_REPEATS):
+            self.bus.send(self.encoder.status("ACCEL", self.encoder.frames_sent,
+                                           self.decoder.error_count(), end_of_stream=True))
         return self.stats
 
     def await_configuration(self) -> bool:

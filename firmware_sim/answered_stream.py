@@ -22,13 +22,15 @@ FD_OUTPUTS = 13  # FilteredSampleFD samples per frame
 
 
 def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: bool = False,
-                    drop_pending: int = 0, drop_active: int = 0, on_frame: Callable | None = None) -> list:
+                    drop_pending: int = 0, drop_active: int = 0, drop_history: bool = False,
+                    on_frame: Callable | None = None) -> list:
     """The frames ``node`` (``handle(msg)``, ``bus.sent``) received, ending with the
     accelerator's end-of-stream heartbeat (not handed to the node). ``drop_pending``: the
     n-th pending output (1-based; a re-acquisition's history counts), with ``fd`` the n-th
     FilteredSampleFD frame of pending outputs, is lost on the way; ``drop_active`` (``fd``
     only): the n-th FD frame of active outputs sent during a transition (its block also
-    carries the mode's pending outputs). ``on_frame(at, msg)``
+    carries the mode's pending outputs); ``drop_history``: every re-acquisition's history is lost
+    (its RescanResult and TuneAck come). ``on_frame(at, msg)``
     is called before each frame is handled, ``at`` the number of input samples filtered by
     then."""
     db = load_database()
@@ -94,6 +96,8 @@ def answered_stream(node, fs: float, f0s: list[float], signal, block: int, fd: b
                 if answer.outcome != RescanOutcome.MOVED:
                     continue
                 deliver(at, enc.tune_ack(mode, rid, answer.effective))
+                if drop_history:
+                    continue
                 for k in range(0, len(answer.history) if fd else 0, FD_OUTPUTS):
                     h = answer.history[k:k + FD_OUTPUTS]
                     pending += 1

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import can
@@ -62,6 +63,8 @@ class ModeLink:
     scan_need: int = 0  # history outputs announced by RescanResult
     scan_hist: list = field(default_factory=list)  # ... received, oldest first
     scan_first: int = 0  # index of the first of them
+    scan_head: int = 0  # of them lost before the first received (predicted backwards at the swap)
+    fed: deque = field(default_factory=lambda: deque(maxlen=4096))  # the finite active outputs fed, oldest first
     # FD frames: {instant: [active output or None, pending output or None]} still to feed
     window: dict = field(default_factory=dict)
     newest_active: int | None = None  # newest active FD output received (fed or waiting)
@@ -367,6 +370,7 @@ class ReferenceNode:
         link.early = None
         link.history = None
         link.last_index = None
+        link.fed.clear()
         self._clear_window(link)
         link.carry |= STATUS_BITS["resync"]
 
@@ -395,6 +399,8 @@ class ReferenceNode:
     def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
         link = self.links[mode]
         action, est = link.estimator.update(y, y_pending)
+        if math.isfinite(y):  # as the estimator keeps them
+            link.fed.append(y)
         link.last_index = index
         link.history = (y, link.history[0] if link.history is not None else 0.0)
         self._after_update(mode, index, action, est)
@@ -512,12 +518,44 @@ class ReferenceNode:
             link.carry |= STATUS_BITS["bridged"]
             self.stats.samples_bridged += 1
 
+    def _history_head(self, link: ModeLink) -> None:
+        """The history's lost first outputs, predicted backwards (a stationary AR(2) reversed in
+        time has the same coefficients), from the ones received after them."""
+        if not link.scan_head:
+            return
+        a1, a2 = self._ar2(link.mode)
+        h, n = link.scan_hist, len(link.scan_hist)
+        for k in range(link.scan_head, 0, -1):
+            h[k - 1] = a1 * (h[k] if k < n else 0.0) + a2 * (h[k + 1] if k + 1 < n else 0.0)
+            link.carry |= STATUS_BITS["bridged"]
+            self.stats.samples_bridged += 1
+        link.scan_head = 0
+
+    def _late_swap(self, link: ModeLink, index: int, swap: int) -> None:
+        """No history by the swap instant: once as many active outputs as it holds came from
+        the new filter (from the swap on), they are its history."""
+        if (index - swap) // link.estimator.decimation < link.scan_need:
+            return
+        try:
+            link.estimator.retune_now(list(link.fed)[-link.scan_need:])
+        except ValueError:
+            self._lose(link)
+            return
+        self.stats.retunes += 1
+        self._clear_request(link)
+
     def _take_history(self, link: ModeLink, index: int, value: float) -> None:
         """The new filter's outputs before its first active one: in order, one instant apart
         (lost ones predicted)."""
         d = link.estimator.decimation
         if not link.scan_hist:
             link.scan_first = index
+            if link.ack_index is not None:
+                first = link.ack_index - link.scan_need * d
+                head, off = divmod(index - first, d)
+                if index > first and not off and head < link.scan_need:
+                    # the first ones lost: where the TuneAck puts them, predicted backwards at the swap
+                    link.scan_first, link.scan_head, link.scan_hist = first, head, [0.0] * head
         gap = index - (link.scan_first + len(link.scan_hist) * d)
         if gap < 0 or gap % d != 0 or gap // d >= link.scan_need - len(link.scan_hist):
             self._lose(link)  # out of order, or beyond the history announced
@@ -542,6 +580,11 @@ class ReferenceNode:
             return
         if index < swap:
             return
+        if not link.scan_hist:
+            self._late_swap(link, index, swap)
+            return
+        if index == swap:
+            self._history_head(link)
         if index == swap and 0 < len(link.scan_hist) < link.scan_need:
             self._predict_history(link, link.scan_need - len(link.scan_hist))  # the last ones lost
         if index > swap or len(link.scan_hist) < link.scan_need:
@@ -595,6 +638,7 @@ class ReferenceNode:
         link.retries = 0
         link.rescan = 0
         link.scan_need, link.scan_hist = 0, []
+        link.scan_head = 0
 
     # ------------------------------------------------------------------ results
     def _emit(self, mode: int, index: int, est: tuple) -> None:

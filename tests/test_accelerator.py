@@ -260,10 +260,10 @@ def test_node_on_a_virtual_bus(channel):
                      "EffectiveIndex": effective, "AckStatus": 0}]
     assert effective == 51  # first instant after input 49: 13 k - 1
     beats = [f for f in frames if f.name == "Heartbeat"]
-    assert len(beats) == 3000 // 100 + 1 and all(b.signals["Node"] == 2 for b in beats)
-    assert [b.signals["EndOfStream"] for b in beats] == [0] * 30 + [1]
+    assert len(beats) == 3000 // 100 + 3 and all(b.signals["Node"] == 2 for b in beats)
+    assert [b.signals["EndOfStream"] for b in beats] == [0] * 30 + [1] * 3  # the last one three times
     assert frames[-1] is beats[-1]
-    assert beats[-1].signals["FramesSent"] == len(frames) - 1 == stats.outputs + 1 + 30
+    assert beats[-1].signals["FramesSent"] == len(frames) - 1 == stats.outputs + 1 + 32
     assert stats.tunes_applied == 1 and stats.samples == 3000
 
 

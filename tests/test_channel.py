@@ -141,13 +141,15 @@ def test_channel_equals_python_node_when_a_pending_output_is_lost(drop):
     assert py.stats.samples_bridged == whole.stats.samples_bridged + 1
 
 
-@pytest.mark.parametrize("damage", ["none", "no-result", "no-ack", "history-gap", "history-swapped"])
+@pytest.mark.parametrize("damage", ["none", "no-result", "no-ack", "history-gap", "history-swapped",
+                                    "history-head"])
 def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
     """The 25 Hz mode on the 10 Hz rig is re-acquired by the accelerator's scan (RescanResult
     Moved, TuneAck, the new filter's history); with parts of that answer lost or out of order,
     both implementations must still agree frame for frame: without the TuneAck the history
     alone places the swap; a lost history output is predicted (bridged) and the swap happens,
-    as when two come out of order (E2E drops the late one); without the RescanResult the
+    as when two come out of order (E2E drops the late one), or when the first is lost (the
+    TuneAck places the history; predicted backwards); without the RescanResult the
     TuneAck alone is no answer: the node resends the request (a live accelerator answers it
     again) and, unanswered in this replay, falls back on the ordinary retune. (Where the
     estimates move, the node's later requests are not the recorded ones and go unanswered.)"""
@@ -164,13 +166,17 @@ def test_channel_equals_python_node_when_a_rescan_answer_is_damaged(damage):
         del traffic[k + 5]
     elif damage == "history-swapped":
         traffic[k + 3], traffic[k + 4] = traffic[k + 4], traffic[k + 3]
+    elif damage == "history-head":
+        del traffic[k + 2]
     py, sent_py, ch, sent_ch = replay_both(traffic, configs)
     assert_same(py, sent_py, ch, sent_ch)
     if damage in ("none", "no-ack"):
         assert py.stats.retunes == live.stats.retunes and py.stats.transitions_lost == 0
         assert py.stats.samples_bridged == live.stats.samples_bridged
-    elif damage in ("history-gap", "history-swapped"):
+    elif damage in ("history-gap", "history-swapped", "history-head"):
         assert py.stats.transitions_lost == 0 and py.stats.samples_bridged >= live.stats.samples_bridged + 1
+        if damage == "history-head":  # the oldest output is the one no instrument reaches: same rows
+            assert py.stats.retunes == live.stats.retunes and py.stats.samples_bridged == live.stats.samples_bridged + 1
     else:  # resent, unanswered in the replay: the fallback on the ordinary retune
         assert py.stats.tune_retries >= 1 and py.stats.rescan_fallbacks >= 1
 
@@ -195,12 +201,13 @@ def test_channel_equals_python_node_on_fd_frames():
         np.testing.assert_array_equal(fd_rows[col], classic_rows[col], err_msg=col)
 
 
-@pytest.mark.parametrize("drop", [dict(drop_pending=6), dict(drop_pending=12), dict(drop_active=1),
-                                  dict(drop_active=3)])
+@pytest.mark.parametrize("drop", [dict(drop_pending=1), dict(drop_pending=6), dict(drop_pending=12),
+                                  dict(drop_active=1), dict(drop_active=3)])
 def test_channel_equals_python_node_when_an_fd_frame_is_lost_in_a_transition(drop):
     """A lost FD frame of the new filter's outputs, or of the old filter's during a transition
     (up to 13 instants): its outputs are predicted (bridged) when the other stream has passed
-    them, and the transition completes as the accelerator's does."""
+    them, and the transition completes as the accelerator's does. (The first pending frame is
+    the re-acquisition's history's first 13 outputs: predicted backwards from the rest.)"""
     configs, received, live = _retune_traffic(fd=True, **drop)
     _, whole, _ = _retune_traffic(fd=True)
     assert len(received) == len(whole) - 1
@@ -208,6 +215,37 @@ def test_channel_equals_python_node_when_an_fd_frame_is_lost_in_a_transition(dro
     assert_same(py, sent_py, ch, sent_ch)
     assert py.stats.transitions_lost == 0 and py.stats.retunes >= 2 and py.stats.samples_bridged >= 5
     assert py.stats.gaps == (1 if "drop_active" in drop else 0)
+
+
+@pytest.mark.parametrize("fd", [False, True])
+def test_a_reacquisition_whose_history_is_lost_swaps_late_on_the_new_filters_outputs(fd):
+    """The accelerator moved the filter (RescanResult Moved, TuneAck) but none of its history
+    came (its frames lost, or the answer to a resent request, which carries none): from the
+    swap instant on, the active outputs are the new filter's, and once there are as many as the
+    history would have held the node swaps on them (before: the transition was lost, and the
+    node kept the old centre while the accelerator's filter was elsewhere). A live run with
+    every history dropped against the whole one: the same retunes, none lost, the same
+    estimates within a tenth of a percent (median) from 10 s on; C and Python frame for frame."""
+    from firmware_sim.answered_stream import answered_stream
+    from firmware_sim.plants import simulate
+
+    fs = 1000.0
+    sim = simulate("rig-ramp", fs=fs, duration=60.0, seed=2)
+    f0s = [10.0, 25.0]
+    configs = [TrackerConfig(fs=fs, f0=f, memory=6.0) for f in f0s]
+    runs = {}
+    for drop in (False, True):
+        node = ReferenceNode(RecordingBus(), configs)
+        received = answered_stream(node, fs, f0s, sim.signal, 130, fd=fd, drop_history=drop)
+        node.bus.shutdown()
+        runs[drop] = (node, received)
+    whole, (damaged, received) = runs[False][0], runs[True]
+    assert whole.stats.rescan_requests >= 1
+    assert damaged.stats.transitions_lost == 0 and damaged.stats.retunes == whole.stats.retunes
+    a, b = _by_mode_and_time(whole.rows()), _by_mode_and_time(damaged.rows())
+    late = a["time_s"] > 10.0
+    assert np.median(np.abs(b["freq_hz"][late] / a["freq_hz"][late] - 1)) < 1e-3
+    assert_same(*replay_both(received, configs))
 
 
 def test_request_ids_wrap_from_255_to_1_in_both():

@@ -147,7 +147,8 @@ def test_channel_vectors_cover_the_fault_matrix_and_retunes(build, channel_vecto
 
     names = [m["name"] for m, _, _ in channel_vectors]
     assert {f"fault:{c.name}".replace(" ", "_") for c in fm.cells()} <= set(names)
-    assert {"retune", "retune-fd", "retune-fd-lost-active", "retune-lost-pending", "bus-off"} <= set(names)
+    assert {"retune", "retune-fd", "retune-fd-lost-active", "retune-lost-pending", "retune-lost-history",
+            "bus-off"} <= set(names)
     out = channel_output(build, "fw_channel.out", channel_vectors, 32)
     stats = {name: s.stats for name, s in out.seqs.items()}
     assert sum(st["retunes"] for st in stats["retune"].values()) >= 1
@@ -156,6 +157,10 @@ def test_channel_vectors_cover_the_fault_matrix_and_retunes(build, channel_vecto
         assert sum(st["retunes"] for st in stats[name].values()) >= 2, name
         assert sum(st["transitions_lost"] for st in stats[name].values()) == 0, name
     assert sum(st["gaps"] for st in stats["retune-fd-lost-active"].values()) == 1
+    # a re-acquisition without its history: the late swap on the new filter's outputs
+    assert sum(st["retunes"] for st in stats["retune-lost-history"].values()) == \
+        sum(st["retunes"] for st in stats["retune"].values())
+    assert sum(st["transitions_lost"] for st in stats["retune-lost-history"].values()) == 0
     # the lost pending output (one of the re-acquisition's history) is predicted: no loss
     bridged = {name: sum(st["samples_bridged"] for st in stats[name].values()) for name in ("retune", "retune-lost-pending")}
     assert bridged["retune-lost-pending"] >= bridged["retune"] + 1

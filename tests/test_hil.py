@@ -148,6 +148,50 @@ def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
 
 
 @pytest.mark.virtual
+@pytest.mark.parametrize("fd", [False, True])
+def test_reacquisitions_on_a_lossy_bus_with_the_accelerator_streaming_ahead(fd):
+    """rig-jumps with 5 % of the frames lost both ways and the accelerator 20 instants ahead of
+    the gateway (not lockstep): resent requests get their first answer again (not rejected as
+    busy), a history whose first frame is lost is placed by its TuneAck, one that never comes
+    ends in a late swap on the new filter's outputs, and FD outputs pair across frames: no
+    transition is lost (before these, 1-5 per seed of 6 with FD), and the filter follows."""
+    import can
+
+    from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
+    from firmware_sim.faulty_bus import FaultConfig, FaultyBus
+    from firmware_sim.plants import simulate
+    from gateway.node import GatewayNode
+
+    sim = simulate("rig-jumps", duration=20.0, seed=0)
+    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
+    channel = f"hil-lossy-ahead-{fd}-{os.getpid()}"
+    bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    bus = FaultyBus(inner, rx=FaultConfig(drop_rate=0.05), tx=FaultConfig(drop_rate=0.05), seed=0)
+    accel = AcceleratorNode(bus_accel, Accelerator(sim.fs, [26.0]), source=signal_blocks(sim.signal, config.decimation),
+                            max_ahead=20, ahead_timeout=0.05, fd=fd)
+    thread = threading.Thread(target=accel.run, daemon=True)
+    node = GatewayNode(bus, [config], idle_timeout=5.0)
+    try:
+        thread.start()
+        node.run(max_seconds=120.0)
+        thread.join(timeout=30.0)
+    finally:
+        accel.stop()
+        bus.shutdown()
+        bus_accel.shutdown()
+    rows = merge([node.rows()])
+    s = node.stats
+    # every instant but a lost tail (no later output to bridge it from), in order
+    assert accel._sent_instants[0] - 26 <= len(rows) <= accel._sent_instants[0]
+    assert np.all(np.diff(rows["time_s"]) > 0) and s.samples_bridged > 100
+    assert s.rescan_requests >= 5 and accel.stats.rescans_moved >= 5
+    assert s.transitions_lost == 0 and accel.stats.tunes_rejected <= 1
+    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
+    assert np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1)) < 0.05
+
+
+@pytest.mark.virtual
 def test_virtual_loop_with_fd_frames_matches_offline():
     """FilteredSampleFD frames (one per filter) reproduce the classic-frame loop."""
     sim, f0s, configs = scenario("rig-ramp", 50.0)
