@@ -243,6 +243,13 @@ def expected_with_tune(x, block, tune_after_block, tune):
     return events, effective
 
 
+def assert_classic_outputs_are(frames, events):
+    """The FilteredSample frames carry exactly ``events`` (values rounded to float32)."""
+    got = classic_outputs(frames)
+    assert [g[:2] + g[3:] for g in got] == [(e.mode, e.index, e.tune_id, e.pending) for e in events]
+    assert np.array_equal([g[2] for g in got], f32([e.value for e in events]))
+
+
 def test_node_on_a_virtual_bus(channel):
     x = noise(3000, seed=5)
     with can.Bus(interface="virtual", channel=channel, receive_own_messages=False) as gateway, \
@@ -252,9 +259,7 @@ def test_node_on_a_virtual_bus(channel):
         stats = node.run()
         frames = decode_all(drain(gateway))
     events, effective = expected_with_tune(x, 50, 0, (0, 11.0, 3.0, 42))
-    got = classic_outputs(frames)
-    assert [g[:2] + g[3:] for g in got] == [(e.mode, e.index, e.tune_id, e.pending) for e in events]
-    assert np.array_equal([g[2] for g in got], f32([e.value for e in events]))
+    assert_classic_outputs_are(frames, events)
     acks = [f.signals for f in frames if f.name == "TuneAck"]
     assert acks == [{"CRC": acks[0]["CRC"], "Counter": 0, "Mode": 0, "RequestId": 42,
                      "EffectiveIndex": effective, "AckStatus": 0}]
@@ -286,9 +291,7 @@ def test_node_answers_a_resent_tune_request_again_and_changes_nothing(channel):
         stats = node.run()
         frames = decode_all(drain(gateway))
     events, effective = expected_with_tune(x, 50, 0, (0, 11.0, 3.0, 42))
-    got = classic_outputs(frames)
-    assert [g[:2] + g[3:] for g in got] == [(e.mode, e.index, e.tune_id, e.pending) for e in events]
-    assert np.array_equal([g[2] for g in got], f32([e.value for e in events]))
+    assert_classic_outputs_are(frames, events)
     acks = [(f.signals["RequestId"], f.signals["EffectiveIndex"], f.signals["AckStatus"])
             for f in frames if f.name == "TuneAck"]
     assert acks == [(42, effective, AckStatus.APPLIED)] * 3

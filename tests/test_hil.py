@@ -103,12 +103,10 @@ def test_an_accelerator_that_does_not_scan_gets_the_ordinary_retune(monkeypatch,
     assert error < (0.1 if answer == "refused" else 0.4)
 
 
-@pytest.mark.virtual
-def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
-    """rig-jumps with 5 % of the frames lost both ways (RescanRequests, RescanResults, TuneAcks,
-    pending and history outputs among them): the gateway gives a row for every decimated
-    instant the accelerator sent (bridged or measured), its transitions complete in step with
-    the accelerator's, and it follows the jumps."""
+def _lossy_rig_jumps(sim_seed, bus_seed, max_ahead, fd=False):
+    """rig-jumps (26 Hz start, 0.25 s memory) through the accelerator node and the gateway node
+    on a virtual bus that loses 5 % of the gateway's frames both ways; (rows, gateway stats,
+    accelerator node, simulation)."""
     import can
 
     from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
@@ -116,14 +114,14 @@ def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
     from firmware_sim.plants import simulate
     from gateway.node import GatewayNode
 
-    sim = simulate("rig-jumps", duration=20.0, seed=3)
+    sim = simulate("rig-jumps", duration=20.0, seed=sim_seed)
     config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
-    channel = f"hil-lossy-{os.getpid()}"
+    channel = f"hil-lossy-{max_ahead}-{fd}-{os.getpid()}"
     bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    bus = FaultyBus(inner, rx=FaultConfig(drop_rate=0.05), tx=FaultConfig(drop_rate=0.05), seed=5)
+    bus = FaultyBus(inner, rx=FaultConfig(drop_rate=0.05), tx=FaultConfig(drop_rate=0.05), seed=bus_seed)
     accel = AcceleratorNode(bus_accel, Accelerator(sim.fs, [26.0]), source=signal_blocks(sim.signal, config.decimation),
-                            max_ahead=0, ahead_timeout=0.05)
+                            max_ahead=max_ahead, ahead_timeout=0.05, fd=fd)
     thread = threading.Thread(target=accel.run, daemon=True)
     node = GatewayNode(bus, [config], idle_timeout=5.0)
     try:
@@ -134,8 +132,21 @@ def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
         accel.stop()
         bus.shutdown()
         bus_accel.shutdown()
-    rows = merge([node.rows()])
-    s = node.stats
+    return merge([node.rows()]), node.stats, accel, sim
+
+
+def _centre_error(rows, sim):
+    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
+    return np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1))
+
+
+@pytest.mark.virtual
+def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
+    """rig-jumps with 5 % of the frames lost both ways (RescanRequests, RescanResults, TuneAcks,
+    pending and history outputs among them): the gateway gives a row for every decimated
+    instant the accelerator sent (bridged or measured), its transitions complete in step with
+    the accelerator's, and it follows the jumps."""
+    rows, s, accel, sim = _lossy_rig_jumps(3, 5, max_ahead=0)
     # a row for every instant the accelerator sent, in order
     assert len(rows) == accel._sent_instants[0] and np.all(np.diff(rows["time_s"]) > 0)
     assert np.all(np.isfinite(rows["freq_hz"])) and s.samples_bridged > 100
@@ -143,8 +154,7 @@ def test_reacquisitions_on_a_lossy_bus_lose_no_instant_and_keep_the_mode():
     # the requests are answered and complete (before: 3 of 584 retunes, 503 abandoned)
     assert s.rescan_requests >= 5 and accel.stats.rescans_moved >= 5
     assert s.tunes_abandoned <= 1 and s.transitions_lost <= 2 and accel.stats.tunes_rejected <= 1
-    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
-    assert np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1)) < 0.05
+    assert _centre_error(rows, sim) < 0.05
 
 
 @pytest.mark.virtual
@@ -155,40 +165,13 @@ def test_reacquisitions_on_a_lossy_bus_with_the_accelerator_streaming_ahead(fd):
     busy), a history whose first frame is lost is placed by its TuneAck, one that never comes
     ends in a late swap on the new filter's outputs, and FD outputs pair across frames: no
     transition is lost (before these, 1-5 per seed of 6 with FD), and the filter follows."""
-    import can
-
-    from firmware_sim.accelerator import Accelerator, AcceleratorNode, signal_blocks
-    from firmware_sim.faulty_bus import FaultConfig, FaultyBus
-    from firmware_sim.plants import simulate
-    from gateway.node import GatewayNode
-
-    sim = simulate("rig-jumps", duration=20.0, seed=0)
-    config = TrackerConfig(fs=sim.fs, f0=26.0, memory=0.25, cycles=3.0)
-    channel = f"hil-lossy-ahead-{fd}-{os.getpid()}"
-    bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    bus = FaultyBus(inner, rx=FaultConfig(drop_rate=0.05), tx=FaultConfig(drop_rate=0.05), seed=0)
-    accel = AcceleratorNode(bus_accel, Accelerator(sim.fs, [26.0]), source=signal_blocks(sim.signal, config.decimation),
-                            max_ahead=20, ahead_timeout=0.05, fd=fd)
-    thread = threading.Thread(target=accel.run, daemon=True)
-    node = GatewayNode(bus, [config], idle_timeout=5.0)
-    try:
-        thread.start()
-        node.run(max_seconds=120.0)
-        thread.join(timeout=30.0)
-    finally:
-        accel.stop()
-        bus.shutdown()
-        bus_accel.shutdown()
-    rows = merge([node.rows()])
-    s = node.stats
+    rows, s, accel, sim = _lossy_rig_jumps(0, 0, max_ahead=20, fd=fd)
     # every instant but a lost tail (no later output to bridge it from), in order
     assert accel._sent_instants[0] - 26 <= len(rows) <= accel._sent_instants[0]
     assert np.all(np.diff(rows["time_s"]) > 0) and s.samples_bridged > 100
     assert s.rescan_requests >= 5 and accel.stats.rescans_moved >= 5
     assert s.transitions_lost == 0 and accel.stats.tunes_rejected <= 1
-    truth = np.interp(rows["time_s"], sim.time(), sim.truth_freq[:, 0])
-    assert np.median(np.abs(rows["wavelet_freq_hz"] / truth - 1)) < 0.05
+    assert _centre_error(rows, sim) < 0.05
 
 
 @pytest.mark.virtual
