@@ -607,6 +607,15 @@ static void win_flush(mgw_channel *ch)
 static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int pending)
 {
     int64_t d = (int64_t)ch->est.decim, k;
+    if (ch->have_stash) {
+        /* a classic frame's instant still waits for its partner, which will not come in a
+           classic frame now: predicted, as when the next classic active output comes */
+        mgw_real a1, a2;
+        ch->have_stash = 0u;
+        bridge_model(ch, &a1, &a2);
+        update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
+    }
+    ch->have_early = 0u;
     if (!ch->have_last) { /* the stream's first output, or the first after a resync */
         if (!pending) {
             update(ch, index, value, 0, MGW_C(0.0));
@@ -633,16 +642,14 @@ static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int p
             ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
             return;
         }
+        k = index - (newest + d); /* the instants lost since the newest active output */
         if (k < 0 || k % d != 0 || k / d > (int64_t)ch->cfg.max_bridge) {
             win_flush(ch); /* what waits belongs to the stream before the jump: fed first */
-            k = index - (ch->last_index + d);
-            if (k < 0 || k % d != 0 || k / d > (int64_t)ch->cfg.max_bridge) {
-                resync(ch, index);
-                update(ch, index, value, 0, MGW_C(0.0));
-                return;
-            }
+            resync(ch, index);
+            update(ch, index, value, 0, MGW_C(0.0));
+            return;
         }
-        for (k /= d; k >= (int64_t)MGW_CHANNEL_WINDOW; --k) {
+        for (k = (index - (ch->last_index + d)) / d; k >= (int64_t)MGW_CHANNEL_WINDOW; --k) {
             (void)win_feed(ch, 1); /* beyond the window: what the first instant lacks is lost */
         }
         ch->win_active[(ch->win_head + k) % MGW_CHANNEL_WINDOW] = value;
@@ -889,7 +896,8 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
         ch->stats.tunes_abandoned++;
         return MGW_CHANNEL_OK;
     }
-    ch->ack_index = (int64_t)ack->effective_index;
+    /* EffectiveIndex is mod 2^32: the one nearest the request's instant */
+    ch->ack_index = unwrap(ack->effective_index, ch->request_index, 1, FD_INDEX_BITS);
     ch->have_ack = 1u;
     return MGW_CHANNEL_OK;
 }

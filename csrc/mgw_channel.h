@@ -62,9 +62,10 @@
 /** Largest max_bridge (lost instants predicted) a channel accepts. */
 #define MGW_CHANNEL_MAX_BRIDGE 1024u
 /** Instants an FD output may wait for its partner from the other filter during a transition
- *  (each filter's outputs come in FilteredSampleFD frames of their own, so the two streams may
- *  be up to a frame apart, either way): two frames' worth. */
-#define MGW_CHANNEL_WINDOW (2u * MGW_FILTERED_SAMPLE_FD_SLOTS)
+ *  (each filter's outputs come in FilteredSampleFD frames of their own, so the two streams are
+ *  a frame apart, either way, from an accelerator that sends each when full; one that sends a
+ *  block's frames filter by filter, two or more): four frames' worth. */
+#define MGW_CHANNEL_WINDOW (4u * MGW_FILTERED_SAMPLE_FD_SLOTS)
 /** Rows one call can make: every sample of an FD frame may bridge a gap, plus a stash, plus
  *  the instants waiting in the FD window. */
 #define MGW_CHANNEL_ROWS_PER_CALL(max_bridge) \

@@ -907,6 +907,8 @@ class AcceleratorNode:
             answer = accel.rescan(mode, target, int(signals["Instants"]), request_id)
             self._rescans[mode] = (request_id, answer)
             if answer.outcome == RescanOutcome.MOVED:
+                self._tunes.pop(mode, None)  # the filter has moved since that TuneRequest
+            if answer.outcome == RescanOutcome.MOVED:
                 self.stats.rescans_moved += 1
             elif answer.outcome == RescanOutcome.KEPT:
                 self.stats.rescans_kept += 1

@@ -31,8 +31,15 @@ from gateway.results import ROW_DTYPE
 TUNE_FREQ_STEP = message_specs()["TuneRequest"].message.get_signal_by_name("FreqHz").scale  # the DBC's factor
 _VALID, _RETUNING = int(ResultStatus.VALID), int(ResultStatus.RETUNING)
 _RETUNING_BIT = STATUS_BITS["retuning"]
-#: instants an FD output may wait for its partner: two FilteredSampleFD frames' worth of outputs
-WINDOW = 2 * sum(1 for sig in message_specs()["FilteredSampleFD"].message.signals if sig.name.startswith("Sample"))
+#: instants an FD output may wait for its partner: four FilteredSampleFD frames' worth of outputs
+WINDOW = 4 * sum(1 for sig in message_specs()["FilteredSampleFD"].message.signals if sig.name.startswith("Sample"))
+
+
+def _unwrap(raw: int, previous: int, bits: int) -> int:
+    """The value congruent to ``raw`` modulo 2**bits nearest ``previous``."""
+    modulus = 1 << bits
+    delta = (raw - previous) % modulus
+    return previous + delta - modulus if delta >= modulus >> 1 else previous + delta
 
 
 class BusLost(RuntimeError):
@@ -251,6 +258,12 @@ class ReferenceNode:
     def _on_filtered_fd(self, mode: int, index: int, value: float, pending: bool) -> None:
         link = self.links[mode]
         d = link.estimator.decimation
+        if link.stash is not None:  # from a classic frame: its partner will not come in one now
+            stashed_index, y = link.stash
+            link.stash = None
+            a1, a2 = self._ar2(mode)
+            self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
+        link.early = None
         if link.last_index is None:
             if not pending:
                 self._update(mode, index, value, None)
@@ -268,13 +281,12 @@ class ReferenceNode:
             if newest - self.max_bridge * d <= index <= newest:
                 self.stats.late_samples += 1
                 return
-            if k < 0 or off or k > self.max_bridge:
+            lost, off = divmod(index - (newest + d), d)  # instants lost since the newest active output
+            if lost < 0 or off or lost > self.max_bridge:
                 self._flush_window(mode)
-                k, off = divmod(index - (link.last_index + d), d)
-                if k < 0 or off or k > self.max_bridge:
-                    self._resync(mode, index)
-                    self._update(mode, index, value, None)
-                    return
+                self._resync(mode, index)
+                self._update(mode, index, value, None)
+                return
             while index - (link.last_index + d) >= WINDOW * d:
                 self._feed(mode, force=True)
             link.window.setdefault(index, [None, None])[0] = value
@@ -629,7 +641,7 @@ class ReferenceNode:
             self._clear_request(link)
             self.stats.tunes_abandoned += 1
             return
-        link.ack_index = int(signals["EffectiveIndex"])
+        link.ack_index = _unwrap(int(signals["EffectiveIndex"]), link.request_index, 32)  # the nearest the request
 
     @staticmethod
     def _clear_request(link: ModeLink) -> None:

@@ -30,16 +30,17 @@ STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandon
          "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames")
 
 
-def replay_both(frames, configs, publish_every=1, stale_every=0, events=None):
+def replay_both(frames, configs, publish_every=1, stale_every=0, events=None, max_bridge=64):
     """The same frames into the reference (oracle) and the gateway node (C channels); ``stale_every``: every
     mode stale (as after a second of silence) before every stale_every-th frame; ``events``:
     {frame number: callable(node) for both}. One clock for both: 1 ms a frame, 2 s at a stale
     check."""
     py_bus, c_bus = RecordingBus(), RecordingBus()
     now = [0.0]
-    py = ReferenceNode(py_bus, configs, stale_after=1.0, publish_every=publish_every, clock=lambda: now[0])
+    py = ReferenceNode(py_bus, configs, stale_after=1.0, publish_every=publish_every, clock=lambda: now[0],
+                       max_bridge=max_bridge)
     ch = GatewayNode(c_bus, configs, publish_every=publish_every, stale_after=1.0, configure=False,
-                     clock=lambda: now[0])
+                     clock=lambda: now[0], max_bridge=max_bridge)
     for k, m in enumerate(frames):
         now[0] += 1e-3
         if stale_every and k % stale_every == stale_every - 1:
@@ -246,6 +247,92 @@ def test_a_reacquisition_whose_history_is_lost_swaps_late_on_the_new_filters_out
     late = a["time_s"] > 10.0
     assert np.median(np.abs(b["freq_hz"][late] / a["freq_hz"][late] - 1)) < 1e-3
     assert_same(*replay_both(received, configs))
+
+
+def test_fd_transitions_complete_with_a_short_max_bridge():
+    """The window holds the instants waiting for their partner whatever max_bridge is (it
+    bounds a gap after the newest active output, not the wait): with max_bridge 8 the FD
+    traffic gives the same rows as with 64 (before: the wait counted as a gap, 70 outputs
+    predicted and 3 of 9 retunes)."""
+    configs, received, live = _retune_traffic(fd=True)
+    py, sent_py, ch, sent_ch = replay_both(received, configs, max_bridge=8)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.samples_bridged == 0 and py.stats.retunes == live.stats.retunes
+    for col in live.rows().dtype.names:
+        np.testing.assert_array_equal(py.rows()[col], live.rows()[col], err_msg=col)
+
+
+def test_a_classic_frame_amid_fd_frames_in_a_transition_is_fed_once_and_in_order():
+    """A classic FilteredSample among FD frames (a mixed or reconfigured sender), carrying an
+    active output that waits for its partner in a transition, then FD frames again: the
+    classic instant is fed before the FD ones (its partner predicted), every instant once, in
+    order, and the end of the stream feeds only what waits (before: at the end the window was
+    fed again from the classic instant on, past the output buffer: a crash)."""
+    from gateway.protocol import Decoder
+
+    configs, received, live = _retune_traffic(fd=True)
+    # the instants of mode 1 with outputs of both filters: an ordinary transition's (a TuneAck
+    # not right after a RescanResult), whose active outputs wait for their partners
+    decoder, paired, ordinary = Decoder(), set(), False
+    for before, m in zip([None, *received], received):
+        if m.arbitration_id == 0x081:
+            ordinary = before is None or before.arbitration_id != 0x085
+        elif m.arbitration_id == 0x210 and ordinary:
+            frame = decoder.decode(m)
+            if frame.signals["Mode"] == 1 and frame.signals["Pending"]:
+                paired.update(i for i, _ in frame.samples)
+    decoder, enc = Decoder(), Encoder()
+    traffic, replaced = [], None
+    for m in received:
+        if m.arbitration_id != 0x210:
+            traffic.append(m)
+            continue
+        frame = decoder.decode(m)
+        mode, sig = frame.signals["Mode"], frame.signals
+        samples = frame.samples
+        args = (sig["TuneId"], sig["IndexStep"])
+        if replaced is None and mode == 1 and not sig["Pending"] and len(samples) > 1 and samples[0][0] in paired:
+            replaced = samples[0][0]
+            traffic.append(enc.filtered_sample(mode, samples[0][0] % 65536, samples[0][1], sig["TuneId"], False))
+            samples = samples[1:]
+        traffic.append(enc.filtered_samples_fd(mode, samples[0][0], [v for _, v in samples], *args,
+                                               pending=bool(sig["Pending"])))
+    assert replaced is not None
+    py, sent_py, ch, sent_ch = replay_both(traffic, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    rows = py.rows()
+    for mode in (0, 1):
+        t = rows["time_s"][rows["mode"] == mode]
+        assert np.all(np.diff(t) > 0) and len(t) == np.count_nonzero(live.rows()["mode"] == mode)
+
+
+def test_fd_traffic_across_the_32_bit_index_wrap_retunes_as_before_it():
+    """FD frames and TuneAcks carry indices mod 2^32 (49.7 days at 1 kHz): the same traffic
+    shifted to wrap 1 s in gives the same estimates and retunes (before, a TuneAck's
+    EffectiveIndex past the wrap was taken as it came, far behind the unwrapped stream)."""
+    from gateway.protocol import Decoder
+
+    configs, received, live = _retune_traffic(fd=True)
+    shift = 2**32 - 1_000  # before the re-acquisition (2.7 s), whose swap checks the TuneAck
+    decoder, enc, traffic = Decoder(), Encoder(), []
+    for m in received:
+        frame = decoder.decode(m)
+        sig = frame.signals
+        if m.arbitration_id == 0x210:
+            first = (frame.samples[0][0] + shift) % 2**32
+            traffic.append(enc.filtered_samples_fd(sig["Mode"], first, [v for _, v in frame.samples], sig["TuneId"],
+                                                   sig["IndexStep"], pending=bool(sig["Pending"])))
+        elif m.arbitration_id == 0x081:
+            traffic.append(enc.tune_ack(sig["Mode"], sig["RequestId"], (sig["EffectiveIndex"] + shift) % 2**32,
+                                        sig["AckStatus"]))
+        else:
+            traffic.append(m)
+    py, sent_py, ch, sent_ch = replay_both(traffic, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.retunes == live.stats.retunes and py.stats.transitions_lost == 0
+    got, want = py.rows(), live.rows()
+    for col in ("mode", "freq_hz", "damping", "freq_sigma_hz", "damping_sigma", "wavelet_freq_hz", "status"):
+        np.testing.assert_array_equal(got[col], want[col], err_msg=col)
 
 
 def test_request_ids_wrap_from_255_to_1_in_both():
