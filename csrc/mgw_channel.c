@@ -524,6 +524,20 @@ static void at_rescan_swap(mgw_channel *ch, int64_t index)
     clear_request(ch);
 }
 
+/** The stashed instant (a classic active output waiting for its pending partner), fed with
+    that partner predicted, as a lost output is, so that the transition goes on in step with
+    the accelerator's. */
+static void feed_stash(mgw_channel *ch)
+{
+    mgw_real a1, a2;
+    if (!ch->have_stash) {
+        return;
+    }
+    ch->have_stash = 0u;
+    bridge_model(ch, &a1, &a2);
+    update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
+}
+
 /* ------------------------------------------------------------- the FD window */
 
 /* FilteredSampleFD frames carry each filter's outputs in frames of their own, so during a
@@ -607,14 +621,7 @@ static void win_flush(mgw_channel *ch)
 static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int pending)
 {
     int64_t d = (int64_t)ch->est.decim, k;
-    if (ch->have_stash) {
-        /* a classic frame's instant still waits for its partner, which will not come in a
-           classic frame now: predicted, as when the next classic active output comes */
-        mgw_real a1, a2;
-        ch->have_stash = 0u;
-        bridge_model(ch, &a1, &a2);
-        update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
-    }
+    feed_stash(ch); /* a classic frame's instant: its partner will not come in one now */
     ch->have_early = 0u;
     if (!ch->have_last) { /* the stream's first output, or the first after a resync */
         if (!pending) {
@@ -699,15 +706,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         ch->stats.late_samples++; /* repeated, or overtaken by newer ones */
         return;
     }
-    if (ch->have_stash) {
-        /* The pending partner of the stashed instant never came (classic frames: it follows
-           its active one): predicted, as a lost output is, so that the transition goes on in
-           step with the accelerator's. */
-        mgw_real a1, a2;
-        ch->have_stash = 0u;
-        bridge_model(ch, &a1, &a2);
-        update(ch, ch->stash_index, ch->stash_y, 1, bridged_pending(ch, a1, a2));
-    }
+    feed_stash(ch);
     if (ch->have_last && index != ch->last_index + d) {
         bridge(ch, index);
     }

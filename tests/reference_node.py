@@ -222,14 +222,7 @@ class ReferenceNode:
         if newest is not None and newest - self.max_bridge * d <= index <= newest:
             self.stats.late_samples += 1  # repeated, or overtaken by newer ones
             return
-        if link.stash is not None:
-            # The pending partner of the stashed instant never came (classic frames: it follows
-            # its active one): predicted, as a lost output is, so that the transition goes on
-            # in step with the accelerator's.
-            stashed_index, y = link.stash
-            link.stash = None
-            a1, a2 = self._ar2(mode)
-            self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
+        self._feed_stash(mode)
         if link.last_index is not None and index != link.last_index + d:
             self._bridge(mode, index)
         if link.early is not None and link.early[0] < index:
@@ -258,11 +251,7 @@ class ReferenceNode:
     def _on_filtered_fd(self, mode: int, index: int, value: float, pending: bool) -> None:
         link = self.links[mode]
         d = link.estimator.decimation
-        if link.stash is not None:  # from a classic frame: its partner will not come in one now
-            stashed_index, y = link.stash
-            link.stash = None
-            a1, a2 = self._ar2(mode)
-            self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
+        self._feed_stash(mode)  # from a classic frame: its partner will not come in one now
         link.early = None
         if link.last_index is None:
             if not pending:
@@ -337,6 +326,17 @@ class ReferenceNode:
         link.window = {}
         link.newest_active = link.newest_pending = None
         link.gap_model = None
+
+    def _feed_stash(self, mode: int) -> None:
+        """The stashed instant, fed with its pending partner predicted (it never came): the
+        transition goes on in step with the accelerator's."""
+        link = self.links[mode]
+        if link.stash is None:
+            return
+        stashed_index, y = link.stash
+        link.stash = None
+        a1, a2 = self._ar2(mode)
+        self._update(mode, stashed_index, y, self._bridged_pending(link, a1, a2))
 
     def _bridge(self, mode: int, index: int) -> None:
         """Bridge the gap before ``index`` with predicted outputs, or resynchronise."""
