@@ -359,6 +359,16 @@ static void bridged_history(mgw_channel *ch, int64_t count)
 static void win_clear(mgw_channel *ch);
 static void resync(mgw_channel *ch, int64_t index);
 
+/** A new filter's output waiting for its active partner is given up (counted, not lost
+    silently). */
+static void drop_early(mgw_channel *ch)
+{
+    if (ch->have_early) {
+        ch->have_early = 0u;
+        ch->stats.pending_unused++;
+    }
+}
+
 /** Bridge the gap before @p index with predicted outputs, or resynchronise. A transition in
     flight goes on: the new filter's outputs of the missing instants are predicted too (or
     taken where they came without their active partner), and a moved filter's swap happens at
@@ -409,7 +419,7 @@ static void resync(mgw_channel *ch, int64_t index)
     (void)mgw_mode_init(&ch->est, &ch->cfg.mode_cfg); /* accepted at mgw_channel_init */
     clear_request(ch);
     ch->have_stash = 0u;
-    ch->have_early = 0u;
+    drop_early(ch);
     ch->have_hist = 0u;
     ch->have_last = 0u;
     win_clear(ch);
@@ -549,6 +559,12 @@ static void feed_stash(mgw_channel *ch)
 
 static void win_clear(mgw_channel *ch)
 {
+    uint32_t s;
+    for (s = 0u; s < MGW_CHANNEL_WINDOW; ++s) {
+        if (ch->win_has[s] & WIN_PENDING) {
+            ch->stats.pending_unused++; /* its instant was never reached */
+        }
+    }
     memset(ch->win_has, 0, sizeof ch->win_has);
     ch->win_head = 0u;
     ch->have_win_active = 0u;
@@ -592,6 +608,8 @@ static int win_feed(mgw_channel *ch, int force)
     }
     if (take_pending && (has & WIN_PENDING)) {
         yp = ch->win_pending[s];
+    } else if (has & WIN_PENDING) {
+        ch->stats.pending_unused++; /* no transition takes it at its instant */
     } else if (take_pending && (has & WIN_ACTIVE)) {
         mgw_real a1, a2;
         bridge_model(ch, &a1, &a2);
@@ -622,19 +640,25 @@ static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int p
 {
     int64_t d = (int64_t)ch->est.decim, k;
     feed_stash(ch); /* a classic frame's instant: its partner will not come in one now */
-    ch->have_early = 0u;
+    drop_early(ch);
     if (!ch->have_last) { /* the stream's first output, or the first after a resync */
         if (!pending) {
             update(ch, index, value, 0, MGW_C(0.0));
+        } else {
+            ch->stats.pending_unused++; /* no instant to pair it with yet */
         }
         return;
     }
     k = index - (ch->last_index + d);
     if (pending) {
         if (k < 0 || k % d != 0 || k / d >= (int64_t)MGW_CHANNEL_WINDOW) {
-            return; /* before the instants still to feed, or too far ahead: it can never pair */
+            ch->stats.pending_unused++; /* before the instants still to feed, or too far ahead */
+            return;
         }
         k /= d;
+        if (ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] & WIN_PENDING) {
+            ch->stats.pending_unused++; /* a repeat: the newer one is kept */
+        }
         ch->win_pending[(ch->win_head + k) % MGW_CHANNEL_WINDOW] = value;
         ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] |= WIN_PENDING;
         if (!ch->have_win_pending || index > ch->win_newest_pending) {
@@ -694,6 +718,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
             ch->have_stash = 0u;
             update(ch, index, ch->stash_y, 1, value);
         } else { /* FD frames batch each filter separately: the active output may follow */
+            drop_early(ch);
             ch->early_index = index;
             ch->early_y = value;
             ch->have_early = 1u;
@@ -711,7 +736,7 @@ static void on_filtered(mgw_channel *ch, int64_t index, mgw_real value, int pend
         bridge(ch, index);
     }
     if (ch->have_early && ch->early_index < index) {
-        ch->have_early = 0u; /* a pending output whose active partner is gone: it can never pair */
+        drop_early(ch); /* a pending output whose active partner is gone: it can never pair */
     }
     if (ch->rescan == RESCAN_MOVED && ch->rescan_need > 0u) {
         at_rescan_swap(ch, index);
@@ -1059,8 +1084,9 @@ int mgw_channel_finish(mgw_channel *ch)
     }
     if (ch->have_win_active && ch->win_newest_active > ch->last_index) {
         mgw_mode_cancel_retune(&ch->est); /* the partners still awaited will not come */
-        win_flush(ch);
     }
+    win_flush(ch);
+    drop_early(ch);
     return MGW_CHANNEL_OK;
 }
 

@@ -144,6 +144,8 @@ typedef struct {
     uint32_t rescan_requests;  /**< re-acquisitions asked of the accelerator's scan (resends not counted) */
     uint32_t rescans_kept;     /**< of which the scan found the mode at the filter's centre */
     uint32_t rescan_fallbacks; /**< of which refused or unanswered: the ordinary retune to the guide */
+    uint32_t pending_unused;   /**< new-filter outputs no instant took: none in a transition wanted
+                                    them, their instant was fed or was never reached, or a repeat */
 } mgw_channel_stats;
 
 /** What one call produced (points into the caller's buffers). */

@@ -194,6 +194,7 @@ static void emit_counters(fw_emit_fn emit, uint32_t mode)
     rpt_u32(&l, s->rescan_requests);
     rpt_u32(&l, s->rescans_kept);
     rpt_u32(&l, s->rescan_fallbacks);
+    rpt_u32(&l, s->pending_unused);
     emit(rpt_end(&l));
     mgw_channel_e2e_totals(&channels[mode], &t);
     rpt_begin(&l, "E2E");

@@ -425,6 +425,7 @@ typedef struct {
     uint32_t rescan_requests;
     uint32_t rescans_kept;
     uint32_t rescan_fallbacks;
+    uint32_t pending_unused;
 } mgw_channel_stats;
 typedef struct {
     mgw_channel_row *rows;

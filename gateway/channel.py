@@ -37,7 +37,7 @@ E2E_FIELDS = tuple(f.name for f in fields(E2ECounters))  # = mgw_e2e_counters
 STAT_FIELDS = ("frames", "rejected_frames", "estimates", "published", "retunes", "tune_requests",
                "tune_retries", "tunes_abandoned", "transitions_lost", "samples_bridged", "gaps",
                "late_samples", "resyncs", "stale_events", "nonfinite", "frames_sent", "pack_failures",
-               "rescan_requests", "rescans_kept", "rescan_fallbacks")
+               "rescan_requests", "rescans_kept", "rescan_fallbacks", "pending_unused")
 
 
 def _row_dtype():

@@ -93,7 +93,7 @@ _HEARTBEAT_REPEAT = 0.2  # s: Heartbeat_GATEWAY again while no filtered sample h
 #: GatewayStats fields that are the channels' counters added up.
 _CHANNEL_SUMS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
                  "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite",
-                 "rescan_requests", "rescans_kept", "rescan_fallbacks")
+                 "rescan_requests", "rescans_kept", "rescan_fallbacks", "pending_unused")
 #: GatewayStats fields that are the C node's own counters.
 _NODE_FIELDS = ("configure_requests", "configure_retries", "configure_unanswered")
 
@@ -119,6 +119,7 @@ class GatewayStats:
     samples_bridged: int = 0  # lost instants predicted
     gaps: int = 0  # gaps bridged
     late_samples: int = 0  # repeated or out-of-order instants dropped
+    pending_unused: int = 0  # new-filter outputs no instant took (no transition wanted them, or too late)
     resyncs: int = 0
     stale_events: int = 0
     error_frames: int = 0

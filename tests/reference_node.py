@@ -91,6 +91,7 @@ class Stats:
     rescan_requests: int = 0
     rescans_kept: int = 0
     rescan_fallbacks: int = 0
+    pending_unused: int = 0  # new-filter outputs no instant took
     samples_bridged: int = 0
     gaps: int = 0
     late_samples: int = 0
@@ -215,6 +216,7 @@ class ReferenceNode:
                 link.stash = None
                 self._update(mode, index, y, value)
             else:  # FD frames batch each filter separately: the active output may follow
+                self._drop_early(link)
                 link.early = (index, value)
             return
         newest = link.stash[0] if link.stash is not None else link.last_index
@@ -226,7 +228,7 @@ class ReferenceNode:
         if link.last_index is not None and index != link.last_index + d:
             self._bridge(mode, index)
         if link.early is not None and link.early[0] < index:
-            link.early = None  # a pending output whose active partner is gone: it can never pair
+            self._drop_early(link)  # a pending output whose active partner is gone: it can never pair
         if link.rescan == 2 and link.scan_need > 0:
             self._at_rescan_swap(link, index)
         if (link.estimator.pending_outputs_needed and link.ack_index is not None and index >= link.ack_index
@@ -252,16 +254,22 @@ class ReferenceNode:
         link = self.links[mode]
         d = link.estimator.decimation
         self._feed_stash(mode)  # from a classic frame: its partner will not come in one now
-        link.early = None
+        self._drop_early(link)
         if link.last_index is None:
             if not pending:
                 self._update(mode, index, value, None)
+            else:
+                self.stats.pending_unused += 1  # nothing to pair it with yet
             return
         k, off = divmod(index - (link.last_index + d), d)
         if pending:
             if k < 0 or off or k >= WINDOW:
-                return  # nothing left to pair it with, or too far ahead
-            link.window.setdefault(index, [None, None])[1] = value
+                self.stats.pending_unused += 1  # nothing left to pair it with, or too far ahead
+                return
+            slot = link.window.setdefault(index, [None, None])
+            if slot[1] is not None:
+                self.stats.pending_unused += 1  # a repeat: the newer one is kept
+            slot[1] = value
             link.newest_pending = index if link.newest_pending is None else max(link.newest_pending, index)
         else:
             newest = link.last_index
@@ -312,6 +320,8 @@ class ReferenceNode:
             if takes and y_pending is None:
                 y_pending = self._bridged_pending(link, *self._ar2(mode))
         link.window.pop(at, None)
+        if not takes and y_pending is not None:
+            self.stats.pending_unused += 1  # no transition takes it at its instant
         self._update(mode, at, y, y_pending if takes else None)
         return True
 
@@ -321,8 +331,8 @@ class ReferenceNode:
             self._feed(mode, force=True)
         self._clear_window(link)
 
-    @staticmethod
-    def _clear_window(link: ModeLink) -> None:
+    def _clear_window(self, link: ModeLink) -> None:
+        self.stats.pending_unused += sum(1 for _, p in link.window.values() if p is not None)  # never reached
         link.window = {}
         link.newest_active = link.newest_pending = None
         link.gap_model = None
@@ -379,7 +389,7 @@ class ReferenceNode:
         link.estimator = ModeEstimator(link.estimator.config)
         self._clear_request(link)
         link.stash = None
-        link.early = None
+        self._drop_early(link)
         link.history = None
         link.last_index = None
         link.fed.clear()
@@ -406,7 +416,14 @@ class ReferenceNode:
                 self._update(mode, index, y, None)
             if link.newest_active is not None and link.last_index is not None and link.newest_active > link.last_index:
                 link.estimator.cancel_retune()  # the partners still awaited will not come
-                self._flush_window(mode)
+            self._flush_window(mode)
+            self._drop_early(link)
+
+    def _drop_early(self, link: ModeLink) -> None:
+        """A pending output waiting for its active partner is given up (counted)."""
+        if link.early is not None:
+            link.early = None
+            self.stats.pending_unused += 1
 
     def _update(self, mode: int, index: int, y: float, y_pending: float | None) -> None:
         link = self.links[mode]

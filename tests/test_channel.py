@@ -27,7 +27,8 @@ from gateway.node import GatewayNode  # noqa: E402
 
 STATS = ("estimates", "retunes", "tune_requests", "tune_retries", "tunes_abandoned", "transitions_lost",
          "rescan_requests", "rescans_kept", "rescan_fallbacks",
-         "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames")
+         "samples_bridged", "gaps", "late_samples", "resyncs", "stale_events", "nonfinite", "rejected_frames",
+         "pending_unused")
 
 
 def replay_both(frames, configs, publish_every=1, stale_every=0, events=None, max_bridge=64):
@@ -544,3 +545,60 @@ def test_a_stream_across_the_16_bit_index_wrap_stays_continuous():
     assert ch.stats.resyncs == 0 and ch.stats.late_samples == 0
     assert len(rows) == n and rows["time_s"][-1] == pytest.approx((d - 1 + (n - 1) * d) / fs)
     assert np.all(np.diff(rows["time_s"]) > 0)
+
+
+@pytest.mark.parametrize("fd", [False, True])
+def test_new_filter_outputs_no_transition_takes_are_counted_and_change_nothing(fd):
+    """Outputs of a new filter (Pending) that no transition in flight can take (no TuneRequest
+    was sent, one came before any active output, one repeats) are not fed, and not lost
+    silently: each one is counted in pending_unused, and the rows are those of the stream
+    without them, bit for bit. A clean transition's own pending outputs all pair (see
+    test_every_pending_output_of_clean_transitions_is_taken)."""
+    import math
+
+    fs, f0 = 1000.0, 10.0
+    configs = [TrackerConfig(fs=fs, f0=f0, memory=2.0)]
+    d = configs[0].decimation
+    rng = np.random.default_rng(5)
+    w = 2 * math.pi * f0 * d / fs
+    ys = [math.sin(w * n) + 0.05 * rng.standard_normal() for n in range(600)]
+    # sent at instant n (FD: before the frame that starts at n): before any active output, alongside,
+    # a repeat, and one ahead of its active partner at the end
+    extra = {0: [0], 195: [195, 196, 197], 390: [390, 390], 585: [599]}
+    n_extra = sum(len(v) for v in extra.values())
+
+    def stream(with_extra):
+        enc, frames = Encoder(fast=False), []
+        for n in range(0, 600, 13 if fd else 1):
+            block = ys[n:n + 13] if fd else [ys[n]]
+            if with_extra and fd:  # the pending frames first, as the accelerator may send them
+                for at in extra.get(n, []):
+                    frames.append(enc.filtered_samples_fd(0, d - 1 + at * d, [0.5], 1, d, pending=True))
+            if fd:
+                frames.append(enc.filtered_samples_fd(0, d - 1 + n * d, block, 0, d))
+            else:
+                frames.append(enc.filtered_sample(0, d - 1 + n * d, ys[n], 0, False))
+            if with_extra and not fd:
+                for at in extra.get(n, []):
+                    frames.append(enc.filtered_sample(0, d - 1 + at * d, 0.5, 1, True))
+        # the end of the stream: what still waits for a partner will not get one
+        frames.append(enc.status("ACCEL", len(frames), 0, end_of_stream=True))
+        return frames
+
+    py, sent_py, ch, sent_ch = replay_both(stream(True), configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert ch.stats.pending_unused == py.stats.pending_unused == n_extra
+    plain, _, _, _ = replay_both(stream(False), configs)
+    assert plain.stats.pending_unused == 0
+    for col in plain.rows().dtype.names:
+        np.testing.assert_array_equal(ch.rows()[col], plain.rows()[col], err_msg=col)
+
+
+@pytest.mark.parametrize("fd", [False, True])
+def test_every_pending_output_of_clean_transitions_is_taken(fd):
+    """On a clean bus the accelerator sends exactly the pending outputs each transition takes."""
+    configs, received, live = _retune_traffic(fd=fd)
+    assert any(m.arbitration_id == 0x210 for m in received) == fd
+    py, sent_py, ch, sent_ch = replay_both(received, configs)
+    assert_same(py, sent_py, ch, sent_ch)
+    assert py.stats.retunes >= 2 and ch.stats.pending_unused == 0

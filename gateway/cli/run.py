@@ -212,6 +212,10 @@ def run(args) -> int:
     e2e = ", ".join(f"{k} {v}" for k, v in stats.e2e.items())
     print(f"gateway: {stats.frames} frames, {stats.estimates} estimates, {stats.retunes} retunes, "
           f"{stats.tune_retries} tune retries; E2E: {e2e}", file=report)
+    if stats.samples_bridged or stats.late_samples or stats.pending_unused or stats.resyncs:
+        print(f"gateway: {stats.samples_bridged} lost instants predicted in {stats.gaps} gaps, "
+              f"{stats.resyncs} resyncs; not used: {stats.late_samples} repeated or overtaken outputs, "
+              f"{stats.pending_unused} new-filter outputs no transition took", file=report)
     if stats.rescan_requests:
         print(f"gateway: {stats.rescan_requests} re-acquisitions asked of the accelerator's scan: "
               f"{stats.rescans_kept} found the mode at its filter's centre, {stats.rescan_fallbacks} "
