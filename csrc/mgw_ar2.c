@@ -164,6 +164,26 @@ static uint32_t parameter_covariance(mgw_ar2 *e, const mgw_real inv[4])
     return status;
 }
 
+/* The sum of the last min(scount, q) scores, newest first, in two runs of the ring: back from
+   spos to its start, then back from its end. */
+static void score_sum(const mgw_ar2 *e, mgw_real u[2])
+{
+    uint32_t n = (e->scount < e->q) ? e->scount : e->q;
+    uint32_t near = (n < e->spos) ? n : e->spos, j;
+    const mgw_real(*s)[2] = e->sring;
+    mgw_real u0 = MGW_C(0.0), u1 = MGW_C(0.0);
+    for (j = e->spos; j > e->spos - near; --j) {
+        u0 += s[j - 1u][0];
+        u1 += s[j - 1u][1];
+    }
+    for (j = MGW_MAX_HIST; j > MGW_MAX_HIST - (n - near); --j) {
+        u0 += s[j - 1u][0];
+        u1 += s[j - 1u][1];
+    }
+    u[0] = u0;
+    u[1] = u1;
+}
+
 uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
 {
     const mgw_real lam = e->lambda;
@@ -246,12 +266,7 @@ uint32_t mgw_ar2_update(mgw_ar2 *e, mgw_real y)
     s[1] = z[1] * res;
     e->ee = lam * e->ee + res * res;
     if (e->method == MGW_EST_RIV) {
-        uint32_t k, n = (e->scount < e->q) ? e->scount : e->q;
-        for (k = 1u; k <= n; ++k) {
-            uint32_t i = (e->spos + MGW_MAX_HIST - k) % MGW_MAX_HIST;
-            u[0] += e->sring[i][0];
-            u[1] += e->sring[i][1];
-        }
+        score_sum(e, u);
         e->g0[0] = lam * e->g0[0] + s[0] * s[0];
         e->g0[1] = lam * e->g0[1] + s[0] * s[1];
         e->g0[2] = lam * e->g0[2] + s[1] * s[1];

@@ -219,25 +219,34 @@ static void fill_held(const mgw_mode *m, uint32_t status, mgw_estimate *out)
 /* The decision of mgw_config.h's "Adaptation": a re-acquisition when the short guide has
    stayed outside the band, else a retune when the guide is outside the tolerance, each by
    enough noise floors. */
+/* The noise floor's square: the frequency's efficient variance over the estimator's span
+   W1^2 / W2 decimated samples, zeta f / (2 pi Td) W2 / W1^2, from the mean damping (with its
+   prior while the mean is young). Only a guide outside its bounds asks for it. */
+static mgw_real noise_floor2(const mgw_mode *m, const mgw_estimate *est)
+{
+    const mgw_ar2 *e = &m->est;
+    mgw_real full = MGW_C(1.0) / (MGW_C(1.0) - m->lambda_damping);
+    mgw_real zeta = (m->zeta_sum + MGW_DAMPING_PRIOR * (full - m->zeta_w)) / full;
+    zeta = MGW_FABS(zeta);
+    if (zeta < MGW_DAMPING_MIN) {
+        zeta = MGW_DAMPING_MIN;
+    }
+    return zeta * est->freq_hz * e->w2 / (MGW_C(2.0) * MGW_PI * e->w1 * e->w1 * m->td);
+}
+
 static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *status)
 {
     const mgw_ar2 *e = &m->est;
-    mgw_real full, zeta, floor2, drift, target = MGW_C(0.0);
+    mgw_real drift, target = MGW_C(0.0);
     int found = 0, reacquire = 0;
 
     if (!m->cfg.adapt || m->pending || (*status & MGW_ST_INVALID_MASK) != 0u) {
         return MGW_ACT_NONE;
     }
-    full = MGW_C(1.0) / (MGW_C(1.0) - m->lambda_damping);
-    zeta = (m->zeta_sum + MGW_DAMPING_PRIOR * (full - m->zeta_w)) / full;
-    zeta = MGW_FABS(zeta);
-    if (zeta < MGW_DAMPING_MIN) {
-        zeta = MGW_DAMPING_MIN;
-    }
-    floor2 = zeta * est->freq_hz * e->w2 / (MGW_C(2.0) * MGW_PI * e->w1 * e->w1 * m->td);
     if (e->guide_short_ok && !(m->c_band[0] <= e->guide_short && e->guide_short <= m->c_band[1])) {
         drift = (e->guide_short - m->c_centre) * m->hz_per_cos;
-        if (drift * drift > MGW_REACQUIRE_K * MGW_REACQUIRE_K * MGW_GUIDE_SHORT_FACTOR * floor2) {
+        if (drift * drift >
+            MGW_REACQUIRE_K * MGW_REACQUIRE_K * MGW_GUIDE_SHORT_FACTOR * noise_floor2(m, est)) {
             if (m->outside < 0xFFFFFFFFu) {
                 ++m->outside;
             }
@@ -259,7 +268,7 @@ static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *st
             /* the estimate must have moved half the tolerance the same way (drift is in cos,
                which falls as the frequency rises), and the filter moves by the smaller of the
                two steps: a neighbouring mode leaking into the filter pulls the guide, not RIV */
-            if (drift * drift > k * k * floor2 &&
+            if (drift * drift > k * k * noise_floor2(m, est) &&
                 MGW_FABS(moved) > MGW_C(0.5) * m->cfg.tolerance * m->fw &&
                 (moved > MGW_C(0.0)) == (drift < MGW_C(0.0))) {
                 target = freq_of_cos(e->guide, m->td);
