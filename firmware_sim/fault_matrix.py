@@ -25,7 +25,7 @@ import math
 import threading
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Optional
 
 import can
@@ -47,6 +47,8 @@ FREQ_TOL = 0.01
 DAMPING_TOL = 0.005
 FS = 1000.0
 FILTERED_IDS = frozenset(range(0x200, 0x210))
+FILTERED_FD_ID = message_specs()["FilteredSampleFD"].message.frame_id
+FD_OUTPUTS = 13  # outputs per FilteredSampleFD frame
 
 
 @dataclass
@@ -171,7 +173,7 @@ def expected_e2e(deliveries, ids=None) -> dict:
 IDLE_TIMEOUT = 5.0
 
 
-def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out):
+def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out, fd=False):
     block = min(c.decimation for c in configs)
     segments = [(0, len(signal))]
     if cell.restart:
@@ -182,7 +184,7 @@ def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out)
             accel = Accelerator(fs, [c.f0 for c in configs], cycles=configs[0].cycles,
                                 samples_per_period=configs[0].samples_per_period,
                                 estimator=configs[0].estimator)
-            node = AcceleratorNode(bus, accel, source=None, max_ahead=64, ahead_timeout=0.02)
+            node = AcceleratorNode(bus, accel, source=None, max_ahead=64, ahead_timeout=0.02, fd=fd)
             nodes.append(node)
             for k in range(a, b, block):
                 if stop.is_set():
@@ -192,6 +194,7 @@ def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out)
                 node._process(signal[k : min(k + block, b)])
                 node._service_bus(0.0)
                 node._wait_for_gateway()
+            node._flush_fd()  # FD: the outputs still in a frame's buffer, before it stops
         for _ in range(5):  # the end of stream, several times: it may be lost too
             bus.send(nodes[-1].encoder.status("ACCEL", 0, 0, end_of_stream=True))
     except BaseException as exc:  # reported by the caller
@@ -200,9 +203,10 @@ def _accelerator_thread(bus, fs, configs, signal, cell, start_sample, stop, out)
     out["instants"] = sum(sum(n._sent_instants) for n in nodes)
 
 
-def _frame_window(instants_per_s: float, t0: float, t1: float) -> tuple[int, int]:
-    """Frame numbers (rx direction, about one FilteredSample per instant plus heartbeats)."""
-    per_s = instants_per_s + 10.0  # heartbeats at 10 Hz
+def _frame_window(instants_per_s: float, t0: float, t1: float, fd: bool = False) -> tuple[int, int]:
+    """Frame numbers (rx direction, about one FilteredSample per instant, or one
+    FilteredSampleFD per 13, plus heartbeats)."""
+    per_s = instants_per_s / (FD_OUTPUTS if fd else 1) + 10.0  # heartbeats at 10 Hz
     return int(t0 * per_s), int(t1 * per_s)
 
 
@@ -224,8 +228,21 @@ def simulate(seed: int = 0):
 _cache: dict = {}
 
 
-def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
-    """Run one cell of the matrix (bounded by ``timeout`` s of wall time)."""
+def _for_fd(cfg: FaultConfig) -> FaultConfig:
+    """A cell's faults for FD traffic (a copy): those aimed at the filtered samples aim at the
+    FilteredSampleFD frames too, and a burst loses about as many instants as with classic
+    frames (13 outputs a frame), starting at the same point of the stream."""
+    ids = cfg.ids
+    if ids is not None and ids & FILTERED_IDS:
+        ids = frozenset(ids) | {FILTERED_FD_ID}
+    return replace(cfg, ids=ids, burst_length=max(1, math.ceil(cfg.burst_length / FD_OUTPUTS)),
+                   burst_at=tuple(round(p / FD_OUTPUTS) for p in cfg.burst_at))
+
+
+def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0, fd: bool = False) -> CellResult:
+    """Run one cell of the matrix (bounded by ``timeout`` s of wall time); ``fd``: the
+    accelerator sends FilteredSampleFD frames (13 outputs each), and a cell's faults that
+    target the filtered samples target those."""
     from gateway.node import BusSilent, GatewayNode
 
     if seed not in _cache:
@@ -235,22 +252,23 @@ def run_cell(cell: Cell, seed: int = 0, timeout: float = 60.0) -> CellResult:
     fs = sim.fs
     d = configs[0].decimation
     start_sample = int(FAULT_START * fs) // d * d
-    first, last = _frame_window(fs / d, FAULT_START, FAULT_END)
+    first, last = _frame_window(fs / d, FAULT_START, FAULT_END, fd)
     # The gateway's start-up handshake puts frames before the stream: a TuneAck per mode in,
     # a TuneRequest per mode and Heartbeat_GATEWAY out. The windows move by as many, so that
     # the faults hit the same stream frames as without it.
-    startup = {id(cell.rx): len(configs), id(cell.tx): len(configs) + 1}
-    for cfg in (cell.rx, cell.tx):
+    rx, tx = (_for_fd(c) for c in (cell.rx, cell.tx)) if fd else (cell.rx, cell.tx)
+    startup = {id(rx): len(configs), id(tx): len(configs) + 1}
+    for cfg in (rx, tx):
         if cfg.active_from == 0 and cfg.active_until is None:
             cfg.active_from, cfg.active_until = first + startup[id(cfg)], last + startup[id(cfg)]
     channel = f"faults-{id(cell)}-{time.monotonic_ns()}"
     bus_accel = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     inner = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    bus = FaultyBus(inner, rx=cell.rx, tx=cell.tx, seed=seed + 17, record=True)
+    bus = FaultyBus(inner, rx=rx, tx=tx, seed=seed + 17, record=True)
     stop = threading.Event()
     out: dict = {}
     thread = threading.Thread(target=_accelerator_thread, daemon=True,
-                              args=(bus_accel, fs, configs, sim.signal, cell, start_sample, stop, out))
+                              args=(bus_accel, fs, configs, sim.signal, cell, start_sample, stop, out, fd))
     # configure_retry: the accelerator answers at once; a resend (a loaded machine) would
     # move the windows by a frame. idle_timeout: well above the longest pause of a cell (3 s),
     # so that a gateway that has caught up with the stream does not end it during the pause.

@@ -11,7 +11,8 @@ drop / corrupt / masquerade; duplicate, delay and reorder come on top of a deliv
 
 ``drop_rate``        drop the frame
 ``burst_rate``       start a burst: drop this frame and the next ``burst_length - 1``
-``burst_at``         start a burst at these frame numbers, counted from ``active_from``
+``burst_at``         start a burst at these frame numbers, counted from ``active_from`` (at
+                     the first frame the faults apply to from there: ``ids`` may pass over one)
 ``bitflip_rate``     flip ``bitflip_bits`` distinct data bits (an int, or a (min, max) range)
 ``masquerade_rate``  deliver the frame intact and then again under ``masquerade_id(id)``
                      (default id ^ 1): its E2E CRC is valid for the original Data ID only
@@ -124,6 +125,7 @@ class FaultPipeline:
         self._held: list[list] = []  # [frames still to overtake, Delivery] (reorder)
         self._delayed: list[tuple[float, Delivery]] = []
         self._burst_left = 0
+        self._bursts_due = sorted(config.burst_at)  # burst_at not yet started
         self._pause_until: Optional[float] = None
         self._paused: deque = deque()
         self._lock = threading.Lock()
@@ -163,7 +165,10 @@ class FaultPipeline:
             self._burst_left -= 1
             st["burst_dropped"] += 1
             return
-        if (seq - cfg.active_from) in cfg.burst_at or (cfg.burst_rate and rng.random() < cfg.burst_rate):
+        due = self._bursts_due and seq - cfg.active_from >= self._bursts_due[0]
+        if due:
+            self._bursts_due.pop(0)
+        if due or (cfg.burst_rate and rng.random() < cfg.burst_rate):
             self._burst_left = cfg.burst_length - 1
             st["burst_dropped"] += 1
             return

@@ -79,21 +79,29 @@ CELLS = ["clean", "loss 20 %", "burst 50 (x3)", "burst 100 (resync)", "duplicate
 
 @pytest.fixture(scope="module")
 def fault_traffic():
+    """What the gateway received in each cell, with classic frames (by name) and with FD
+    frames (by (name, "fd"))."""
     _, configs = fm.simulate(0)
     got = {}
     for name in CELLS:
-        cell = next(c for c in fm.cells() if c.name == name)
-        live = fm.run_cell(cell)
-        assert not live.error, live.error
-        got[name] = live.received
+        for fd in (False, True):
+            cell = next(c for c in fm.cells() if c.name == name)
+            live = fm.run_cell(cell, fd=fd)
+            assert not live.error, live.error
+            got[(name, "fd") if fd else name] = live.received
     return configs, got
 
 
 @pytest.mark.virtual
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
 @pytest.mark.parametrize("name", CELLS)
-def test_channel_equals_python_node_on_the_fault_matrix(name, fault_traffic):
+def test_channel_equals_python_node_on_the_fault_matrix(name, fd, fault_traffic):
+    """The same faulty traffic into both implementations, frame for frame; with FD frames the
+    node's FD window pairs and bridges the outputs (lost, repeated, reordered frames of 13)."""
     configs, traffic = fault_traffic
-    assert_same(*replay_both(traffic[name], configs))
+    received = traffic[(name, "fd") if fd else name]
+    assert any(m.arbitration_id == fm.FILTERED_FD_ID for m in received) == fd
+    assert_same(*replay_both(received, configs))
 
 
 @pytest.mark.virtual

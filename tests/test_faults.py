@@ -8,7 +8,9 @@ the counter jumped too far); every instant the gateway had no fresh sample for i
 invalid (and published without VALID); and two memory lengths after the faults every valid
 estimate is within 1 % (frequency) and 0.5 pp (damping) of the clean run's. Cells that
 cannot lose a sample (duplicates, masquerade, error frames, a pause) must reproduce the
-clean results exactly. scripts/fault_matrix.py prints the table.
+clean results exactly. scripts/fault_matrix.py prints the table. Every cell runs twice: with
+classic FilteredSample frames (one output each) and with FilteredSampleFD frames (13 outputs
+each, the faults then hitting those), where the node pairs and bridges outputs in its FD window.
 """
 
 from __future__ import annotations
@@ -18,10 +20,12 @@ import pytest
 
 from firmware_sim import fault_matrix as fm
 from gateway.config import NODE_INVALID_MASK, STATUS_BITS
+from gateway.protocol.codec import load_database
 
 from hil_common import assert_loop_matches_offline
 
-CELLS = {c.name: c for c in fm.cells()}
+#: The cells of each frame kind (their own objects: run_cell fills in their frame windows).
+CELLS = {fd: {c.name: c for c in fm.cells()} for fd in (False, True)}
 
 
 @pytest.fixture(scope="module")
@@ -29,16 +33,23 @@ def results():
     return {}
 
 
-def _run(results, name):
-    if name not in results:
-        results[name] = fm.run_cell(CELLS[name])
-    return results[name]
+def _run(results, name, fd=False):
+    if (name, fd) not in results:
+        results[name, fd] = fm.run_cell(CELLS[fd][name], fd=fd)
+    return results[name, fd]
+
+
+#: A restart with FD frames is checked by test_restarted_accelerator_resynchronises alone: the
+#: restarted stream's first frame (13 outputs) is rejected (its counter jumped), so the rows after
+#: it are 13 instants behind the clean run's at the same times, which the cell's recovery check
+#: (the clean run's estimate at the same time) reads as an error of the estimates.
+PARAMS = [(name, fd) for fd in (False, True) for name in CELLS[fd] if not (fd and name == "accelerator restart")]
 
 
 @pytest.mark.virtual
-@pytest.mark.parametrize("name", list(CELLS))
-def test_fault_cell(results, name):
-    r = _run(results, name)
+@pytest.mark.parametrize("name,fd", PARAMS, ids=[f"{n}-{'fd' if fd else 'classic'}" for n, fd in PARAMS])
+def test_fault_cell(results, name, fd):
+    r = _run(results, name, fd)
     assert not r.error, r.error
     assert r.stats.configured  # the start-up handshake, before the faults
     assert not r.nan
@@ -47,12 +58,17 @@ def test_fault_cell(results, name):
     # E2E counters: exactly what the injected faults predict.
     assert r.e2e_match, (r.e2e, r.expected_e2e, r.injected)
     inj = r.injected
+    # A masqueraded frame (its ID's last bit flipped) under an ID of the DBC fails that
+    # message's CRC; under one the DBC does not have (FilteredSampleFD 0x210 -> 0x211) it is
+    # an unknown ID, as an error frame is.
+    known = {m.frame_id for m in load_database().messages}
+    stray = sum(1 for m in r.received if not m.is_error_frame and m.arbitration_id not in known)
     # CRC-8 0x1D over 80 bits catches every 1- and 2-bit error; 3+ bits escape ~0.5 %
     # (computed by the model above; none in this seed's 2..4-bit cell).
-    assert r.e2e["wrong_crc"] == inj.get("corrupted", 0) + inj.get("masqueraded", 0)
+    assert r.e2e["wrong_crc"] == inj.get("corrupted", 0) + inj.get("masqueraded", 0) - stray
     assert r.e2e["repeated"] == inj.get("duplicated", 0)
     assert r.stats.error_frames == inj.get("error_frames", 0)
-    assert r.frame_errors.get("unknown_id", 0) == inj.get("error_frames", 0)
+    assert r.frame_errors.get("unknown_id", 0) == inj.get("error_frames", 0) + stray
     # Never NaN; times increase per mode (also across a resync).
     assert np.all(np.diff(rows["time_s"]) > 0)
     # No fresh sample -> invalid, and published without VALID.
@@ -86,10 +102,16 @@ def test_stale_sender_is_flagged(results):
 
 
 @pytest.mark.virtual
-def test_restarted_accelerator_resynchronises(results):
-    r = _run(results, "accelerator restart")
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_restarted_accelerator_resynchronises(results, fd):
+    r = _run(results, "accelerator restart", fd)
+    assert not r.error and not r.nan and r.e2e_match
     assert r.stats.resyncs == 1
     rows = r.rows
+    # Every instant has a row but those of the restarted stream's first filtered frame (one
+    # output, or 13 in FD), rejected: its counter jumped (E2E WRONG_SEQUENCE).
+    assert r.e2e["wrong_sequence"] >= 1
+    assert len(rows) == r.instants - (fm.FD_OUTPUTS if fd else 1)
     resync = np.flatnonzero(rows["status"] & STATUS_BITS["resync"])
     assert len(resync) == 1
     # The new estimator warms up (invalid) before it reports again.
