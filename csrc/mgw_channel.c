@@ -33,11 +33,6 @@ static int64_t unwrap(uint32_t raw, int64_t previous, int have_previous, unsigne
     return (int64_t)((uint64_t)previous + delta);
 }
 
-static int e2e_new_data(int e2e)
-{
-    return e2e == MGW_E2E_OK || e2e == MGW_E2E_OK_SOME_LOST;
-}
-
 static mgw_channel_row *next_row(mgw_channel *ch)
 {
     /* The capacity is checked at init against the most one call can make. */
@@ -445,8 +440,14 @@ static void take_history(mgw_channel *ch, int64_t index, mgw_real value)
         }
     }
     gap = index - (ch->rescan_first + (int64_t)ch->rescan_got * d);
+    if (gap < 0 && gap % d == 0 && ch->rescan_got + gap / d >= (int64_t)ch->rescan_head) {
+        /* a reordered frame's output, already placed (received, or predicted as lost): the
+           value received stands */
+        ch->est.phist[ch->rescan_got + gap / d] = value;
+        return;
+    }
     if (gap < 0 || gap % d != 0 || gap / d >= (int64_t)(ch->rescan_need - ch->rescan_got)) {
-        lose_transition(ch); /* out of order, or beyond the history announced */
+        lose_transition(ch); /* before the history's place, or beyond the history announced */
         return;
     }
     bridged_history(ch, gap / d); /* lost history outputs: predicted, as lost outputs are */
@@ -863,7 +864,7 @@ int mgw_channel_filtered(mgw_channel *ch, const uint8_t *data, size_t len, uint3
     index = unwrap(fs.sample_index, ch->unwrap_prev, ch->have_unwrap, CLASSIC_INDEX_BITS);
     ch->unwrap_prev = index;
     ch->have_unwrap = 1u;
-    if (!e2e_new_data(e2e)) {
+    if (!mgw_e2e_new_data(e2e)) {
         return rejected(ch);
     }
     on_filtered(ch, index, (mgw_real)fs.value, fs.pending != 0u, 0, now);
@@ -888,7 +889,7 @@ int mgw_channel_filtered_fd(mgw_channel *ch, const mgw_filtered_sample_fd *fd, u
     first = unwrap(fd->first_index, ch->unwrap_fd_prev, ch->have_unwrap_fd, FD_INDEX_BITS);
     ch->unwrap_fd_prev = first;
     ch->have_unwrap_fd = 1u;
-    if (!e2e_new_data(e2e)) {
+    if (!mgw_e2e_new_data(e2e)) {
         return rejected(ch);
     }
     for (k = 0u; k < fd->count; k++) {
@@ -908,7 +909,7 @@ int mgw_channel_ack(mgw_channel *ch, const mgw_tune_ack *ack, uint8_t counter, i
     begin_call(ch);
     ch->stats.frames++;
     e2e = mgw_e2e_check_counter(&ch->chk_ack, counter, now, NULL);
-    if (unpack_status != MGW_FRAME_OK || !e2e_new_data(e2e)) {
+    if (unpack_status != MGW_FRAME_OK || !mgw_e2e_new_data(e2e)) {
         return rejected(ch);
     }
     if (ch->request_id == 0u || ack->request_id != ch->request_id || ch->have_ack) {
@@ -937,7 +938,7 @@ int mgw_channel_rescan_result(mgw_channel *ch, const mgw_rescan_result *r, uint8
     begin_call(ch);
     ch->stats.frames++;
     e2e = mgw_e2e_check_counter(&ch->chk_rescan, counter, now, NULL);
-    if (unpack_status != MGW_FRAME_OK || !e2e_new_data(e2e)) {
+    if (unpack_status != MGW_FRAME_OK || !mgw_e2e_new_data(e2e)) {
         return rejected(ch);
     }
     if (ch->rescan != RESCAN_ASKED || r->request_id != ch->request_id) {

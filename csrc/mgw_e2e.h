@@ -123,6 +123,18 @@ int mgw_e2e_record_wrong_crc(mgw_e2e_checker *chk);
 /** @brief MGW_E2E_NO_NEW_DATA if the deadline has passed at `now` (and re-arm it for another
  *  `timeout`), else MGW_E2E_NONE. REPEATED frames do not move the deadline. */
 int mgw_e2e_poll(mgw_e2e_checker *chk, uint32_t now);
+
+/**
+ * @brief Whether a frame with this check result carries data to use: OK, OK_SOME_LOST, or
+ *        WRONG_SEQUENCE (an intact frame after a longer run of lost ones, or the first of a
+ *        restarted sender: its counter cannot say how many were lost, the frame's own index
+ *        does). REPEATED, WRONG_CRC and NO_NEW_DATA do not.
+ * @param e2e a result of mgw_e2e_check or mgw_e2e_check_counter
+ */
+static inline int mgw_e2e_new_data(int e2e)
+{
+    return e2e == MGW_E2E_OK || e2e == MGW_E2E_OK_SOME_LOST || e2e == MGW_E2E_WRONG_SEQUENCE;
+}
 /** @brief E2E errors: repeated + wrong sequence + wrong CRC + no new data (saturating). */
 uint32_t mgw_e2e_errors(const mgw_e2e_counters *counters);
 /** @brief Add @p c's counts to @p total (each wraps modulo 2^32). */

@@ -220,7 +220,7 @@ static int on_flight_condition(mgw_gateway *gw, const uint8_t *data, size_t len,
         return MGW_CHANNEL_OK;
     }
     e2e = mgw_e2e_check_counter(&gw->chk_fc, counter, now, &lost);
-    if (st != MGW_FRAME_OK || (e2e != MGW_E2E_OK && e2e != MGW_E2E_OK_SOME_LOST)) {
+    if (st != MGW_FRAME_OK || !mgw_e2e_new_data(e2e)) {
         gw->stats.rejected_frames++;
         return MGW_CHANNEL_OK;
     }
@@ -295,7 +295,7 @@ static int on_raw(mgw_gateway *gw, uint32_t can_id, const uint8_t *data, size_t 
         return MGW_CHANNEL_OK;
     }
     e2e = mgw_e2e_check_counter(chk, counter, now, &lost);
-    if (st != MGW_FRAME_OK || (e2e != MGW_E2E_OK && e2e != MGW_E2E_OK_SOME_LOST)) {
+    if (st != MGW_FRAME_OK || !mgw_e2e_new_data(e2e)) {
         gw->stats.rejected_frames++;
         return MGW_CHANNEL_OK;
     }

@@ -165,7 +165,7 @@ int mgw_scanner_bin(mgw_scanner *sc, const uint8_t *data, size_t len, uint32_t n
         return MGW_SCANNER_IGNORED;
     }
     e2e = mgw_e2e_check_counter(&sc->chk, counter, now, &lost);
-    if (st != MGW_FRAME_OK || (e2e != MGW_E2E_OK && e2e != MGW_E2E_OK_SOME_LOST) || !sc->active ||
+    if (st != MGW_FRAME_OK || !mgw_e2e_new_data(e2e) || !sc->active ||
         b.bin >= sc->n_bins) {
         sc->stats.rejected++;
         return MGW_SCANNER_IGNORED;

@@ -313,6 +313,18 @@ MUTATIONS = [
       (("firmware_sim/accelerator.py", "        if last is not None and last[0] == request:",
         "        if last is not None and last[0] == request and False:"),),
       ("tests/test_accelerator.py", "-k", "resent")),
+    M("e2e-wrong-sequence-dropped", "an intact frame whose counter jumped (WRONG_SEQUENCE) is dropped again",
+      (("csrc/mgw_e2e.h", "e2e == MGW_E2E_OK_SOME_LOST || e2e == MGW_E2E_WRONG_SEQUENCE;",
+        "e2e == MGW_E2E_OK_SOME_LOST;"),),
+      ("tests/test_faults.py", "-k", "restarted")),
+    M("node-history-reordered-lost", "a reordered history frame's output loses the transition again",
+      (("csrc/mgw_channel.c", "        ch->est.phist[ch->rescan_got + gap / d] = value;\n        return;",
+        "        lose_transition(ch);\n        return;"),),
+      ("tests/test_channel.py", "-k", "damaged")),
+    M("node-pending-unused-uncounted", "a new filter's output no transition takes at its instant is not counted",
+      (("csrc/mgw_channel.c", "        ch->stats.pending_unused++; /* no transition takes it at its instant */",
+        "        ; /* no transition takes it at its instant */"),),
+      ("tests/test_channel.py", "-k", "no_transition_takes")),
 ]
 
 

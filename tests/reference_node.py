@@ -586,8 +586,12 @@ class ReferenceNode:
                     # the first ones lost: where the TuneAck puts them, predicted backwards at the swap
                     link.scan_first, link.scan_head, link.scan_hist = first, head, [0.0] * head
         gap = index - (link.scan_first + len(link.scan_hist) * d)
+        slot = (index - link.scan_first) // d
+        if gap < 0 and gap % d == 0 and slot >= link.scan_head:
+            link.scan_hist[slot] = value  # a reordered frame's output, already placed: its value stands
+            return
         if gap < 0 or gap % d != 0 or gap // d >= link.scan_need - len(link.scan_hist):
-            self._lose(link)  # out of order, or beyond the history announced
+            self._lose(link)  # before the history's place, or beyond the history announced
             return
         self._predict_history(link, gap // d)
         link.scan_hist.append(value)

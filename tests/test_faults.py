@@ -39,11 +39,7 @@ def _run(results, name, fd=False):
     return results[name, fd]
 
 
-#: A restart with FD frames is checked by test_restarted_accelerator_resynchronises alone: the
-#: restarted stream's first frame (13 outputs) is rejected (its counter jumped), so the rows after
-#: it are 13 instants behind the clean run's at the same times, which the cell's recovery check
-#: (the clean run's estimate at the same time) reads as an error of the estimates.
-PARAMS = [(name, fd) for fd in (False, True) for name in CELLS[fd] if not (fd and name == "accelerator restart")]
+PARAMS = [(name, fd) for fd in (False, True) for name in CELLS[fd]]
 
 
 @pytest.mark.virtual
@@ -108,10 +104,11 @@ def test_restarted_accelerator_resynchronises(results, fd):
     assert not r.error and not r.nan and r.e2e_match
     assert r.stats.resyncs == 1
     rows = r.rows
-    # Every instant has a row but those of the restarted stream's first filtered frame (one
-    # output, or 13 in FD), rejected: its counter jumped (E2E WRONG_SEQUENCE).
+    # The restarted stream's first filtered frame is WRONG_SEQUENCE (its counter starts afresh)
+    # but intact, and used: every instant has a row (before, that frame was dropped: one row,
+    # or 13 with FD frames, and the rows after it as many instants behind the stream).
     assert r.e2e["wrong_sequence"] >= 1
-    assert len(rows) == r.instants - (fm.FD_OUTPUTS if fd else 1)
+    assert len(rows) == r.instants
     resync = np.flatnonzero(rows["status"] & STATUS_BITS["resync"])
     assert len(resync) == 1
     # The new estimator warms up (invalid) before it reports again.

@@ -536,6 +536,10 @@ def _float32(name: str, value: float) -> float:
     return value
 
 
+#: E2E results whose frame carries data to use (DecodedFrame.ok).
+_NEW_DATA = (E2EStatus.OK, E2EStatus.OK_SOME_LOST, E2EStatus.WRONG_SEQUENCE)
+
+
 @dataclass(frozen=True)
 class DecodedFrame:
     """What :meth:`Decoder.decode` made of one received frame.
@@ -560,8 +564,10 @@ class DecodedFrame:
 
     @property
     def ok(self) -> bool:
-        """True for new, intact data: no error and E2E OK or OK_SOME_LOST."""
-        return self.error is None and self.e2e in (E2EStatus.OK, E2EStatus.OK_SOME_LOST)
+        """True for new, intact data: no error and E2E OK, OK_SOME_LOST or WRONG_SEQUENCE (an
+        intact frame after more lost ones than the counter can tell, or the first of a
+        restarted sender: its own index places it; csrc/mgw_e2e.h, mgw_e2e_new_data)."""
+        return self.error is None and self.e2e in _NEW_DATA
 
     @property
     def mode(self) -> int | None:
