@@ -58,3 +58,29 @@ def test_mixed_writes_keep_their_order_and_abort_leaves_nothing(tmp_path):
     except RuntimeError:
         pass
     assert sorted(p.name for p in tmp_path.iterdir()) == ["all.csv", "mixed.csv"]
+
+
+def test_write_rows_gives_numpys_savetxt_text_with_and_without_channels(tmp_path):
+    """The rows' text is what numpy.savetxt makes of them with the same formats (an
+    independent formatter, and what write_rows used before), the channel name appended."""
+    import io
+
+    from gateway.results import EXTRA_COLUMNS, RESULT_COLUMNS
+    from gateway.sinks import HEADER
+
+    rows = _rows(3 * CsvSink.BATCH + 5, seed=2)
+    text = io.StringIO()
+    np.savetxt(text, np.column_stack([rows[c] for c in RESULT_COLUMNS + EXTRA_COLUMNS]),
+               fmt=CsvSink.FORMATS, delimiter=",")
+    plain = tmp_path / "plain.csv"
+    with CsvSink(str(plain)) as sink:
+        sink.write_rows(rows)
+    assert plain.read_text() == HEADER + text.getvalue()
+    names = ["accel_x", "strain 2"]
+    channel = np.arange(len(rows)) % 2
+    both = tmp_path / "channels.csv"
+    with CsvSink(str(both), channels=names) as sink:
+        sink.write_rows(rows, channel)
+    header, *lines = both.read_text().splitlines()
+    assert header + "\n" == HEADER[:-1] + ",channel\n"
+    assert lines == [f"{line},{names[c]}" for line, c in zip(text.getvalue().splitlines(), channel)]
