@@ -149,3 +149,30 @@ def test_faulty_bus_counts_exactly():
     originals = {bytes(m.data) for m in fb.rx.offered_log}
     corrupted = [m for m in got if not m.is_error_frame and bytes(m.data) not in originals]
     assert len(corrupted) == st["corrupted"]
+
+
+def test_run_reports_the_instants_it_predicted_and_the_outputs_it_did_not_use(monkeypatch, tmp_path, capsys):
+    """`run` says what the bus cost: lost instants predicted, resyncs, outputs not used (late
+    or repeated, and new-filter outputs no transition took), and nothing of it on a clean run."""
+    import gateway.node
+    from gateway.cli import main
+    from gateway.node import GatewayNode, GatewayStats
+
+    got = {}
+
+    class Probe(GatewayNode):
+        def run(self, *args, **kwargs):
+            return got["stats"]
+
+    monkeypatch.setattr(gateway.node, "GatewayNode", Probe)
+    args = ["run", "--bus", "virtual:test-fault-report", "--mode", "10", "--fs", "1000"]
+    got["stats"] = GatewayStats(samples_bridged=26, gaps=2, resyncs=1, late_samples=3, pending_unused=4,
+                                end_of_stream=True)
+    assert main(args + ["--out", str(tmp_path / "lossy.csv")]) == 0
+    out = capsys.readouterr()
+    assert ("gateway: 26 lost instants predicted in 2 gaps, 1 resyncs; not used: 3 repeated or overtaken "
+            "outputs, 4 new-filter outputs no transition took") in out.out + out.err
+    got["stats"] = GatewayStats(end_of_stream=True)
+    assert main(args + ["--out", str(tmp_path / "clean.csv")]) == 0
+    out = capsys.readouterr()
+    assert "lost instants predicted" not in out.out + out.err
