@@ -372,6 +372,18 @@ def prediction_text(u: Update, truth: float | None = None) -> str:
     return f"{u.speed:.1f} m/s ({err}95 %: {u.speed_lo:.1f} .. {hi})"
 
 
+def margin_text(u: Update) -> str:
+    """What the level rests on, as people read it: the flutter margin's one sigma as a share
+    of it (the 3-sigma rule warns from a third on), or the damping and its sigma in %."""
+    if u.margin is None:
+        return "margin undefined" if u.method == "zw" else "no damping"
+    if u.margin_sigma is None:
+        return ""
+    if u.method == "zw":
+        return f"F +- {100 * u.margin_sigma / abs(u.margin):.0f} %" if u.margin else "F = 0"
+    return f"damping {100 * u.margin:.2f} +- {100 * u.margin_sigma:.2f} %"
+
+
 def write_updates(target, updates: list[Update], staged_plot=None) -> None:
     """The monitor's rows (FLUTTER_COLUMNS) to ``target`` (gateway.output.Target), written
     through a temporary file; ``staged_plot`` (an AtomicFile drawn before) is committed with

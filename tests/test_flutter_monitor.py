@@ -257,3 +257,20 @@ def test_the_monitor_c_compiles_warnings_clean(tmp_path, cc, real):
     from conftest import assert_compiles_warnings_clean
 
     assert_compiles_warnings_clean(tmp_path, cc, real, "mgw_flutter_monitor.c")
+
+
+def test_margin_text_says_what_the_level_rests_on():
+    """The demo's reading of an update: the margin's sigma as a share of it, the damping and
+    its sigma in %, and the cases without them."""
+    from gateway.flutter import Update, margin_text
+
+    def u(method, margin, sigma):
+        return Update(1.0, 150.0, method, margin, sigma, None, None, None, "none")
+
+    assert margin_text(u("zw", 2.0e7, 9.0e6)) == "F +- 45 %"
+    assert margin_text(u("zw", -4.0e6, 1.0e6)) == "F +- 25 %"
+    assert margin_text(u("zw", 0.0, 1.0)) == "F = 0"
+    assert margin_text(u("zw", None, None)) == "margin undefined"
+    assert margin_text(u("damping", 0.0121, 0.0038)) == "damping 1.21 +- 0.38 %"
+    assert margin_text(u("damping", None, None)) == "no damping"
+    assert margin_text(u("zw", 1.0, None)) == ""

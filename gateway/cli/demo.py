@@ -132,7 +132,7 @@ def _flutter_monitor(sim, node, csv_target, plot_target_) -> None:
     """The gateway node's live flutter monitor over the run: its pair estimator's flap and
     pitch modes (from the raw samples on the bus), the test points, both methods' predictions
     after each point against the truth, the first warning, the plot."""
-    from ..flutter import DEFAULT_DENSITY, prediction_text, ring_points, write_updates
+    from ..flutter import DEFAULT_DENSITY, margin_text, prediction_text, ring_points, write_updates
     from ..plot import render_flutter_plot
 
     points, updates = ring_points(node.gw.flutter), node.flutter_updates
@@ -146,7 +146,7 @@ def _flutter_monitor(sim, node, csv_target, plot_target_) -> None:
     for p in points:
         line = f"  {p.airspeed_m_s:6.1f} m/s ({p.airspeed_m_s / vf:.2f} V_F):"
         for u in (u for u in updates if u.time_s == p.time_s):
-            line += f"  {u.method} {prediction_text(u, vf)} [{u.level}]"
+            line += f"  {u.method} {prediction_text(u, vf)} [{u.level}: {margin_text(u)}]"
         print(line)
     for method in ("zw", "damping"):
         first = next((u for u in updates if u.method == method and u.level == "warning"), None)
