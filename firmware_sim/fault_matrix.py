@@ -3,8 +3,9 @@
 Each cell runs the in-process loop of ``modal-gateway demo`` (accelerator in a thread, the
 gateway in the caller's thread, python-can virtual bus) on the stationary 1-DOF rig
 (10 Hz, 2 % damping), with a :class:`~firmware_sim.faulty_bus.FaultyBus` between the
-gateway and the bus. Faults are injected only during a window of stream time
-(``FAULT_START`` .. ``FAULT_END`` s); the results are then compared with the offline
+gateway and the bus, the accelerator sending classic FilteredSample frames or (``fd=True``)
+FilteredSampleFD frames of up to 13 outputs. Faults are injected only during a window of
+stream time (``FAULT_START`` .. ``FAULT_END`` s); the results are then compared with the offline
 tracker on the same signal (the clean loop reproduces it bit for bit, tests/test_hil.py):
 
 * after ``RECOVERY_MEMORIES`` memory lengths past the end of the faults, every valid
@@ -15,8 +16,8 @@ tracker on the same signal (the clean loop reproduces it bit for bit, tests/test
   0.8 % and 1 pp, is the tracker's accuracy, not the bus's; scripts/accuracy.py).
 
 :func:`expected_e2e` predicts the gateway decoder's E2E counters from the FaultyBus log
-alone (Profile 11 counter arithmetic on what was delivered), so a cell can assert that
-the counters match exactly what was injected. ``scripts/fault_matrix.py`` prints the table.
+alone (each stream's profile, 11 for classic frames and 5 for FD: counter arithmetic on what
+was delivered), so a cell can assert that the counters match exactly what was injected. ``scripts/fault_matrix.py`` prints the table.
 """
 
 from __future__ import annotations
@@ -125,7 +126,7 @@ def cells() -> list[Cell]:
 def expected_e2e(deliveries, ids=None) -> dict:
     """E2E counters a fresh Decoder must report for ``deliveries`` (FaultyBus log order).
 
-    Profile 11 arithmetic per stream (one stream per CAN ID: one mode): a frame whose bytes
+    Each stream's profile arithmetic (one stream per CAN ID: one mode): a frame whose bytes
     differ from the sender's (corrupted) or that came under another ID (masquerade) fails
     its CRC unless the CRC happens to match (computed, for multi-bit flips); the others are
     classified by their counter against the last frame that passed.
