@@ -652,16 +652,17 @@ static void on_filtered_fd(mgw_channel *ch, int64_t index, mgw_real value, int p
     }
     k = index - (ch->last_index + d);
     if (pending) {
+        uint32_t slot;
         if (k < 0 || k % d != 0 || k / d >= (int64_t)MGW_CHANNEL_WINDOW) {
             ch->stats.pending_unused++; /* before the instants still to feed, or too far ahead */
             return;
         }
-        k /= d;
-        if (ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] & WIN_PENDING) {
+        slot = (uint32_t)((ch->win_head + k / d) % MGW_CHANNEL_WINDOW);
+        if (ch->win_has[slot] & WIN_PENDING) {
             ch->stats.pending_unused++; /* a repeat: the newer one is kept */
         }
-        ch->win_pending[(ch->win_head + k) % MGW_CHANNEL_WINDOW] = value;
-        ch->win_has[(ch->win_head + k) % MGW_CHANNEL_WINDOW] |= WIN_PENDING;
+        ch->win_pending[slot] = value;
+        ch->win_has[slot] |= WIN_PENDING;
         if (!ch->have_win_pending || index > ch->win_newest_pending) {
             ch->win_newest_pending = index;
             ch->have_win_pending = 1u;

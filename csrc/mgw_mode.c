@@ -216,9 +216,6 @@ static void fill_held(const mgw_mode *m, uint32_t status, mgw_estimate *out)
     fill(m, &none, status | MGW_ST_HELD, out);
 }
 
-/* The decision of mgw_config.h's "Adaptation": a re-acquisition when the short guide has
-   stayed outside the band, else a retune when the guide is outside the tolerance, each by
-   enough noise floors. */
 /* The noise floor's square: the frequency's efficient variance over the estimator's span
    W1^2 / W2 decimated samples, zeta f / (2 pi Td) W2 / W1^2, from the mean damping (with its
    prior while the mean is young). Only a guide outside its bounds asks for it. */
@@ -234,6 +231,9 @@ static mgw_real noise_floor2(const mgw_mode *m, const mgw_estimate *est)
     return zeta * est->freq_hz * e->w2 / (MGW_C(2.0) * MGW_PI * e->w1 * e->w1 * m->td);
 }
 
+/* The decision of mgw_config.h's "Adaptation": a re-acquisition when the short guide has
+   stayed outside the band, else a retune when the guide is outside the tolerance, each by
+   enough noise floors. */
 static int maybe_start_retune(mgw_mode *m, const mgw_estimate *est, uint32_t *status)
 {
     const mgw_ar2 *e = &m->est;
